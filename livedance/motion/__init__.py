@@ -1,0 +1,1 @@
+"""Motion: the SMPL skeleton, rotation math, forward kinematics and motion file formats."""
