@@ -24,6 +24,7 @@ _ALLOWED = {
     ("numpy.core.multiarray", "scalar"), ("numpy._core.multiarray", "scalar"),
     ("numpy", "ndarray"), ("numpy", "dtype"), ("numpy.core.numeric", "_frombuffer"),
     ("numpy._core.numeric", "_frombuffer"), ("builtins", "slice"),
+    ("_codecs", "encode"),  # protocol-2 pickles (Python 2 era files) store bytes this way
 }
 
 
@@ -67,7 +68,7 @@ def save_aistpp_pkl(motion: SmplMotion, path: str | Path, scaling: float = 1.0) 
         "smpl_trans": motion.trans * scaling,
     }
     with Path(path).open("wb") as fh:
-        pickle.dump(data, fh, protocol=2)
+        pickle.dump(data, fh, protocol=2)  # readable by the Python 2 era AIST++ tools
 
 
 def _read_names(path: Path) -> list[str]:

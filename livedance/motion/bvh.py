@@ -54,7 +54,7 @@ class BvhMotion:
         """(F, J, 3, 3) local rotations from each joint's rotation channels, in file order."""
         f, j = self.num_frames, self.skeleton.num_joints
         rots = np.broadcast_to(np.eye(3), (f, j, 3, 3)).copy()
-        for k, (start, chans) in enumerate(zip(self._columns(), self.channels)):
+        for k, (start, chans) in enumerate(zip(self._columns(), self.channels, strict=True)):
             cols = [start + i for i, c in enumerate(chans) if c in _ROT]
             if cols:
                 order = "".join(_ROT[chans[c - start]] for c in cols)
@@ -70,7 +70,7 @@ class BvhMotion:
     def local_translations(self) -> np.ndarray:
         """(F, J, 3) translations from position channels (zero where a joint has none)."""
         out = np.zeros((self.num_frames, self.skeleton.num_joints, 3))
-        for k, (start, chans) in enumerate(zip(self._columns(), self.channels)):
+        for k, (start, chans) in enumerate(zip(self._columns(), self.channels, strict=True)):
             for i, c in enumerate(chans):
                 if c in _POS:
                     out[:, k, _POS[c]] = self.motion[:, start + i]

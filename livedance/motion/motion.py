@@ -41,7 +41,7 @@ class SmplMotion:
     @classmethod
     def from_axis_angle(cls, poses: np.ndarray, trans: np.ndarray, fps: float = 60.0,
                         source: str = "motion") -> SmplMotion:
-        """From SMPL axis-angle `poses` (T, 72) or (T, 24, 3); `source` names the input in errors."""
+        """From axis-angle `poses` (T, 72) or (T, 24, 3); `source` names the input in errors."""
         poses = np.asarray(poses, dtype=np.float64)
         trans = np.asarray(trans, dtype=np.float64)
         if poses.ndim == 2 and poses.shape[1] == 72:

@@ -14,6 +14,7 @@ Both skeletons are expected y-up, facing +z, with the left side at +x (CMU and S
 from __future__ import annotations
 
 import json
+
 try:
     import tomllib
 except ModuleNotFoundError:  # Python 3.10
@@ -161,7 +162,7 @@ def retarget_bvh(bvh: BvhMotion, joint_map: Mapping[str, str] | None = None,
     local[:, 1:] = np.swapaxes(g[:, parents], -1, -2) @ g[:, 1:]
     trans = pos[:, idx[0]] * scale - SMPL_SKELETON.offsets[0]
     local = project_to_so3(local)
-    if ik:
+    if ik and dict(joint_map) != IDENTITY_MAP:  # the same skeleton needs no IK
         local = solve_limbs(local, trans, limb_targets(local, trans, pos[:, idx] * scale,
                                                        bvh.skeleton, idx, scale))
     motion = SmplMotion(local, trans, bvh.fps)

@@ -1,0 +1,286 @@
+"""Typed configuration: dataclasses per section, loaded from TOML and validated.
+
+The dataclass defaults are the built-in configuration (configs/default.toml spells out the
+same values, and a test keeps the two equal). Each field's metadata may hold `range`
+(inclusive numeric bounds), `choices` and `help`. Loading rejects unknown keys, wrong
+types and out-of-range values with a message naming the file, the key and what was
+expected. `apply_overrides` applies `section.key=value` strings (from CLI flags) with the
+same checks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
+from livedance.errors import ConfigError
+
+
+def _f(default: Any, help: str, range: tuple[float, float] | None = None,
+       choices: tuple[str, ...] | None = None) -> Any:
+    meta = {"help": help, "range": range, "choices": choices}
+    if isinstance(default, list):
+        return field(default_factory=lambda: list(default), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+@dataclass
+class AudioConfig:
+    source: str = _f("demo", "where audio comes from", choices=("device", "file", "demo"))
+    device: str = _f("", "input device: name substring or index; empty = system default")
+    file: str = _f("", "audio file for source = \"file\"")
+    sample_rate: int = _f(48000, "engine sample rate (Hz)", range=(16000, 192000))
+    block_size: int = _f(256, "audio callback block size (frames)", range=(16, 8192))
+    channels: list[int] = _f([], "input channels to mix to mono (1-based); empty = all")
+    realtime: bool = _f(True, "pace file sources by the audio clock (false = as fast as possible)")
+
+
+@dataclass
+class FeaturesConfig:
+    fps: int = _f(60, "feature frames per second (hop = sample_rate / fps)", range=(10, 240))
+    window_frames: int = _f(240, "rolling music window the model reads (frames)",
+                            range=(1, 4096))
+    tempo_min_bpm: float = _f(70.0, "slowest tempo the beat tracker reports", range=(30, 300))
+    tempo_max_bpm: float = _f(180.0, "fastest tempo the beat tracker reports", range=(30, 300))
+
+
+@dataclass
+class ModelConfig:
+    path: str = _f("", "ONNX model file; empty = the model shipped with livedance")
+    provider: str = _f("cpu", "onnxruntime execution provider",
+                       choices=("cpu", "cuda", "coreml", "directml"))
+    stride: int = _f(4, "predicted frames kept per model step (1 = the paper's loop)",
+                     range=(1, 20))
+    seed_motion: str = _f("", "named seed motion; empty = the default one")
+
+
+@dataclass
+class EngineConfig:
+    fps: int = _f(60, "output tick rate (poses per second)", range=(1, 240))
+    latency_offset_ms: float = _f(0.0, "signed user latency offset added to the measured one",
+                                  range=(-1000, 1000))
+    energy: float = _f(1.0, "motion energy scale", range=(0, 4))
+
+
+@dataclass
+class OscConfig:
+    targets: list[str] = _f(["127.0.0.1:9000"], "OSC targets as host:port[:profile]")
+    profile: str = _f("core", "default profile for targets that name none",
+                      choices=("core", "td", "packed"))
+    control_port: int = _f(9001, "UDP port for /livedance/ctl/... messages; 0 = off",
+                           range=(0, 65535))
+
+
+@dataclass
+class RenderConfig:
+    window: bool = _f(False, "open the projection window")
+    monitor: str = _f("", "monitor for fullscreen: index or name substring; empty = primary")
+    fullscreen: bool = _f(False, "fullscreen on the chosen monitor")
+    width: int = _f(1280, "window width (pixels)", range=(64, 16384))
+    height: int = _f(720, "window height (pixels)", range=(64, 16384))
+    theme: str = _f("neon", "colour theme")
+    camera: str = _f("front", "camera preset",
+                     choices=("front", "three_quarter", "orbit", "top"))
+    beat_accents: bool = _f(True, "flash/pulse on beats")
+    trail_length: int = _f(0, "motion trail length (frames); 0 = off", range=(0, 600))
+    hud: bool = _f(False, "show fps / bpm / latency / level")
+    keystone: list[float] = _f([0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0],
+                               "corner-pin warp: x,y of the four corners (normalised)")
+
+
+@dataclass
+class MidiConfig:
+    input: str = _f("", "MIDI input port: name substring; empty = no MIDI")
+    mapping: str = _f("", "MIDI mapping file; empty = the built-in mapping")
+    clock: bool = _f(False, "follow MIDI clock for tempo and phase")
+
+
+@dataclass
+class RecordConfig:
+    dir: str = _f("", "session folder for rehearsal recording; empty = not recording")
+    audio: bool = _f(True, "record the input audio")
+
+
+@dataclass
+class Config:
+    audio: AudioConfig = field(default_factory=AudioConfig)
+    features: FeaturesConfig = field(default_factory=FeaturesConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    engine: EngineConfig = field(default_factory=EngineConfig)
+    osc: OscConfig = field(default_factory=OscConfig)
+    render: RenderConfig = field(default_factory=RenderConfig)
+    midi: MidiConfig = field(default_factory=MidiConfig)
+    record: RecordConfig = field(default_factory=RecordConfig)
+
+    def validate(self, where: str = "config") -> None:
+        """Checks that span keys (each value alone was checked on load)."""
+        f = self.features
+        if f.tempo_min_bpm * 2 > f.tempo_max_bpm:
+            raise ConfigError(f"{where}: [features] tempo_min_bpm ({f.tempo_min_bpm}) must be "
+                              f"at most half of tempo_max_bpm ({f.tempo_max_bpm}) so that "
+                              "half/double-time folding always finds a tempo in range")
+        if self.audio.sample_rate % f.fps:
+            raise ConfigError(f"{where}: [audio] sample_rate ({self.audio.sample_rate}) must be "
+                              f"a multiple of [features] fps ({f.fps}): the hop is a whole "
+                              "number of samples")
+        if len(self.render.keystone) != 8:
+            raise ConfigError(f"{where}: [render] keystone: expected 8 numbers (4 corners), "
+                              f"got {len(self.render.keystone)}")
+
+
+def _describe(tp: Any, meta: dict) -> str:
+    names = {int: "an integer", float: "a number", bool: "true or false", str: "a string"}
+    origin = typing.get_origin(tp)
+    if origin is list:
+        (inner,) = typing.get_args(tp)
+        desc = f"a list of {names[inner].split(' ', 1)[1]}s"
+    else:
+        desc = names[tp]
+    if meta.get("range"):
+        lo, hi = meta["range"]
+        desc += f" from {lo:g} to {hi:g}"
+    if meta.get("choices"):
+        desc = "one of " + ", ".join(f'"{c}"' for c in meta["choices"])
+    return desc
+
+
+def _check_scalar(value: Any, tp: type) -> Any:
+    """Return the value coerced to `tp`, or raise TypeError."""
+    if tp is bool:
+        if isinstance(value, bool):
+            return value
+    elif tp is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+    elif tp is float:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+    elif tp is str:
+        if isinstance(value, str):
+            return value
+    raise TypeError
+
+
+def _convert(value: Any, tp: Any, meta: dict, where: str) -> Any:
+    origin = typing.get_origin(tp)
+    try:
+        if origin is list:
+            (inner,) = typing.get_args(tp)
+            if not isinstance(value, list):
+                raise TypeError
+            out = [_check_scalar(v, inner) for v in value]
+            items = out
+        else:
+            out = _check_scalar(value, tp)
+            items = [out]
+    except TypeError:
+        raise ConfigError(f"{where}: expected {_describe(tp, meta)}, got {value!r}") from None
+    for v in items:
+        rng = meta.get("range")
+        if rng and not (rng[0] <= v <= rng[1]):
+            raise ConfigError(f"{where}: expected {_describe(tp, meta)}, got {v!r}")
+        choices = meta.get("choices")
+        if choices and v not in choices:
+            raise ConfigError(f"{where}: expected {_describe(tp, meta)}, got {v!r}")
+    return out
+
+
+def _section_types() -> dict[str, type]:
+    hints = typing.get_type_hints(Config)
+    return {f.name: hints[f.name] for f in dataclasses.fields(Config)}
+
+
+def _apply_table(cfg: Config, data: dict[str, Any], where: str) -> None:
+    sections = _section_types()
+    for name, table in data.items():
+        if name not in sections:
+            raise ConfigError(f"{where}: unknown section [{name}]; sections are "
+                              f"{', '.join(sections)}")
+        if not isinstance(table, dict):
+            raise ConfigError(f"{where}: [{name}] must be a table, got {table!r}")
+        section = getattr(cfg, name)
+        hints = typing.get_type_hints(type(section))
+        fields = {f.name: f for f in dataclasses.fields(section)}
+        for key, value in table.items():
+            if key not in fields:
+                raise ConfigError(f"{where}: [{name}] unknown key {key!r}; keys are "
+                                  f"{', '.join(fields)}")
+            setattr(section, key,
+                    _convert(value, hints[key], fields[key].metadata, f"{where}: [{name}] {key}"))
+
+
+def load_config(path: str | Path | None = None) -> Config:
+    """The built-in defaults, updated by the TOML file at `path` if given."""
+    cfg = Config()
+    if path is None:
+        return cfg
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such config file") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    _apply_table(cfg, data, str(path))
+    cfg.validate(str(path))
+    return cfg
+
+
+def _parse_value(text: str) -> Any:
+    """A command-line value as TOML (numbers, booleans, lists), else a bare string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_overrides(cfg: Config, overrides: list[str], where: str = "command line") -> Config:
+    """Apply `section.key=value` overrides, validated like the file."""
+    for item in overrides:
+        if "=" not in item or "." not in item.split("=", 1)[0]:
+            raise ConfigError(f"{where}: override {item!r}: expected section.key=value")
+        dotted, text = item.split("=", 1)
+        section, key = dotted.strip().split(".", 1)
+        _apply_table(cfg, {section: {key: _parse_value(text.strip())}}, where)
+    cfg.validate(where)
+    return cfg
+
+
+def config_to_dict(cfg: Config) -> dict[str, dict[str, Any]]:
+    return dataclasses.asdict(cfg)
+
+
+def to_toml(cfg: Config) -> str:
+    """Serialise a Config as commented TOML (the layout of configs/default.toml)."""
+    out: list[str] = []
+    for sec in dataclasses.fields(cfg):
+        section = getattr(cfg, sec.name)
+        out.append(f"[{sec.name}]")
+        for f in dataclasses.fields(section):
+            out.append(f"# {f.metadata['help']}")
+            out.append(f"{f.name} = {_toml_value(getattr(section, f.name))}")
+        out.append("")
+    return "\n".join(out)
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return repr(v)
+
+
+__all__ = ["Config", "load_config", "apply_overrides", "config_to_dict", "to_toml", "ConfigError"]

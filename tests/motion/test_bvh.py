@@ -1,0 +1,125 @@
+import bvhio
+import numpy as np
+import pytest
+
+from livedance.errors import InputError
+from livedance.motion.bvh import read_bvh
+from livedance.motion.files import load_motion, save_motion
+from livedance.motion.motion import SmplMotion
+from livedance.motion.skeleton import SMPL_JOINT_NAMES, SMPL_PARENTS
+
+RNG = np.random.default_rng(9)
+
+
+def random_motion(t=50):
+    poses = RNG.normal(scale=0.5, size=(t, 72))
+    trans = np.cumsum(RNG.normal(scale=0.02, size=(t, 3)), 0) + [0, 0.9, 0]
+    return SmplMotion.from_axis_angle(poses, trans, 60.0)
+
+
+@pytest.mark.parametrize("unit", ["cm", "m"])
+def test_round_trip_fk_within_1e4_m(tmp_path, unit):
+    m = random_motion()
+    save_motion(m, tmp_path / "m.bvh", unit=unit)
+    back = load_motion(tmp_path / "m.bvh")
+    assert len(back) == len(m) and back.fps == pytest.approx(60.0, abs=1e-4)
+    assert np.abs(back.joints() - m.joints()).max() < 1e-4
+
+
+def test_written_bvh_dialect_and_independent_parser(tmp_path):
+    m = random_motion(20)
+    save_motion(m, tmp_path / "m.bvh")
+    text = (tmp_path / "m.bvh").read_text()
+    assert text.startswith("HIERARCHY\nROOT pelvis\n{")
+    assert "CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation" in text
+    assert text.count("CHANNELS 3 Zrotation Yrotation Xrotation") == 23
+    assert text.count("End Site") == 5  # head, two feet, two hands
+    # An independent parser agrees on the hierarchy and, frame by frame, on FK (cm).
+    root = bvhio.readAsHierarchy(str(tmp_path / "m.bvh"))
+    joints = {j.Name: j for j, _, _ in root.layout()}
+    assert set(joints) == set(SMPL_JOINT_NAMES)
+    for k, name in enumerate(SMPL_JOINT_NAMES[1:], start=1):
+        assert joints[name].Parent.Name == SMPL_JOINT_NAMES[SMPL_PARENTS[k]]
+    bvh = bvhio.readAsBvh(str(tmp_path / "m.bvh"))
+    assert bvh.FrameCount == 20
+    ref = m.joints()
+    for f in (0, 7, 19):
+        root.loadPose(f)
+        pos = np.array([list(joints[n].PositionWorld) for n in SMPL_JOINT_NAMES]) / 100.0
+        assert np.abs(pos - ref[f]).max() < 1e-4
+
+
+def test_reader_fk_matches_independent_parser_on_cmu(cmu_bvh_files):
+    f = cmu_bvh_files[3]
+    ours = read_bvh(f)
+    pos, _ = ours.forward_kinematics()
+    root = bvhio.readAsHierarchy(str(f))
+    joints = {j.Name: j for j, _, _ in root.layout()}
+    assert len(joints) == ours.skeleton.num_joints == 31
+    for frame in (0, ours.num_frames // 2, ours.num_frames - 1):
+        root.loadPose(frame)
+        ref = np.array([list(joints[n].PositionWorld) for n in ours.skeleton.names])
+        assert np.abs(ref - pos[frame]).max() < 1e-3  # file units (~5.6 cm each)
+
+
+GOOD = """HIERARCHY
+ROOT Hips
+{
+\tOFFSET 0 0 0
+\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+\tJOINT Leg
+\t{
+\t\tOFFSET 0 -10 0
+\t\tCHANNELS 3 Zrotation Xrotation Yrotation
+\t\tEnd Site
+\t\t{
+\t\t\tOFFSET 0 -10 0
+\t\t}
+\t}
+}
+MOTION
+Frames: 2
+Frame Time: 0.01
+0 0 0 90 90 0 0 0 0
+1 2 3 0 0 0 0 0 0
+"""
+
+
+def test_reader_channel_order_and_positions(tmp_path):
+    f = tmp_path / "g.bvh"
+    f.write_text(GOOD)
+    b = read_bvh(f)
+    assert b.num_frames == 2 and b.fps == pytest.approx(100)
+    pos, _ = b.forward_kinematics()
+    # Channels listed Z then X mean R = Rz @ Rx: X turns the leg back, then Z about its axis.
+    assert np.allclose(pos[0, 1], [0, 0, -10], atol=1e-9)
+    assert np.allclose(pos[1, 0], [1, 2, 3])
+
+
+@pytest.mark.parametrize("mutate,match", [
+    (lambda s: s[: s.index("MOTION")], "no MOTION"),
+    (lambda s: s.replace("Frames: 2", "Frames: 3"), "declares 3 frames"),
+    (lambda s: s.replace("1 2 3 0 0 0 0 0 0", "1 2 3 0 0 0 0 0"), "frame 1 has 8 values"),
+    (lambda s: s.replace("1 2 3 0", "1 nan 3 0"), "NaN/inf"),
+    (lambda s: s.replace("1 2 3 0", "1 x 3 0"), "not numbers"),
+    (lambda s: s.replace("OFFSET 0 -10 0", "OFFSET 0 ten 0", 1), "line 8: OFFSET"),
+    (lambda s: s.replace("CHANNELS 3", "CHANNELS 4"), "line 9: CHANNELS says 4"),
+    (lambda s: s.replace("Xrotation Yrotation\n\t\tEnd", "Xrotation Wrotation\n\t\tEnd"),
+     "unknown channel"),
+    (lambda s: "garbage\n" + s, "not a BVH"),
+    (lambda s: s.replace("\t}\n}\nMOTION", "\t}\nMOTION"), "unclosed"),
+])
+def test_bad_bvh_is_a_clear_error(tmp_path, mutate, match):
+    f = tmp_path / "bad.bvh"
+    f.write_text(mutate(GOOD))
+    with pytest.raises(InputError, match=match) as err:
+        read_bvh(f)
+    assert str(f) in str(err.value)
+
+
+def test_truncated_cmu_file_is_reported(tmp_path, cmu_bvh_files):
+    data = cmu_bvh_files[1].read_bytes()
+    f = tmp_path / "cut.bvh"
+    f.write_bytes(data[: len(data) // 2])
+    with pytest.raises(InputError, match="truncated|values, expected"):
+        read_bvh(f)

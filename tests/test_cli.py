@@ -1,0 +1,125 @@
+"""The `livedance` console script, run as a user runs it (a real subprocess)."""
+
+import json
+import pickle
+import shutil
+import subprocess
+import sys
+
+import bvhio
+import numpy as np
+import pytest
+
+from livedance import __version__
+from livedance.motion.bvh import read_bvh
+from livedance.motion.npzfile import load_npz
+from livedance.motion.skeleton import SMPL_JOINT_NAMES, SMPL_PARENTS
+
+
+def run(*args, check=True):
+    exe = shutil.which("livedance")
+    cmd = [exe] if exe else [sys.executable, "-m", "livedance"]
+    proc = subprocess.run(cmd + [str(a) for a in args], capture_output=True, text=True,
+                          timeout=300)
+    if check:
+        assert proc.returncode == 0, proc.stderr
+    return proc
+
+
+def test_console_script_is_installed():
+    assert shutil.which("livedance"), "pip install -e . must provide the livedance script"
+
+
+def test_version_and_help():
+    assert run("--version").stdout.strip() == f"livedance {__version__}"
+    top = run("--help").stdout
+    for sub in ("convert", "info", "config"):
+        assert sub in top
+        assert "usage: livedance " + sub in run(sub, "--help").stdout
+
+
+def test_usage_error_exit_code():
+    proc = run("convert", check=False)
+    assert proc.returncode == 2 and "required" in proc.stderr
+
+
+def test_convert_every_cmu_bvh_to_npz_and_back(tmp_path, cmu_bvh_files):
+    npz_dir, bvh_dir = tmp_path / "npz", tmp_path / "bvh"
+    run("convert", *cmu_bvh_files, "--out", npz_dir, "-q")
+    npzs = sorted(npz_dir.glob("*.npz"))
+    assert [p.stem for p in npzs] == [p.stem for p in cmu_bvh_files]
+    run("convert", *npzs, "--out", bvh_dir, "--format", "bvh", "-q")
+    for src, npz in zip(cmu_bvh_files, npzs, strict=True):
+        motion = load_npz(npz)
+        source = read_bvh(src)
+        assert motion.fps == 60.0
+        assert abs(len(motion) - source.num_frames * 60 / source.fps) <= 1
+        out = bvh_dir / (src.stem + ".bvh")
+        # An independent parser finds the frame count, joint names and hierarchy.
+        parsed = bvhio.readAsBvh(str(out))
+        assert parsed.FrameCount == len(motion)
+        assert parsed.FrameTime == pytest.approx(1 / 60, abs=1e-7)
+        root = bvhio.readAsHierarchy(str(out))
+        joints = {j.Name: j for j, _, _ in root.layout()}
+        assert set(joints) == set(SMPL_JOINT_NAMES)
+        for k, name in enumerate(SMPL_JOINT_NAMES[1:], start=1):
+            assert joints[name].Parent.Name == SMPL_JOINT_NAMES[SMPL_PARENTS[k]]
+        # FK of the npz equals the written BVH's own FK (read by our reader, in cm).
+        pos, _ = read_bvh(out).forward_kinematics()
+        names = read_bvh(out).skeleton.names
+        order = [names.index(n) for n in SMPL_JOINT_NAMES]
+        assert np.abs(pos[:, order] / 100.0 - motion.joints()).max() < 1e-4
+    # ...and so does the independent parser's FK, on one file, at a few frames.
+    stored = np.load(npzs[5])["joints"]
+    root = bvhio.readAsHierarchy(str(bvh_dir / (cmu_bvh_files[5].stem + ".bvh")))
+    joints = {j.Name: j for j, _, _ in root.layout()}
+    for f in (0, len(stored) // 2, len(stored) - 1):
+        root.loadPose(f)
+        ref = np.array([list(joints[n].PositionWorld) for n in SMPL_JOINT_NAMES]) / 100.0
+        assert np.abs(ref - stored[f]).max() < 1e-4
+
+
+def test_convert_pkl_to_bvh_and_fps(tmp_path):
+    rng = np.random.default_rng(1)
+    data = {"smpl_loss": 0.0, "smpl_poses": rng.normal(scale=0.2, size=(60, 72)),
+            "smpl_scaling": np.array([2.0]), "smpl_trans": rng.normal(size=(60, 3))}
+    (tmp_path / "a.pkl").write_bytes(pickle.dumps(data))
+    run("convert", tmp_path / "a.pkl", "--out", tmp_path / "a.npz", "--fps", "30")
+    m = load_npz(tmp_path / "a.npz")
+    assert m.fps == 30.0 and len(m) == 30
+    assert np.allclose(m.trans[1], data["smpl_trans"][2] / 2.0, atol=1e-6)
+
+
+def test_info_on_motion_and_audio(tmp_path, cmu_bvh_files, shared_data):
+    out = json.loads(run("info", cmu_bvh_files[0], "--json").stdout)
+    assert out["format"] == "BVH" and out["joints"] == 31 and out["retarget_map"] == "cmu"
+    run("convert", cmu_bvh_files[0], "--out", tmp_path / "w.npz")
+    out = json.loads(run("info", tmp_path / "w.npz", "--json").stdout)
+    assert out["frames"] > 0 and out["fps"] == 60.0 and out["skeleton"].startswith("SMPL")
+    audio = shared_data / "music" / "808kick120bpm.mp3"
+    out = json.loads(run("info", audio, "--json").stdout)
+    assert out["kind"] == "audio" and abs(out["duration_s"] - 10.0) < 0.1
+    text = run("info", audio).stdout
+    assert "sample_rate" in text and "44100" in text
+
+
+@pytest.mark.parametrize("content,name,code,match", [
+    ("HIERARCHY\nROOT Hips\n{\n", "cut.bvh", 3, "cut.bvh: no MOTION section (file truncated?)"),
+    (b"\x80\x04garbage", "bad.pkl", 3, "bad.pkl: not a readable AIST++"),
+    ("x", "motion.txt", 3, "unsupported motion file type .txt"),
+])
+def test_bad_input_is_one_clear_line(tmp_path, content, name, code, match):
+    f = tmp_path / name
+    f.write_bytes(content if isinstance(content, bytes) else content.encode())
+    proc = run("convert", f, "--out", tmp_path / "o.npz", check=False)
+    assert proc.returncode == code
+    assert match in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_config_command_and_bad_config(tmp_path):
+    out = run("config", "--set", "audio.sample_rate=44100").stdout
+    assert "sample_rate = 44100" in out
+    (tmp_path / "c.toml").write_text("[osc]\ncontrol_port = 70000\n")
+    proc = run("config", "--config", tmp_path / "c.toml", check=False)
+    assert proc.returncode == 4
+    assert "c.toml: [osc] control_port: expected an integer from 0 to 65535" in proc.stderr

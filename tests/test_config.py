@@ -1,0 +1,71 @@
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+from livedance.config import Config, apply_overrides, load_config, to_toml
+from livedance.errors import ConfigError
+
+REPO_CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+
+
+def test_default_toml_equals_builtin_defaults():
+    assert load_config(REPO_CONFIGS / "default.toml") == Config()
+    text = (REPO_CONFIGS / "default.toml").read_text()
+    for section in ("audio", "features", "model", "engine", "osc", "render", "midi", "record"):
+        assert f"[{section}]" in text
+
+
+def test_to_toml_round_trips(tmp_path):
+    cfg = Config()
+    cfg.audio.device = 'Focusrite "USB"'
+    cfg.osc.targets = ["10.0.0.2:7000:td", "127.0.0.1:9000"]
+    (tmp_path / "c.toml").write_text(to_toml(cfg))
+    assert load_config(tmp_path / "c.toml") == cfg
+
+
+@pytest.mark.parametrize("body,match", [
+    ("[audio]\nsample_rte = 48000\n", r"\[audio\] unknown key 'sample_rte'; keys are source"),
+    ("[audoi]\n", r"unknown section \[audoi\]"),
+    ("[audio]\nsample_rate = \"fast\"\n", r"\[audio\] sample_rate: expected an integer from "
+                                          r"16000 to 192000, got 'fast'"),
+    ("[audio]\nsample_rate = 1000\n", r"sample_rate: expected an integer from 16000"),
+    ("[engine]\nlatency_offset_ms = true\n", "expected a number"),
+    ("[model]\nprovider = \"tpu\"\n", r"expected one of \"cpu\""),
+    ("[audio]\nchannels = [1, \"x\"]\n", "expected a list of integers"),
+    ("[features]\ntempo_min_bpm = 100\n", "at most half of tempo_max_bpm"),
+    ("[audio]\nsample_rate = 44000\n", "multiple of"),
+    ("[render]\nkeystone = [0.0]\n", "expected 8 numbers"),
+    ("[audio\n", "not valid TOML"),
+])
+def test_bad_config_names_file_key_and_expectation(tmp_path, body, match):
+    f = tmp_path / "bad.toml"
+    f.write_text(body)
+    with pytest.raises(ConfigError, match=match) as err:
+        load_config(f)
+    assert str(f) in str(err.value)
+
+
+def test_int_accepted_for_float_and_missing_file(tmp_path):
+    f = tmp_path / "c.toml"
+    f.write_text("[engine]\nlatency_offset_ms = -12\n")
+    assert load_config(f).engine.latency_offset_ms == -12.0
+    with pytest.raises(ConfigError, match="no such config file"):
+        load_config(tmp_path / "missing.toml")
+
+
+def test_overrides_apply_and_validate():
+    cfg = apply_overrides(Config(), ["audio.sample_rate=44100", "osc.targets=['1.2.3.4:1']",
+                                     "audio.device=Scarlett 2i2", "render.hud=true"])
+    assert cfg.audio.sample_rate == 44100 and cfg.osc.targets == ["1.2.3.4:1"]
+    assert cfg.audio.device == "Scarlett 2i2" and cfg.render.hud is True
+    with pytest.raises(ConfigError, match="command line: \\[engine\\] fps"):
+        apply_overrides(Config(), ["engine.fps=0"])
+    with pytest.raises(ConfigError, match="section.key=value"):
+        apply_overrides(Config(), ["fps=60"])
+
+
+def test_every_field_documented():
+    for sec in dataclasses.fields(Config):
+        for f in dataclasses.fields(getattr(Config(), sec.name)):
+            assert f.metadata.get("help"), f"{sec.name}.{f.name} has no help text"
