@@ -101,3 +101,10 @@ def test_unmapped_skeleton_asks_for_a_map(tmp_path):
                  "Frame Time: 0.1\n0 0 0\n")
     with pytest.raises(InputError, match="--map"):
         retarget_bvh(read_bvh(f))
+
+
+def test_example_map_file_is_the_builtin_cmu_map():
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parents[2] / "examples" / "joint_map_cmu.toml"
+    assert load_joint_map(example) == CMU_MAP
