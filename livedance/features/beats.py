@@ -1,0 +1,232 @@
+"""Causal beat and tempo tracking for dance music, one feature frame at a time.
+
+Two parts, both fed by onset functions of the spectral front end:
+
+- Tempo: every `TEMPO_EVERY` frames, the autocorrelation of the last 5 s of the full-band
+  onset function is scored at each candidate tempo in the dance range, counting the beat
+  lag and its 2- and 4-beat multiples (4/4 metre: a 2/3-tempo or off-beat period scores
+  low at those multiples) under a broad log-tempo prior centred on 120 BPM. The reported
+  tempo is smoothed; a different tempo replaces it only after it has won consistently
+  for `RELOCK_S` seconds (a tempo change or a new track), which also resets the phase.
+- Phase: a beat clock advances by 1/period each frame. The beat-weighted onset function
+  (kick band plus half the full band, so the kick on the beat outweighs hats and bass on
+  the off-beat) is accumulated into a histogram over the clock's phase. The histogram
+  ages only as fast as new onset energy arrives, so in a breakdown with no kick it keeps
+  its shape and the grid runs on. Beats are placed at the histogram's peak, moved earlier
+  by the analysis window's delay, and fire when the clock crosses them; the next beat
+  time is predicted from the clock (the engine anticipates it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+TEMPO_EVERY = 10  # frames between tempo estimates
+ACF_SECONDS = 5.0
+RELOCK_S = 1.5
+PHASE_BINS = 64
+PRIOR_CENTRE_BPM = 120.0
+PRIOR_OCTAVES = 0.9  # width (std) of the log2-tempo prior
+ACF_UPSAMPLE = 4
+PLL_PHASE_GAIN = 0.08  # per frame, on the beat position
+PLL_RATE_GAIN = 0.0015  # per frame, on the clock rate (removes a steady tempo error)
+PLL_RATE_LIMIT = 0.04
+PEAK_SWITCH_RATIO = 1.25  # a rival histogram peak must be this much higher to win
+LOW_WEIGHT = 0.5  # kick band in the beat-phase onset function
+MID_WEIGHT = 1.0  # snare/clap band: the backbeat lands on beats in nearly every genre
+
+
+@dataclass
+class BeatState:
+    beat: bool = False  # a beat falls in this frame
+    beat_time: float = 0.0  # audio-clock seconds of the last beat
+    beat_index: int = -1  # beats so far, counting from 0
+    bpm: float = 0.0  # 0 until a tempo is found
+    phase: float = 0.0  # 0 at a beat, rising to 1 at the next
+    confidence: float = 0.0  # 0..1
+    next_beat_time: float = 0.0  # predicted audio-clock seconds of the next beat
+
+
+class BeatTracker:
+    def __init__(self, fps: float = 60.0, tempo_min: float = 70.0, tempo_max: float = 180.0,
+                 delay_s: float = 0.0) -> None:
+        if tempo_min * 2 > tempo_max:
+            raise ValueError("tempo_min must be at most half of tempo_max")
+        self.fps = fps
+        self.delay_frames = delay_s * fps
+        self.n_hist = int(ACF_SECONDS * fps)
+        self._env = np.zeros(self.n_hist)  # full-band onset, newest last
+        self._benv = np.zeros(self.n_hist)  # beat-weighted onset (normalised)
+        self._level_mid = 1e-6
+        self._level_low = 1e-6
+        self._frame = 0
+        self.bpms = np.arange(tempo_min, tempo_max + 1e-9, 0.25)
+        self._prior = np.exp(-0.5 * (np.log2(self.bpms / PRIOR_CENTRE_BPM) / PRIOR_OCTAVES) ** 2)
+        self.bpm = 0.0
+        self._candidate = 0.0
+        self._candidate_count = 0
+        self._salience = 0.0
+        self._hist = np.zeros(PHASE_BINS)
+        self._clock = 0.0  # beat clock (beats)
+        self._theta = 0.0  # smoothed beat position within the clock's cycle
+        self._rate = 0.0  # PLL correction of the clock rate (fraction of the tempo)
+        self._last_beat_pos = -np.inf  # clock value of the last beat fired
+        self._last_beat_time = 0.0
+        self._beat_index = -1
+        self.state = BeatState()
+
+    @property
+    def period(self) -> float:
+        """Beat period in frames (0 until a tempo is found)."""
+        return 60.0 * self.fps / self.bpm if self.bpm else 0.0
+
+    # -- tempo --
+    def _tempo_scores(self) -> np.ndarray:
+        n = min(self._frame, self.n_hist)
+        x = self._env[-n:] - self._env[-n:].mean()
+        nfft = 1 << int(np.ceil(np.log2(2 * n)))
+        power = np.abs(np.fft.rfft(x, nfft)) ** 2
+        # Zero-padding the power spectrum 4x gives the autocorrelation at quarter-frame
+        # lags, band-limited: linear interpolation between whole frames would pull every
+        # tempo towards periods of a whole number of frames.
+        up = ACF_UPSAMPLE
+        acf = np.fft.irfft(power, nfft * up)[: n * up] * up
+        acf = acf / np.maximum(n - np.arange(n * up) / up, 1)  # unbiased: no decay with lag
+        if acf[0] <= 1e-12:
+            return np.zeros_like(self.bpms)
+        acf = acf / acf[0]
+        lags = 60.0 * self.fps / self.bpms * up
+        score = np.zeros_like(self.bpms)
+        grid = np.arange(n * up)
+        for mult, weight in ((1, 1.0), (2, 0.5), (4, 0.5)):
+            lag = lags * mult
+            ok = lag < (n - 1) * up
+            score[ok] += weight * np.interp(lag[ok], grid, acf)
+        return np.maximum(score, 0.0) * self._prior
+
+    def _update_tempo(self) -> None:
+        recent = self._benv[-int(2 * self.fps):]
+        if recent.mean() < 0.02:  # near silence or a breakdown: keep the tempo we have
+            return
+        scores = self._tempo_scores()
+        k = int(np.argmax(scores))
+        best = scores[k]
+        if best <= 0:
+            return
+        # Parabolic refinement between grid points.
+        if 0 < k < len(scores) - 1:
+            a, b, c = scores[k - 1], scores[k], scores[k + 1]
+            denom = a - 2 * b + c
+            off = 0.5 * (a - c) / denom if denom < 0 else 0.0
+            est = self.bpms[k] + off * (self.bpms[1] - self.bpms[0])
+        else:
+            est = self.bpms[k]
+        self._salience = float(np.clip(best / (np.mean(scores) + 1e-9) / 4.0, 0.0, 1.0))
+        if not self.bpm:
+            if self._frame >= 2 * self.fps:
+                self._set_tempo(est)
+            return
+        if abs(np.log(est / self.bpm)) < 0.04:
+            self.bpm += 0.15 * (est - self.bpm)
+            self._candidate_count = 0
+            return
+        if self._candidate and abs(np.log(est / self._candidate)) < 0.04:
+            self._candidate_count += 1
+        else:
+            self._candidate, self._candidate_count = est, 1
+        current = float(np.interp(self.bpm, self.bpms, scores))
+        if (self._candidate_count * TEMPO_EVERY >= RELOCK_S * self.fps
+                and best > 1.1 * current):
+            self._set_tempo(self._candidate)
+
+    def _set_tempo(self, bpm: float) -> None:
+        self.bpm = float(bpm)
+        self._rate = 0.0
+        self._candidate, self._candidate_count = 0.0, 0
+        # Re-lock: rebuild the phase histogram from the recent onsets at the new period.
+        n = min(self._frame, int(4 * self.fps))
+        ages = np.arange(n)[::-1]  # 0 = this frame
+        pos = (self._clock - ages / self.period) % 1.0
+        self._hist[:] = 0.0
+        self._splat(pos, self._benv[-n:] if n else np.zeros(0))
+        self._theta = self._peak()
+
+    # -- phase --
+    def _splat(self, pos: np.ndarray, val: np.ndarray) -> None:
+        p = np.asarray(pos) * PHASE_BINS
+        i0 = np.floor(p).astype(int) % PHASE_BINS
+        w = p - np.floor(p)
+        np.add.at(self._hist, i0, (1 - w) * val)
+        np.add.at(self._hist, (i0 + 1) % PHASE_BINS, w * val)
+
+    def _peak(self, near: float | None = None) -> float:
+        """Phase of the histogram's peak. With `near`, the peak closest to that phase is
+        kept unless another one is clearly higher (hysteresis between rival peaks, e.g.
+        kicks on the beat and bass on the off-beat)."""
+        h = self._hist
+        sm = 0.5 * h + 0.25 * (np.roll(h, 1) + np.roll(h, -1))
+        k = int(np.argmax(sm))
+        if near is not None:
+            c = int(round(near * PHASE_BINS)) % PHASE_BINS
+            span = PHASE_BINS // 10
+            idx = np.arange(c - span, c + span + 1) % PHASE_BINS
+            local = int(idx[np.argmax(sm[idx])])
+            if sm[k] < PEAK_SWITCH_RATIO * sm[local]:
+                k = local
+        a, b, c = sm[k - 1], sm[k], sm[(k + 1) % PHASE_BINS]
+        denom = a - 2 * b + c
+        off = 0.5 * (a - c) / denom if denom < 0 else 0.0
+        return ((k + off) / PHASE_BINS) % 1.0
+
+    def step(self, onset: float, onset_low: float, onset_mid: float,
+             time_s: float) -> BeatState:
+        """Advance one frame; `time_s` is the audio-clock time at the end of this frame."""
+        self._frame += 1
+        decay = np.exp(-1.0 / (8.0 * self.fps))  # level trackers forget over ~8 s
+        self._level_low = max(onset_low, self._level_low * decay, 1e-6)
+        self._level_mid = max(onset_mid, self._level_mid * decay, 1e-6)
+        beat_val = (LOW_WEIGHT * onset_low / self._level_low
+                    + MID_WEIGHT * onset_mid / self._level_mid)
+        self._env[:-1] = self._env[1:]
+        self._env[-1] = onset
+        self._benv[:-1] = self._benv[1:]
+        self._benv[-1] = beat_val
+        if self._frame % TEMPO_EVERY == 0:
+            self._update_tempo()
+        st = self.state
+        st.beat = False
+        if not self.bpm:
+            st.bpm, st.confidence = 0.0, 0.0
+            return st
+        period = self.period / (1.0 + self._rate)
+        self._clock += 1.0 / period
+        # Age the histogram only as fast as onset energy arrives (holds in breakdowns).
+        self._hist *= 1.0 - min(beat_val, 1.5) / (2.5 * period)
+        self._splat(np.array([self._clock % 1.0]), np.array([beat_val]))
+        target = self._peak(near=self._theta)
+        err = (target - self._theta + 0.5) % 1.0 - 0.5
+        self._theta = (self._theta + PLL_PHASE_GAIN * err) % 1.0
+        # A beat position that keeps drifting means the clock runs at the wrong rate.
+        # The histogram is in clock phase, so it shifts by the same amount.
+        self._rate = float(np.clip(self._rate - PLL_RATE_GAIN * err,
+                                   -PLL_RATE_LIMIT, PLL_RATE_LIMIT))
+        # Beat grid position: beats sit at the histogram peak, minus the analysis delay.
+        pos = self._clock - self._theta + self.delay_frames / period
+        if np.floor(pos) > np.floor(self._last_beat_pos) and pos - self._last_beat_pos > 0.6:
+            frac = pos - np.floor(pos)
+            self._last_beat_pos = pos
+            self._last_beat_time = time_s - frac * period / self.fps
+            self._beat_index += 1
+            st.beat = True
+        frac = pos - np.floor(pos)
+        h = self._hist
+        peaky = (h.max() - h.mean()) / (h.max() + 1e-12)
+        st.beat_time = self._last_beat_time
+        st.beat_index = self._beat_index
+        st.bpm = self.bpm * (1.0 + self._rate)
+        st.phase = float(frac)
+        st.confidence = float(np.clip(peaky * (0.5 + 0.5 * self._salience), 0.0, 1.0))
+        st.next_beat_time = time_s + (1.0 - frac) * period / self.fps
+        return st

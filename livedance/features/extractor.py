@@ -1,0 +1,143 @@
+"""FACT's 35-dim music features, computed causally one hop (1/60 s) at a time.
+
+Frame layout: [0] onset envelope, [1:21] MFCC, [21:33] chroma, [33] onset peak (one-hot),
+[34] beat (one-hot). Frame t uses audio up to the end of hop t only. The same class
+computes training features offline (`extract_features`), so training and live inputs
+are the same numbers. The recipe and its differences from the paper's librosa recipe are
+in docs/features.md.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from livedance.features.beats import BeatState, BeatTracker
+from livedance.features.spectral import N_MFCC, SpectralFrontEnd
+from livedance.features.window import RollingWindow
+
+FEATURE_DIM = 35
+ENVELOPE = slice(0, 1)
+MFCC = slice(1, 1 + N_MFCC)
+CHROMA = slice(21, 33)
+ONSET_PEAK = 33
+BEAT = 34
+
+CHROMA_SMOOTHING = 0.2  # one-pole smoothing per frame (time constant ~75 ms at 60 fps)
+ONSET_MIN_GAP_S = 0.05
+ONSET_THRESHOLD = 1.5  # standard deviations above the running mean
+
+
+@dataclass
+class FrameInfo:
+    """What else a frame carries besides the 35 features (for events and the engine)."""
+
+    index: int = -1
+    time: float = 0.0  # audio-clock seconds at the end of the frame
+    rms: float = 0.0
+    onset: bool = False
+    onset_time: float = 0.0
+
+
+class FeatureExtractor:
+    def __init__(self, sample_rate: int = 48000, fps: int = 60, window_frames: int = 240,
+                 tempo_min: float = 70.0, tempo_max: float = 180.0) -> None:
+        if sample_rate % fps:
+            raise ValueError(f"sample rate {sample_rate} is not a multiple of fps {fps}")
+        self.sample_rate = sample_rate
+        self.fps = fps
+        self.hop = sample_rate // fps
+        self.front = SpectralFrontEnd(sample_rate, self.hop)
+        # Onset functions peak about half a window after the onset itself.
+        delay = self.front.win / 2 / sample_rate
+        self.delay_s = delay
+        self.tracker = BeatTracker(fps, tempo_min, tempo_max, delay_s=delay)
+        self.window = RollingWindow(window_frames, FEATURE_DIM)
+        self.frame = np.zeros(FEATURE_DIM, dtype=np.float32)
+        self.info = FrameInfo()
+        self._chroma = np.zeros(12, dtype=np.float32)
+        self._env_prev = (0.0, 0.0)  # onset envelope at t-1, t-2
+        self._env_mean = 0.0
+        self._env_var = 1e-6
+        self._last_onset = -np.inf
+
+    @property
+    def beat(self) -> BeatState:
+        return self.tracker.state
+
+    def process(self, hop: np.ndarray) -> np.ndarray:
+        """Consume exactly one hop of mono float32 samples; return the new 35-dim frame
+        (a buffer reused by the next call; the rolling window holds copies)."""
+        fe = self.front
+        fe.process(hop)
+        info = self.info
+        info.index += 1
+        info.time = (info.index + 1) * self.hop / self.sample_rate
+        info.rms = fe.rms
+        env = fe.onset
+        self._chroma += CHROMA_SMOOTHING * (fe.chroma_raw - self._chroma)
+        top = float(self._chroma.max())
+        f = self.frame
+        f[0] = env
+        f[MFCC] = fe.mfcc
+        f[CHROMA] = self._chroma / top if top > 1e-10 else 0.0
+        # Onset peak: the previous frame was a local maximum well above the running level.
+        prev, prev2 = self._env_prev
+        thresh = self._env_mean + ONSET_THRESHOLD * np.sqrt(self._env_var)
+        onset = (prev > prev2 and prev >= env and prev > thresh
+                 and info.time - self._last_onset >= ONSET_MIN_GAP_S)
+        if onset:
+            self._last_onset = info.time
+            info.onset_time = info.time - 1.0 / self.fps - self.delay_s
+        info.onset = bool(onset)
+        d = env - self._env_mean
+        self._env_mean += 0.02 * d
+        self._env_var += 0.02 * (d * d - self._env_var)
+        self._env_prev = (env, prev)
+        f[ONSET_PEAK] = 1.0 if onset else 0.0
+        st = self.tracker.step(env, fe.onset_low, fe.onset_mid, info.time)
+        f[BEAT] = 1.0 if st.beat else 0.0
+        self.window.push(f)
+        return f
+
+
+def extract_features(path: str | Path, sample_rate: int = 48000, fps: int = 60,
+                     **tracker_args: float) -> np.ndarray:
+    """Offline: the (T, 35) features of a whole file, by the streaming code."""
+    from livedance.audio.filesource import FileSource
+
+    ex = FeatureExtractor(sample_rate, fps, **tracker_args)
+    frames = []
+    with FileSource(path, sample_rate) as src:
+        while (hop := src.read(ex.hop)) is not None:
+            frames.append(ex.process(hop).copy())
+    return np.array(frames, dtype=np.float32).reshape(-1, FEATURE_DIM)
+
+
+@dataclass
+class BeatReport:
+    tempo_bpm: float
+    beats: list[float]
+    onsets: list[float]
+
+
+def track_audio(samples: np.ndarray, sample_rate: int = 48000, fps: int = 60,
+                tempo_min: float = 70.0, tempo_max: float = 180.0) -> BeatReport:
+    """Run the streaming tracker over samples as if live; beat and onset times in s."""
+    ex = FeatureExtractor(sample_rate, fps, tempo_min=tempo_min, tempo_max=tempo_max)
+    hop = ex.hop
+    beats, onsets = [], []
+    n = samples.shape[0] // hop
+    buf = np.zeros(hop, dtype=np.float32)
+    for i in range(n + (1 if samples.shape[0] % hop else 0)):
+        chunk = samples[i * hop:(i + 1) * hop]
+        buf[: chunk.shape[0]] = chunk
+        buf[chunk.shape[0]:] = 0.0
+        ex.process(buf)
+        if ex.beat.beat:
+            beats.append(ex.beat.beat_time)
+        if ex.info.onset:
+            onsets.append(ex.info.onset_time)
+    return BeatReport(ex.beat.bpm, beats, onsets)
