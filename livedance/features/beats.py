@@ -25,15 +25,17 @@ import numpy as np
 
 TEMPO_EVERY = 10  # frames between tempo estimates
 ACF_SECONDS = 5.0
-RELOCK_S = 1.5
+RELOCK_S = 1.0
+RELOCK_WINDOW_S = 3.0
 PHASE_BINS = 64
 PRIOR_CENTRE_BPM = 120.0
 PRIOR_OCTAVES = 0.9  # width (std) of the log2-tempo prior
 ACF_UPSAMPLE = 4
 PLL_PHASE_GAIN = 0.08  # per frame, on the beat position
-PLL_RATE_GAIN = 0.0015  # per frame, on the clock rate (removes a steady tempo error)
+PLL_RATE_GAIN = 0.002  # per frame, on the clock rate (removes a steady tempo error)
 PLL_RATE_LIMIT = 0.04
 PEAK_SWITCH_RATIO = 1.25  # a rival histogram peak must be this much higher to win
+HIST_BEATS = 10.0
 LOW_WEIGHT = 0.5  # kick band in the beat-phase onset function
 MID_WEIGHT = 1.0  # snare/clap band: the backbeat lands on beats in nearly every genre
 
@@ -61,6 +63,8 @@ class BeatTracker:
         self._benv = np.zeros(self.n_hist)  # beat-weighted onset (normalised)
         self._level_mid = 1e-6
         self._level_low = 1e-6
+        self._bv_mean = 0.0
+        self._settle = 0
         self._frame = 0
         self.bpms = np.arange(tempo_min, tempo_max + 1e-9, 0.25)
         self._prior = np.exp(-0.5 * (np.log2(self.bpms / PRIOR_CENTRE_BPM) / PRIOR_OCTAVES) ** 2)
@@ -83,8 +87,8 @@ class BeatTracker:
         return 60.0 * self.fps / self.bpm if self.bpm else 0.0
 
     # -- tempo --
-    def _tempo_scores(self) -> np.ndarray:
-        n = min(self._frame, self.n_hist)
+    def _tempo_scores(self, seconds: float = ACF_SECONDS) -> np.ndarray:
+        n = min(self._frame, self.n_hist, int(seconds * self.fps))
         x = self._env[-n:] - self._env[-n:].mean()
         nfft = 1 << int(np.ceil(np.log2(2 * n)))
         power = np.abs(np.fft.rfft(x, nfft)) ** 2
@@ -99,30 +103,25 @@ class BeatTracker:
         acf = acf / acf[0]
         lags = 60.0 * self.fps / self.bpms * up
         score = np.zeros_like(self.bpms)
+        used = np.zeros_like(self.bpms)
         grid = np.arange(n * up)
         for mult, weight in ((1, 1.0), (2, 0.5), (4, 0.5)):
             lag = lags * mult
             ok = lag < (n - 1) * up
             score[ok] += weight * np.interp(lag[ok], grid, acf)
-        return np.maximum(score, 0.0) * self._prior
+            used[ok] += weight
+        # Average over the multiples that fit the window, so short windows do not
+        # favour fast tempi (whose multiples all fit).
+        return np.maximum(score / np.maximum(used, 1e-9), 0.0) * self._prior
 
     def _update_tempo(self) -> None:
         recent = self._benv[-int(2 * self.fps):]
         if recent.mean() < 0.02:  # near silence or a breakdown: keep the tempo we have
             return
         scores = self._tempo_scores()
-        k = int(np.argmax(scores))
-        best = scores[k]
+        est, best = self._best(scores)
         if best <= 0:
             return
-        # Parabolic refinement between grid points.
-        if 0 < k < len(scores) - 1:
-            a, b, c = scores[k - 1], scores[k], scores[k + 1]
-            denom = a - 2 * b + c
-            off = 0.5 * (a - c) / denom if denom < 0 else 0.0
-            est = self.bpms[k] + off * (self.bpms[1] - self.bpms[0])
-        else:
-            est = self.bpms[k]
         self._salience = float(np.clip(best / (np.mean(scores) + 1e-9) / 4.0, 0.0, 1.0))
         if not self.bpm:
             if self._frame >= 2 * self.fps:
@@ -132,21 +131,39 @@ class BeatTracker:
             self.bpm += 0.15 * (est - self.bpm)
             self._candidate_count = 0
             return
+        # A different tempo: judged on the recent past only, so a new track or a tempo
+        # change wins as soon as it has played for a short while.
+        short = self._tempo_scores(RELOCK_WINDOW_S)
+        est, best = self._best(short)
+        if abs(np.log(est / self.bpm)) < 0.04:
+            self._candidate_count = 0
+            return
         if self._candidate and abs(np.log(est / self._candidate)) < 0.04:
             self._candidate_count += 1
         else:
             self._candidate, self._candidate_count = est, 1
-        current = float(np.interp(self.bpm, self.bpms, scores))
+        current = float(np.interp(self.bpm, self.bpms, short))
         if (self._candidate_count * TEMPO_EVERY >= RELOCK_S * self.fps
                 and best > 1.1 * current):
             self._set_tempo(self._candidate)
+
+    def _best(self, scores: np.ndarray) -> tuple[float, float]:
+        """The best-scoring tempo, refined between grid points, and its score."""
+        k = int(np.argmax(scores))
+        if 0 < k < len(scores) - 1:
+            a, b, c = scores[k - 1], scores[k], scores[k + 1]
+            denom = a - 2 * b + c
+            off = 0.5 * (a - c) / denom if denom < 0 else 0.0
+            return float(self.bpms[k] + off * (self.bpms[1] - self.bpms[0])), float(b)
+        return float(self.bpms[k]), float(scores[k])
 
     def _set_tempo(self, bpm: float) -> None:
         self.bpm = float(bpm)
         self._rate = 0.0
         self._candidate, self._candidate_count = 0.0, 0
         # Re-lock: rebuild the phase histogram from the recent onsets at the new period.
-        n = min(self._frame, int(4 * self.fps))
+        n = min(self._frame, int(RELOCK_WINDOW_S * self.fps))
+        self._settle = int(2 * self.fps)  # follow the global peak while it settles
         ages = np.arange(n)[::-1]  # 0 = this frame
         pos = (self._clock - ages / self.period) % 1.0
         self._hist[:] = 0.0
@@ -202,16 +219,23 @@ class BeatTracker:
             return st
         period = self.period / (1.0 + self._rate)
         self._clock += 1.0 / period
-        # Age the histogram only as fast as onset energy arrives (holds in breakdowns).
-        self._hist *= 1.0 - min(beat_val, 1.5) / (2.5 * period)
+        # Age the histogram as fast as onset energy arrives, measured against its recent
+        # mean: a memory of about HIST_BEATS typical beats, that holds through breakdowns.
+        self._bv_mean += (beat_val - self._bv_mean) / (8.0 * self.fps)
+        g = min(beat_val / max(self._bv_mean, 1e-6), 4.0)
+        self._hist *= max(1.0 - g / (HIST_BEATS * period), 0.0)
         self._splat(np.array([self._clock % 1.0]), np.array([beat_val]))
-        target = self._peak(near=self._theta)
+        if self._settle > 0:
+            self._settle -= 1
+        target = self._peak(near=None if self._settle else self._theta)
         err = (target - self._theta + 0.5) % 1.0 - 0.5
         self._theta = (self._theta + PLL_PHASE_GAIN * err) % 1.0
-        # A beat position that keeps drifting means the clock runs at the wrong rate.
-        # The histogram is in clock phase, so it shifts by the same amount.
-        self._rate = float(np.clip(self._rate - PLL_RATE_GAIN * err,
-                                   -PLL_RATE_LIMIT, PLL_RATE_LIMIT))
+        # Phase detector of the rate loop: strong onsets near the beat position that land
+        # after it (in clock phase) mean the clock runs fast, before it that it runs slow.
+        d = (self._clock - self._theta + 0.5) % 1.0 - 0.5
+        if not self._settle and abs(d) < 0.08 and g > 1.5:
+            self._rate = float(np.clip(self._rate - PLL_RATE_GAIN * min(g, 3.0) * d,
+                                       -PLL_RATE_LIMIT, PLL_RATE_LIMIT))
         # Beat grid position: beats sit at the histogram peak, minus the analysis delay.
         pos = self._clock - self._theta + self.delay_frames / period
         if np.floor(pos) > np.floor(self._last_beat_pos) and pos - self._last_beat_pos > 0.6:
