@@ -76,6 +76,78 @@ def cmd_config(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_devices(args: argparse.Namespace) -> int:
+    from livedance.audio.device import list_input_devices
+
+    devices = list_input_devices()
+    if args.json:
+        print(json.dumps({"audio_inputs": [vars(d) for d in devices]}))
+        return EXIT_OK
+    print("audio inputs:" if devices else "audio inputs: none found")
+    for d in devices:
+        mark = " (default)" if d.default else ""
+        print(f"  [{d.index}] {d.name}{mark}: {d.hostapi}, {d.channels} ch, "
+              f"{d.default_rate:g} Hz")
+    return EXIT_OK
+
+
+def cmd_features(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from livedance.features.extractor import extract_features
+
+    cfg = load_cli_config(args, _rate_override(args))
+    feats = extract_features(args.file, cfg.audio.sample_rate, cfg.features.fps,
+                             tempo_min=cfg.features.tempo_min_bpm,
+                             tempo_max=cfg.features.tempo_max_bpm)
+    np.save(args.out, feats)
+    print(f"{args.file} -> {args.out}: {feats.shape[0]} frames x {feats.shape[1]} features "
+          f"at {cfg.features.fps} fps")
+    return EXIT_OK
+
+
+def cmd_beats(args: argparse.Namespace) -> int:
+    from livedance.audio.filesource import read_audio
+    from livedance.features.extractor import track_audio
+
+    cfg = load_cli_config(args, _rate_override(args))
+    audio = read_audio(args.file, cfg.audio.sample_rate)
+    rep = track_audio(audio, cfg.audio.sample_rate, cfg.features.fps,
+                      cfg.features.tempo_min_bpm, cfg.features.tempo_max_bpm)
+    out = {"tempo_bpm": round(rep.tempo_bpm, 2), "beats": [round(b, 4) for b in rep.beats],
+           "onsets": [round(o, 4) for o in rep.onsets]}
+    if args.out:
+        Path(args.out).write_text(json.dumps(out))
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"tempo {out['tempo_bpm']} BPM, {len(out['beats'])} beats, "
+              f"{len(out['onsets'])} onsets")
+        print("beats:", " ".join(f"{b:.3f}" for b in out["beats"]))
+    return EXIT_OK
+
+
+def _rate_override(args: argparse.Namespace) -> list[str]:
+    rate = getattr(args, "sample_rate", None)
+    return [f"audio.sample_rate={rate}"] if rate else []
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    if args.target == "features":
+        from livedance.features.bench import format_bench, run_bench
+
+        music = Path(args.music) if args.music else _default_music_dir()
+        res = run_bench(music, quick=args.quick)
+        print(json.dumps(res) if args.json else format_bench(res))
+        return EXIT_OK
+    raise LivedanceError(f"unknown benchmark {args.target!r}")
+
+
+def _default_music_dir() -> Path | None:
+    here = Path(__file__).resolve().parents[2] / "shared" / "data" / "music"
+    return here if here.is_dir() else None
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="livedance",
@@ -111,6 +183,41 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("files", nargs="+", metavar="FILE")
     p.add_argument("--json", action="store_true", help="one JSON object per file")
     p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser("devices", help="list audio input devices")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_devices)
+
+    p = sub.add_parser("features", help="compute the 35-dim music features of a file",
+                       description="Runs the streaming feature extractor over a file "
+                                   "(exactly the live computation) and saves (T, 35) "
+                                   "float32 frames at the feature rate as .npy.")
+    p.add_argument("file", metavar="FILE", help="audio file (wav, flac, ogg, mp3)")
+    p.add_argument("--out", required=True, metavar="F.npy")
+    p.add_argument("--sample-rate", type=int, help="engine sample rate (default from config)")
+    _add_config_args(p)
+    p.set_defaults(func=cmd_features)
+
+    p = sub.add_parser("beats", help="track beats and tempo in a file as if live",
+                       description="Runs the causal beat tracker over a file frame by frame "
+                                   "and reports tempo, beat and onset times (seconds).")
+    p.add_argument("file", metavar="FILE")
+    p.add_argument("--json", action="store_true",
+                   help='print {"tempo_bpm": .., "beats": [..], "onsets": [..]}')
+    p.add_argument("--out", metavar="FILE.json", help="also write the JSON to a file")
+    p.add_argument("--sample-rate", type=int, help="engine sample rate (default from config)")
+    _add_config_args(p)
+    p.set_defaults(func=cmd_beats)
+
+    p = sub.add_parser("bench", help="benchmarks that print figures",
+                       description="features: per-frame extraction cost and beat-tracker "
+                                   "accuracy against plain aubio and librosa.")
+    p.add_argument("target", choices=("features",))
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--quick", action="store_true", help="fewer, shorter clips")
+    p.add_argument("--music", metavar="DIR", help="folder with the shared music "
+                   "(default: ../shared/data/music next to the checkout)")
+    p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("config", help="print the effective configuration as TOML")
     _add_config_args(p)

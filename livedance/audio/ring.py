@@ -12,11 +12,17 @@ import numpy as np
 
 
 class RingBuffer:
-    def __init__(self, capacity: int, channels: int = 1) -> None:
+    """`buffer` (capacity, channels) float32 and `counter` (1,) int64 may be given to place
+    the ring in shared memory: producer and consumer then live in different processes."""
+
+    def __init__(self, capacity: int, channels: int = 1, buffer: np.ndarray | None = None,
+                 counter: np.ndarray | None = None) -> None:
         self.capacity = int(capacity)
         self.channels = int(channels)
-        self._buf = np.zeros((self.capacity, self.channels), dtype=np.float32)
-        self._written = 0  # total frames ever written (only the producer writes this)
+        self._buf = (np.zeros((self.capacity, self.channels), dtype=np.float32)
+                     if buffer is None else buffer)
+        # Total frames ever written; only the producer writes it (one aligned 8-byte store).
+        self._count = np.zeros(1, dtype=np.int64) if counter is None else counter
         self._read = 0  # total frames ever consumed (only the consumer writes this)
         self.overrun_frames = 0  # frames lost because the consumer fell behind
         self.overruns = 0  # times that happened
@@ -32,12 +38,16 @@ class RingBuffer:
         self._buf[start:start + first] = block[:first]
         if first < n:
             self._buf[: n - first] = block[first:]
-        self._written += n  # publish after the copy
+        self._count[0] += n  # publish after the copy
 
     # -- consumer side --
     @property
+    def _written(self) -> int:
+        return int(self._count[0])
+
+    @property
     def written(self) -> int:
-        return self._written
+        return int(self._count[0])
 
     def available(self) -> int:
         return self._written - self._read

@@ -1,0 +1,194 @@
+"""`livedance bench features`: feature cost per frame and beat-tracker accuracy, side by side
+with plain aubio tempo (causal, same audio) and librosa's offline beat_track.
+
+The labelled clips come from the demo generator with seeds the tracker was not tuned on
+(its tuning used seeds 1, 2 and 100), plus the shared 808 loop (120 BPM, a kick on every
+beat from t = 0). Scores are mir_eval's: F-measure (+-70 ms), CMLt and AMLt, computed
+with mir_eval's default of ignoring the first 5 s.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from livedance.audio.demo import DemoTrack
+from livedance.features.extractor import FeatureExtractor, track_audio
+
+SR = 48000
+
+
+@dataclass
+class Clip:
+    name: str
+    audio: np.ndarray
+    beats: np.ndarray | None  # None: tempo label only
+    bpm: float | None = None
+
+
+def demo_clips(quick: bool = False) -> list[Clip]:
+    secs = 25.0 if quick else 60.0
+    specs = [("club_house", "house", 1000), ("club_techno", "techno", 1001),
+             ("swung_house", "swung_house", 1002), ("boom_bap", "boom_bap", 1003),
+             ("breakbeat", "breakbeat", 1004), ("funk", "funk", 1005),
+             ("disco", "disco", 1006), ("live_drums", "live_drums", 1007)]
+    if quick:
+        specs = specs[2:5]
+    clips = []
+    for name, genre, seed in specs:
+        tr = DemoTrack(genre, seed=seed, sample_rate=SR)
+        audio, beats = tr.render(secs)
+        clips.append(Clip(name, audio, beats, tr.bpm))
+    if quick:
+        return clips
+    tr = DemoTrack("house", seed=1100, bpm=96, bpm_end=132, ramp_bars=24, sample_rate=SR)
+    audio, beats = tr.render(60)
+    clips.append(Clip("tempo_ramp_96_132", audio, beats))
+    a = DemoTrack("techno", seed=1101, bpm=126, sample_rate=SR)
+    b = DemoTrack("boom_bap", seed=1102, bpm=92, intro=False, sample_rate=SR)
+    cut = 31.7  # not on a beat of either track
+    a1, b1 = a.render(cut)
+    a2, b2 = b.render(30)
+    clips.append(Clip("new_track_126_to_92", np.concatenate([a1, a2]),
+                      np.concatenate([b1, b2 + cut])))
+    tr = DemoTrack("disco", seed=1103, bpm=120, sample_rate=SR)
+    audio, beats = tr.render(80)  # bars 24-31 are a drumless breakdown
+    clips.append(Clip("breakdown", audio, beats, 120.0))
+    return clips
+
+
+def shared_clips(music_dir: Path) -> list[Clip]:
+    from livedance.audio.filesource import read_audio
+
+    clips = []
+    kick = music_dir / "808kick120bpm.mp3"
+    if kick.exists():
+        audio = read_audio(kick, SR)
+        clips.append(Clip("808_kick_120", audio, np.arange(0, len(audio) / SR - 0.25, 0.5),
+                          120.0))
+    trumpet = music_dir / "sorohanro_-_solo-trumpet-06.ogg"
+    if trumpet.exists():
+        clips.append(Clip("trumpet_90", read_audio(trumpet, SR), None, 90.0))
+    return clips
+
+
+def aubio_beats(audio: np.ndarray, sr: int = SR) -> np.ndarray:
+    import aubio
+
+    win, hop = 1024, 512
+    tempo = aubio.tempo("default", win, hop, sr)
+    out = []
+    pad = np.zeros(hop, dtype=np.float32)
+    for i in range(0, len(audio), hop):
+        block = audio[i:i + hop]
+        if len(block) < hop:
+            pad[:] = 0
+            pad[: len(block)] = block
+            block = pad
+        if tempo(np.ascontiguousarray(block, dtype=np.float32))[0]:
+            out.append(tempo.get_last_s())
+    return np.array(out)
+
+
+def librosa_beats(audio: np.ndarray, sr: int = SR) -> np.ndarray | None:
+    try:
+        import librosa
+    except ImportError:
+        return None
+    y = librosa.resample(audio.astype(np.float32), orig_sr=sr, target_sr=22050)
+    _, frames = librosa.beat.beat_track(y=y, sr=22050)
+    return librosa.frames_to_time(frames, sr=22050)
+
+
+def _scores(ref: np.ndarray, est: np.ndarray) -> dict[str, float]:
+    import mir_eval
+
+    s = mir_eval.beat.evaluate(ref, est)
+    return {"F": round(float(s["F-measure"]), 4),
+            "CMLt": round(float(s["Correct Metric Level Total"]), 4),
+            "AMLt": round(float(s["Any Metric Level Total"]), 4)}
+
+
+def _tempo(beats: np.ndarray) -> float:
+    return round(float(60.0 / np.median(np.diff(beats))), 2) if len(beats) > 2 else 0.0
+
+
+def feature_cost_us(seconds: float = 20.0) -> dict[str, float]:
+    audio, _ = DemoTrack("house", seed=7, sample_rate=SR).render(seconds)
+    ex = FeatureExtractor(SR)
+    hop = ex.hop
+    times = np.empty(len(audio) // hop)
+    for i in range(len(times)):
+        block = audio[i * hop:(i + 1) * hop]
+        t0 = time.perf_counter()
+        ex.process(block)
+        times[i] = time.perf_counter() - t0
+    times *= 1e6
+    return {"p50": round(float(np.percentile(times, 50)), 1),
+            "p99": round(float(np.percentile(times, 99)), 1)}
+
+
+def run_bench(music_dir: Path | None = None, quick: bool = False) -> dict:
+    clips = demo_clips(quick)
+    if music_dir is not None:
+        clips += shared_clips(music_dir)
+    trackers = {
+        "livedance": lambda a: np.array(track_audio(a, SR).beats),
+        "aubio": aubio_beats,
+        "librosa": librosa_beats,
+    }
+    result: dict = {"feature_us_per_frame": feature_cost_us(8.0 if quick else 20.0),
+                    "tracker": {}}
+    for tname, fn in trackers.items():
+        per_clip: dict[str, dict] = {}
+        tempo_only: dict[str, dict] = {}
+        for clip in clips:
+            est = fn(clip.audio)
+            if est is None:
+                break
+            if clip.beats is None:
+                tempo_only[clip.name] = {"tempo_bpm": _tempo(est), "true_bpm": clip.bpm}
+                continue
+            per_clip[clip.name] = {**_scores(clip.beats, est), "tempo_bpm": _tempo(est)}
+        if not per_clip:
+            result["tracker"][tname] = {"error": "not installed"}
+            continue
+        result["tracker"][tname] = {
+            "mean_F": round(float(np.mean([c["F"] for c in per_clip.values()])), 4),
+            "mean_AMLt": round(float(np.mean([c["AMLt"] for c in per_clip.values()])), 4),
+            "clips": per_clip,
+            "tempo_only": tempo_only,
+        }
+    return result
+
+
+def format_bench(res: dict) -> str:
+    cost = res["feature_us_per_frame"]
+    lines = [f"feature extraction: p50 {cost['p50']} us/frame, p99 {cost['p99']} us/frame "
+             f"(budget 1000 us)", ""]
+    names = list(res["tracker"])
+    ok = [n for n in names if "clips" in res["tracker"][n]]
+    if not ok:
+        return "\n".join(lines)
+    clips = list(res["tracker"][ok[0]]["clips"])
+    head = f"{'clip':22s}" + "".join(f"{n:>24s}" for n in ok)
+    lines += ["beat tracking: F / CMLt / AMLt", head]
+    for c in clips:
+        row = f"{c:22s}"
+        for n in ok:
+            s = res["tracker"][n]["clips"][c]
+            row += f"{s['F']:>10.3f} {s['CMLt']:.3f} {s['AMLt']:.3f}"
+        lines.append(row)
+    lines.append(f"{'mean F / AMLt':22s}" + "".join(
+        f"{res['tracker'][n]['mean_F']:>10.3f}       {res['tracker'][n]['mean_AMLt']:.3f}"
+        for n in ok))
+    for n in ok:
+        for c, t in res["tracker"][n]["tempo_only"].items():
+            lines.append(f"{n}: {c} tempo {t['tempo_bpm']} BPM (labelled {t['true_bpm']})")
+    for n in names:
+        if n not in ok:
+            lines.append(f"{n}: {res['tracker'][n]['error']}")
+    return "\n".join(lines)
