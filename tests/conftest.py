@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import os
+import shutil
+import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -35,3 +38,49 @@ def cmu_bvh_files(shared_data: Path) -> list[Path]:
 def _isolated_home(tmp_path_factory: pytest.TempPathFactory) -> None:
     # Mesa, onnxruntime and audio servers write caches under $HOME.
     os.environ["HOME"] = str(tmp_path_factory.mktemp("home"))
+
+
+def _jack_up(server: str) -> bool:
+    env = dict(os.environ, JACK_DEFAULT_SERVER=server)
+    try:
+        return subprocess.run(["jack_wait", "-c"], env=env, capture_output=True,
+                              timeout=5).returncode == 0
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+
+
+@pytest.fixture(scope="session")
+def jack_server() -> str:
+    """A running JACK dummy server (a real, clocked audio device): the one .ci/services.sh
+    started, else one started here. This process never loads PortAudio (capture runs in a
+    child process), so the server may stop before we exit."""
+    assert shutil.which("jackd"), "jackd is not installed (apt install jackd2; see .ci/run)"
+    server = os.environ.get("JACK_DEFAULT_SERVER") or os.environ.get("LIVEDANCE_JACK_SERVER")
+    if server and _jack_up(server):
+        os.environ["JACK_DEFAULT_SERVER"] = server
+        yield server
+        return
+    server = f"livedance_test_{os.getpid()}"
+    proc = start_jackd(server)
+    os.environ["JACK_DEFAULT_SERVER"] = server
+    yield server
+    proc.terminate()
+    proc.wait(10)
+
+
+@pytest.fixture(name="start_jackd")
+def _start_jackd_fixture():
+    """A function that starts a private JACK dummy server by name (the caller stops it)."""
+    return start_jackd
+
+
+def start_jackd(server: str) -> subprocess.Popen:
+    proc = subprocess.Popen(["jackd", "-n", server, "--no-realtime", "-d", "dummy",
+                             "-r", "48000", "-p", "256"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 15
+    while not _jack_up(server):
+        assert proc.poll() is None, f"jackd -n {server} exited with {proc.returncode}"
+        assert time.monotonic() < deadline, f"jackd -n {server} did not come up"
+        time.sleep(0.1)
+    return proc

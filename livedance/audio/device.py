@@ -186,7 +186,7 @@ class DeviceSource(AudioSource):
         self._stop = threading.Event()
         self.reopen_count = 0
         self._overrun_base = (0, 0)
-        self.latency_s = 0.0  # input latency reported by PortAudio
+        self.latency_s = 0.0  # input latency: PortAudio's figure plus one block
 
     @property
     def input_overflows(self) -> int:
@@ -206,7 +206,8 @@ class DeviceSource(AudioSource):
             raise DeviceError(f"cannot open input device {dev.name!r} at {self.sample_rate} Hz: "
                               f"{exc} (its default rate is {dev.default_rate:g} Hz)") from None
         self.device = dev
-        self.latency_s = float(info["latency"])
+        # What PortAudio reports (JACK's dummy driver says 0) plus one block of buffering.
+        self.latency_s = float(info["latency"]) + self.block_size / self.sample_rate
         return cap
 
     def _install(self, cap: _Capture) -> None:

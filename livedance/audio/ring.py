@@ -29,16 +29,19 @@ class RingBuffer:
 
     # -- producer side (real-time safe) --
     def write(self, block: np.ndarray) -> None:
-        n = block.shape[0]
+        total = block.shape[0]
+        n = total
+        skip = 0
         if n > self.capacity:  # cannot hold it all: keep the newest part
-            block = block[n - self.capacity:]
+            skip = n - self.capacity
+            block = block[skip:]
             n = self.capacity
-        start = self._written % self.capacity
+        start = (self._written + skip) % self.capacity
         first = min(n, self.capacity - start)
         self._buf[start:start + first] = block[:first]
         if first < n:
             self._buf[: n - first] = block[first:]
-        self._count[0] += n  # publish after the copy
+        self._count[0] += total  # publish after the copy; the clock counts every frame
 
     # -- consumer side --
     @property
