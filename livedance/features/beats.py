@@ -36,7 +36,7 @@ PLL_RATE_GAIN = 0.002  # per frame, on the clock rate (removes a steady tempo er
 PLL_RATE_LIMIT = 0.04
 PEAK_SWITCH_RATIO = 1.25  # a rival histogram peak must be this much higher to win
 HIST_BEATS = 10.0
-LOW_WEIGHT = 0.5  # kick band in the beat-phase onset function
+LOW_WEIGHT = 0.3  # kick band (and bass) in the beat-phase onset function
 MID_WEIGHT = 1.0  # snare/clap band: the backbeat lands on beats in nearly every genre
 
 
@@ -63,6 +63,7 @@ class BeatTracker:
         self._benv = np.zeros(self.n_hist)  # beat-weighted onset (normalised)
         self._level_mid = 1e-6
         self._level_low = 1e-6
+        self._level_full = 1e-6
         self._bv_mean = 0.0
         self._settle = 0
         self._frame = 0
@@ -162,8 +163,8 @@ class BeatTracker:
         self._rate = 0.0
         self._candidate, self._candidate_count = 0.0, 0
         # Re-lock: rebuild the phase histogram from the recent onsets at the new period.
-        n = min(self._frame, int(RELOCK_WINDOW_S * self.fps))
-        self._settle = int(2 * self.fps)  # follow the global peak while it settles
+        n = min(self._frame, int(2.0 * self.fps))  # the new track only, if possible
+        self._settle = int(3 * self.fps)  # follow the global peak while it settles
         ages = np.arange(n)[::-1]  # 0 = this frame
         pos = (self._clock - ages / self.period) % 1.0
         self._hist[:] = 0.0
@@ -203,11 +204,12 @@ class BeatTracker:
         self._frame += 1
         decay = np.exp(-1.0 / (8.0 * self.fps))  # level trackers forget over ~8 s
         self._level_low = max(onset_low, self._level_low * decay, 1e-6)
+        self._level_full = max(onset, self._level_full * decay, 1e-6)
         self._level_mid = max(onset_mid, self._level_mid * decay, 1e-6)
         beat_val = (LOW_WEIGHT * onset_low / self._level_low
                     + MID_WEIGHT * onset_mid / self._level_mid)
         self._env[:-1] = self._env[1:]
-        self._env[-1] = onset
+        self._env[-1] = onset / max(self._level_full, 1e-6) + beat_val
         self._benv[:-1] = self._benv[1:]
         self._benv[-1] = beat_val
         if self._frame % TEMPO_EVERY == 0:

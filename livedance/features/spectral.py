@@ -11,6 +11,19 @@ N_MFCC = 20
 LOW_BAND_HZ = (0.0, 160.0)  # kick drum (and bass) band for the beat tracker
 MID_BAND_HZ = (800.0, 4000.0)  # snare / clap band: the backbeat, above bass, below hats
 DB_FLOOR = -100.0
+DC_CUTOFF_HZ = 20.0
+
+
+def _highpass(sample_rate: int, cutoff: float) -> aubio.digital_filter:
+    """Second-order Butterworth high-pass (RBJ biquad), run by aubio in C."""
+    w0 = 2 * np.pi * cutoff / sample_rate
+    alpha = np.sin(w0) / (2 * np.sqrt(0.5))
+    c = np.cos(w0)
+    a0 = 1 + alpha
+    f = aubio.digital_filter(3)
+    f.set_biquad((1 + c) / 2 / a0, -(1 + c) / a0, (1 + c) / 2 / a0, -2 * c / a0,
+                 (1 - alpha) / a0)
+    return f
 
 
 def window_size(sample_rate: int) -> int:
@@ -49,7 +62,7 @@ class SpectralFrontEnd:
         self._prev_db = np.full(N_MELS, DB_FLOOR, dtype=np.float32)
         self._prev_low = np.zeros(self._low.stop - self._low.start, dtype=np.float32)
         self._prev_mid = np.zeros(self._mid.stop - self._mid.start, dtype=np.float32)
-        self._dc = 0.0
+        self._hpf = _highpass(sample_rate, DC_CUTOFF_HZ)
         self._x = np.zeros(hop, dtype=np.float32)
         self.mfcc = np.zeros(N_MFCC, dtype=np.float32)
         self.chroma_raw = np.zeros(12, dtype=np.float32)
@@ -66,9 +79,7 @@ class SpectralFrontEnd:
     def process(self, hop: np.ndarray) -> None:
         x = self._x
         np.copyto(x, hop)
-        # DC blocker: subtract a slow running mean (DC offset carries no music).
-        self._dc += 0.05 * (float(x.mean()) - self._dc)
-        x -= self._dc
+        x = self._hpf(x)  # DC blocker (a DC offset carries no music)
         self.rms = float(np.sqrt(np.mean(x * x)))
         spec = self._pv(x)
         mel = self._fb(spec)
