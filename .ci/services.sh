@@ -11,6 +11,12 @@ start_jack() {
   # A JACK server with the dummy driver: a real, clocked audio device and MIDI bus.
   command -v jackd >/dev/null || { echo "services: jackd not installed" >&2; return 1; }
   export JACK_DEFAULT_SERVER="$LIVEDANCE_JACK_SERVER"
+  # JACK keeps a registry of servers in /dev/shm with a handful of slots; servers that
+  # were killed leave theirs taken ("Too many servers already active"). With no jackd
+  # running, all of that state is stale.
+  if ! pidof jackd >/dev/null 2>&1; then
+    rm -rf /dev/shm/jack-* /dev/shm/jack_* 2>/dev/null || true
+  fi
   jackd -n "$LIVEDANCE_JACK_SERVER" --no-realtime -d dummy -r 48000 -p 256 \
     >"${TMPDIR:-/tmp}/livedance-jackd.log" 2>&1 &
   LIVEDANCE_SERVICE_PIDS+=($!)

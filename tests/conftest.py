@@ -60,7 +60,7 @@ def jack_server() -> str:
         os.environ["JACK_DEFAULT_SERVER"] = server
         yield server
         return
-    server = f"livedance_test_{os.getpid()}"
+    server = "livedance_test"
     proc = start_jackd(server)
     os.environ["JACK_DEFAULT_SERVER"] = server
     yield server

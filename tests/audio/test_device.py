@@ -1,6 +1,5 @@
 """Live input through a real PortAudio device: the JACK dummy server (see conftest)."""
 
-import os
 import time
 
 import jack
@@ -115,16 +114,20 @@ def test_channel_selection_and_downmix(jack_server):
 
 def test_device_loss_gives_silence_then_reopens_by_name(monkeypatch, start_jackd):
     """Really take the device away: kill the JACK server, then bring it back."""
-    server = f"livedance_loss_{os.getpid()}"
+    server = "livedance_loss"
     monkeypatch.setenv("JACK_DEFAULT_SERVER", server)
     jackd = start_jackd(server)
+    deadline = time.monotonic() + 15  # PortAudio may need a moment after the server is up
+    while not any(d.name == "system" for d in list_input_devices()):
+        assert time.monotonic() < deadline, "PortAudio does not see the new JACK server"
+        time.sleep(0.2)
     src = DeviceSource("system", 48000, 256, loss_timeout=0.3, reopen_interval=0.3)
     try:
         src.start()
         for _ in range(30):
             assert src.read(800, timeout=2.0) is not None
         assert not src.status().lost
-        jackd.kill()
+        jackd.terminate()  # the server goes away under the stream
         jackd.wait()
         t0 = time.monotonic()
         frames_while_lost = 0
@@ -148,5 +151,5 @@ def test_device_loss_gives_silence_then_reopens_by_name(monkeypatch, start_jackd
         assert src.position > pos_before  # the sample clock never went back
     finally:
         src.stop()
-        jackd.kill()
+        jackd.terminate()  # SIGTERM: jackd unregisters (killed servers leak JACK's slots)
         jackd.wait()
