@@ -1,0 +1,116 @@
+"""FACT model hyper-parameters (`configs/model/*.toml`), shared by training, export and
+the runtime. Plain dataclasses: importing this module needs neither torch nor onnxruntime."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
+from livedance.errors import ConfigError
+
+ALIGNMENTS = ("paper", "causal")
+ATTENTION_SCALES = ("hidden", "head")
+
+
+@dataclass
+class FactConfig:
+    name: str = "live"
+    hidden: int = 256
+    heads: int = 4
+    audio_layers: int = 2
+    motion_layers: int = 2
+    cross_layers: int = 4
+    ff: int = 1024
+    motion_frames: int = 120  # seed motion window (frames)
+    audio_frames: int = 240  # music window (frames)
+    n_pred: int = 20  # future frames predicted per step
+    motion_dim: int = 219
+    audio_dim: int = 35
+    dropout: float = 0.1
+    # "hidden": logits / sqrt(hidden), as the reference code; "head": / sqrt(head_dim).
+    attention_scale: str = "head"
+    # "paper": music frames t-119..t+120 around the next frame (2 s of future audio,
+    # offline only); "causal": the audio_frames frames ending at the current frame.
+    alignment: str = "causal"
+    fps: int = 60
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self, where: str = "model config") -> None:
+        def bad(key: str, msg: str) -> ConfigError:
+            return ConfigError(f"{where}: {key}: {msg}")
+
+        for key in ("hidden", "heads", "ff", "motion_frames", "audio_frames", "n_pred",
+                    "motion_dim", "audio_dim", "fps"):
+            v = getattr(self, key)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise bad(key, f"expected a positive integer, got {v!r}")
+        for key in ("audio_layers", "motion_layers", "cross_layers"):
+            v = getattr(self, key)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+                raise bad(key, f"expected a non-negative integer, got {v!r}")
+        if self.hidden % self.heads:
+            raise bad("heads", f"{self.heads} does not divide hidden = {self.hidden}")
+        if self.n_pred > self.motion_frames + self.audio_frames:
+            raise bad("n_pred", "cannot exceed the number of tokens")
+        if not (isinstance(self.dropout, (int, float)) and 0 <= self.dropout < 1):
+            raise bad("dropout", f"expected a number in [0, 1), got {self.dropout!r}")
+        if self.attention_scale not in ATTENTION_SCALES:
+            raise bad("attention_scale", f"expected one of {ATTENTION_SCALES}, "
+                      f"got {self.attention_scale!r}")
+        if self.alignment not in ALIGNMENTS:
+            raise bad("alignment", f"expected one of {ALIGNMENTS}, got {self.alignment!r}")
+
+    @property
+    def head_dim(self) -> int:
+        return self.hidden // self.heads
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], where: str = "model config") -> FactConfig:
+        fields = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - fields)
+        if unknown:
+            raise ConfigError(f"{where}: unknown key {unknown[0]!r}; keys are "
+                              f"{', '.join(sorted(fields))}")
+        try:
+            return cls(**data)
+        except ConfigError as exc:
+            raise ConfigError(str(exc).replace("model config", where, 1)) from None
+
+
+def load_model_config(path: str | Path) -> FactConfig:
+    """A model preset: a file path, or a preset name from configs/model/."""
+    p = Path(path)
+    if not p.exists() and not p.suffix:
+        p = preset_dir() / f"{path}.toml"
+    try:
+        data = tomllib.loads(p.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{p}: no such model config (presets: "
+                          f"{', '.join(preset_names())})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML ({exc})") from None
+    data = data.get("model", data)
+    data.setdefault("name", p.stem)
+    return FactConfig.from_dict(data, str(p))
+
+
+def preset_dir() -> Path:
+    # The presets ship inside the package (livedance/model/presets) so an installed
+    # livedance finds them; configs/model/ in the repository holds the same files.
+    return Path(__file__).resolve().parent / "presets"
+
+
+def preset_names() -> list[str]:
+    return sorted(p.stem for p in preset_dir().glob("*.toml"))

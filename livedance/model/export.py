@@ -1,0 +1,90 @@
+"""Export a trained FACT to ONNX for the live runtime, with normalisation baked into the
+graph and the config, normalisation, alignment and fps in the file's metadata.
+Optionally a dynamically quantised int8 copy (onnxruntime.quantization)."""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from livedance.model.config import FactConfig
+from livedance.model.fact import FACT
+from livedance.model.runtime import FORMAT_VERSION
+
+
+class Normalized(nn.Module):
+    """Raw inputs -> normalised -> FACT -> raw outputs."""
+
+    def __init__(self, model: FACT, norm: dict[str, np.ndarray]) -> None:
+        super().__init__()
+        self.model = model
+        for k, v in norm.items():
+            self.register_buffer(k, torch.as_tensor(np.asarray(v, dtype=np.float32)))
+
+    def forward(self, motion: torch.Tensor, audio: torch.Tensor) -> torch.Tensor:
+        m = (motion - self.motion_mean) / self.motion_std
+        a = (audio - self.audio_mean) / self.audio_std
+        return self.model(m, a) * self.motion_std + self.motion_mean
+
+
+def identity_norm(cfg: FactConfig) -> dict[str, np.ndarray]:
+    return {"motion_mean": np.zeros(cfg.motion_dim, np.float32),
+            "motion_std": np.ones(cfg.motion_dim, np.float32),
+            "audio_mean": np.zeros(cfg.audio_dim, np.float32),
+            "audio_std": np.ones(cfg.audio_dim, np.float32)}
+
+
+def metadata(cfg: FactConfig, norm: dict[str, np.ndarray], extra: dict[str, Any]) -> dict:
+    return {"livedance_format": str(FORMAT_VERSION), "config": json.dumps(cfg.to_dict()),
+            "normalization": json.dumps({k: np.asarray(v).tolist() for k, v in norm.items()}),
+            "alignment": cfg.alignment, "fps": str(cfg.fps), "extra": json.dumps(extra)}
+
+
+def _set_metadata(path: Path, meta: dict[str, str]) -> None:
+    import onnx
+
+    proto = onnx.load(str(path))
+    del proto.metadata_props[:]
+    for k, v in meta.items():
+        entry = proto.metadata_props.add()
+        entry.key, entry.value = k, v
+    onnx.save(proto, str(path))
+
+
+def export_onnx(model: FACT, norm: dict[str, np.ndarray], out: str | Path,
+                int8: bool = False, extra: dict[str, Any] | None = None) -> list[Path]:
+    """Write `out` (fp32) and, with `int8`, `out` with an `.int8.onnx` suffix. The batch
+    dimension is dynamic. Returns the written paths."""
+    out = Path(out)
+    cfg = model.cfg
+    wrapped = Normalized(model, norm).eval()
+    motion = torch.zeros(1, cfg.motion_frames, cfg.motion_dim)
+    audio = torch.zeros(1, cfg.audio_frames, cfg.audio_dim)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".partial")  # never leave a half-written model behind
+    with torch.no_grad():
+        torch.onnx.export(wrapped, (motion, audio), str(tmp), input_names=["motion", "audio"],
+                          output_names=["pred"], opset_version=17, dynamo=False,
+                          dynamic_axes={"motion": {0: "batch"}, "audio": {0: "batch"},
+                                        "pred": {0: "batch"}})
+    meta = metadata(cfg, norm, dict(extra or {}, precision="fp32"))
+    _set_metadata(tmp, meta)
+    tmp.replace(out)
+    written = [out]
+    if int8:
+        from onnxruntime.quantization import QuantType, quantize_dynamic
+
+        q = out.with_name(out.stem + ".int8.onnx")
+        with tempfile.TemporaryDirectory() as td:
+            tq = Path(td) / "q.onnx"
+            quantize_dynamic(str(out), str(tq), weight_type=QuantType.QInt8)
+            _set_metadata(tq, dict(meta, extra=json.dumps(dict(extra or {}, precision="int8"))))
+            tq.replace(q)
+        written.append(q)
+    return written

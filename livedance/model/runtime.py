@@ -1,0 +1,104 @@
+"""The live side of the model: an exported FACT ONNX file run by onnxruntime alone (no
+torch). The graph takes raw motion vectors and raw 35-dim features and returns raw motion
+vectors: normalisation is baked in at export; the metadata describes the model."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from livedance.errors import InputError, LivedanceError
+from livedance.model.config import FactConfig
+
+FORMAT_VERSION = 1
+PROVIDERS = {"cpu": "CPUExecutionProvider", "cuda": "CUDAExecutionProvider",
+             "coreml": "CoreMLExecutionProvider", "directml": "DmlExecutionProvider"}
+
+
+@dataclass
+class ModelInfo:
+    config: FactConfig
+    norm: dict[str, np.ndarray]  # motion_mean, motion_std, audio_mean, audio_std
+    format_version: int
+    extra: dict[str, Any]
+
+
+def read_metadata(meta: dict[str, str], where: str) -> ModelInfo:
+    if "livedance_format" not in meta:
+        raise InputError(f"{where}: not a livedance model (no livedance_format metadata)")
+    version = int(meta["livedance_format"])
+    if version > FORMAT_VERSION:
+        raise InputError(f"{where}: model format {version} is newer than this livedance "
+                         f"reads ({FORMAT_VERSION}); upgrade livedance")
+    try:
+        cfg = FactConfig.from_dict(json.loads(meta["config"]), where)
+        norm = {k: np.asarray(v, dtype=np.float32)
+                for k, v in json.loads(meta["normalization"]).items()}
+        extra = json.loads(meta.get("extra", "{}"))
+    except (KeyError, ValueError, TypeError) as exc:
+        raise InputError(f"{where}: damaged livedance metadata ({exc})") from None
+    return ModelInfo(cfg, norm, version, extra)
+
+
+class FactRuntime:
+    """Runs one prediction step: seed motion window + music window -> n_pred frames."""
+
+    def __init__(self, path: str | Path, provider: str = "cpu", threads: int = 0) -> None:
+        import onnxruntime as ort
+
+        self.path = Path(path)
+        if not self.path.exists():
+            raise InputError(f"{self.path}: no such model file")
+        if provider not in PROVIDERS:
+            raise LivedanceError(f"execution provider {provider!r}: expected one of "
+                                 f"{', '.join(PROVIDERS)}")
+        available = ort.get_available_providers()
+        if PROVIDERS[provider] not in available:
+            raise LivedanceError(f"execution provider {provider!r} ({PROVIDERS[provider]}) is "
+                                 f"not in this onnxruntime build; available: "
+                                 f"{', '.join(available)}")
+        opts = ort.SessionOptions()
+        opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        if threads:
+            opts.intra_op_num_threads = threads
+        opts.log_severity_level = 3
+        try:
+            self.session = ort.InferenceSession(str(self.path), opts,
+                                                providers=[PROVIDERS[provider]])
+        except Exception as exc:  # onnxruntime raises its own untyped errors
+            raise InputError(f"{self.path}: not a loadable ONNX model ({exc})") from None
+        self.info = read_metadata(self.session.get_modelmeta().custom_metadata_map,
+                                  str(self.path))
+        cfg = self.info.config
+        shapes = {i.name: i.shape for i in self.session.get_inputs()}
+        if set(shapes) != {"motion", "audio"} or shapes["motion"][1:] != [
+                cfg.motion_frames, cfg.motion_dim] or shapes["audio"][1:] != [
+                cfg.audio_frames, cfg.audio_dim]:
+            raise InputError(f"{self.path}: inputs {shapes} do not match its config "
+                             f"(motion {cfg.motion_frames}x{cfg.motion_dim}, audio "
+                             f"{cfg.audio_frames}x{cfg.audio_dim})")
+        self.provider = provider
+
+    @property
+    def config(self) -> FactConfig:
+        return self.info.config
+
+    def check_features(self, fps: int, audio_dim: int = 35) -> None:
+        cfg = self.config
+        if cfg.fps != fps or cfg.audio_dim != audio_dim:
+            raise InputError(f"{self.path}: the model was trained on {cfg.audio_dim}-dim "
+                             f"features at {cfg.fps} fps; the engine makes {audio_dim}-dim "
+                             f"at {fps} fps")
+
+    def predict(self, motion: np.ndarray, audio: np.ndarray) -> np.ndarray:
+        """motion (B, motion_frames, 219) or (motion_frames, 219); audio likewise ->
+        (B, n_pred, 219) or (n_pred, 219) raw motion vectors."""
+        single = motion.ndim == 2
+        m = np.ascontiguousarray(motion[None] if single else motion, dtype=np.float32)
+        a = np.ascontiguousarray(audio[None] if single else audio, dtype=np.float32)
+        out = self.session.run(["pred"], {"motion": m, "audio": a})[0]
+        return out[0] if single else out
