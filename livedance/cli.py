@@ -140,6 +140,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
         res = run_bench(music, quick=args.quick)
         print(json.dumps(res) if args.json else format_bench(res))
         return EXIT_OK
+    if args.target == "model":
+        from livedance.model.bench import format_bench, run_bench
+
+        res = run_bench(args.preset or None, quick=args.quick)
+        print(json.dumps(res) if args.json else format_bench(res))
+        return EXIT_OK
     raise LivedanceError(f"unknown benchmark {args.target!r}")
 
 
@@ -211,10 +217,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("bench", help="benchmarks that print figures",
                        description="features: per-frame extraction cost and beat-tracker "
-                                   "accuracy against plain aubio and librosa.")
-    p.add_argument("target", choices=("features",))
+                                   "accuracy against plain aubio and librosa. model: FACT "
+                                   "step latency per preset (onnxruntime fp32/int8, torch "
+                                   "eager), sustainable fps per stride, weight sizes.")
+    p.add_argument("target", choices=("features", "model"))
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--quick", action="store_true", help="fewer, shorter clips")
+    p.add_argument("--preset", action="append", metavar="NAME",
+                   help="model presets to time (repeatable; default live and paper)")
     p.add_argument("--music", metavar="DIR", help="folder with the shared music "
                    "(default: ../shared/data/music next to the checkout)")
     p.set_defaults(func=cmd_bench)

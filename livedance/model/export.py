@@ -5,7 +5,9 @@ Optionally a dynamically quantised int8 copy (onnxruntime.quantization)."""
 from __future__ import annotations
 
 import json
+import logging
 import tempfile
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -68,7 +70,9 @@ def export_onnx(model: FACT, norm: dict[str, np.ndarray], out: str | Path,
     audio = torch.zeros(1, cfg.audio_frames, cfg.audio_dim)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".partial")  # never leave a half-written model behind
-    with torch.no_grad():
+    with torch.no_grad(), warnings.catch_warnings():
+        # The tracer warns about unpacking q, k, v from a tensor; shapes are fixed here.
+        warnings.simplefilter("ignore", torch.jit.TracerWarning)
         torch.onnx.export(wrapped, (motion, audio), str(tmp), input_names=["motion", "audio"],
                           output_names=["pred"], opset_version=17, dynamo=False,
                           dynamic_axes={"motion": {0: "batch"}, "audio": {0: "batch"},
@@ -83,7 +87,13 @@ def export_onnx(model: FACT, norm: dict[str, np.ndarray], out: str | Path,
         q = out.with_name(out.stem + ".int8.onnx")
         with tempfile.TemporaryDirectory() as td:
             tq = Path(td) / "q.onnx"
-            quantize_dynamic(str(out), str(tq), weight_type=QuantType.QInt8)
+            root = logging.getLogger()
+            level = root.level
+            root.setLevel(logging.ERROR)  # it suggests a pre-processing step we do not need
+            try:
+                quantize_dynamic(str(out), str(tq), weight_type=QuantType.QInt8)
+            finally:
+                root.setLevel(level)
             _set_metadata(tq, dict(meta, extra=json.dumps(dict(extra or {}, precision="int8"))))
             tq.replace(q)
         written.append(q)
