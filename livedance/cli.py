@@ -149,6 +149,68 @@ def cmd_bench(args: argparse.Namespace) -> int:
     raise LivedanceError(f"unknown benchmark {args.target!r}")
 
 
+def cmd_train(args: argparse.Namespace) -> int:
+    from livedance.model.config import load_model_config
+    from livedance.train.loop import TrainOptions, train
+
+    cfg = load_model_config(args.config)
+    opts = TrainOptions(steps=args.steps, batch_size=args.batch_size, lr=args.lr,
+                        seed=args.seed, device=args.device, val_every=args.val_every,
+                        ckpt_every=args.val_every, resume=args.resume,
+                        max_minutes=args.max_minutes)
+    res = train(args.data, cfg, args.out, opts, quiet=args.quiet)
+    print(f"trained {res['steps']} steps on {res['train_pairs']} pairs "
+          f"({res['val_pairs']} validation); best validation loss {res['best_val']:.4f}; "
+          f"run in {args.out}")
+    return EXIT_OK
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from livedance.model.export import export_onnx
+    from livedance.train.loop import load_checkpoint, model_from_checkpoint
+
+    run = Path(args.run)
+    src = run / "best.pt" if run.is_dir() and (run / "best.pt").exists() and not args.last \
+        else run
+    ck = load_checkpoint(src)
+    model = model_from_checkpoint(ck)
+    paths = export_onnx(model, ck["norm"], args.out, int8=args.int8,
+                        extra={"steps": int(ck.get("step", 0)),
+                               "val_loss": float(ck.get("best_val", float("nan")))})
+    for p in paths:
+        print(f"wrote {p} ({p.stat().st_size / 2**20:.1f} MB)")
+    return EXIT_OK
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    from livedance.features.extractor import extract_features
+    from livedance.model.generate import generate, neutral_seed
+    from livedance.model.runtime import FactRuntime
+    from livedance.motion.files import load_motion, save_motion
+    from livedance.motion.motion import SmplMotion
+
+    if not args.model:
+        raise LivedanceError("--model MODEL.onnx is required until a default model ships")
+    rt = FactRuntime(args.model)
+    cfg = rt.config
+    feats = extract_features(args.music, 48000, cfg.fps)
+    if len(feats) < cfg.audio_frames:
+        raise LivedanceError(f"{args.music}: {len(feats) / cfg.fps:.1f} s of music is shorter "
+                             f"than one model window ({cfg.audio_frames / cfg.fps:.1f} s)")
+    frames = len(feats) if args.duration is None else min(len(feats),
+                                                           int(args.duration * cfg.fps))
+    if args.seed_motion:
+        seed = load_motion(args.seed_motion, fps=cfg.fps).vector().astype("float32")
+    else:
+        seed = neutral_seed(cfg.motion_frames)
+    vec = generate(rt, feats, seed, frames, stride=args.stride, alignment=args.alignment)
+    motion = SmplMotion.from_vector(vec, fps=cfg.fps)
+    save_motion(motion, args.out)
+    print(f"{args.music} -> {args.out}: {len(motion)} frames ({motion.duration:.1f} s) at "
+          f"{cfg.fps} fps, stride {args.stride}, alignment {args.alignment or cfg.alignment}")
+    return EXIT_OK
+
+
 def _default_music_dir() -> Path | None:
     here = Path(__file__).resolve().parents[2] / "shared" / "data" / "music"
     return here if here.is_dir() else None
@@ -228,6 +290,52 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--music", metavar="DIR", help="folder with the shared music "
                    "(default: ../shared/data/music next to the checkout)")
     p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("train", help="train a FACT model on paired dance and music",
+                       description="Trains FACT on an AIST++ folder (motions/*.pkl, wav/, "
+                                   "splits/) or a folder of NAME.npz motion with NAME.wav "
+                                   "(.flac/.ogg/.mp3) music. Multi-GPU: torchrun "
+                                   "--nproc_per_node N -m livedance train ...")
+    p.add_argument("--data", required=True, metavar="DIR")
+    p.add_argument("--config", required=True, metavar="PRESET|FILE",
+                   help="model preset name (live, paper, tiny) or configs/model/X.toml")
+    p.add_argument("--out", required=True, metavar="RUN", help="run folder")
+    p.add_argument("--steps", type=int, default=20000)
+    p.add_argument("--batch-size", type=int, default=32)
+    p.add_argument("--lr", type=float, default=3e-4)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
+    p.add_argument("--val-every", type=int, default=500,
+                   help="validate and checkpoint every N steps")
+    p.add_argument("--max-minutes", type=float, default=0.0,
+                   help="stop with a checkpoint after this long (0 = no limit)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("-q", "--quiet", action="store_true")
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("export", help="export a trained run to ONNX for the live engine")
+    p.add_argument("run", metavar="RUN", help="run folder (uses best.pt) or a .pt checkpoint")
+    p.add_argument("--out", required=True, metavar="MODEL.onnx")
+    p.add_argument("--int8", action="store_true",
+                   help="also write MODEL.int8.onnx (dynamic int8 quantisation)")
+    p.add_argument("--last", action="store_true",
+                   help="export checkpoint.pt (the last step) instead of best.pt")
+    p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser("render", help="generate dance for a music file offline",
+                       description="Autoregressive generation as in the paper: from a seed "
+                                   "motion, keep the first predicted frame of each step "
+                                   "(--stride K keeps K).")
+    p.add_argument("music", metavar="MUSIC_FILE")
+    p.add_argument("--out", required=True, metavar="OUT.npz|OUT.bvh")
+    p.add_argument("--model", metavar="MODEL.onnx")
+    p.add_argument("--seed-motion", metavar="FILE", help="motion file whose last frames "
+                   "seed the generation (default: a standing pose)")
+    p.add_argument("--duration", type=float, metavar="S", help="seconds (default: the music)")
+    p.add_argument("--alignment", choices=("paper", "causal"),
+                   help="music window alignment (default: the model's)")
+    p.add_argument("--stride", type=int, default=1, help="predicted frames kept per step")
+    p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("config", help="print the effective configuration as TOML")
     _add_config_args(p)

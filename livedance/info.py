@@ -85,10 +85,25 @@ def _describe_onnx(path: Path) -> dict[str, Any]:
     except Exception as exc:  # onnxruntime raises its own untyped errors
         raise InputError(f"{path}: not a loadable ONNX model ({exc})") from None
     meta = sess.get_modelmeta()
-    return {"file": str(path), "kind": "model", "producer": meta.producer_name,
-            "inputs": {i.name: i.shape for i in sess.get_inputs()},
-            "outputs": {o.name: o.shape for o in sess.get_outputs()},
-            "metadata": dict(meta.custom_metadata_map)}
+    out = {"file": str(path), "kind": "model", "producer": meta.producer_name,
+           "inputs": {i.name: i.shape for i in sess.get_inputs()},
+           "outputs": {o.name: o.shape for o in sess.get_outputs()}}
+    custom = dict(meta.custom_metadata_map)
+    if "livedance_format" in custom:
+        from livedance.model.runtime import read_metadata
+
+        info = read_metadata(custom, str(path))
+        cfg = info.config
+        out.update({"format_version": info.format_version, "preset": cfg.name,
+                    "alignment": cfg.alignment, "fps": cfg.fps,
+                    "size": f"hidden {cfg.hidden}, heads {cfg.heads}, layers "
+                            f"{cfg.audio_layers}/{cfg.motion_layers}/{cfg.cross_layers}",
+                    "windows": f"motion {cfg.motion_frames}, audio {cfg.audio_frames}, "
+                               f"predicts {cfg.n_pred}",
+                    **{k: v for k, v in info.extra.items()}})
+    else:
+        out["metadata"] = "none (not a livedance model)"
+    return out
 
 
 def format_info(info: dict[str, Any]) -> str:

@@ -1,0 +1,1 @@
+"""Training FACT: paired data, window sampling, normalisation, the training loop."""

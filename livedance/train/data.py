@@ -1,0 +1,184 @@
+"""Training data: (motion, music-feature) pairs and the windows FACT learns from.
+
+Two layouts are read directly:
+- AIST++: `DIR/motions/*.pkl` with music in `DIR/wav/` (or `DIR/music/`) named by the
+  music id in the sequence name (gBR_sBM_cAll_d04_mBR0_ch01 -> mBR0.wav), and the
+  cross-modal split lists in `DIR/splits/` (ignore list applied).
+- paired folder: `DIR/NAME.npz` (livedance motion) next to `DIR/NAME.{wav,flac,ogg,mp3}`;
+  a `DIR/splits/val.txt` list of names (optional) selects validation pairs.
+
+Music features come from the streaming extractor run offline over the audio file, so the
+model trains on the numbers it will see live. They are cached per audio file in the run.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from livedance.errors import InputError
+from livedance.features.extractor import extract_features
+from livedance.model.config import FactConfig
+from livedance.motion.motion import SmplMotion
+
+log = logging.getLogger(__name__)
+AUDIO_EXTS = (".wav", ".flac", ".ogg", ".mp3")
+
+
+@dataclass
+class Pair:
+    name: str
+    motion: np.ndarray  # (T, 219) motion vectors at the model fps
+    features: np.ndarray  # (T', 35) music features at the same fps, frame-aligned
+
+
+def _features(audio: Path, cache: Path | None, sample_rate: int, fps: int) -> np.ndarray:
+    if cache is not None:
+        st = audio.stat()
+        key = hashlib.sha1(f"{audio.resolve()}:{st.st_size}:{st.st_mtime_ns}:{sample_rate}:"
+                           f"{fps}".encode()).hexdigest()[:16]
+        f = cache / f"{audio.stem}.{key}.npy"
+        if f.exists():
+            return np.load(f)
+    feats = extract_features(audio, sample_rate, fps)
+    if cache is not None:
+        cache.mkdir(parents=True, exist_ok=True)
+        np.save(f, feats)
+    return feats
+
+
+def _find_audio(folder: Path, stem: str) -> Path | None:
+    for ext in AUDIO_EXTS:
+        p = folder / f"{stem}{ext}"
+        if p.exists():
+            return p
+    return None
+
+
+def load_pairs(data: str | Path, cfg: FactConfig, cache: Path | None = None,
+               sample_rate: int = 48000) -> tuple[list[Pair], list[Pair]]:
+    """(train, val) pairs from an AIST++ folder or a paired folder."""
+    from livedance.motion.aistpp import load_aistpp_pkl, load_split, music_id
+    from livedance.motion.npzfile import load_npz
+
+    data = Path(data)
+    if not data.is_dir():
+        raise InputError(f"{data}: not a folder")
+    train: list[Pair] = []
+    val: list[Pair] = []
+    skipped: list[str] = []
+    if (data / "motions").is_dir():  # AIST++
+        music_dir = next((data / d for d in ("wav", "music") if (data / d).is_dir()), None)
+        if music_dir is None:
+            raise InputError(f"{data}: AIST++ layout needs the music in {data}/wav/")
+        splits = data / "splits"
+        names_train = load_split(splits, "crossmodal_train") if splits.is_dir() else None
+        names_val = set(load_split(splits, "crossmodal_test")) if splits.is_dir() else set()
+        files = sorted((data / "motions").glob("*.pkl"))
+        for f in files:
+            name = f.stem
+            if names_train is not None and name not in names_train and name not in names_val:
+                continue  # ignored (bad reconstruction) or in no split
+            audio = _find_audio(music_dir, music_id(name))
+            if audio is None:
+                skipped.append(f"{name} (no music {music_id(name)})")
+                continue
+            pair = _make_pair(name, load_aistpp_pkl(f), audio, cfg, cache, sample_rate)
+            (val if name in names_val else train).append(pair)
+    else:
+        val_names: set[str] = set()
+        vfile = data / "splits" / "val.txt"
+        if vfile.exists():
+            val_names = {ln.strip() for ln in vfile.read_text().splitlines() if ln.strip()}
+        for f in sorted(data.glob("*.npz")):
+            audio = _find_audio(data, f.stem)
+            if audio is None:
+                skipped.append(f"{f.name} (no {f.stem}.wav/.flac/.ogg/.mp3 beside it)")
+                continue
+            pair = _make_pair(f.stem, load_npz(f), audio, cfg, cache, sample_rate)
+            (val if f.stem in val_names else train).append(pair)
+    if skipped:
+        log.warning("skipped %d motion files: %s", len(skipped), "; ".join(skipped[:5]))
+    need = cfg.motion_frames + cfg.n_pred
+    short = [p.name for p in train if len(p.motion) < need]
+    train = [p for p in train if len(p.motion) >= need]
+    val = [p for p in val if len(p.motion) >= need]
+    if short:
+        log.warning("%d pairs are shorter than %d frames and were left out", len(short), need)
+    if not train:
+        raise InputError(f"{data}: no usable (motion, music) pairs of at least {need} frames"
+                         + (f"; skipped: {'; '.join(skipped[:3])}" if skipped else ""))
+    return train, val
+
+
+def _make_pair(name: str, motion: SmplMotion, audio: Path, cfg: FactConfig,
+               cache: Path | None, sample_rate: int) -> Pair:
+    if abs(motion.fps - cfg.fps) > 1e-6:
+        motion = motion.resample(cfg.fps)
+    feats = _features(audio, cache, sample_rate, cfg.fps)
+    n = min(len(motion), len(feats))
+    return Pair(name, motion.vector()[:n].astype(np.float32), feats[:n])
+
+
+def normalization(pairs: list[Pair]) -> dict[str, np.ndarray]:
+    """Per-dimension mean and std over the training set (std floored: constant dims)."""
+    m = np.concatenate([p.motion for p in pairs])
+    a = np.concatenate([p.features for p in pairs])
+    return {"motion_mean": m.mean(0).astype(np.float32),
+            "motion_std": np.maximum(m.std(0), 1e-3).astype(np.float32),
+            "audio_mean": a.mean(0).astype(np.float32),
+            "audio_std": np.maximum(a.std(0), 1e-3).astype(np.float32)}
+
+
+def audio_window(features: np.ndarray, current: int, cfg: FactConfig,
+                 alignment: str | None = None) -> np.ndarray:
+    """The music window for predicting frame `current + 1`, edge-padded.
+
+    causal: the audio_frames frames ending at `current` (what a live show has).
+    paper: frames current+1-A/2 .. current+A/2 (A = audio_frames), as in the reference
+    code, whose music window starts where the motion window starts: 2 s of future audio
+    at the paper's sizes (offline only).
+    """
+    a = cfg.audio_frames
+    if (alignment or cfg.alignment) == "causal":
+        start = current - a + 1
+    else:
+        start = current + 1 - a // 2
+    idx = np.clip(np.arange(start, start + a), 0, len(features) - 1)
+    return features[idx]
+
+
+class WindowSampler:
+    """Random (motion window, music window, target) triples from a list of pairs."""
+
+    def __init__(self, pairs: list[Pair], cfg: FactConfig, norm: dict[str, np.ndarray],
+                 seed: int = 0) -> None:
+        self.pairs = pairs
+        self.cfg = cfg
+        self.norm = norm
+        self.rng = np.random.default_rng(seed)
+        need = cfg.motion_frames + cfg.n_pred
+        self.weights = np.array([len(p.motion) - need + 1 for p in pairs], dtype=np.float64)
+        self.weights /= self.weights.sum()
+
+    def batch(self, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        cfg, nm = self.cfg, self.norm
+        m = np.empty((size, cfg.motion_frames, cfg.motion_dim), np.float32)
+        a = np.empty((size, cfg.audio_frames, cfg.audio_dim), np.float32)
+        y = np.empty((size, cfg.n_pred, cfg.motion_dim), np.float32)
+        which = self.rng.choice(len(self.pairs), size=size, p=self.weights)
+        for i, k in enumerate(which):
+            p = self.pairs[k]
+            s = int(self.rng.integers(0, len(p.motion) - cfg.motion_frames - cfg.n_pred + 1))
+            cur = s + cfg.motion_frames - 1
+            m[i] = p.motion[s:cur + 1]
+            a[i] = audio_window(p.features, cur, cfg)
+            y[i] = p.motion[cur + 1:cur + 1 + cfg.n_pred]
+        m = (m - nm["motion_mean"]) / nm["motion_std"]
+        a = (a - nm["audio_mean"]) / nm["audio_std"]
+        y = (y - nm["motion_mean"]) / nm["motion_std"]
+        return m, a, y
