@@ -13,7 +13,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from livedance import __version__
-from livedance.errors import EXIT_FAILURE, EXIT_OK, LivedanceError
+from livedance.errors import EXIT_FAILURE, EXIT_OK, InputError, LivedanceError
 
 
 def _add_config_args(p: argparse.ArgumentParser) -> None:
@@ -195,7 +195,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     cfg = rt.config
     feats = extract_features(args.music, 48000, cfg.fps)
     if len(feats) < cfg.audio_frames:
-        raise LivedanceError(f"{args.music}: {len(feats) / cfg.fps:.1f} s of music is shorter "
+        raise InputError(f"{args.music}: {len(feats) / cfg.fps:.1f} s of music is shorter "
                              f"than one model window ({cfg.audio_frames / cfg.fps:.1f} s)")
     frames = len(feats) if args.duration is None else min(len(feats),
                                                            int(args.duration * cfg.fps))
@@ -208,6 +208,23 @@ def cmd_render(args: argparse.Namespace) -> int:
     save_motion(motion, args.out)
     print(f"{args.music} -> {args.out}: {len(motion)} frames ({motion.duration:.1f} s) at "
           f"{cfg.fps} fps, stride {args.stride}, alignment {args.alignment or cfg.alignment}")
+    return EXIT_OK
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from livedance.eval.run import run_eval
+
+    res = run_eval(args.generated, args.real, args.music)
+    if args.json:
+        print(json.dumps(res))
+        return EXIT_OK
+    print(f"{res['n_generated']} generated vs {res['n_real']} real sequences")
+    for k in ("FID_k", "FID_g", "Dist_k", "Dist_g"):
+        print(f"  {k:8s} {res[k]:.3f}")
+    if "BeatAlign" in res:
+        b = res["BeatAlign"]
+        print(f"  BeatAlign motion->music {b['motion_to_music']:.3f}, "
+              f"music->motion {b['music_to_motion']:.3f}")
     return EXIT_OK
 
 
@@ -336,6 +353,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="music window alignment (default: the model's)")
     p.add_argument("--stride", type=int, default=1, help="predicted frames kept per step")
     p.set_defaults(func=cmd_render)
+
+    p = sub.add_parser("eval", help="the paper's dance metrics over folders of motion",
+                       description="FID_k, FID_g, Dist_k, Dist_g and BeatAlign (both "
+                                   "directions), with the reference code's defects fixed "
+                                   "(see livedance/eval/metrics.py).")
+    p.add_argument("--generated", required=True, metavar="DIR")
+    p.add_argument("--real", required=True, metavar="DIR")
+    p.add_argument("--music", metavar="DIR", help="music (or NAME.beats.json) named like "
+                   "the generated files, for BeatAlign")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_eval)
 
     p = sub.add_parser("config", help="print the effective configuration as TOML")
     _add_config_args(p)

@@ -1,0 +1,188 @@
+"""The paper's dance metrics (AI Choreographer, section 5), with the reference code's known
+defects fixed.
+
+- Kinetic features (72-d per sequence): for each of the 24 joints, the mean horizontal and
+  vertical kinetic energy (0.5 v^2 per unit mass, y-up) and the mean acceleration
+  magnitude ("energy expenditure"). Fixed: the reference computes the acceleration as
+  `p[i] - p[i-1] / dt` (operator precedence), so a third of its features measure distance
+  from the origin; here a = (v[i] - v[i-1]) / dt.
+- Geometric features: boolean relational features in the style of Mueller et al. (2005)
+  (which side of a body plane a limb is, whether it bends, whether it moves fast), each
+  averaged over the sequence. Fixed: the reference uses a 1/120 s frame time on 60 FPS
+  data; here the frame time is 1/fps. Thresholds are in units of the humerus length, as
+  in the reference. The set is ours (36 features), not a copy of the reference's list.
+- FID_k / FID_g: Frechet distance between real and generated feature distributions, both
+  normalised by the real set's mean and std. Dist_k / Dist_g: mean pairwise Euclidean
+  distance between generated sequences' (normalised) features.
+- BeatAlign: kinematic beats are local minima of the Gaussian-smoothed (sigma 5 frames)
+  mean joint speed. Motion->music (the paper): the mean over kinematic beats of
+  exp(-d^2 / (2 sigma^2)), d the distance in frames to the nearest music beat, sigma = 3
+  at 60 FPS (scaled with fps). Music->motion (follow-up work): the same over music beats.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from livedance.motion.skeleton import SMPL_JOINT_NAMES
+
+J = {n: i for i, n in enumerate(SMPL_JOINT_NAMES)}
+
+
+def kinetic_features(joints: np.ndarray, fps: float = 60.0) -> np.ndarray:
+    """(T, 24, 3) joint positions (m, y-up) -> (72,)."""
+    dt = 1.0 / fps
+    v = np.diff(joints, axis=0) / dt
+    a = np.diff(v, axis=0) / dt
+    h_ke = 0.5 * np.mean(v[..., 0] ** 2 + v[..., 2] ** 2, axis=0)
+    v_ke = 0.5 * np.mean(v[..., 1] ** 2, axis=0)
+    energy = np.mean(np.linalg.norm(a, axis=-1), axis=0)
+    return np.stack([h_ke, v_ke, energy], axis=1).reshape(-1)
+
+
+def _plane_side(p: np.ndarray, a: int, b: int, c: int, q: int) -> np.ndarray:
+    """Signed distance of joint q from the plane through joints a, b, c."""
+    n = np.cross(p[:, b] - p[:, a], p[:, c] - p[:, a])
+    n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-9)
+    return np.sum((p[:, q] - p[:, a]) * n, axis=-1)
+
+
+def _angle(p: np.ndarray, a: int, b: int, c: int) -> np.ndarray:
+    """Angle at joint b between bones b->a and b->c (degrees)."""
+    u, w = p[:, a] - p[:, b], p[:, c] - p[:, b]
+    cos = np.sum(u * w, -1) / np.maximum(np.linalg.norm(u, axis=-1) *
+                                         np.linalg.norm(w, axis=-1), 1e-9)
+    return np.degrees(np.arccos(np.clip(cos, -1, 1)))
+
+
+def geometric_features(joints: np.ndarray, fps: float = 60.0) -> np.ndarray:
+    """(T, 24, 3) -> (36,): the fraction of frames each relational feature holds."""
+    p = joints
+    hum = np.mean(np.linalg.norm(p[:, J["left_elbow"]] - p[:, J["left_shoulder"]], axis=-1))
+    hum = max(float(hum), 1e-3)
+    speed = np.linalg.norm(np.diff(p, axis=0), axis=-1) * fps / hum  # humerus lengths / s
+    speed = np.concatenate([speed[:1], speed])
+    feats = []
+    for side in ("left", "right"):
+        o = "right" if side == "left" else "left"
+        hand, foot = J[f"{side}_wrist"], J[f"{side}_ankle"]
+        # Foot in front of / behind the plane of the other leg and the pelvis.
+        feats.append(_plane_side(p, J["pelvis"], J[f"{o}_hip"], J[f"{o}_ankle"], foot)
+                     > 0.38 * hum)
+        feats.append(_plane_side(p, J["pelvis"], J[f"{o}_hip"], J[f"{o}_ankle"], foot)
+                     < -0.38 * hum)
+        # Hand in front of / behind the torso plane.
+        feats.append(_plane_side(p, J["neck"], J["left_hip"], J["right_hip"], hand) > hum)
+        feats.append(_plane_side(p, J["neck"], J["left_hip"], J["right_hip"], hand) < -0.5 * hum)
+        # Hand above the head / above the neck / below the hip.
+        feats.append(p[:, hand, 1] > p[:, J["head"], 1] + 0.2 * hum)
+        feats.append(p[:, hand, 1] > p[:, J["neck"], 1])
+        feats.append(p[:, hand, 1] < p[:, J["pelvis"], 1])
+        # Hand far sideways from the body.
+        feats.append(np.abs(p[:, hand, 0] - p[:, J["spine3"], 0]) > 1.2 * hum)
+        # Elbow and knee bent.
+        feats.append(_angle(p, J[f"{side}_shoulder"], J[f"{side}_elbow"], hand) < 110)
+        feats.append(_angle(p, J[f"{side}_hip"], J[f"{side}_knee"], foot) < 120)
+        # Foot raised: above the other ankle / above the other knee.
+        feats.append(p[:, foot, 1] > p[:, J[f"{o}_ankle"], 1] + 0.2 * hum)
+        feats.append(p[:, foot, 1] > p[:, J[f"{o}_knee"], 1])
+        # Hand and foot moving fast.
+        feats.append(speed[:, hand] > 1.8)
+        feats.append(speed[:, foot] > 1.8)
+    # Hands apart / together; feet apart; hands crossed; root moving; crouch; jump.
+    lw, rw = J["left_wrist"], J["right_wrist"]
+    feats.append(np.linalg.norm(p[:, lw] - p[:, rw], axis=-1) > 2.5 * hum)
+    feats.append(np.linalg.norm(p[:, lw] - p[:, rw], axis=-1) < 0.6 * hum)
+    feats.append(np.linalg.norm(p[:, J["left_ankle"]] - p[:, J["right_ankle"]], axis=-1)
+                 > 1.5 * hum)
+    feats.append(p[:, lw, 0] < p[:, rw, 0])  # left hand right of the right hand
+    feats.append(speed[:, J["pelvis"]] > 1.0)
+    pel = p[:, J["pelvis"], 1] - np.minimum(p[:, J["left_ankle"], 1], p[:, J["right_ankle"], 1])
+    feats.append(pel < 0.8 * np.median(pel))
+    feats.append(np.minimum(p[:, J["left_ankle"], 1], p[:, J["right_ankle"], 1])
+                 > np.percentile(np.minimum(p[:, J["left_ankle"], 1],
+                                            p[:, J["right_ankle"], 1]), 10) + 0.3 * hum)
+    feats.append(_angle(p, J["neck"], J["pelvis"], J["left_knee"]) < 140)  # bent forward
+    return np.mean(np.stack(feats, axis=1).astype(np.float64), axis=0)
+
+
+def _normalize(real: np.ndarray, gen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    mean = real.mean(axis=0)
+    std = real.std(axis=0)
+    std = np.where(std < 1e-8, 1.0, std)
+    return (real - mean) / std, (gen - mean) / std
+
+
+def frechet_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Frechet distance between Gaussians fitted to the rows of a and b."""
+    mu1, mu2 = a.mean(0), b.mean(0)
+    s1 = np.atleast_2d(np.cov(a, rowvar=False)) if len(a) > 1 else np.zeros((a.shape[1],) * 2)
+    s2 = np.atleast_2d(np.cov(b, rowvar=False)) if len(b) > 1 else np.zeros((b.shape[1],) * 2)
+    w, v = np.linalg.eigh(s1)
+    s1h = (v * np.sqrt(np.clip(w, 0, None))) @ v.T
+    m = s1h @ s2 @ s1h
+    ev = np.linalg.eigvalsh((m + m.T) / 2)
+    tr_covmean = np.sum(np.sqrt(np.clip(ev, 0, None)))
+    fid = float(np.sum((mu1 - mu2) ** 2) + np.trace(s1) + np.trace(s2) - 2 * tr_covmean)
+    return max(fid, 0.0)  # rounding can leave a tiny negative for identical sets
+
+
+def mean_pairwise_distance(x: np.ndarray) -> float:
+    if len(x) < 2:
+        return 0.0
+    d = np.linalg.norm(x[:, None] - x[None], axis=-1)
+    return float(d[np.triu_indices(len(x), 1)].mean())
+
+
+def _gaussian_smooth(x: np.ndarray, sigma: float) -> np.ndarray:
+    r = int(4 * sigma + 0.5)
+    k = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
+    k /= k.sum()
+    return np.convolve(np.pad(x, r, mode="reflect"), k, mode="valid")
+
+
+def motion_beats(joints: np.ndarray, sigma: float = 5.0) -> np.ndarray:
+    """Frame indices of kinematic beats: local minima of smoothed mean joint speed."""
+    speed = np.linalg.norm(np.diff(joints, axis=0), axis=-1).mean(axis=1)
+    s = _gaussian_smooth(speed, sigma)
+    mins = np.flatnonzero((s[1:-1] < s[:-2]) & (s[1:-1] <= s[2:])) + 1
+    return mins + 1  # speed[i] is between frames i and i+1
+
+
+def beat_align(from_beats: np.ndarray, to_beats: np.ndarray, fps: float = 60.0) -> float:
+    """Mean over `from_beats` of exp(-d^2 / (2 sigma^2)), d the distance (frames) to the
+    nearest of `to_beats`, sigma = 3 frames at 60 FPS."""
+    from_beats = np.asarray(from_beats, dtype=np.float64)
+    to_beats = np.asarray(to_beats, dtype=np.float64)
+    if len(from_beats) == 0 or len(to_beats) == 0:
+        return 0.0
+    sigma = 3.0 * fps / 60.0
+    d = np.min(np.abs(from_beats[:, None] - to_beats[None, :]), axis=1)
+    return float(np.mean(np.exp(-(d ** 2) / (2 * sigma ** 2))))
+
+
+def evaluate(generated: list[np.ndarray], real: list[np.ndarray], fps: float = 60.0,
+             music_beats: list[np.ndarray | None] | None = None) -> dict:
+    """Metrics of generated joint sequences against real ones. `music_beats[i]` (frame
+    indices) pairs with `generated[i]` for BeatAlign."""
+    kg = np.array([kinetic_features(j, fps) for j in generated])
+    kr = np.array([kinetic_features(j, fps) for j in real])
+    gg = np.array([geometric_features(j, fps) for j in generated])
+    gr = np.array([geometric_features(j, fps) for j in real])
+    kr_n, kg_n = _normalize(kr, kg)
+    gr_n, gg_n = _normalize(gr, gg)
+    out = {"FID_k": frechet_distance(kr_n, kg_n), "FID_g": frechet_distance(gr_n, gg_n),
+           "Dist_k": mean_pairwise_distance(kg_n), "Dist_g": mean_pairwise_distance(gg_n),
+           "n_generated": len(generated), "n_real": len(real)}
+    if music_beats is not None:
+        m2m, mu2m = [], []
+        for j, mb in zip(generated, music_beats, strict=True):
+            if mb is None:
+                continue
+            kb = motion_beats(j)
+            m2m.append(beat_align(kb, mb, fps))
+            mu2m.append(beat_align(mb, kb, fps))
+        if m2m:
+            out["BeatAlign"] = {"motion_to_music": float(np.mean(m2m)),
+                                "music_to_motion": float(np.mean(mu2m))}
+    return out

@@ -1,0 +1,133 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from livedance.errors import ConfigError, InputError, LivedanceError
+from livedance.model.config import FactConfig, load_model_config, preset_names
+from livedance.model.export import Normalized, export_onnx
+from livedance.model.fact import FACT
+from livedance.model.runtime import FactRuntime
+from livedance.train.data import audio_window
+
+RNG = np.random.default_rng(0)
+
+
+def random_norm(cfg):
+    return {"motion_mean": RNG.normal(size=cfg.motion_dim).astype(np.float32),
+            "motion_std": RNG.uniform(0.5, 2, cfg.motion_dim).astype(np.float32),
+            "audio_mean": RNG.normal(size=cfg.audio_dim).astype(np.float32),
+            "audio_std": RNG.uniform(0.5, 2, cfg.audio_dim).astype(np.float32)}
+
+
+def test_presets_and_paper_size():
+    assert {"paper", "live", "tiny"} <= set(preset_names())
+    paper = load_model_config("paper")
+    assert (paper.hidden, paper.heads, paper.audio_layers, paper.motion_layers,
+            paper.cross_layers, paper.ff) == (800, 10, 2, 2, 12, 3072)
+    assert paper.attention_scale == "hidden" and paper.alignment == "paper"
+    live = load_model_config("live")
+    assert live.alignment == "causal"
+    n = FACT(paper).num_params()
+    assert 115e6 < n < 125e6  # "about 120 M parameters"
+
+
+def test_forward_shapes_and_attention_scale_option():
+    torch.manual_seed(0)
+    cfg = load_model_config("tiny")
+    m = FACT(cfg).eval()
+    x = torch.randn(2, cfg.motion_frames, 219)
+    a = torch.randn(2, cfg.audio_frames, 35)
+    y = m(x, a)
+    assert y.shape == (2, cfg.n_pred, 219)
+    other = FACT(FactConfig.from_dict(dict(cfg.to_dict(), attention_scale="hidden"))).eval()
+    other.load_state_dict(m.state_dict())
+    assert not torch.allclose(other(x, a), y)  # the scale changes the attention
+    # Full attention: the last audio frame influences the first predicted frame.
+    a2 = a.clone()
+    a2[:, -1] += 5.0
+    assert not torch.allclose(m(x, a2)[:, 0], y[:, 0])
+
+
+def test_bad_model_configs(tmp_path):
+    with pytest.raises(ConfigError, match="heads: 3 does not divide hidden = 32"):
+        FactConfig.from_dict(dict(load_model_config("tiny").to_dict(), heads=3))
+    f = tmp_path / "m.toml"
+    f.write_text("[model]\nhiden = 5\n")
+    with pytest.raises(ConfigError, match="m.toml: unknown key 'hiden'"):
+        load_model_config(f)
+    with pytest.raises(ConfigError, match="presets: live, paper, tiny"):
+        load_model_config("huge")
+
+
+def test_alignment_windows():
+    cfg = FactConfig(motion_frames=4, audio_frames=6, n_pred=2)
+    feats = np.arange(100, dtype=np.float32)[:, None]
+    causal = audio_window(feats, 50, cfg, "causal")[:, 0]
+    assert np.array_equal(causal, np.arange(45, 51))  # ends at the current frame
+    paper = audio_window(feats, 50, cfg, "paper")[:, 0]
+    assert np.array_equal(paper, np.arange(48, 54))  # (t+1)-3 .. (t+1)+2: future audio
+    edge = audio_window(feats, 1, cfg, "causal")[:, 0]
+    assert np.array_equal(edge, [0, 0, 0, 0, 0, 1])  # padded with the first frame
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    torch.manual_seed(1)
+    cfg = load_model_config("live")
+    model = FACT(cfg).eval()
+    norm = random_norm(cfg)
+    paths = export_onnx(model, norm, tmp_path_factory.mktemp("m") / "live.onnx", int8=True)
+    return model, norm, paths
+
+
+def test_onnxruntime_equals_torch_fp32_and_int8_tolerance(exported):
+    model, norm, (fp32, int8) = exported
+    cfg = model.cfg
+    x = RNG.normal(size=(3, cfg.motion_frames, 219)).astype(np.float32)
+    a = RNG.normal(size=(3, cfg.audio_frames, 35)).astype(np.float32)
+    with torch.no_grad():
+        ref = Normalized(model, norm)(torch.from_numpy(x), torch.from_numpy(a)).numpy()
+    out = FactRuntime(fp32).predict(x, a)
+    assert out.shape == ref.shape
+    assert np.abs(out - ref).max() <= 1e-4
+    # Documented int8 tolerance (docs/model.md): error within 5% of the output's spread.
+    q = FactRuntime(int8).predict(x, a)
+    spread = ref.std()
+    assert np.abs(q - ref).mean() <= 0.02 * spread and np.abs(q - ref).max() <= 0.1 * spread
+    assert int8.stat().st_size < 0.5 * fp32.stat().st_size
+
+
+def test_runtime_needs_no_torch_and_reads_metadata(exported):
+    _, _, (fp32, _) = exported
+    code = ("import sys, numpy as np\n"
+            "from livedance.model.runtime import FactRuntime\n"
+            f"rt = FactRuntime({str(fp32)!r})\n"
+            "c = rt.config\n"
+            "y = rt.predict(np.zeros((c.motion_frames, 219), np.float32),"
+            " np.zeros((c.audio_frames, 35), np.float32))\n"
+            "import json; print(json.dumps({'torch': 'torch' in sys.modules, 'shape': y.shape,"
+            " 'alignment': c.alignment, 'fps': c.fps}))\n")
+    out = json.loads(subprocess.run([sys.executable, "-c", code], capture_output=True,
+                                    text=True, check=True).stdout)
+    assert out == {"torch": False, "shape": [20, 219], "alignment": "causal", "fps": 60}
+
+
+def test_runtime_errors(exported, tmp_path):
+    _, _, (fp32, _) = exported
+    with pytest.raises(LivedanceError, match="'tpu': expected one of cpu, cuda"):
+        FactRuntime(fp32, provider="tpu")
+    with pytest.raises(LivedanceError, match="not in this onnxruntime build; available"):
+        FactRuntime(fp32, provider="cuda")
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(b"\x08\x01garbage")
+    with pytest.raises(InputError, match="bad.onnx: not a loadable ONNX model"):
+        FactRuntime(bad)
+    with pytest.raises(InputError, match="no such model file"):
+        FactRuntime(tmp_path / "none.onnx")
+    rt = FactRuntime(fp32)
+    with pytest.raises(InputError, match="at 60 fps; the engine makes 35-dim at 30 fps"):
+        rt.check_features(30)

@@ -1,0 +1,83 @@
+"""train -> export -> render -> eval through the `livedance` script, and bench model."""
+
+import json
+
+import numpy as np
+import pytest
+import soundfile as sf
+from test_cli import run
+
+from livedance.audio.demo import DemoTrack
+from livedance.motion.files import load_motion
+from livedance.motion.npzfile import load_npz, save_npz
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory, cmu_bvh_files):
+    d = tmp_path_factory.mktemp("cli_model")
+    data = d / "pairs"
+    data.mkdir()
+    for i, f in enumerate(cmu_bvh_files[2:4]):
+        m = load_motion(f).slice(0, 200)
+        save_npz(m, data / f"{f.stem}.npz")
+        sf.write(data / f"{f.stem}.wav",
+                 DemoTrack("disco", seed=i, bpm=120).render(m.duration)[0], 48000)
+    run("train", "--data", data, "--config", "tiny", "--out", d / "run", "--steps", "30",
+        "--val-every", "10", "--batch-size", "4", "-q")
+    out = run("export", d / "run", "--out", d / "model.onnx", "--int8").stdout
+    assert "model.int8.onnx" in out
+    return d
+
+
+def test_export_metadata_visible_in_info(trained):
+    info = json.loads(run("info", trained / "model.onnx", "--json").stdout)
+    assert info["preset"] == "tiny" and info["alignment"] == "causal" and info["fps"] == 60
+    assert info["precision"] == "fp32" and info["steps"] == 30
+
+
+@pytest.mark.parametrize("fmt,stride,alignment", [("npz", 1, "causal"), ("bvh", 4, "paper")])
+def test_render_music_to_motion(trained, tmp_path, fmt, stride, alignment):
+    music = tmp_path / "m.wav"
+    sf.write(music, DemoTrack("house", seed=9).render(3.0)[0], 48000)
+    out = tmp_path / f"dance.{fmt}"
+    run("render", music, "--model", trained / "model.onnx", "--out", out, "--stride",
+        str(stride), "--alignment", alignment, "--seed-motion", trained / "pairs" /
+        next(p.name for p in (trained / "pairs").glob("*.npz")))
+    motion = load_motion(out)
+    assert len(motion) == pytest.approx(180, abs=1) and np.isfinite(motion.joints()).all()
+
+
+def test_render_errors(trained, tmp_path):
+    short = tmp_path / "short.wav"
+    sf.write(short, np.zeros(4800, np.float32), 48000)
+    proc = run("render", short, "--model", trained / "model.onnx", "--out", tmp_path / "x.npz",
+               check=False)
+    assert proc.returncode == 3 and "shorter than one model window" in proc.stderr
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(b"nope")
+    proc = run("render", short, "--model", bad, "--out", tmp_path / "x.npz", check=False)
+    assert proc.returncode == 3 and "not a loadable ONNX model" in proc.stderr
+    proc = run("export", tmp_path, "--out", tmp_path / "m.onnx", check=False)
+    assert proc.returncode == 3 and "no such checkpoint" in proc.stderr
+    assert not (tmp_path / "m.onnx").exists()
+
+
+def test_eval_cli(trained, tmp_path):
+    gen, real = tmp_path / "gen", trained / "pairs"
+    gen.mkdir()
+    for p in real.glob("*.npz"):
+        m = load_npz(p)
+        save_npz(m.slice(0, 150), gen / p.name)
+    res = json.loads(run("eval", "--generated", gen, "--real", real, "--music", real,
+                         "--json").stdout)
+    assert {"FID_k", "FID_g", "Dist_k", "Dist_g", "BeatAlign"} <= set(res)
+    assert 0 <= res["BeatAlign"]["motion_to_music"] <= 1
+
+
+def test_bench_model_json():
+    res = json.loads(run("bench", "model", "--preset", "tiny", "--quick", "--json").stdout)
+    r = res["presets"]["tiny"]
+    assert set(r["step_ms"]) == {"onnx_fp32", "onnx_int8", "torch_eager"}
+    assert set(r["max_fps"]) == {"1", "2", "5", "10", "20"}
+    assert r["params"] > 0 and r["weights_mb"]["int8"] < r["weights_mb"]["fp32"]
+    assert r["realtime_stride"] in (1, 2, 5, 10, 20)

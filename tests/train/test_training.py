@@ -1,0 +1,114 @@
+import json
+import pickle
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import soundfile as sf
+
+from livedance.audio.demo import DemoTrack
+from livedance.errors import InputError
+from livedance.model.config import load_model_config
+from livedance.motion.files import load_motion
+from livedance.motion.npzfile import save_npz
+from livedance.train.data import WindowSampler, load_pairs, normalization
+from livedance.train.loop import TrainOptions, load_checkpoint, train
+
+
+@pytest.fixture(scope="module")
+def pairs_dir(tmp_path_factory, cmu_bvh_files):
+    d = tmp_path_factory.mktemp("pairs")
+    for i, f in enumerate(cmu_bvh_files[1:4]):
+        m = load_motion(f).slice(0, 240)
+        save_npz(m, d / f"{f.stem}.npz")
+        audio, _ = DemoTrack("house", seed=i, bpm=120).render(m.duration + 0.2)
+        sf.write(d / f"{f.stem}.wav", audio, 48000)
+    (d / "splits").mkdir()
+    (d / "splits" / "val.txt").write_text(cmu_bvh_files[3].stem + "\n")
+    return d
+
+
+def opts(**kw):
+    base = dict(steps=60, batch_size=8, lr=2e-3, warmup=10, val_every=20, ckpt_every=20,
+                log_every=10, seed=3)
+    base.update(kw)
+    return TrainOptions(**base)
+
+
+def test_pairs_windows_and_normalization(pairs_dir, tmp_path):
+    cfg = load_model_config("tiny")
+    train_pairs, val_pairs = load_pairs(pairs_dir, cfg, cache=tmp_path / "cache")
+    assert len(train_pairs) == 2 and len(val_pairs) == 1
+    p = train_pairs[0]
+    assert p.motion.shape[1] == 219 and p.features.shape[1] == 35
+    assert len(p.motion) == len(p.features)
+    assert list((tmp_path / "cache").glob("*.npy"))  # features cached per audio file
+    norm = normalization(train_pairs)
+    m, a, y = WindowSampler(train_pairs, cfg, norm, seed=0).batch(16)
+    assert m.shape == (16, cfg.motion_frames, 219) and a.shape == (16, cfg.audio_frames, 35)
+    assert y.shape == (16, cfg.n_pred, 219)
+    assert abs(float(np.concatenate([m, y], 1).mean())) < 0.5
+
+
+def test_training_learns_checkpoints_and_resumes(pairs_dir, tmp_path):
+    cfg = load_model_config("tiny")
+    run = tmp_path / "run"
+    res = train(pairs_dir, cfg, run, opts(steps=120), quiet=True)
+    hist = res["history"]
+    assert res["steps"] == 120 and hist[-1]["loss"] < hist[0]["loss"] * 0.8
+    for f in ("checkpoint.pt", "best.pt", "config.toml", "norm.npz", "log.jsonl"):
+        assert (run / f).exists(), f
+    assert load_checkpoint(run)["step"] == 120
+    with pytest.raises(InputError, match="already holds a run"):
+        train(pairs_dir, cfg, run, opts(), quiet=True)
+    more = train(pairs_dir, cfg, run, opts(steps=160, resume=True), quiet=True)
+    assert more["steps"] == 160 and more["history"][0]["step"] > 120
+    log = [json.loads(ln) for ln in (run / "log.jsonl").read_text().splitlines()]
+    assert log[-1]["step"] == 160 and "steps_per_s" in log[-1]
+
+
+def test_seeded_runs_repeat(pairs_dir, tmp_path):
+    cfg = load_model_config("tiny")
+    a = train(pairs_dir, cfg, tmp_path / "a", opts(steps=30), quiet=True)["history"]
+    b = train(pairs_dir, cfg, tmp_path / "b", opts(steps=30), quiet=True)["history"]
+    assert [h["loss"] for h in a] == [h["loss"] for h in b]
+
+
+def test_no_usable_pairs_is_a_clear_error(tmp_path):
+    (tmp_path / "lonely.npz").write_bytes(b"")
+    with pytest.raises(InputError, match="no usable"):
+        load_pairs(tmp_path, load_model_config("tiny"))
+
+
+def test_aistpp_layout_is_read_directly(tmp_path):
+    rng = np.random.default_rng(0)
+    (tmp_path / "motions").mkdir()
+    (tmp_path / "wav").mkdir()
+    (tmp_path / "splits").mkdir()
+    names = ["gBR_sBM_cAll_d04_mBR0_ch01", "gBR_sBM_cAll_d04_mBR1_ch02",
+             "gPO_sBM_cAll_d10_mPO1_ch01", "gLH_sBM_cAll_d17_mLH4_ch02"]
+    for n in names:
+        data = {"smpl_loss": 0.0, "smpl_poses": rng.normal(scale=0.1, size=(150, 72)),
+                "smpl_scaling": np.array([90.0]), "smpl_trans": rng.normal(size=(150, 3)) * 10}
+        (tmp_path / "motions" / f"{n}.pkl").write_bytes(pickle.dumps(data))
+    for mid in ("mBR0", "mBR1", "mPO1", "mLH4"):
+        sf.write(tmp_path / "wav" / f"{mid}.wav", DemoTrack("funk", seed=1).render(3)[0], 48000)
+    (tmp_path / "splits" / "crossmodal_train.txt").write_text("\n".join(names[:3]))
+    (tmp_path / "splits" / "crossmodal_test.txt").write_text(names[3])
+    (tmp_path / "splits" / "ignore_list.txt").write_text(names[2])
+    tr, va = load_pairs(tmp_path, load_model_config("tiny"))
+    assert sorted(p.name for p in tr) == names[:2] and [p.name for p in va] == [names[3]]
+    assert np.abs(tr[0].motion[:, :3]).max() < 1.0  # translation divided by the scaling
+
+
+def test_torchrun_ddp_on_cpu(pairs_dir, tmp_path):
+    torchrun = shutil.which("torchrun")
+    cmd = ([torchrun] if torchrun else [sys.executable, "-m", "torch.distributed.run"]) + [
+        "--nproc_per_node", "2", "--master_port", "29533", "-m", "livedance", "train",
+        "--data", str(pairs_dir), "--config", "tiny", "--out", str(tmp_path / "ddp"),
+        "--steps", "20", "--val-every", "10", "--batch-size", "4", "--device", "cpu", "-q"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert load_checkpoint(tmp_path / "ddp")["step"] == 20
