@@ -228,6 +228,29 @@ def cmd_eval(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_pairs(args: argparse.Namespace) -> int:
+    from livedance.motion.files import load_motion
+    from livedance.train.pairing import build_pairs, demo_tracks, file_track
+
+    motion_files = sorted(p for p in Path(args.motion).iterdir()
+                          if p.suffix.lower() in (".bvh", ".npz", ".pkl"))
+    skip = set(args.exclude or [])
+    motions = {p.stem: load_motion(p, fps=60) for p in motion_files if p.stem not in skip}
+    if not motions:
+        raise InputError(f"{args.motion}: no motion files")
+    val_motions = set(args.val_motion or [])
+    train_music = demo_tracks(list(range(args.demo)), args.demo_seconds)
+    val_music = demo_tracks(list(range(1000, 1000 + args.demo_val)), args.demo_seconds)
+    train_music += [file_track(Path(f)) for f in args.music or []]
+    val_music += [file_track(Path(f)) for f in args.val_music or []]
+    res = build_pairs(motions, train_music, val_music, val_motions, Path(args.out),
+                      per_motion=args.per_motion, mirror=not args.no_mirror)
+    print(f"{res['pairs']} pairs ({res['val_pairs']} validation) in {args.out}; BeatAlign "
+          f"warped {res['warped_beat_align']:.3f} vs random pairing "
+          f"{res['random_beat_align']:.3f}")
+    return EXIT_OK
+
+
 def _default_music_dir() -> Path | None:
     here = Path(__file__).resolve().parents[2] / "shared" / "data" / "music"
     return here if here.is_dir() else None
@@ -329,6 +352,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("pairs", help="make paired training data by warping dance to music",
+                       description="Time-warps each motion clip so its kinematic beats land "
+                                   "on music beats (rate 0.8-1.25x), pairs it with demo and "
+                                   "given music, mirrors it, and writes a folder for "
+                                   "`livedance train`. Validation motions get validation "
+                                   "music only (whole clips and tracks held out).")
+    p.add_argument("--motion", required=True, metavar="DIR", help="BVH/npz/pkl motion clips")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--music", nargs="*", metavar="FILE", help="training music files")
+    p.add_argument("--val-music", nargs="*", metavar="FILE", help="validation music files")
+    p.add_argument("--val-motion", nargs="*", metavar="NAME", help="validation clip names")
+    p.add_argument("--exclude", nargs="*", metavar="NAME", help="clips to leave out")
+    p.add_argument("--demo", type=int, default=40, help="demo tracks for training")
+    p.add_argument("--demo-val", type=int, default=10, help="demo tracks for validation")
+    p.add_argument("--demo-seconds", type=float, default=40.0)
+    p.add_argument("--per-motion", type=int, default=8, help="music pairings per clip")
+    p.add_argument("--no-mirror", action="store_true")
+    p.set_defaults(func=cmd_pairs)
 
     p = sub.add_parser("export", help="export a trained run to ONNX for the live engine")
     p.add_argument("run", metavar="RUN", help="run folder (uses best.pt) or a .pt checkpoint")

@@ -88,13 +88,22 @@ class SmplMotion:
         if len(self) < 2 or abs(fps - self.fps) < 1e-9:
             return SmplMotion(self.rotations.copy(), self.trans.copy(), fps)
         n_out = int(np.floor((len(self) - 1) * fps / self.fps + 1e-9)) + 1
-        src = np.arange(n_out) * (self.fps / fps)
+        return self.sample(np.arange(n_out) * (self.fps / fps), fps)
+
+    def sample(self, positions: np.ndarray, fps: float | None = None) -> SmplMotion:
+        """Poses at fractional frame `positions` (clamped to the clip): slerp for rotations,
+        linear for translation. The result is a clip at `fps` (default: this clip's)."""
+        src = np.clip(np.asarray(positions, dtype=np.float64), 0, len(self) - 1)
+        if len(self) < 2:
+            idx = np.zeros(len(src), dtype=int)
+            return SmplMotion(self.rotations[idx], self.trans[idx], fps or self.fps)
         i0 = np.minimum(np.floor(src).astype(int), len(self) - 2)
         w = src - i0
+        n_out = len(src)
         q = matrix_to_quaternion(self.rotations)
         qi = slerp(q[i0], q[i0 + 1], np.broadcast_to(w[:, None], (n_out, NUM_SMPL_JOINTS)))
         trans = self.trans[i0] * (1 - w[:, None]) + self.trans[i0 + 1] * w[:, None]
-        return SmplMotion(quaternion_to_matrix(qi), trans, fps)
+        return SmplMotion(quaternion_to_matrix(qi), trans, fps or self.fps)
 
     def mirrored(self) -> SmplMotion:
         """Left/right mirror across the x = 0 plane (the body's sagittal plane)."""

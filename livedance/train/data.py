@@ -33,7 +33,8 @@ AUDIO_EXTS = (".wav", ".flac", ".ogg", ".mp3")
 class Pair:
     name: str
     motion: np.ndarray  # (T, 219) motion vectors at the model fps
-    features: np.ndarray  # (T', 35) music features at the same fps, frame-aligned
+    features: np.ndarray  # (offset + T, 35) music features at the same fps
+    offset: int = 0  # feature frame of motion frame 0 (music before the dance starts)
 
 
 def _features(audio: Path, cache: Path | None, sample_rate: int, fps: int) -> np.ndarray:
@@ -99,7 +100,9 @@ def load_pairs(data: str | Path, cfg: FactConfig, cache: Path | None = None,
             if audio is None:
                 skipped.append(f"{f.name} (no {f.stem}.wav/.flac/.ogg/.mp3 beside it)")
                 continue
-            pair = _make_pair(f.stem, load_npz(f), audio, cfg, cache, sample_rate)
+            with np.load(f) as d:
+                offset_s = float(d["music_offset_s"]) if "music_offset_s" in d.files else 0.0
+            pair = _make_pair(f.stem, load_npz(f), audio, cfg, cache, sample_rate, offset_s)
             (val if f.stem in val_names else train).append(pair)
     if skipped:
         log.warning("skipped %d motion files: %s", len(skipped), "; ".join(skipped[:5]))
@@ -116,18 +119,19 @@ def load_pairs(data: str | Path, cfg: FactConfig, cache: Path | None = None,
 
 
 def _make_pair(name: str, motion: SmplMotion, audio: Path, cfg: FactConfig,
-               cache: Path | None, sample_rate: int) -> Pair:
+               cache: Path | None, sample_rate: int, offset_s: float = 0.0) -> Pair:
     if abs(motion.fps - cfg.fps) > 1e-6:
         motion = motion.resample(cfg.fps)
     feats = _features(audio, cache, sample_rate, cfg.fps)
-    n = min(len(motion), len(feats))
-    return Pair(name, motion.vector()[:n].astype(np.float32), feats[:n])
+    offset = int(round(offset_s * cfg.fps))
+    n = min(len(motion), len(feats) - offset)
+    return Pair(name, motion.vector()[:n].astype(np.float32), feats[:offset + n], offset)
 
 
 def normalization(pairs: list[Pair]) -> dict[str, np.ndarray]:
     """Per-dimension mean and std over the training set (std floored: constant dims)."""
     m = np.concatenate([p.motion for p in pairs])
-    a = np.concatenate([p.features for p in pairs])
+    a = np.concatenate([p.features[p.offset:] for p in pairs])
     return {"motion_mean": m.mean(0).astype(np.float32),
             "motion_std": np.maximum(m.std(0), 1e-3).astype(np.float32),
             "audio_mean": a.mean(0).astype(np.float32),
@@ -176,7 +180,7 @@ class WindowSampler:
             s = int(self.rng.integers(0, len(p.motion) - cfg.motion_frames - cfg.n_pred + 1))
             cur = s + cfg.motion_frames - 1
             m[i] = p.motion[s:cur + 1]
-            a[i] = audio_window(p.features, cur, cfg)
+            a[i] = audio_window(p.features, cur + p.offset, cfg)
             y[i] = p.motion[cur + 1:cur + 1 + cfg.n_pred]
         m = (m - nm["motion_mean"]) / nm["motion_std"]
         a = (a - nm["audio_mean"]) / nm["audio_std"]

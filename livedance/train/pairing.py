@@ -1,0 +1,189 @@
+"""Paired dance and music from unpaired data: time-warp real dance so that its kinematic
+beats land on the music's beats.
+
+1. Kinematic beats of the motion: local minima of smoothed mean joint speed (the
+   BeatAlign definition, `livedance.eval.metrics.motion_beats`).
+2. Matching: a dynamic programme over (music beat, motion beat) pairs finds the longest
+   chain in which each motion beat interval spans one or two music beat intervals (or a
+   motion beat is skipped), with the local playback rate within [MIN_RATE, MAX_RATE]
+   and as close to 1 as possible.
+3. Warp: a monotone cubic (PCHIP) through the matched (music time, motion time) anchors
+   gives a smooth warp; the motion is resampled (slerp) at the warped times at 60 FPS.
+
+The result is a folder `livedance train` reads: NAME.npz (motion) + NAME.wav (music, with
+`MUSIC_LEAD_S` of music before the motion starts, recorded as `music_offset_s` in the
+npz so the causal music window has history) and splits/val.txt.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from livedance.eval.metrics import beat_align, motion_beats
+from livedance.motion.motion import SmplMotion
+
+log = logging.getLogger(__name__)
+
+MIN_RATE, MAX_RATE = 0.8, 1.25
+MUSIC_LEAD_S = 4.0
+FPS = 60
+
+
+@dataclass
+class Warp:
+    music_start: float  # seconds in the music where the warped motion starts
+    motion: SmplMotion  # warped, at FPS, frame 0 = music_start
+    anchors: int  # matched beats
+    rates: tuple[float, float]  # min, max local playback rate
+
+
+def match_beats(motion_t: np.ndarray, music_t: np.ndarray) -> list[tuple[int, int]]:
+    """Longest low-cost chain of (music index, motion index) anchors (see module doc)."""
+    nm, na = len(motion_t), len(music_t)
+    if nm < 2 or na < 2:
+        return []
+    score = np.full((na, nm), -np.inf)
+    back = np.full((na, nm, 2), -1, dtype=int)
+    score[:, :] = 0.0  # any pair may start a chain
+    for i in range(na):
+        for j in range(nm):
+            if not np.isfinite(score[i, j]):
+                continue
+            for di in (1, 2):
+                for dj in (1, 2):
+                    i2, j2 = i + di, j + dj
+                    if i2 >= na or j2 >= nm:
+                        continue
+                    rate = (motion_t[j2] - motion_t[j]) / (music_t[i2] - music_t[i])
+                    if not MIN_RATE <= rate <= MAX_RATE:
+                        continue
+                    s = score[i, j] + 1.0 - 4.0 * np.log(rate) ** 2 - 0.3 * (dj - 1)
+                    if s > score[i2, j2]:
+                        score[i2, j2] = s
+                        back[i2, j2] = (i, j)
+    i, j = np.unravel_index(int(np.argmax(score)), score.shape)
+    chain = [(int(i), int(j))]
+    while back[i, j, 0] >= 0:
+        i, j = back[i, j]
+        chain.append((int(i), int(j)))
+    return chain[::-1] if len(chain) >= 2 else []
+
+
+def warp_to_music(motion: SmplMotion, music_beats: np.ndarray, music_len: float) -> Warp | None:
+    """Warp `motion` (60 FPS) onto `music_beats` (s); None if fewer than 3 beats match."""
+    from scipy.interpolate import PchipInterpolator
+
+    kb = motion_beats(motion.joints()) / motion.fps
+    chain = match_beats(kb, np.asarray(music_beats))
+    if len(chain) < 3:
+        return None
+    a = np.array([music_beats[i] for i, _ in chain])
+    m = np.array([kb[j] for _, j in chain])
+    # Before the first and after the last anchor, play at the mean rate.
+    rate = (m[-1] - m[0]) / (a[-1] - a[0])
+    head = min(m[0] / rate, a[0])
+    tail = min((motion.duration - m[-1]) / rate, music_len - a[-1])
+    a = np.concatenate([[a[0] - head], a, [a[-1] + tail]])
+    m = np.concatenate([[m[0] - head * rate], m, [m[-1] + tail * rate]])
+    keep = np.concatenate([[True], np.diff(a) > 1e-6])
+    a, m = a[keep], m[keep]
+    f = PchipInterpolator(a, m)
+    t = np.arange(a[0], a[-1], 1.0 / FPS)
+    # The cubic can overshoot the rate bounds between anchors: clip the local rate and
+    # integrate it again (anchors move by a few milliseconds at most).
+    local = np.clip(np.diff(f(t)) * FPS, MIN_RATE, MAX_RATE)
+    motion_t = f(t[0]) + np.concatenate([[0.0], np.cumsum(local) / FPS])
+    warped = motion.sample(motion_t * motion.fps, FPS)
+    return Warp(float(a[0]), warped, len(chain), (float(local.min()), float(local.max())))
+
+
+def pairing_beat_align(motion: SmplMotion, beats_s: np.ndarray) -> float:
+    """BeatAlign (motion->music) of a motion against music beats given in seconds."""
+    return beat_align(motion_beats(motion.joints()), np.asarray(beats_s) * motion.fps,
+                      motion.fps)
+
+
+@dataclass
+class MusicTrack:
+    name: str
+    audio: np.ndarray  # mono float32 at 48 kHz
+    beats: np.ndarray  # seconds
+
+
+def demo_tracks(seeds: list[int], seconds: float) -> list[MusicTrack]:
+    from livedance.audio.demo import GENRES, DemoTrack
+
+    genres = sorted(GENRES)
+    out = []
+    for s in seeds:
+        g = genres[s % len(genres)]
+        rng = np.random.default_rng(s)
+        tr = DemoTrack(g, seed=s, bpm=float(rng.uniform(80, 140)))
+        audio, beats = tr.render(seconds)
+        out.append(MusicTrack(f"demo-{g}-{s}-{tr.bpm:.0f}bpm", audio, beats))
+    return out
+
+
+def file_track(path: Path) -> MusicTrack:
+    from livedance.audio.filesource import read_audio
+    from livedance.features.extractor import track_audio
+
+    audio = read_audio(path, 48000)
+    return MusicTrack(path.stem, audio, np.asarray(track_audio(audio).beats))
+
+
+def build_pairs(motions: dict[str, SmplMotion], train_music: list[MusicTrack],
+                val_music: list[MusicTrack], val_motions: set[str], out: Path,
+                per_motion: int = 6, mirror: bool = True, seed: int = 0) -> dict:
+    """Write the paired folder; return a summary with BeatAlign of warped vs random pairs."""
+    import soundfile as sf
+
+    from livedance.motion.npzfile import save_npz
+
+    rng = np.random.default_rng(seed)
+    out.mkdir(parents=True, exist_ok=True)
+    val_names, report = [], {"pairs": 0, "warped_beat_align": [], "random_beat_align": []}
+    for mname, motion in sorted(motions.items()):
+        is_val = mname in val_motions
+        pool = val_music if is_val else train_music
+        picks = rng.choice(len(pool), size=min(per_motion, len(pool)), replace=False)
+        for k in picks:
+            track = pool[int(k)]
+            music_len = len(track.audio) / 48000
+            w = warp_to_music(motion, track.beats, music_len)
+            if w is None:
+                log.info("%s on %s: too few beats match", mname, track.name)
+                continue
+            start = w.music_start
+            lead = min(MUSIC_LEAD_S, start)
+            s0, s1 = int((start - lead) * 48000), int((start + w.motion.duration) * 48000)
+            beats_rel = track.beats[(track.beats >= start) & (track.beats < start +
+                                                             w.motion.duration)] - start
+            report["warped_beat_align"].append(pairing_beat_align(w.motion, beats_rel))
+            # Random pairing: the same motion, unwarped, on the same music at this start.
+            plain = motion.slice(0, min(len(motion), len(w.motion)))
+            report["random_beat_align"].append(pairing_beat_align(plain, beats_rel))
+            variants = [("", w.motion)] + ([("-mirror", w.motion.mirrored())] if mirror else [])
+            for suffix, mot in variants:
+                name = f"{mname}{suffix}--{track.name}"
+                save_npz(mot, out / f"{name}.npz")
+                with np.load(out / f"{name}.npz") as d:
+                    arrays = dict(d)
+                np.savez_compressed(out / f"{name}.npz", **arrays,
+                                    music_offset_s=np.float32(lead))
+                sf.write(out / f"{name}.wav", track.audio[s0:s1], 48000, subtype="PCM_16")
+                report["pairs"] += 1
+                if is_val:
+                    val_names.append(name)
+    (out / "splits").mkdir(exist_ok=True)
+    (out / "splits" / "val.txt").write_text("\n".join(val_names) + "\n")
+    summary = {"pairs": report["pairs"], "val_pairs": len(val_names),
+               "warped_beat_align": float(np.mean(report["warped_beat_align"])),
+               "random_beat_align": float(np.mean(report["random_beat_align"]))}
+    (out / "pairing.json").write_text(json.dumps(summary, indent=1))
+    return summary
