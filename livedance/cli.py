@@ -60,6 +60,14 @@ def cmd_convert(args: argparse.Namespace) -> int:
 def cmd_info(args: argparse.Namespace) -> int:
     from livedance.info import describe_file, format_info
 
+    if args.seeds:
+        from livedance.model.defaults import DEFAULT_SEED, seed_names
+
+        for name in seed_names():
+            print(name + (" (default)" if name == DEFAULT_SEED else ""))
+        return EXIT_OK
+    if not args.files:
+        raise LivedanceError("give FILE... (or --seeds)")
     for n, path in enumerate(args.files):
         info = describe_file(path)
         if args.json:
@@ -146,6 +154,20 @@ def cmd_bench(args: argparse.Namespace) -> int:
         res = run_bench(args.preset or None, quick=args.quick)
         print(json.dumps(res) if args.json else format_bench(res))
         return EXIT_OK
+    if args.target == "dancer":
+        from livedance.eval.report import dancer_report, format_report
+        from livedance.model.defaults import default_model_path
+
+        shared = _default_music_dir()
+        motion = Path(args.motion) if args.motion else (
+            shared.parents[1] / "data" / "motion" / "cmu_subject05" if shared else None)
+        if motion is None or not motion.is_dir():
+            raise InputError("give --motion DIR (the CMU subject 05 BVH folder)")
+        music = Path(args.music) if args.music else shared
+        res = dancer_report(args.model or default_model_path(), motion, music,
+                            live_stride=args.stride, quick=args.quick)
+        print(json.dumps(res) if args.json else format_report(res))
+        return EXIT_OK
     raise LivedanceError(f"unknown benchmark {args.target!r}")
 
 
@@ -189,9 +211,9 @@ def cmd_render(args: argparse.Namespace) -> int:
     from livedance.motion.files import load_motion, save_motion
     from livedance.motion.motion import SmplMotion
 
-    if not args.model:
-        raise LivedanceError("--model MODEL.onnx is required until a default model ships")
-    rt = FactRuntime(args.model)
+    from livedance.model.defaults import default_model_path, load_seed
+
+    rt = FactRuntime(args.model or default_model_path())
     cfg = rt.config
     feats = extract_features(args.music, 48000, cfg.fps)
     if len(feats) < cfg.audio_frames:
@@ -201,8 +223,10 @@ def cmd_render(args: argparse.Namespace) -> int:
                                                            int(args.duration * cfg.fps))
     if args.seed_motion:
         seed = load_motion(args.seed_motion, fps=cfg.fps).vector().astype("float32")
-    else:
+    elif args.seed == "standing":
         seed = neutral_seed(cfg.motion_frames)
+    else:
+        seed = load_seed(args.seed)
     vec = generate(rt, feats, seed, frames, stride=args.stride, alignment=args.alignment)
     motion = SmplMotion.from_vector(vec, fps=cfg.fps)
     save_motion(motion, args.out)
@@ -288,7 +312,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_convert)
 
     p = sub.add_parser("info", help="print what a motion, audio or model file holds")
-    p.add_argument("files", nargs="+", metavar="FILE")
+    p.add_argument("files", nargs="*", metavar="FILE")
+    p.add_argument("--seeds", action="store_true", help="list the named seed motions")
     p.add_argument("--json", action="store_true", help="one JSON object per file")
     p.set_defaults(func=cmd_info)
 
@@ -321,12 +346,18 @@ def build_parser() -> argparse.ArgumentParser:
                        description="features: per-frame extraction cost and beat-tracker "
                                    "accuracy against plain aubio and librosa. model: FACT "
                                    "step latency per preset (onnxruntime fp32/int8, torch "
-                                   "eager), sustainable fps per stride, weight sizes.")
-    p.add_argument("target", choices=("features", "model"))
+                                   "eager), sustainable fps per stride, weight sizes. dancer: "
+                                   "the quality report of a dancer model on held-out music "
+                                   "and motion, with baselines, long-run behaviour and "
+                                   "music-following.")
+    p.add_argument("target", choices=("features", "model", "dancer"))
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--quick", action="store_true", help="fewer, shorter clips")
     p.add_argument("--preset", action="append", metavar="NAME",
                    help="model presets to time (repeatable; default live and paper)")
+    p.add_argument("--model", metavar="MODEL.onnx", help="dancer: model (default: shipped)")
+    p.add_argument("--motion", metavar="DIR", help="dancer: CMU subject 05 BVH folder")
+    p.add_argument("--stride", type=int, default=4, help="dancer: the live stride")
     p.add_argument("--music", metavar="DIR", help="folder with the shared music "
                    "(default: ../shared/data/music next to the checkout)")
     p.set_defaults(func=cmd_bench)
@@ -387,9 +418,11 @@ def build_parser() -> argparse.ArgumentParser:
                                    "(--stride K keeps K).")
     p.add_argument("music", metavar="MUSIC_FILE")
     p.add_argument("--out", required=True, metavar="OUT.npz|OUT.bvh")
-    p.add_argument("--model", metavar="MODEL.onnx")
+    p.add_argument("--model", metavar="MODEL.onnx", help="default: the shipped model")
+    p.add_argument("--seed", metavar="NAME", help="named seed motion shipped with livedance "
+                   "(see `livedance info --seeds`), or 'standing'; default cmu05_02")
     p.add_argument("--seed-motion", metavar="FILE", help="motion file whose last frames "
-                   "seed the generation (default: a standing pose)")
+                   "seed the generation (overrides --seed)")
     p.add_argument("--duration", type=float, metavar="S", help="seconds (default: the music)")
     p.add_argument("--alignment", choices=("paper", "causal"),
                    help="music window alignment (default: the model's)")
