@@ -206,12 +206,11 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 def cmd_render(args: argparse.Namespace) -> int:
     from livedance.features.extractor import extract_features
+    from livedance.model.defaults import default_model_path, load_seed
     from livedance.model.generate import generate, neutral_seed
     from livedance.model.runtime import FactRuntime
     from livedance.motion.files import load_motion, save_motion
     from livedance.motion.motion import SmplMotion
-
-    from livedance.model.defaults import default_model_path, load_seed
 
     rt = FactRuntime(args.model or default_model_path())
     cfg = rt.config

@@ -91,7 +91,7 @@ def dancer_report(model: str | Path, motion_dir: Path, music_dir: Path | None,
     rows: dict[str, dict] = {}
     # Real dance on unrelated music (the paper's "random" row) and warped pairs (ceiling).
     rnd, rnd_beats, warped, warped_beats = [], [], [], []
-    for (name, audio, b), k in zip(music, range(len(music)), strict=True):
+    for (_, audio, b), k in zip(music, range(len(music)), strict=True):
         m = held_motion[k % len(held_motion)]
         rnd.append(m.joints())
         rnd_beats.append(b[b < m.duration])

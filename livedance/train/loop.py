@@ -166,7 +166,8 @@ def train(data: str | Path, cfg: FactConfig, out: str | Path, opts: TrainOptions
             el = time.monotonic() - t0
             rate = (step - start_step) / max(el, 1e-9)
             eta = (opts.steps - step) / max(rate, 1e-9)
-            rec = {"step": step, "loss": round(loss.item(), 5), "val": round(last_val, 5),
+            rec = {"step": step, "loss": round(loss.item(), 5),
+                   "val": None if math.isnan(last_val) else round(last_val, 5),
                    "lr": _lr(step, opts), "steps_per_s": round(rate, 2),
                    "elapsed_s": round(el, 1)}
             history.append(rec)
