@@ -274,6 +274,23 @@ def cmd_pairs(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_run(args: argparse.Namespace) -> int:
+    from livedance.engine.app import run_show
+
+    flags = []
+    if args.stride:
+        flags.append(f"model.stride={args.stride}")
+    cfg = load_cli_config(args, flags)
+    spec = args.input or ("demo" if cfg.audio.source == "demo" else
+                          f"file:{cfg.audio.file}" if cfg.audio.source == "file"
+                          else cfg.audio.device)
+    targets = args.osc or cfg.osc.targets
+    res = run_show(cfg, spec, args.model, targets, args.duration, quiet=args.quiet)
+    print(f"stopped after {res['ticks']} ticks; dropped {res['dropped_ticks']}, held "
+          f"{res['held']}, {res['model_steps']} model steps")
+    return EXIT_OK
+
+
 def _default_music_dir() -> Path | None:
     here = Path(__file__).resolve().parents[2] / "shared" / "data" / "music"
     return here if here.is_dir() else None
@@ -438,6 +455,25 @@ def build_parser() -> argparse.ArgumentParser:
                    "the generated files, for BeatAlign")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_eval)
+
+    for name, helptext in (("run", "run the live engine: audio in, poses out over OSC"),
+                           ("demo", "the main job on embedded defaults: demo music, the "
+                                    "shipped model, OSC to 127.0.0.1:9000")):
+        p = sub.add_parser(name, help=helptext,
+                           description=helptext + ". Ctrl-C or SIGTERM stops cleanly.")
+        p.add_argument("--input", metavar="NAME|file:PATH|demo[:GENRE]",
+                       default="demo" if name == "demo" else None,
+                       help="audio device name/index, a file, or the demo generator")
+        p.add_argument("--model", metavar="MODEL.onnx", help="default: the shipped model")
+        p.add_argument("--osc", action="append", metavar="HOST:PORT[/PROFILE]",
+                       help="OSC target (repeatable; profiles core, td, packed)")
+        p.add_argument("--stride", type=int, help="predicted frames kept per model step")
+        p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+        p.add_argument("--headless", action="store_true",
+                       help="no projection window (the renderer lands with its issue)")
+        p.add_argument("-q", "--quiet", action="store_true", help="no status line")
+        _add_config_args(p)
+        p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("config", help="print the effective configuration as TOML")
     _add_config_args(p)

@@ -1,0 +1,1 @@
+"""The live engine: scheduler (audio clock, model worker, output tick) and its outputs."""

@@ -1,0 +1,35 @@
+"""Outputs fed by the engine's tick: OSC (pose stream, events, 1 Hz status)."""
+
+from __future__ import annotations
+
+import time
+
+from livedance.engine.core import Pose
+from livedance.osc.sender import OscOut
+
+
+class OscOutput:
+    def __init__(self, osc: OscOut) -> None:
+        self.osc = osc
+        self.needs_euler = any(t.profile == "td" for t in osc.targets)
+        self._last_status = 0.0
+        self._ticks_at_status = 0
+
+    def __call__(self, pose: Pose, engine) -> None:  # noqa: ANN001 - Engine (circular)
+        ex = engine.ex
+        seconds = pose.frame / engine.fps
+        self.osc.send_pose(pose.frame, seconds, ex.beat.phase, pose.positions, pose.quats,
+                           pose.trans, pose.euler)
+        while engine.events:
+            address, types, args = engine.events.popleft()
+            self.osc.send_event(address, types, args)
+        now = time.monotonic()
+        if now - self._last_status >= 1.0:
+            st = engine.stats
+            fps = (st.ticks - self._ticks_at_status) / (now - self._last_status) \
+                if self._last_status else 0.0
+            latency = engine.latency_frames() * 1000.0 / engine.fps
+            ok = 1 if engine.motion.reseeds == 0 or engine.motion.steps > 0 else 0
+            self.osc.send_event("/livedance/status", "ffii", (fps, latency, st.dropped_ticks,
+                                                              ok))
+            self._last_status, self._ticks_at_status = now, st.ticks

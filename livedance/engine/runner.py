@@ -1,0 +1,222 @@
+"""The live engine: audio clock -> features -> FACT -> a 60 FPS pose stream.
+
+Three threads in real time:
+- audio: reads hops from the source (the master clock), runs the feature step, queues
+  beat/onset/level events, and hands the music window to the model thread when the
+  committed motion has reached the current frame;
+- model: runs a step when handed a window; a slow step never blocks anything else;
+- tick: every 1/fps s by the monotonic clock (drift-free schedule) takes the pose for
+  "now" on the audio clock plus the latency compensation (input latency + user offset),
+  holding the last pose if the forecast ran out, and hands it to the outputs.
+Offline (`run_offline`) does the same work in one thread, hop by hop, as fast as possible.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from livedance.engine.core import MotionState, Pose, pose_from_vector
+from livedance.features.extractor import FeatureExtractor
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Controls:
+    """What OSC/MIDI control can change while the show runs (values range-checked)."""
+
+    freeze: bool = False
+    energy: float = 1.0
+    latency_offset_ms: float = 0.0
+    stride: int = 4
+    reseed: bool = False
+    seed_name: str = ""
+
+
+@dataclass
+class Stats:
+    ticks: int = 0
+    dropped_ticks: int = 0  # ticks that came more than one period late
+    held_frames: int = 0  # ticks with no forecast (pose held)
+    model_overruns: int = 0  # steps that took longer than their stride's worth of time
+    tick_intervals_ms: deque = field(default_factory=lambda: deque(maxlen=36000))
+    step_ms: deque = field(default_factory=lambda: deque(maxlen=36000))
+    beats: int = 0
+
+
+Output = Callable[[Pose, "Engine"], None]
+
+
+class Engine:
+    def __init__(self, source, runtime, seed: np.ndarray, outputs: list[Output],
+                 fps: int = 60, stride: int = 4, input_latency_s: float = 0.0,
+                 seeds: dict[str, np.ndarray] | None = None) -> None:
+        self.source = source
+        self.runtime = runtime
+        self.fps = fps
+        cfg = runtime.config
+        runtime.check_features(fps)
+        self.ex = FeatureExtractor(source.sample_rate, fps, window_frames=cfg.audio_frames)
+        self.motion = MotionState(runtime, seed, stride)
+        self.outputs = outputs
+        self.controls = Controls(stride=stride)
+        self.stats = Stats()
+        self.events: deque = deque(maxlen=1000)  # (address, types, args) for the outputs
+        self.input_latency_s = input_latency_s
+        self.seeds = seeds or {}
+        self.audio_frame = -1
+        self._handoff: np.ndarray | None = None
+        self._handoff_frame = -1
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self._frozen: Pose | None = None
+
+    # -- shared steps --
+    def _audio_step(self, hop: np.ndarray) -> None:
+        ex = self.ex
+        ex.process(hop)
+        a = ex.info.index
+        if ex.beat.beat:
+            self.stats.beats += 1
+            self.events.append(("/livedance/beat", "if", (ex.beat.beat_index, ex.beat.bpm)))
+        if ex.info.onset:
+            self.events.append(("/livedance/onset", "f", (ex.frame[0],)))
+        self.events.append(("/livedance/audio/rms", "f", (ex.info.rms,)))
+        self.audio_frame = a
+
+    def _apply_controls(self) -> None:
+        c = self.controls
+        self.motion.stride = c.stride
+        if c.reseed:
+            c.reseed = False
+            seed = self.seeds.get(c.seed_name) if c.seed_name else None
+            self.motion.reseed(seed)
+
+    def latency_frames(self) -> int:
+        ms = self.input_latency_s * 1000 + self.controls.latency_offset_ms
+        return int(round(ms * self.fps / 1000))
+
+    def pose_now(self) -> Pose:
+        f = self.audio_frame + self.latency_frames()
+        if self.controls.freeze and self._frozen is not None:
+            return self._frozen
+        vec, held = self.motion.vector_at(f)
+        if held:
+            self.stats.held_frames += 1
+        pose = pose_from_vector(vec, f, held, self.controls.energy,
+                                want_euler=any(getattr(o, "needs_euler", False)
+                                               for o in self.outputs))
+        self._frozen = pose
+        return pose
+
+    def _emit(self, pose: Pose) -> None:
+        for out in self.outputs:
+            try:
+                out(pose, self)
+            except Exception:  # an output failing must not stop the show
+                log.exception("output %r failed", out)
+
+    def _model_step(self, window: np.ndarray, frame: int) -> None:
+        t0 = time.perf_counter()
+        try:
+            self.motion.step(window, frame)
+        except Exception:  # noqa: BLE001 - a failing step degrades, never stops
+            log.exception("model step failed; re-seeding")
+            self.motion.reseed()
+        dt = time.perf_counter() - t0
+        self.stats.step_ms.append(dt * 1000)
+        if dt > self.motion.stride / self.fps:
+            self.stats.model_overruns += 1
+
+    # -- offline: one thread, as fast as possible, deterministic --
+    def run_offline(self, max_frames: int | None = None) -> int:
+        hop = self.ex.hop
+        n = 0
+        with self.source:
+            while max_frames is None or n < max_frames:
+                block = self.source.read(hop)
+                if block is None:
+                    break
+                self._audio_step(block)
+                self._apply_controls()
+                while self.motion.needs_step(self.audio_frame):
+                    self._model_step(self.ex.window.view(), self.audio_frame)
+                self.stats.ticks += 1
+                self._emit(self.pose_now())
+                n += 1
+        return n
+
+    # -- real time: three threads --
+    def run(self, duration: float | None = None) -> None:
+        threads = [threading.Thread(target=self._audio_loop, name="livedance-audio",
+                                    daemon=True),
+                   threading.Thread(target=self._model_loop, name="livedance-model",
+                                    daemon=True)]
+        with self.source:
+            for t in threads:
+                t.start()
+            try:
+                self._tick_loop(duration)
+            finally:
+                self._stop.set()
+                self._wake.set()
+                for t in threads:
+                    t.join(timeout=5)
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def _audio_loop(self) -> None:
+        hop = self.ex.hop
+        while not self._stop.is_set():
+            block = self.source.read(hop, timeout=1.0)
+            if block is None:
+                self._stop.set()
+                break
+            self._audio_step(block)
+            if self.motion.needs_step(self.audio_frame) and self._handoff is None:
+                self._handoff = self.ex.window.view().copy()
+                self._handoff_frame = self.audio_frame
+                self._wake.set()
+
+    def _model_loop(self) -> None:
+        while not self._stop.is_set():
+            self._wake.wait(timeout=0.5)
+            self._wake.clear()
+            window = self._handoff
+            if window is None:
+                continue
+            self._apply_controls()
+            self._model_step(window, self._handoff_frame)
+            self._handoff = None
+
+    def _tick_loop(self, duration: float | None) -> None:
+        period = 1.0 / self.fps
+        start = time.monotonic()
+        k = 0
+        last = None
+        while not self._stop.is_set():
+            k += 1
+            target = start + k * period
+            now = time.monotonic()
+            if target > now:
+                time.sleep(target - now)
+            now = time.monotonic()
+            if now - target > period:  # late by more than a frame: skip ahead, count it
+                missed = int((now - target) / period)
+                self.stats.dropped_ticks += missed
+                k += missed
+            if last is not None:
+                self.stats.tick_intervals_ms.append((now - last) * 1000)
+            last = now
+            self.stats.ticks += 1
+            self._emit(self.pose_now())
+            if duration is not None and now - start >= duration:
+                break

@@ -1,0 +1,98 @@
+"""OSC out over UDP to any number of targets, each with a profile.
+
+A target that cannot be resolved or reached is reported and skipped; the show goes on.
+Each profile's datagrams are encoded once per frame and sent to all its targets from one
+non-blocking socket.
+"""
+
+from __future__ import annotations
+
+import logging
+import socket
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from livedance.errors import ConfigError
+from livedance.osc.encode import PROFILES, PoseEncoder, message
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Target:
+    host: str
+    port: int
+    profile: str = "core"
+    addr: tuple | None = None  # resolved socket address, None if unresolvable
+    errors: int = 0
+    last_warning: float = 0.0
+
+
+def parse_target(spec: str, default_profile: str = "core") -> Target:
+    """HOST:PORT, HOST:PORT:PROFILE or HOST:PORT/PROFILE."""
+    s = spec.strip().replace("/", ":")
+    parts = s.rsplit(":", 2) if s.count(":") >= 2 else s.rsplit(":", 1)
+    if len(parts) == 3 and parts[2] in PROFILES:
+        host, port, profile = parts
+    elif len(parts) == 2:
+        (host, port), profile = parts, default_profile
+    else:
+        raise ConfigError(f"OSC target {spec!r}: expected HOST:PORT[:PROFILE] with PROFILE "
+                          f"one of {', '.join(PROFILES)}")
+    try:
+        port_n = int(port)
+    except ValueError:
+        raise ConfigError(f"OSC target {spec!r}: port {port!r} is not a number") from None
+    if not 1 <= port_n <= 65535 or not host:
+        raise ConfigError(f"OSC target {spec!r}: expected a host and a port 1-65535")
+    return Target(host, port_n, profile)
+
+
+class OscOut:
+    def __init__(self, targets: list[Target]) -> None:
+        self.targets = targets
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setblocking(False)
+        self.encoders = {t.profile: PoseEncoder(t.profile) for t in targets}
+        self.sent = 0
+        for t in targets:
+            try:
+                info = socket.getaddrinfo(t.host, t.port, socket.AF_INET, socket.SOCK_DGRAM)
+                t.addr = info[0][4]
+            except OSError as exc:
+                log.warning("OSC target %s:%d cannot be resolved (%s); skipping it", t.host,
+                            t.port, exc)
+
+    def _send(self, t: Target, data: bytes | bytearray) -> None:
+        if t.addr is None:
+            return
+        try:
+            self.sock.sendto(data, t.addr)
+            self.sent += 1
+        except OSError as exc:  # unreachable, buffer full: report, never stop the show
+            t.errors += 1
+            now = time.monotonic()
+            if now - t.last_warning > 5.0:
+                t.last_warning = now
+                log.warning("OSC target %s:%d: %s (%d errors so far)", t.host, t.port, exc,
+                            t.errors)
+
+    def send_pose(self, frame: int, seconds: float, phase: float, positions: np.ndarray,
+                  quats: np.ndarray, trans: np.ndarray, euler: np.ndarray | None) -> None:
+        for profile, enc in self.encoders.items():
+            datagrams = enc.encode(frame, seconds, phase, positions, quats, trans,
+                                   euler if enc.needs_euler else None)
+            for t in self.targets:
+                if t.profile == profile:
+                    for d in datagrams:
+                        self._send(t, d)
+
+    def send_event(self, address: str, types: str, args: tuple) -> None:
+        data = message(address, types, args)
+        for t in self.targets:
+            self._send(t, data)
+
+    def close(self) -> None:
+        self.sock.close()
