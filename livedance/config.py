@@ -77,6 +77,9 @@ class OscConfig:
                       choices=("core", "td", "packed"))
     control_port: int = _f(9001, "UDP port for /livedance/ctl/... messages; 0 = off",
                            range=(0, 65535))
+    control_host: str = _f("127.0.0.1", "address the control port listens on (0.0.0.0 = "
+                           "all interfaces: an explicit choice)")
+    control_allow: list[str] = _f([], "sender addresses allowed to control; empty = any")
 
 
 @dataclass

@@ -84,3 +84,18 @@ def start_jackd(server: str) -> subprocess.Popen:
         assert time.monotonic() < deadline, f"jackd -n {server} did not come up"
         time.sleep(0.1)
     return proc
+
+
+@pytest.fixture(scope="session")
+def tiny_model(tmp_path_factory) -> Path:
+    """A tiny FACT with random weights, exported to ONNX (the live runtime's input)."""
+    import torch
+
+    from livedance.model.config import load_model_config
+    from livedance.model.export import export_onnx, identity_norm
+    from livedance.model.fact import FACT
+
+    torch.manual_seed(0)
+    cfg = load_model_config("tiny")
+    return export_onnx(FACT(cfg).eval(), identity_norm(cfg),
+                       tmp_path_factory.mktemp("tiny") / "tiny.onnx")[0]

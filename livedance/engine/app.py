@@ -51,8 +51,9 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
     eng, osc = build_engine(cfg, input_spec, model, targets)
     ctl = None
     if cfg.osc.control_port:
-        ctl = ControlServer(eng.controls, cfg.osc.control_port,
-                            seeds=list(eng.seeds)).start()
+        ctl = ControlServer(eng.controls, cfg.osc.control_port, host=cfg.osc.control_host,
+                            allow=cfg.osc.control_allow, seeds=list(eng.seeds),
+                            max_stride=eng.runtime.config.n_pred).start()
     stop = threading.Event()
 
     def on_signal(signum, frame) -> None:  # noqa: ANN001

@@ -61,7 +61,9 @@ class MotionState:
     def reseed(self, seed: np.ndarray | None = None) -> None:
         """Restart from a seed motion, placed where the dancer stands now."""
         s = np.array(seed[-self.m:] if seed is not None else self.seed, dtype=np.float32)
-        s[:, [0, 2]] += self.history[-1, [0, 2]] - s[-1, [0, 2]]
+        here = self.history[-1, [0, 2]]
+        if np.isfinite(here).all():
+            s[:, [0, 2]] += here - s[-1, [0, 2]]
         self.history = s
         self.tentative = self.tentative[:0]
         self.reseeds += 1
@@ -77,6 +79,7 @@ class MotionState:
         if not np.isfinite(pred).all() or np.abs(pred).max() > EXPLODE:
             log.warning("model output was not finite or exploded; re-seeding")
             self.reseed()
+            self.c = audio_frame  # the seed stands for "now"; the next hop tries again
             return
         trans, rots = from_motion_vector(pred)
         pred = to_motion_vector(trans, rots).astype(np.float32)

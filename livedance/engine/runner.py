@@ -146,7 +146,7 @@ class Engine:
                     break
                 self._audio_step(block)
                 self._apply_controls()
-                while self.motion.needs_step(self.audio_frame):
+                if self.motion.needs_step(self.audio_frame):  # one try per hop
                     self._model_step(self.ex.window.view(), self.audio_frame)
                 self.stats.ticks += 1
                 self._emit(self.pose_now())

@@ -1,0 +1,125 @@
+import threading
+import time
+
+import numpy as np
+import pytest
+import torch
+from pythonosc.dispatcher import Dispatcher
+from pythonosc.osc_server import ThreadingOSCUDPServer
+
+from livedance.audio.demo import DemoSource
+from livedance.engine.core import MotionState
+from livedance.engine.outputs import OscOutput
+from livedance.engine.runner import Engine
+from livedance.model.config import load_model_config
+from livedance.model.defaults import load_seed
+from livedance.model.export import export_onnx, identity_norm
+from livedance.model.fact import FACT
+from livedance.model.runtime import FactRuntime
+from livedance.osc.sender import OscOut, parse_target
+
+
+class Receiver:
+    def __init__(self):
+        self.msgs = []
+        d = Dispatcher()
+        d.set_default_handler(lambda a, *args: self.msgs.append((a, args)))
+        self.srv = ThreadingOSCUDPServer(("127.0.0.1", 0), d)
+        self.port = self.srv.server_address[1]
+        threading.Thread(target=self.srv.serve_forever, daemon=True).start()
+
+    def close(self):
+        self.srv.shutdown()
+        self.srv.server_close()
+
+    def addresses(self, prefix):
+        return [a for a, _ in self.msgs if a.startswith(prefix)]
+
+
+def collect(eng):
+    poses = []
+    eng.outputs.append(lambda pose, e: poses.append(pose))
+    return poses
+
+
+def test_offline_run_one_pose_per_hop_and_deterministic(tiny_model):
+    rt = FactRuntime(tiny_model)
+    runs = []
+    for _ in range(2):
+        eng = Engine(DemoSource("house", seed=2, realtime=False, seconds=3), rt, load_seed(),
+                     [], stride=4)
+        poses = collect(eng)
+        assert eng.run_offline() == 180
+        runs.append(np.array([p.positions for p in poses]))
+        assert eng.motion.steps >= 180 // 4 and eng.stats.held_frames == 0
+    assert np.array_equal(runs[0], runs[1])
+    assert np.isfinite(runs[0]).all()
+
+
+def test_stride_crossfade_has_no_pops(tiny_model):
+    rt = FactRuntime(tiny_model)
+    jumps = {}
+    for stride in (1, 8):
+        eng = Engine(DemoSource("funk", seed=3, realtime=False, seconds=4), rt, load_seed(),
+                     [], stride=stride)
+        poses = collect(eng)
+        eng.run_offline()
+        p = np.array([x.positions for x in poses])[30:]
+        jumps[stride] = np.abs(np.diff(p, axis=0)).max()
+    assert jumps[8] < 3 * jumps[1] + 0.02  # stride 8 no jumpier than stride 1 by much
+
+
+def test_nan_model_output_is_recovered_by_reseeding(tmp_path):
+    torch.manual_seed(0)
+    cfg = load_model_config("tiny")
+    model = FACT(cfg).eval()
+    with torch.no_grad():
+        model.head.bias.fill_(float("nan"))
+    path = export_onnx(model, identity_norm(cfg), tmp_path / "nan.onnx")[0]
+    eng = Engine(DemoSource("house", seed=4, realtime=False, seconds=2), FactRuntime(path),
+                 load_seed(), [], stride=4)
+    poses = collect(eng)
+    eng.run_offline()
+    assert eng.motion.reseeds > 0 and len(poses) == 120
+    assert all(np.isfinite(p.positions).all() for p in poses)
+
+
+def test_late_model_holds_the_pose_instead_of_stalling(tiny_model):
+    rt = FactRuntime(tiny_model)
+    state = MotionState(rt, load_seed(), stride=4)
+    music = np.zeros((rt.config.audio_frames, 35), np.float32)
+    state.step(music, 0)
+    vec, held = state.vector_at(100)  # far past the forecast
+    assert held and np.isfinite(vec).all()
+    state.step(music, 50)  # the model was late: history jumps to the audio clock
+    assert state.c == 54
+
+
+def test_realtime_engine_streams_osc_with_controls(tiny_model):
+    rx = Receiver()
+    rx_td = Receiver()
+    try:
+        osc = OscOut([parse_target(f"127.0.0.1:{rx.port}"),
+                      parse_target(f"127.0.0.1:{rx_td.port}/td"),
+                      parse_target("no-such-host.invalid:9000")])  # skipped, not fatal
+        eng = Engine(DemoSource("house", seed=5, realtime=True, bpm=120), FactRuntime(tiny_model),
+                     load_seed(), [OscOutput(osc)], stride=4)
+        eng.controls.energy = 0.5
+        threading.Timer(1.5, lambda: setattr(eng.controls, "freeze", True)).start()
+        eng.run(duration=4.0)
+        time.sleep(0.3)
+        st = eng.stats
+        assert 200 <= st.ticks <= 260  # ~60 per second
+        frames = [args for a, args in rx.msgs if a == "/livedance/frame"]
+        assert len(frames) >= 0.9 * 3 * st.ticks
+        assert rx.addresses("/livedance/beat") and rx.addresses("/livedance/status")
+        assert rx.addresses("/livedance/audio/rms")
+        assert len(rx_td.addresses("/livedance/p1/pelvis:tx")) >= 0.9 * st.ticks
+        # Frozen after 1.5 s: the last second of poses does not move.
+        pel = [args for a, args in rx.msgs if a == "/livedance/p1/left_wrist/pos"]
+        assert np.allclose(pel[-30], pel[-1])
+        iv = np.array(st.tick_intervals_ms)
+        assert np.median(iv) == pytest.approx(1000 / 60, abs=1.0)
+    finally:
+        rx.close()
+        rx_td.close()

@@ -1,0 +1,67 @@
+import subprocess
+import time
+
+import pytest
+
+from livedance.engine.runner import Controls
+from livedance.errors import LivedanceError
+from livedance.osc.control import ControlServer
+
+
+def oscsend(port, *args):
+    subprocess.run(["oscsend", "localhost", str(port), *map(str, args)], check=True,
+                   timeout=10)
+
+
+def wait_for(pred, timeout=5.0):
+    t0 = time.monotonic()
+    while not pred():
+        assert time.monotonic() - t0 < timeout
+        time.sleep(0.02)
+
+
+def test_controls_from_liblo_oscsend():
+    c = Controls()
+    srv = ControlServer(c, 0, seeds=["cmu05_02", "cmu05_05"]).start()
+    try:
+        p = srv.port
+        oscsend(p, "/livedance/ctl/freeze", "i", 1)
+        oscsend(p, "/livedance/ctl/energy", "f", 1.5)
+        oscsend(p, "/livedance/ctl/stride", "i", 8)
+        oscsend(p, "/livedance/ctl/latency_offset_ms", "f", -25)
+        oscsend(p, "/livedance/ctl/seed", "s", "cmu05_05")
+        wait_for(lambda: srv.applied == 5)
+        assert c.freeze and c.energy == 1.5 and c.stride == 8
+        assert c.latency_offset_ms == -25.0 and c.seed_name == "cmu05_05" and c.reseed
+        # Malformed, out of range and unknown messages are ignored (and counted).
+        oscsend(p, "/livedance/ctl/stride", "i", 99)
+        oscsend(p, "/livedance/ctl/energy", "s", "loud")
+        oscsend(p, "/livedance/ctl/seed", "s", "nope")
+        oscsend(p, "/livedance/ctl/explode", "i", 1)
+        oscsend(p, "/elsewhere", "i", 1)
+        wait_for(lambda: srv.ignored == 5)
+        assert c.stride == 8 and c.energy == 1.5 and c.seed_name == "cmu05_05"
+    finally:
+        srv.stop()
+
+
+def test_binds_localhost_by_default_and_port_in_use():
+    c = Controls()
+    srv = ControlServer(c, 0).start()
+    try:
+        assert srv.server.server_address[0] == "127.0.0.1"
+        with pytest.raises(LivedanceError, match="already in use"):
+            ControlServer(c, srv.port)
+    finally:
+        srv.stop()
+
+
+def test_allow_list_rejects_other_senders():
+    c = Controls()
+    srv = ControlServer(c, 0, allow=["10.1.2.3"]).start()
+    try:
+        oscsend(srv.port, "/livedance/ctl/freeze", "i", 1)
+        wait_for(lambda: srv.ignored == 1)
+        assert not c.freeze
+    finally:
+        srv.stop()
