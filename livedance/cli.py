@@ -154,6 +154,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
         res = run_bench(args.preset or None, quick=args.quick)
         print(json.dumps(res) if args.json else format_bench(res))
         return EXIT_OK
+    if args.target == "engine":
+        from livedance.engine.bench import format_bench, run_bench
+        from livedance.model.defaults import default_model_path
+
+        res = run_bench(Path(args.model) if args.model else default_model_path(),
+                        args.seconds, args.stride)
+        print(json.dumps(res) if args.json else format_bench(res))
+        return EXIT_OK
     if args.target == "dancer":
         from livedance.eval.report import dancer_report, format_report
         from livedance.model.defaults import default_model_path
@@ -362,18 +370,24 @@ def build_parser() -> argparse.ArgumentParser:
                        description="features: per-frame extraction cost and beat-tracker "
                                    "accuracy against plain aubio and librosa. model: FACT "
                                    "step latency per preset (onnxruntime fp32/int8, torch "
-                                   "eager), sustainable fps per stride, weight sizes. dancer: "
+                                   "eager), sustainable fps per stride, weight sizes. engine: "
+                                   "offline fps and a real-time run through the JACK input "
+                                   "(tick timing, drops, model steps, CPU, memory, audio-in "
+                                   "to OSC-out latency of clicks). dancer: "
                                    "the quality report of a dancer model on held-out music "
                                    "and motion, with baselines, long-run behaviour and "
                                    "music-following.")
-    p.add_argument("target", choices=("features", "model", "dancer"))
+    p.add_argument("target", choices=("features", "model", "engine", "dancer"))
+    p.add_argument("--seconds", type=float, default=30.0,
+                   help="engine: length of the real-time run (default 30)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--quick", action="store_true", help="fewer, shorter clips")
     p.add_argument("--preset", action="append", metavar="NAME",
                    help="model presets to time (repeatable; default live and paper)")
-    p.add_argument("--model", metavar="MODEL.onnx", help="dancer: model (default: shipped)")
+    p.add_argument("--model", metavar="MODEL.onnx",
+                   help="engine/dancer: model (default: the shipped one)")
     p.add_argument("--motion", metavar="DIR", help="dancer: CMU subject 05 BVH folder")
-    p.add_argument("--stride", type=int, default=4, help="dancer: the live stride")
+    p.add_argument("--stride", type=int, default=4, help="engine/dancer: the live stride")
     p.add_argument("--music", metavar="DIR", help="folder with the shared music "
                    "(default: ../shared/data/music next to the checkout)")
     p.set_defaults(func=cmd_bench)

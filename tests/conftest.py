@@ -43,8 +43,9 @@ def _isolated_home(tmp_path_factory: pytest.TempPathFactory) -> None:
 def _jack_up(server: str) -> bool:
     env = dict(os.environ, JACK_DEFAULT_SERVER=server)
     try:
-        return subprocess.run(["jack_wait", "-c"], env=env, capture_output=True,
-                              timeout=5).returncode == 0
+        out = subprocess.run(["jack_wait", "-c"], env=env, capture_output=True, text=True,
+                             timeout=5).stdout
+        return out.strip() == "running"  # it exits 0 and prints "not running" otherwise
     except (OSError, subprocess.TimeoutExpired):
         return False
 

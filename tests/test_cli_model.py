@@ -81,3 +81,27 @@ def test_bench_model_json():
     assert set(r["max_fps"]) == {"1", "2", "5", "10", "20"}
     assert r["params"] > 0 and r["weights_mb"]["int8"] < r["weights_mb"]["fp32"]
     assert r["realtime_stride"] in (1, 2, 5, 10, 20)
+
+
+def test_bench_engine_json(jack_server, tiny_model):
+    res = json.loads(run("bench", "engine", "--model", tiny_model, "--seconds", "4",
+                         "--json").stdout)
+    r = res["realtime"]
+    assert {"fps", "tick_ms", "jitter_ms_p99", "dropped_ticks", "model_step_ms",
+            "cpu_percent", "rss_mb", "audio_to_osc_ms"} <= set(r)
+    assert 40 <= r["fps"] <= 65 and r["tick_ms"]["p50"] == pytest.approx(16.7, abs=2)
+    # Clicks played into the real input come out as OSC onsets, within a generous bound.
+    assert 0 < r["audio_to_osc_ms"]["p50"] < 200
+    assert res["offline"]["fps"] > 60
+
+
+def test_demo_and_run_commands(tiny_model):
+    proc = run("demo", "--model", tiny_model, "--duration", "2", "--osc", "127.0.0.1:9477",
+               "-q", "--set", "osc.control_port=0")
+    assert "stopped after" in proc.stdout
+    proc = run("run", "--input", "demo:funk", "--model", tiny_model, "--duration", "1.5",
+               "--osc", "127.0.0.1:9478/td", "-q", "--set", "osc.control_port=0")
+    assert "dropped" in proc.stdout
+    proc = run("run", "--input", "Nonexistent Interface", "--model", tiny_model,
+               "--duration", "1", "-q", "--set", "osc.control_port=0", check=False)
+    assert proc.returncode == 1 and "no input device matches" in proc.stderr

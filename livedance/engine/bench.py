@@ -1,0 +1,198 @@
+"""`livedance bench engine`: the whole engine, measured.
+
+- offline: a music file through the engine as fast as possible (frames per second).
+- realtime: a live run through a real audio input (the JACK dummy server: its own, or the
+  one JACK_DEFAULT_SERVER names), for `seconds`: tick interval p50/p99 and jitter, dropped
+  ticks, model step p50/p99, CPU use, memory at start and end, and the audio-in to OSC-out
+  latency measured end to end: an independent JACK client plays clicks into the input;
+  each click's time is the JACK cycle that carries it; an OSC receiver timestamps the
+  /livedance/onset message that leaves for it.
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+import shutil
+import subprocess
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _rss_mb() -> float:
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith("VmRSS:"):
+                return float(line.split()[1]) / 1024
+    return 0.0
+
+
+def _cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def _pct(x, q) -> float:
+    return round(float(np.percentile(np.asarray(x), q)), 2) if len(x) else 0.0
+
+
+def offline_fps(model: Path, seconds: float = 30.0, stride: int = 4) -> float:
+    import soundfile as sf
+
+    from livedance.audio.demo import DemoTrack
+    from livedance.audio.filesource import FileSource
+    from livedance.engine.runner import Engine
+    from livedance.model.defaults import load_seed
+    from livedance.model.runtime import FactRuntime
+
+    with tempfile.TemporaryDirectory() as td:
+        f = Path(td) / "music.wav"
+        sf.write(f, DemoTrack("house", seed=77).render(seconds)[0], 48000)
+        eng = Engine(FileSource(f, 48000), FactRuntime(model), load_seed(), [], stride=stride)
+        t0 = time.perf_counter()
+        n = eng.run_offline()
+        return round(n / (time.perf_counter() - t0), 1)
+
+
+def _jack_up(server: str) -> bool:
+    env = dict(os.environ, JACK_DEFAULT_SERVER=server)
+    out = subprocess.run(["jack_wait", "-c"], env=env, capture_output=True, text=True).stdout
+    return out.strip() == "running"  # it exits 0 and prints "not running" otherwise
+
+
+def realtime(model: Path, seconds: float = 30.0, stride: int = 4) -> dict:
+    from pythonosc.dispatcher import Dispatcher
+    from pythonosc.osc_server import ThreadingOSCUDPServer
+
+    server = os.environ.get("JACK_DEFAULT_SERVER", "")
+    jackd = None
+    if not server or not _jack_up(server):
+        if not shutil.which("jackd"):
+            return {"error": "no JACK server and no jackd to start (apt install jackd2)"}
+        server = "livedance_bench"
+        jackd = subprocess.Popen(["jackd", "-n", server, "--no-realtime", "-d", "dummy", "-r",
+                                  "48000", "-p", "256"], stdout=subprocess.DEVNULL,
+                                 stderr=subprocess.DEVNULL)
+        for _ in range(100):
+            if _jack_up(server):
+                break
+            time.sleep(0.1)
+    os.environ["JACK_DEFAULT_SERVER"] = server
+    onsets: list[float] = []
+    d = Dispatcher()
+    d.map("/livedance/onset", lambda *a: onsets.append(time.monotonic()))
+    rx = ThreadingOSCUDPServer(("127.0.0.1", 0), d)
+    threading.Thread(target=rx.serve_forever, daemon=True).start()
+    # The click player: a 4 ms noise burst every 0.6 s over a faint noise floor.
+    rng = np.random.default_rng(0)
+    every = int(0.6 * 48000)
+    click = (rng.uniform(-0.8, 0.8, int(0.004 * 48000))).astype(np.float32)
+    clicks: list[float] = []
+    try:
+        return _measure(model, seconds, stride, onsets, rx, clicks, every, click, rng)
+    finally:
+        rx.shutdown()
+        rx.server_close()
+        if jackd is not None:
+            jackd.terminate()
+            jackd.wait(10)
+
+
+def _measure(model, seconds, stride, onsets, rx, clicks, every, click, rng) -> dict:  # noqa: ANN001
+    import jack
+
+    from livedance.audio.device import DeviceSource
+    from livedance.engine.outputs import OscOutput
+    from livedance.engine.runner import Engine
+    from livedance.model.defaults import load_seed
+    from livedance.model.runtime import FactRuntime
+    from livedance.osc.sender import OscOut, parse_target
+
+    sr = 48000
+    client = jack.Client("livedance_bench_clicks", no_start_server=True)
+    port = client.outports.register("out")
+    state = {"pos": 0}
+
+    @client.set_process_callback
+    def process(frames: int) -> None:
+        buf = port.get_array()
+        buf[:] = rng.normal(0, 1e-3, frames).astype(np.float32)
+        p0 = state["pos"]
+        for k in range(frames):
+            phase = (p0 + k) % every
+            if phase < len(click):
+                buf[k] += click[phase]
+                if phase == 0:
+                    clicks.append(time.monotonic() + k / sr)
+        state["pos"] = p0 + frames
+
+    src = DeviceSource("system", 48000, 256)
+    osc = OscOut([parse_target(f"127.0.0.1:{rx.server_address[1]}")])
+    eng = Engine(src, FactRuntime(model), load_seed(), [OscOutput(osc)], stride=stride,
+                 input_latency_s=0.0)
+    rss0, cpu0, wall0 = _rss_mb(), _cpu_s(), time.monotonic()
+    result: dict = {}
+    try:
+        with client:
+            runner = threading.Thread(target=eng.run, args=(seconds,), daemon=True)
+            runner.start()
+            for _ in range(100):  # wait for the capture process's input port
+                ins = [p for p in client.get_ports(is_input=True, is_audio=True)
+                       if not p.name.startswith("system:")]
+                if ins:
+                    break
+                time.sleep(0.05)
+            for p in ins:
+                for c in client.get_all_connections(p):
+                    client.disconnect(c, p)
+                client.connect(port, p)
+            clicks.clear()  # only clicks that reach the input count
+            runner.join(seconds + 30)
+        cpu = (_cpu_s() - cpu0) / (time.monotonic() - wall0) * 100
+        lat = []
+        arr = np.array(onsets)
+        for t in clicks[2:]:
+            after = arr[(arr > t) & (arr < t + 0.3)]
+            if len(after):
+                lat.append((after[0] - t) * 1000)
+        st = eng.stats
+        iv = np.array(st.tick_intervals_ms)
+        period = 1000 / eng.fps
+        result = {"seconds": seconds, "fps": round(st.ticks / max(seconds, 1e-9), 2),
+                  "tick_ms": {"p50": _pct(iv, 50), "p99": _pct(iv, 99)},
+                  "jitter_ms_p99": _pct(np.abs(iv - period), 99),
+                  "dropped_ticks": int(st.dropped_ticks),
+                  "model_step_ms": {"p50": _pct(st.step_ms, 50), "p99": _pct(st.step_ms, 99)},
+                  "cpu_percent": round(cpu, 1),
+                  "rss_mb": {"start": round(rss0, 1), "end": round(_rss_mb(), 1)},
+                  "audio_to_osc_ms": {"p50": _pct(lat, 50), "p99": _pct(lat, 99)},
+                  "clicks_detected": f"{len(lat)}/{max(len(clicks) - 2, 0)}"}
+    finally:
+        osc.close()
+        if src.status().running:
+            src.stop()
+    return result
+
+
+def run_bench(model: Path, seconds: float = 30.0, stride: int = 4) -> dict:
+    return {"realtime": realtime(model, seconds, stride),
+            "offline": {"fps": offline_fps(model, min(seconds, 30.0), stride)}}
+
+
+def format_bench(res: dict) -> str:
+    r = res["realtime"]
+    if "error" in r:
+        head = f"realtime: {r['error']}"
+    else:
+        head = (f"realtime ({r['seconds']:.0f} s): {r['fps']} fps, tick p50 {r['tick_ms']['p50']}"
+                f" / p99 {r['tick_ms']['p99']} ms, jitter p99 {r['jitter_ms_p99']} ms, dropped "
+                f"{r['dropped_ticks']}, model step p50 {r['model_step_ms']['p50']} / p99 "
+                f"{r['model_step_ms']['p99']} ms, CPU {r['cpu_percent']} %, RSS "
+                f"{r['rss_mb']['start']} -> {r['rss_mb']['end']} MB, audio-in to OSC-out p50 "
+                f"{r['audio_to_osc_ms']['p50']} / p99 {r['audio_to_osc_ms']['p99']} ms "
+                f"({r['clicks_detected']} clicks)")
+    return head + f"\noffline: {res['offline']['fps']} frames/s"
