@@ -123,3 +123,43 @@ def test_realtime_engine_streams_osc_with_controls(tiny_model):
     finally:
         rx.close()
         rx_td.close()
+
+
+def test_demo_path_needs_no_portaudio_or_display(tiny_model):
+    import json
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, json\n"
+        "from livedance.config import Config\n"
+        "from livedance.engine.app import build_engine\n"
+        f"eng, osc = build_engine(Config(), 'demo', {str(tiny_model)!r}, ['127.0.0.1:9479'])\n"
+        "eng.run(duration=1.0)\n"
+        "print(json.dumps({m: m in sys.modules for m in "
+        "('sounddevice', 'moderngl', 'torch', 'jack')} | {'ticks': eng.stats.ticks}))\n")
+    env = {k: v for k, v in __import__("os").environ.items() if k != "DISPLAY"}
+    out = json.loads(subprocess.run([sys.executable, "-c", code], capture_output=True,
+                                    text=True, check=True, env=env, timeout=120).stdout)
+    assert out["ticks"] >= 50
+    assert not (out["sounddevice"] or out["moderngl"] or out["torch"] or out["jack"])
+
+
+def test_newer_model_format_is_refused_before_the_show(tiny_model, tmp_path):
+    import onnx
+
+    from livedance.errors import InputError
+
+    proto = onnx.load(str(tiny_model))
+    for p in proto.metadata_props:
+        if p.key == "livedance_format":
+            p.value = "99"
+    f = tmp_path / "future.onnx"
+    onnx.save(proto, str(f))
+    with pytest.raises(InputError, match="model format 99 is newer"):
+        FactRuntime(f)
+    plain = tmp_path / "plain.onnx"
+    del proto.metadata_props[:]
+    onnx.save(proto, str(plain))
+    with pytest.raises(InputError, match="not a livedance model"):
+        FactRuntime(plain)
