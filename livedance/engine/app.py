@@ -36,9 +36,8 @@ def build_engine(cfg: Config, input_spec: str, model: str | None, targets: list[
     source = open_source(input_spec, cfg.audio.sample_rate, realtime=realtime,
                          block_size=cfg.audio.block_size, channels=cfg.audio.channels or None)
     osc = OscOut([parse_target(t, cfg.osc.profile) for t in targets])
-    latency = getattr(source, "latency_s", 0.0)
     eng = Engine(source, rt, seed, [OscOutput(osc)], fps=cfg.engine.fps,
-                 stride=cfg.model.stride, input_latency_s=latency, seeds=seeds)
+                 stride=cfg.model.stride, seeds=seeds)
     eng.controls.latency_offset_ms = cfg.engine.latency_offset_ms
     eng.controls.energy = cfg.engine.energy
     return eng, osc

@@ -56,7 +56,7 @@ Output = Callable[[Pose, "Engine"], None]
 
 class Engine:
     def __init__(self, source, runtime, seed: np.ndarray, outputs: list[Output],
-                 fps: int = 60, stride: int = 4, input_latency_s: float = 0.0,
+                 fps: int = 60, stride: int = 4, input_latency_s: float | None = None,
                  seeds: dict[str, np.ndarray] | None = None) -> None:
         self.source = source
         self.runtime = runtime
@@ -100,7 +100,12 @@ class Engine:
             self.motion.reseed(seed)
 
     def latency_frames(self) -> int:
-        ms = self.input_latency_s * 1000 + self.controls.latency_offset_ms
+        """Latency compensation in frames: the input latency (given, or what the source
+        measured once open) plus the user's signed offset."""
+        measured = self.input_latency_s
+        if measured is None:
+            measured = float(getattr(self.source, "latency_s", 0.0))
+        ms = measured * 1000 + self.controls.latency_offset_ms
         return int(round(ms * self.fps / 1000))
 
     def pose_now(self) -> Pose:
