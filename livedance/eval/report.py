@@ -31,10 +31,23 @@ def _features(audio: np.ndarray) -> np.ndarray:
 
 def _generate(runtime, feats: np.ndarray, seed: np.ndarray, frames: int,
               stride: int) -> np.ndarray:
-    from livedance.model.generate import generate
+    """Stride 1: the paper's loop (`livedance.model.generate`). Stride > 1: exactly what
+    the live engine does (its MotionState: forecast, stride, crossfades)."""
+    if stride == 1:
+        from livedance.model.generate import generate
 
-    vec = generate(runtime, feats, seed, frames, stride=stride)
-    return SmplMotion.from_vector(vec, FPS).joints()
+        vec = generate(runtime, feats, seed, frames, stride=1)
+        return SmplMotion.from_vector(vec, FPS).joints()
+    from livedance.engine.core import MotionState
+    from livedance.train.data import audio_window
+
+    state = MotionState(runtime, seed, stride)
+    out = np.empty((frames, runtime.config.motion_dim), np.float32)
+    for a in range(frames):
+        if state.needs_step(a):
+            state.step(audio_window(feats, a, runtime.config, "causal"), a)
+        out[a] = state.vector_at(a)[0]
+    return SmplMotion.from_vector(out, FPS).joints()
 
 
 def _untrained(cfg, tmp: Path) -> Path:
