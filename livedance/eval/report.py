@@ -128,7 +128,8 @@ def dancer_report(model: str | Path, motion_dir: Path, music_dir: Path | None,
     out = {"model": str(model), "seconds": seconds, "held_out_music": [n for n, _, _ in music],
            "table": rows}
     out["long_run"] = long_run(rt, seed, real, live_stride, 60.0 if quick else 600.0)
-    out["music_following"] = music_following(rt, seed, live_stride, 20.0 if quick else 40.0)
+    out["music_following"] = music_following(rt, seed, live_stride, 20.0 if quick else 40.0,
+                                             real)
     return out
 
 
@@ -164,7 +165,8 @@ def long_run(rt, seed: np.ndarray, real: list[np.ndarray], stride: int,
             "bone_length_max_std_m": round(float(bones.std(axis=0).max()), 6)}
 
 
-def music_following(rt, seed: np.ndarray, stride: int, seconds: float) -> dict:
+def music_following(rt, seed: np.ndarray, stride: int, seconds: float,
+                    real: list[np.ndarray]) -> dict:
     from livedance.audio.demo import DemoTrack
 
     frames = int(seconds * FPS)
@@ -174,9 +176,9 @@ def music_following(rt, seed: np.ndarray, stride: int, seconds: float) -> dict:
     j1 = _generate(rt, _features(a1), seed, frames, stride)
     j2 = _generate(rt, _features(a2), seed, frames, stride)
     j3 = _generate(rt, _features(a3), seed, frames, stride)
-    # The same seed on different music: how far apart the dances are (Dist_k, Dist_g of
-    # the pair) against the spread of real dance clips.
-    diff = evaluate([j1, j3], [j1, j3])
+    # The same seed on different music: how far apart the two dances are (Dist_k, Dist_g,
+    # normalised by real dance like the table; real clips are about 11 / 5 apart).
+    diff = evaluate([j1, j3], real)
     rate1 = len(motion_beats(j1)) / seconds * 60
     rate2 = len(motion_beats(j2)) / seconds * 60
     kb = motion_beats(j1)
