@@ -11,11 +11,16 @@ from livedance.errors import InputError
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 DEFAULT_MODEL = DATA / "default.onnx"
+# The int8 copy is within the documented tolerance and about 1.7x faster: the live
+# default. The fp32 file stays for reference and offline use (--model).
+DEFAULT_MODEL_INT8 = DATA / "default.int8.onnx"
 SEEDS = DATA / "seeds.npz"
 DEFAULT_SEED = "cmu05_02"
 
 
 def default_model_path() -> Path:
+    if DEFAULT_MODEL_INT8.exists():
+        return DEFAULT_MODEL_INT8
     if not DEFAULT_MODEL.exists():
         raise InputError(f"the default model {DEFAULT_MODEL} is missing from this install; "
                          "give --model MODEL.onnx")
