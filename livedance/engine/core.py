@@ -120,7 +120,8 @@ class MotionState:
 
 def pose_from_vector(vec: np.ndarray, frame: int, held: bool, energy: float = 1.0,
                      want_euler: bool = False) -> Pose:
-    trans, rots = from_motion_vector(vec[None])
+    # Forecast vectors are already projected onto rotations: no SVD on the tick.
+    trans, rots = from_motion_vector(vec[None], project=False)
     if abs(energy - 1.0) > 1e-6:  # scale each joint's rotation away from rest (not root)
         q = matrix_to_quaternion(rots[0, 1:])
         ident = np.zeros_like(q)

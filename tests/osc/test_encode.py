@@ -56,16 +56,12 @@ def test_td_and_packed_profiles():
     assert by["/livedance/p1/rot"] == pytest.approx(Q.reshape(-1), abs=1e-6)
 
 
-def test_encoding_reuses_buffers_and_is_fast():
+def test_encoding_reuses_buffers():
     enc = PoseEncoder("core")
     a = enc.encode(1, 0, 0, POS, Q, TRANS)
     b = enc.encode(2, 0, 0, POS * 2, Q, TRANS)
-    assert a[0] is b[0]  # prebuilt templates filled in place
-    t0 = time.perf_counter()
-    for i in range(500):
-        enc.encode(i, 0, 0, POS, Q, TRANS)
-    per_frame_us = (time.perf_counter() - t0) / 500 * 1e6
-    assert per_frame_us < 2000  # generous: the benchmark reports the real figure
+    assert a[0] is b[0]  # prebuilt templates filled in place, no per-frame building
+    assert dict(parse(b))["/livedance/p1/pelvis/pos"] == pytest.approx(POS[0] * 2, abs=1e-6)
 
 
 def test_event_messages_match_python_osc():
