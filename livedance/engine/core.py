@@ -17,7 +17,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from livedance.motion.kinematics import forward_kinematics
-from livedance.motion.rotations import matrix_to_euler, matrix_to_quaternion, slerp
+from livedance.motion.rotations import (
+    matrix_to_euler,
+    matrix_to_quaternion,
+    quaternion_to_matrix,
+    slerp,
+)
 from livedance.motion.vector import from_motion_vector, to_motion_vector
 
 log = logging.getLogger(__name__)
@@ -126,8 +131,6 @@ def pose_from_vector(vec: np.ndarray, frame: int, held: bool, energy: float = 1.
         q = matrix_to_quaternion(rots[0, 1:])
         ident = np.zeros_like(q)
         ident[:, 3] = 1.0
-        from livedance.motion.rotations import quaternion_to_matrix
-
         rots = rots.copy()
         rots[0, 1:] = quaternion_to_matrix(slerp(ident, q, energy))
     pos, _ = forward_kinematics(rots, trans)

@@ -77,6 +77,11 @@ class Engine:
         self._wake = threading.Event()
         self._stop = threading.Event()
         self._frozen: Pose | None = None
+        self._want_euler = False
+
+    def _prepare(self) -> None:
+        # Decided once per run, not on every tick: does any output need Euler angles?
+        self._want_euler = any(getattr(o, "needs_euler", False) for o in self.outputs)
 
     # -- shared steps --
     def _audio_step(self, hop: np.ndarray) -> None:
@@ -116,8 +121,7 @@ class Engine:
         if held:
             self.stats.held_frames += 1
         pose = pose_from_vector(vec, f, held, self.controls.energy,
-                                want_euler=any(getattr(o, "needs_euler", False)
-                                               for o in self.outputs))
+                                want_euler=self._want_euler)
         self._frozen = pose
         return pose
 
@@ -144,6 +148,7 @@ class Engine:
     def run_offline(self, max_frames: int | None = None) -> int:
         hop = self.ex.hop
         n = 0
+        self._prepare()
         with self.source:
             while max_frames is None or n < max_frames:
                 block = self.source.read(hop)
@@ -160,6 +165,7 @@ class Engine:
 
     # -- real time: three threads --
     def run(self, duration: float | None = None) -> None:
+        self._prepare()
         threads = [threading.Thread(target=self._audio_loop, name="livedance-audio",
                                     daemon=True),
                    threading.Thread(target=self._model_loop, name="livedance-model",
