@@ -1,0 +1,376 @@
+"""StageRenderer: draws one frame of the stage (dancer, floor with contact shadows, beat
+ring, trails, HUD) into any moderngl framebuffer, through a 4x MSAA buffer, with the
+keystone warp and master dimmer as an output pass when they are not the identity."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from livedance.render import body
+from livedance.render.camera import CameraRig, view_proj
+from livedance.render.keystone import Keystone, warp_matrix
+from livedance.render.shaders import ShaderLibrary
+from livedance.render.themes import theme
+
+ACCENT_DECAY = 6.0  # 1/s: how fast a beat flash fades
+GL_CLIP_DISTANCE0 = 0x3000
+SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software")
+
+
+def default_samples(ctx) -> int:  # noqa: ANN001
+    """4x MSAA on a GPU. On a software rasteriser (Mesa llvmpipe) 4x MSAA costs 3x the frame
+    time at 1080p (measured 92 -> 29 FPS), so there the body's silhouette and the grid are
+    anti-aliased in their shaders instead."""
+    name = ctx.info.get("GL_RENDERER", "").lower()
+    return 0 if any(s in name for s in SOFTWARE_RENDERERS) else 4
+
+
+@dataclass
+class StageFrame:
+    """What one rendered frame shows: the pose and what the HUD and accents need."""
+
+    positions: np.ndarray  # (24, 3) metres
+    beat_phase: float = 0.0  # 0..1 since the last beat
+    bpm: float = 0.0
+    fps: float = 0.0  # engine output rate (HUD)
+    latency_ms: float = 0.0
+    level: float = 0.0  # input RMS
+    time: float = 0.0  # seconds (camera orbit)
+
+
+@dataclass
+class StageSettings:
+    """What the operator changes live (keys, OSC, MIDI)."""
+
+    theme: str = "neon"
+    camera: str = "front"
+    beat_accents: bool = True
+    trail_length: int = 0
+    hud: bool = False
+    dimmer: float = 1.0
+    blackout: bool = False
+    orbit: float = 0.0  # extra camera azimuth, radians
+    keystone: list[float] = field(default_factory=lambda: [0.0, 0.0, 1.0, 0.0, 1.0, 1.0,
+                                                           0.0, 1.0])
+
+
+def _set(prog, name: str, value) -> None:  # noqa: ANN001
+    # A uniform an edited shader no longer uses is optimised away: skip it, do not fail.
+    u = prog.get(name, None)
+    if u is not None:
+        u.value = value
+
+
+def _write(prog, name: str, data: bytes) -> None:  # noqa: ANN001
+    u = prog.get(name, None)
+    if u is not None:
+        u.write(data)
+
+
+class StageRenderer:
+    def __init__(self, ctx, size: tuple[int, int], settings: StageSettings | None = None,  # noqa: ANN001
+                 shader_dir=None, samples: int | None = None) -> None:  # noqa: ANN001
+        import moderngl
+
+        self.ctx = ctx
+        self.settings = settings or StageSettings()
+        theme(self.settings.theme)
+        self.shaders = ShaderLibrary(ctx, shader_dir)
+        self.rig = CameraRig(self.settings.camera)
+        self.keystone = Keystone(self.settings.keystone)
+        if samples is None:
+            samples = default_samples(ctx)
+        self.samples = max(0, min(int(samples), ctx.max_samples))
+        self._mgl = moderngl
+        verts, idx = body.capsule_mesh()
+        self._mesh_vbo = ctx.buffer(verts.tobytes())
+        self._mesh_ibo = ctx.buffer(idx.astype("i4").tobytes())
+        self._seg = np.empty((body.N_SEGMENTS, 8), np.float32)
+        self._seg_vbo = ctx.buffer(reserve=self._seg.nbytes, dynamic=True)
+        self._floor_vbo = ctx.buffer(np.array([-1, -1, 1, -1, -1, 1, 1, 1], "f4").tobytes())
+        self._corner_vbo = ctx.buffer(np.array([-1, -1, 1, -1, -1, 1, 1, 1], "f4").tobytes())
+        self._decals = np.zeros((len(body.SHADOW_JOINTS), 4), np.float32)
+        self._decal_vbo = ctx.buffer(reserve=self._decals.nbytes, dynamic=True)
+        self._ring_vbo = ctx.buffer(reserve=16, dynamic=True)
+        self._quad_vbo = ctx.buffer(np.array([0, 0, 1, 0, 0, 1, 1, 1], "f4").tobytes())
+        self._trail_cap = 600
+        n_tr = len(body.TRAIL_JOINTS)
+        self._trail_hist = np.zeros((self._trail_cap, n_tr, 3), np.float32)
+        self._trail_n = 0
+        self._trail_vbo = ctx.buffer(reserve=n_tr * self._trail_cap * 2 * 4 * 4, dynamic=True)
+        self._hud_vbo = ctx.buffer(reserve=256 * 3 * 4, dynamic=True)
+        self._font = None
+        self._vaos: dict[str, object] = {}
+        self._last_t: float | None = None
+        self._accent = 0.0
+        self._last_phase = 1.0
+        self._ring = -1.0
+        self.size = (0, 0)
+        self._msaa = None
+        self._warp_for: list[float] | None = None
+        self._warp = b""
+        self.resize(size)
+
+    # -- resources --
+    def resize(self, size: tuple[int, int]) -> None:
+        w, h = int(size[0]), int(size[1])
+        if (w, h) == self.size:
+            return
+        if self._msaa is not None:
+            self._msaa.release()
+            self._msaa = None
+        ctx = self.ctx
+        if self.samples > 1:
+            self._msaa = ctx.framebuffer(
+                color_attachments=[ctx.renderbuffer((w, h), 4, samples=self.samples)],
+                depth_attachment=ctx.depth_renderbuffer((w, h), samples=self.samples))
+        self.size = (w, h)
+
+    def _warp_bytes(self) -> bytes:
+        if self._warp_for != self.keystone.corners:
+            self._warp_for = list(self.keystone.corners)
+            self._warp = warp_matrix(self.keystone.corners).T.astype("f4").tobytes()
+        return self._warp
+
+    def _vao(self, name: str):
+        prog = self.shaders.get("decal" if name == "ring" else name)
+        cached = self._vaos.get(name)
+        if cached is not None and cached[0] is prog:
+            return prog, cached[1]
+        ctx = self.ctx
+        if name == "body":
+            vao = ctx.vertex_array(prog, [(self._mesh_vbo, "3f 3f", "in_pos", "in_normal"),
+                                          (self._seg_vbo, "3f 3f 2f/i", "in_a", "in_b", "in_r")],
+                                   index_buffer=self._mesh_ibo)
+        elif name == "floor":
+            vao = ctx.vertex_array(prog, [(self._floor_vbo, "2f", "in_xz")])
+        elif name in ("decal", "ring"):
+            vbo = self._decal_vbo if name == "decal" else self._ring_vbo
+            vao = ctx.vertex_array(prog, [(self._corner_vbo, "2f", "in_corner"),
+                                          (vbo, "4f/i", "in_decal")])
+        elif name == "trail":
+            vao = ctx.vertex_array(prog, [(self._trail_vbo, "3f 1f", "in_pos", "in_alpha")])
+        elif name == "hud":
+            vao = ctx.vertex_array(prog, [(self._quad_vbo, "2f", "in_corner"),
+                                          (self._hud_vbo, "2f 1f/i", "in_cell", "in_glyph")])
+        else:
+            raise KeyError(name)
+        self._vaos[name] = (prog, vao)
+        return prog, vao
+
+    def set_theme(self, name: str) -> None:
+        theme(name)
+        self.settings.theme = name
+
+    # -- drawing --
+    def _update_accent(self, frame: StageFrame, dt: float) -> None:
+        if not self.settings.beat_accents:
+            self._accent, self._ring = 0.0, -1.0
+            return
+        if frame.beat_phase < self._last_phase - 0.5:  # the phase wrapped: a beat
+            self._accent = 1.0
+            self._ring = 0.0
+        self._last_phase = frame.beat_phase
+        self._accent *= math.exp(-ACCENT_DECAY * dt)
+        if self._ring >= 0.0:
+            self._ring += dt * 1.5
+            if self._ring > 1.0:
+                self._ring = -1.0
+
+    def _update_trails(self, p: np.ndarray) -> int:
+        n = self.settings.trail_length
+        if n <= 1:
+            self._trail_n = 0
+            return 0
+        n = min(n, self._trail_cap)
+        self._trail_hist = np.roll(self._trail_hist, 1, axis=0)
+        self._trail_hist[0] = p[body.TRAIL_JOINTS]
+        self._trail_n = min(self._trail_n + 1, n)
+        return self._trail_n
+
+    def _trail_ribbons(self, eye: np.ndarray, n: int) -> int:
+        pts = self._trail_hist[:n].transpose(1, 0, 2)  # (joints, n, 3)
+        tang = np.gradient(pts, axis=1)
+        view = eye[None, None, :].astype(np.float32) - pts
+        side = np.cross(tang, view)
+        norm = np.linalg.norm(side, axis=-1, keepdims=True)
+        side = side / np.maximum(norm, 1e-6)
+        age = np.linspace(1.0, 0.0, n, dtype=np.float32)
+        width = (0.035 * age)[None, :, None]
+        verts = np.empty((pts.shape[0], n, 2, 4), np.float32)
+        verts[:, :, 0, :3] = pts + side * width
+        verts[:, :, 1, :3] = pts - side * width
+        verts[:, :, :, 3] = (age ** 1.5 * 0.8)[None, :, None]
+        self._trail_vbo.write(verts.tobytes())
+        return n * 2
+
+    def draw(self, frame: StageFrame, target, dt: float | None = None) -> None:  # noqa: ANN001
+        """Render `frame` into `target` (a moderngl Framebuffer the size of the renderer)."""
+        ctx, mgl, s = self.ctx, self._mgl, self.settings
+        now = time.perf_counter()
+        if dt is None:
+            dt = 0.0 if self._last_t is None else min(now - self._last_t, 0.25)
+        self._last_t = now
+        col = theme(s.theme)
+        p = np.asarray(frame.positions, np.float32)
+        if not np.all(np.isfinite(p)):
+            p = np.nan_to_num(p, nan=0.0, posinf=0.0, neginf=0.0)
+        self._update_accent(frame, dt)
+        n_trail = self._update_trails(p)
+        if s.blackout:
+            target.use()
+            target.clear(0.0, 0.0, 0.0, 1.0)
+            return
+        self.rig.preset, self.rig.orbit = s.camera, s.orbit
+        view = self.rig.update(p[0], frame.time, dt)
+        w, h = self.size
+        vp, eye = view_proj(view, self.rig.target, w / h)
+        vp_bytes = vp.T.astype("f4").tobytes()
+        accent = self._accent
+
+        fbo = self._msaa if self._msaa is not None else target
+        fbo.use()
+        fbo.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
+        ctx.enable(mgl.DEPTH_TEST)
+        warp = self._warp_bytes()
+        dimmer = float(max(0.0, min(1.0, s.dimmer)))
+        for i in range(4):
+            ctx.enable_direct(GL_CLIP_DISTANCE0 + i)
+        ctx.disable(mgl.BLEND)
+        # floor
+        prog, vao = self._vao("floor")
+        _write(prog, "u_view_proj", vp_bytes)
+        _write(prog, "u_warp", warp)
+        _set(prog, "u_dimmer", dimmer)
+        centre = self.rig.target[[0, 2]]
+        _set(prog, "u_centre", (float(centre[0]), float(centre[1])))
+        _set(prog, "u_extent", 9.0)
+        _set(prog, "u_grid", col["grid"])
+        _set(prog, "u_root", (float(p[0, 0]), float(p[0, 2])))
+        vao.render(mgl.TRIANGLE_STRIP)
+        # decals: contact shadows (darken), then the beat ring (add); no depth test, they
+        # lie on the floor and the body drawn next covers them
+        ctx.disable(mgl.DEPTH_TEST)
+        ctx.enable(mgl.BLEND)
+        prog, vao = self._vao("decal")
+        _write(prog, "u_view_proj", vp_bytes)
+        _write(prog, "u_warp", warp)
+        _set(prog, "u_dimmer", dimmer)
+        _set(prog, "u_rim", col["rim"])
+        sj = p[body.SHADOW_JOINTS]
+        h = np.maximum(sj[:, 1], 0.0)
+        dec = self._decals
+        dec[:, 0], dec[:, 1] = sj[:, 0], sj[:, 2]
+        dec[:, 2] = body.SHADOW_RADII * (1.0 + 2.0 * h)
+        dec[:, 3] = 0.85 / (1.0 + 4.0 * h)
+        self._decal_vbo.write(dec.tobytes())
+        ctx.blend_func = mgl.ZERO, mgl.ONE_MINUS_SRC_ALPHA
+        _set(prog, "u_mode", 0)
+        vao.render(mgl.TRIANGLE_STRIP, instances=len(dec))
+        if self._ring >= 0.0:
+            prog, vao = self._vao("ring")
+            _write(prog, "u_view_proj", vp_bytes)
+            _write(prog, "u_warp", warp)
+            _set(prog, "u_dimmer", dimmer)
+            _set(prog, "u_rim", col["rim"])
+            ring = np.array([p[0, 0], p[0, 2], 0.5 + 2.7 * self._ring,
+                             0.8 * (1.0 - self._ring)], np.float32)
+            self._ring_vbo.write(ring.tobytes())
+            ctx.blend_func = mgl.ONE, mgl.ONE
+            _set(prog, "u_mode", 1)
+            _set(prog, "u_ring_width", 0.04)
+            vao.render(mgl.TRIANGLE_STRIP, instances=1)
+        ctx.disable(mgl.BLEND)
+        ctx.enable(mgl.DEPTH_TEST)
+        # body
+        prog, vao = self._vao("body")
+        _write(prog, "u_view_proj", vp_bytes)
+        _write(prog, "u_warp", warp)
+        _set(prog, "u_dimmer", dimmer)
+        _set(prog, "u_eye", tuple(float(x) for x in eye))
+        _set(prog, "u_body", col["body"])
+        _set(prog, "u_rim", col["rim"])
+        _set(prog, "u_accent", float(accent))
+        _set(prog, "u_edge_aa", 0.0 if self.samples > 1 else 1.0)
+        if self.samples <= 1:  # silhouette anti-aliasing by blending the edge pixels
+            ctx.enable(mgl.BLEND)
+            ctx.blend_func = mgl.SRC_ALPHA, mgl.ONE_MINUS_SRC_ALPHA
+        self._seg_vbo.write(body.segments(p, self._seg).tobytes())
+        vao.render(mgl.TRIANGLES, instances=body.N_SEGMENTS)
+        ctx.disable(mgl.BLEND)
+        # trails (additive, after the opaque scene)
+        if n_trail > 1:
+            nv = self._trail_ribbons(eye, n_trail)
+            prog, vao = self._vao("trail")
+            _write(prog, "u_view_proj", vp_bytes)
+            _write(prog, "u_warp", warp)
+            _set(prog, "u_dimmer", dimmer)
+            _set(prog, "u_rim", col["rim"])
+            ctx.enable(mgl.BLEND)
+            ctx.blend_func = mgl.ONE, mgl.ONE
+            ctx.depth_mask = False
+            for j in range(len(body.TRAIL_JOINTS)):
+                vao.render(mgl.TRIANGLE_STRIP, vertices=nv, first=j * nv)
+            ctx.depth_mask = True
+            ctx.disable(mgl.BLEND)
+        ctx.disable(mgl.DEPTH_TEST)
+        for i in range(4):
+            ctx.disable_direct(GL_CLIP_DISTANCE0 + i)
+        if fbo is not target:  # resolve the MSAA buffer into the output
+            ctx.copy_framebuffer(target, fbo)
+            target.use()
+        if s.hud:
+            self._draw_hud(frame, target)
+
+    # -- HUD --
+    def _load_font(self):
+        import json
+        from pathlib import Path
+
+        import moderngl_window
+        from PIL import Image
+
+        base = Path(moderngl_window.__file__).parent / "text" / "bitmapped" / "bitmapped"
+        meta = json.loads((base / "text" / "meta.json").read_text())
+        img = np.asarray(Image.open(base / "textures" / "VeraMono.png").convert("RGBA"))
+        cw, ch, n = meta["character_width"], meta["character_height"], meta["characters"]
+        alpha = np.ascontiguousarray(img[:, :, 3] if img[:, :, 3].min() < 255 else img[:, :, 0])
+        tex = self.ctx.texture_array((cw, ch, n), 1, alpha.tobytes())
+        tex.build_mipmaps()
+        table = {}
+        k = 0
+        for r in meta["character_ranges"]:
+            for code in range(r["min"], r["max"] + 1):
+                table[chr(code)] = k
+                k += 1
+        self._font = (tex, table, cw / ch)
+
+    def _draw_hud(self, frame: StageFrame, target) -> None:  # noqa: ANN001
+        if self._font is None:
+            self._load_font()
+        tex, table, aspect = self._font
+        text = (f"fps {frame.fps:5.1f}  bpm {frame.bpm:5.1f}  latency {frame.latency_ms:4.0f} ms"
+                f"  level {20 * math.log10(max(frame.level, 1e-5)):5.1f} dB")[:256]
+        cells = np.array([(i, 0, table.get(c, table[" "])) for i, c in enumerate(text)], "f4")
+        self._hud_vbo.write(cells.tobytes())
+        prog, vao = self._vao("hud")
+        h = max(14.0, self.size[1] / 40)
+        _set(prog, "u_origin", (h * 0.6, h * 0.5))
+        _set(prog, "u_char", (h * aspect, h))
+        _set(prog, "u_screen", (float(self.size[0]), float(self.size[1])))
+        _set(prog, "u_color", (0.9, 0.9, 0.9))
+        tex.use(1)
+        _set(prog, "u_font", 1)
+        self.ctx.enable(self._mgl.BLEND)
+        self.ctx.blend_func = self._mgl.SRC_ALPHA, self._mgl.ONE_MINUS_SRC_ALPHA
+        vao.render(self._mgl.TRIANGLE_STRIP, instances=len(cells))
+        self.ctx.disable(self._mgl.BLEND)
+
+    def release(self) -> None:
+        for _, vao in self._vaos.values():
+            vao.release()
+        self._vaos.clear()
