@@ -288,14 +288,23 @@ def cmd_run(args: argparse.Namespace) -> int:
     flags = []
     if args.stride:
         flags.append(f"model.stride={args.stride}")
+    if args.fullscreen:
+        flags.append("render.fullscreen=true")
+    if args.monitor is not None:
+        flags.append(f"render.monitor={json.dumps(args.monitor)}")
+    if args.dev_shaders:
+        flags.append(f"render.shader_dir={json.dumps(args.dev_shaders)}")
     cfg = load_cli_config(args, flags)
     spec = args.input or ("demo" if cfg.audio.source == "demo" else
                           f"file:{cfg.audio.file}" if cfg.audio.source == "file"
                           else cfg.audio.device)
     targets = args.osc or cfg.osc.targets
-    res = run_show(cfg, spec, args.model, targets, args.duration, quiet=args.quiet)
+    window = False if (args.no_window or args.headless) else None
+    res = run_show(cfg, spec, args.model, targets, args.duration, quiet=args.quiet,
+                   window=window)
     print(f"stopped after {res['ticks']} ticks; dropped {res['dropped_ticks']}, held "
-          f"{res['held']}, {res['model_steps']} model steps")
+          f"{res['held']}, {res['model_steps']} model steps"
+          + (f", {res['window_frames']} window frames" if res["window_frames"] else ""))
     return EXIT_OK
 
 
@@ -483,8 +492,15 @@ def build_parser() -> argparse.ArgumentParser:
                        help="OSC target (repeatable; profiles core, td, packed)")
         p.add_argument("--stride", type=int, help="predicted frames kept per model step")
         p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
-        p.add_argument("--headless", action="store_true",
-                       help="no projection window (the renderer lands with its issue)")
+        p.add_argument("--no-window", action="store_true",
+                       help="no projection window (it opens by default where a display "
+                            "exists)")
+        p.add_argument("--headless", action="store_true", help="the same as --no-window")
+        p.add_argument("--fullscreen", action="store_true",
+                       help="fullscreen on the chosen monitor ([render] monitor)")
+        p.add_argument("--monitor", metavar="INDEX|NAME", help="monitor for the window")
+        p.add_argument("--dev-shaders", metavar="DIR", help="load shaders from DIR and "
+                       "hot-reload them when they change")
         p.add_argument("-q", "--quiet", action="store_true", help="no status line")
         _add_config_args(p)
         p.set_defaults(func=cmd_run)

@@ -84,17 +84,21 @@ class OscConfig:
 
 @dataclass
 class RenderConfig:
-    window: bool = _f(False, "open the projection window")
+    window: bool = _f(True, "open the projection window when a display exists")
     monitor: str = _f("", "monitor for fullscreen: index or name substring; empty = primary")
     fullscreen: bool = _f(False, "fullscreen on the chosen monitor")
     width: int = _f(1280, "window width (pixels)", range=(64, 16384))
     height: int = _f(720, "window height (pixels)", range=(64, 16384))
-    theme: str = _f("neon", "colour theme")
+    theme: str = _f("neon", "colour theme", choices=("neon", "white", "fire", "ice", "mono"))
     camera: str = _f("front", "camera preset",
                      choices=("front", "three_quarter", "orbit", "top"))
     beat_accents: bool = _f(True, "flash/pulse on beats")
     trail_length: int = _f(0, "motion trail length (frames); 0 = off", range=(0, 600))
     hud: bool = _f(False, "show fps / bpm / latency / level")
+    dimmer: float = _f(1.0, "master dimmer", range=(0.0, 1.0))
+    msaa: int = _f(-1, "MSAA samples: -1 auto (4 on a GPU, 0 on a software renderer)",
+                   range=(-1, 16))
+    shader_dir: str = _f("", "dev mode: load shaders from this folder and hot-reload them")
     keystone: list[float] = _f([0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0],
                                "corner-pin warp: x,y of the four corners (normalised)")
 

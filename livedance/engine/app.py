@@ -43,16 +43,60 @@ def build_engine(cfg: Config, input_spec: str, model: str | None, targets: list[
     return eng, osc
 
 
+def stage_settings(cfg: Config):
+    """The stage settings from [render], with the saved calibration (keystone, monitor)
+    laid over them."""
+    from livedance.render.stage import StageSettings
+    from livedance.render.state import load_state
+
+    r = cfg.render
+    saved = load_state()
+    return StageSettings(theme=r.theme, camera=r.camera, beat_accents=r.beat_accents,
+                         trail_length=r.trail_length, hud=r.hud, dimmer=r.dimmer,
+                         keystone=list(saved.get("keystone", r.keystone))), \
+        saved.get("monitor", r.monitor)
+
+
+def open_window(cfg: Config, settings, monitor: str, show):  # noqa: ANN001
+    """The projection window, or None with a message saying why not (no display)."""
+    from livedance.render.window import StageWindow, display_available
+
+    why = display_available()
+    if why is not None:
+        print(f"livedance: {why}: running headless (OSC only)", file=sys.stderr)
+        return None
+    r = cfg.render
+    return StageWindow(settings, size=(r.width, r.height), monitor=monitor,
+                       fullscreen=r.fullscreen, shader_dir=r.shader_dir or None,
+                       samples=None if r.msaa < 0 else r.msaa, show=show)
+
+
 def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str],
-             duration: float | None, quiet: bool = False) -> dict:
+             duration: float | None, quiet: bool = False, window: bool | None = None) -> dict:
+    from livedance.control.params import ShowControl
     from livedance.osc.control import ControlServer
 
+    want_window = cfg.render.window if window is None else window
     eng, osc = build_engine(cfg, input_spec, model, targets)
+    settings, monitor = stage_settings(cfg)
+    show = ShowControl(eng.controls, settings, seeds=list(eng.seeds),
+                       max_stride=eng.runtime.config.n_pred)
+    win = open_window(cfg, settings, monitor, show) if want_window else None
+    slot = None
+    if win is not None:
+        from livedance.render.window import PoseSlot
+
+        slot = PoseSlot()
+        eng.outputs.append(slot)
     ctl = None
     if cfg.osc.control_port:
-        ctl = ControlServer(eng.controls, cfg.osc.control_port, host=cfg.osc.control_host,
-                            allow=cfg.osc.control_allow, seeds=list(eng.seeds),
-                            max_stride=eng.runtime.config.n_pred).start()
+        try:
+            ctl = ControlServer(eng.controls, cfg.osc.control_port, host=cfg.osc.control_host,
+                                allow=cfg.osc.control_allow, show=show).start()
+        except Exception:
+            if win is not None:
+                win.close()
+            raise
     stop = threading.Event()
 
     def on_signal(signum, frame) -> None:  # noqa: ANN001
@@ -65,7 +109,30 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
         status = threading.Thread(target=_status_line, args=(eng, stop), daemon=True)
         status.start()
     try:
-        eng.run(duration)
+        if win is None:
+            eng.run(duration)
+        else:
+            # GL lives on the main thread; the engine's own threads keep the show's clock.
+            failed: list[BaseException] = []
+
+            def engine_main() -> None:
+                try:
+                    eng.run(duration)
+                except BaseException as exc:  # noqa: BLE001 - reported on the main thread
+                    failed.append(exc)
+                finally:
+                    stop.set()
+
+            t = threading.Thread(target=engine_main, name="livedance-engine", daemon=True)
+            t.start()
+            try:
+                win.run(slot, stop)
+            finally:
+                eng.stop()
+                t.join(timeout=10)
+                win.close()
+            if failed:
+                raise failed[0]
     finally:
         stop.set()
         for s, h in old.items():
@@ -78,7 +145,8 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
     st = eng.stats
     iv = np.array(st.tick_intervals_ms) if st.tick_intervals_ms else np.zeros(1)
     return {"ticks": st.ticks, "dropped_ticks": st.dropped_ticks, "held": st.held_frames,
-            "model_steps": eng.motion.steps, "tick_ms_p99": float(np.percentile(iv, 99))}
+            "model_steps": eng.motion.steps, "tick_ms_p99": float(np.percentile(iv, 99)),
+            "window_frames": win.frames if win is not None else 0}
 
 
 def _status_line(eng, stop: threading.Event) -> None:  # noqa: ANN001

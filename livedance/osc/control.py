@@ -1,7 +1,7 @@
 """OSC control in: /livedance/ctl/... on its own UDP port, bound to 127.0.0.1 unless the
 config says otherwise, with an optional allow-list of sender addresses. Every value is
-type- and range-checked before it touches the engine; anything else is logged and
-ignored.
+type- and range-checked (livedance/control/params.py) before it touches the engine or the
+stage; anything else is logged and ignored.
 
 | address | args | effect |
 |---|---|---|
@@ -11,6 +11,17 @@ ignored.
 | /livedance/ctl/stride | i 1..20 | predicted frames kept per model step |
 | /livedance/ctl/latency_offset_ms | f -1000..1000 | user latency offset |
 | /livedance/ctl/energy | f 0..2 | motion energy (rotation scale from rest) |
+| /livedance/ctl/camera | s front/three_quarter/orbit/top | camera preset |
+| /livedance/ctl/orbit | f -3.14..3.14 | extra camera azimuth (radians) |
+| /livedance/ctl/theme | s name | colour theme |
+| /livedance/ctl/dimmer | f 0..1 | master dimmer |
+| /livedance/ctl/blackout, hud, beat_accents | i 0/1 | switches |
+| /livedance/ctl/trail_length | i 0..600 | motion trail length (frames) |
+| /livedance/ctl/keystone | ffffffff | corner-pin x y: bottom-left, -right, top-right, -left |
+| /livedance/ctl/<action> | (none) | an action (below) |
+
+Actions: next_seed, prev_seed, freeze_toggle, blackout_toggle, next_camera, next_theme,
+record_start, record_stop, record_toggle, tap_tempo.
 """
 
 from __future__ import annotations
@@ -20,6 +31,7 @@ import logging
 import threading
 from typing import Any
 
+from livedance.control.params import ACTIONS, PARAMS, ShowControl
 from livedance.errors import LivedanceError
 
 log = logging.getLogger(__name__)
@@ -28,14 +40,13 @@ log = logging.getLogger(__name__)
 class ControlServer:
     def __init__(self, controls: Any, port: int, host: str = "127.0.0.1",
                  allow: list[str] | None = None, seeds: list[str] | None = None,
-                 max_stride: int = 20) -> None:
+                 max_stride: int = 20, show: ShowControl | None = None) -> None:
         from pythonosc.dispatcher import Dispatcher
         from pythonosc.osc_server import ThreadingOSCUDPServer
 
         self.controls = controls
+        self.show = show or ShowControl(controls, None, seeds, max_stride)
         self.allow = set(allow or [])
-        self.seeds = set(seeds or [])
-        self.max_stride = max_stride
         self.ignored = 0
         self.applied = 0
         d = Dispatcher()
@@ -72,46 +83,24 @@ class ControlServer:
         if self.allow and client[0] not in self.allow:
             return self._reject(addr, f"sender {client[0]} is not in the allow-list")
         name = addr.rsplit("/", 1)[-1]
-        c = self.controls
-
-        def number(lo: float, hi: float, integer: bool = False) -> float | None:
-            if len(args) != 1 or isinstance(args[0], (str, bytes, bool)) or not isinstance(
-                    args[0], (int, float)):
-                self._reject(addr, f"expected one number, got {args!r}")
-                return None
-            v = args[0]
-            if integer and int(v) != v or not lo <= v <= hi:
-                self._reject(addr, f"{v!r} is outside {lo:g}..{hi:g}")
-                return None
-            return v
-
-        if name == "reseed":
-            c.reseed = True
-        elif name == "freeze":
-            v = number(0, 1, integer=True)
-            if v is None:
-                return
-            c.freeze = bool(v)
-        elif name == "seed":
-            if len(args) != 1 or not isinstance(args[0], str) or (
-                    self.seeds and args[0] not in self.seeds):
-                return self._reject(addr, f"expected a seed name ({', '.join(sorted(self.seeds))})")
-            c.seed_name, c.reseed = args[0], True
-        elif name == "stride":
-            v = number(1, self.max_stride, integer=True)
-            if v is None:
-                return
-            c.stride = int(v)
-        elif name == "latency_offset_ms":
-            v = number(-1000, 1000)
-            if v is None:
-                return
-            c.latency_offset_ms = float(v)
-        elif name == "energy":
-            v = number(0, 2)
-            if v is None:
-                return
-            c.energy = float(v)
-        else:
-            return self._reject(addr, "unknown control")
+        try:
+            if name == "keystone":
+                if len(args) != 8 or not all(isinstance(a, (int, float)) and
+                                             not isinstance(a, bool) for a in args):
+                    raise ValueError(f"keystone: expected 8 numbers, got {args!r}")
+                self.show.set_keystone(args)
+            elif name in ACTIONS or name == "reseed":
+                if len(args) > 1 or (args and args[0] not in (0, 1)):
+                    raise ValueError(f"{name}: an action takes no argument (or 1), got "
+                                     f"{args!r}")
+                if not args or args[0] == 1:
+                    self.show.action(name)
+            elif name in PARAMS:
+                if len(args) != 1:
+                    raise ValueError(f"{name}: expected one value, got {args!r}")
+                self.show.set(name, args[0])
+            else:
+                return self._reject(addr, "unknown control")
+        except ValueError as exc:
+            return self._reject(addr, str(exc))
         self.applied += 1

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-IDENTITY = (0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0)  # bottom-left, bottom-right, top-right, top-left
+# Corners in order bottom-left, bottom-right, top-right, top-left.
+IDENTITY = (0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0)
 
 
 def homography(corners) -> np.ndarray:
@@ -15,7 +16,7 @@ def homography(corners) -> np.ndarray:
     src = np.array([(0, 0), (1, 0), (1, 1), (0, 1)], float)
     a = np.zeros((8, 8))
     b = np.zeros(8)
-    for i, ((x, y), (X, Y)) in enumerate(zip(src, c)):
+    for i, ((x, y), (X, Y)) in enumerate(zip(src, c, strict=True)):
         a[2 * i] = (x, y, 1, 0, 0, 0, -x * X, -y * X)
         a[2 * i + 1] = (0, 0, 0, x, y, 1, -x * Y, -y * Y)
         b[2 * i], b[2 * i + 1] = X, Y

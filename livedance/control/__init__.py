@@ -1,0 +1,1 @@
+"""Show control: the parameters and actions that OSC and MIDI can drive, and MIDI input."""

@@ -1,0 +1,185 @@
+"""The show's controllable parameters and actions, validated in one place for every control
+source (OSC control in, MIDI, the window's keys). A value is checked (type, range, choice)
+before it touches the engine or the stage; a bad one raises ValueError saying why.
+
+Parameters (continuous or chosen): energy, latency_offset_ms, stride, freeze, seed, camera,
+orbit, theme, dimmer, blackout, hud, trail_length, beat_accents, keystone (8 floats) and
+keystone_x/keystone_y (the selected corner). Actions: reseed, freeze_toggle, next_seed,
+prev_seed, blackout_toggle, record_toggle, record_start, record_stop, tap_tempo,
+next_camera, next_theme, keystone_corner.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Param:
+    name: str
+    kind: str  # float | int | bool | choice
+    lo: float = 0.0
+    hi: float = 1.0
+    doc: str = ""
+
+
+PARAMS: dict[str, Param] = {p.name: p for p in (
+    Param("energy", "float", 0.0, 2.0, "motion energy (rotation scale from rest)"),
+    Param("latency_offset_ms", "float", -1000.0, 1000.0, "signed user latency offset"),
+    Param("stride", "int", 1, 20, "predicted frames kept per model step"),
+    Param("freeze", "bool", doc="hold the current pose"),
+    Param("seed", "choice", doc="named seed motion (switching reseeds)"),
+    Param("camera", "choice", doc="camera preset"),
+    Param("orbit", "float", -math.pi, math.pi, "extra camera azimuth (radians)"),
+    Param("theme", "choice", doc="colour theme"),
+    Param("dimmer", "float", 0.0, 1.0, "master dimmer"),
+    Param("blackout", "bool", doc="black output"),
+    Param("hud", "bool", doc="heads-up display"),
+    Param("trail_length", "int", 0, 600, "motion trail length in frames (0 = off)"),
+    Param("beat_accents", "bool", doc="flash and ring on beats"),
+    Param("keystone_x", "float", -1.0, 2.0, "x of the selected keystone corner"),
+    Param("keystone_y", "float", -1.0, 2.0, "y of the selected keystone corner"),
+)}
+ACTIONS = ("reseed", "freeze_toggle", "next_seed", "prev_seed", "blackout_toggle",
+           "record_toggle", "record_start", "record_stop", "tap_tempo", "next_camera",
+           "next_theme", "keystone_corner")
+
+
+class ShowControl:
+    """Applies validated parameter changes and actions to the engine's Controls and the
+    stage's settings. `on_event(kind, name, value)` hears every applied change (the
+    recorder logs them); `recorder` (start/stop/active) and `tempo` (tap(), a tap-tempo
+    sink) are plugged in by the app when they exist."""
+
+    def __init__(self, controls: Any, stage: Any = None, seeds: list[str] | None = None,
+                 max_stride: int = 20) -> None:
+        from livedance.render.camera import PRESETS
+        from livedance.render.themes import THEMES
+
+        self.controls = controls
+        self.stage = stage  # StageSettings or None (headless)
+        self.seeds = list(seeds or [])
+        self.max_stride = max_stride
+        self.cameras = list(PRESETS)
+        self.themes = list(THEMES)
+        self.recorder: Any = None
+        self.tempo: Any = None
+        self.keystone_corner = 0
+        self.on_event: Callable[[str, str, Any], None] | None = None
+        self._taps: list[float] = []
+
+    def _choices(self, name: str) -> list[str]:
+        return {"seed": self.seeds, "camera": self.cameras, "theme": self.themes}[name]
+
+    def check(self, name: str, value: Any) -> Any:
+        """The value converted and checked, or ValueError naming the parameter."""
+        p = PARAMS.get(name)
+        if p is None:
+            raise ValueError(f"unknown parameter {name!r}")
+        if p.kind == "choice":
+            if not isinstance(value, str) or value not in self._choices(name):
+                raise ValueError(f"{name}: {value!r} is not one of "
+                                 f"{', '.join(self._choices(name))}")
+            return value
+        if isinstance(value, (str, bytes)) or not isinstance(value, (int, float)) or \
+                not math.isfinite(float(value)):
+            raise ValueError(f"{name}: expected a number, got {value!r}")
+        hi = self.max_stride if name == "stride" else p.hi
+        if p.kind == "bool":
+            if value not in (0, 1):
+                raise ValueError(f"{name}: expected 0 or 1, got {value!r}")
+            return bool(value)
+        if p.kind == "int" and int(value) != value:
+            raise ValueError(f"{name}: expected an integer, got {value!r}")
+        if not p.lo <= value <= hi:
+            raise ValueError(f"{name}: {value!r} is outside {p.lo:g}..{hi:g}")
+        return int(value) if p.kind == "int" else float(value)
+
+    def set(self, name: str, value: Any) -> Any:
+        v = self.check(name, value)
+        c, s = self.controls, self.stage
+        if name in ("energy", "latency_offset_ms", "stride", "freeze"):
+            setattr(c, name, v)
+        elif name == "seed":
+            c.seed_name, c.reseed = v, True
+        elif s is None:
+            log.debug("%s: no stage (headless), ignored", name)
+        elif name in ("keystone_x", "keystone_y"):
+            from livedance.render.keystone import check_corners
+
+            k = list(s.keystone)
+            k[2 * self.keystone_corner + (name == "keystone_y")] = v
+            s.keystone = list(check_corners(k))
+        else:
+            setattr(s, name, v)
+        self._event("param", name, v)
+        return v
+
+    def set_keystone(self, corners: Any) -> None:
+        from livedance.render.keystone import check_corners
+
+        k = list(check_corners(corners))
+        if self.stage is not None:
+            self.stage.keystone = k
+        self._event("param", "keystone", k)
+
+    def action(self, name: str) -> None:
+        c, s = self.controls, self.stage
+        if name == "reseed":
+            c.reseed = True
+        elif name == "freeze_toggle":
+            c.freeze = not c.freeze
+        elif name in ("next_seed", "prev_seed"):
+            if self.seeds:
+                i = self.seeds.index(c.seed_name) if c.seed_name in self.seeds else 0
+                i = (i + (1 if name == "next_seed" else -1)) % len(self.seeds)
+                c.seed_name, c.reseed = self.seeds[i], True
+        elif name == "blackout_toggle":
+            if s is not None:
+                s.blackout = not s.blackout
+        elif name in ("next_camera", "next_theme"):
+            if s is not None:
+                attr, options = ("camera", self.cameras) if name == "next_camera" else \
+                    ("theme", self.themes)
+                cur = getattr(s, attr)
+                setattr(s, attr, options[(options.index(cur) + 1) % len(options)]
+                        if cur in options else options[0])
+        elif name == "keystone_corner":
+            self.keystone_corner = (self.keystone_corner + 1) % 4
+        elif name in ("record_toggle", "record_start", "record_stop"):
+            r = self.recorder
+            if r is None:
+                log.warning("%s: no recorder configured (give --record DIR)", name)
+            elif name == "record_start" or (name == "record_toggle" and not r.active):
+                r.start()
+            else:
+                r.stop()
+        elif name == "tap_tempo":
+            self._tap()
+        else:
+            raise ValueError(f"unknown action {name!r}; actions: {', '.join(ACTIONS)}")
+        self._event("action", name, None)
+
+    def _tap(self) -> None:
+        now = time.monotonic()
+        if self._taps and now - self._taps[-1] > 2.0:
+            self._taps.clear()  # a pause starts a new tap sequence
+        self._taps.append(now)
+        self._taps = self._taps[-8:]
+        if len(self._taps) >= 2 and self.tempo is not None:
+            iv = (self._taps[-1] - self._taps[0]) / (len(self._taps) - 1)
+            self.tempo.tap(60.0 / iv, now)
+
+    def _event(self, kind: str, name: str, value: Any) -> None:
+        if self.on_event is not None:
+            try:
+                self.on_event(kind, name, value)
+            except Exception:  # noqa: BLE001 - a listener failing never blocks control
+                log.exception("control event listener failed")

@@ -1,0 +1,51 @@
+"""The stage calibration that outlives a show: keystone corners and the chosen monitor,
+saved to $XDG_CONFIG_HOME/livedance/stage.toml (default ~/.config) or a given file, and
+laid over the config's [render] section at start."""
+
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+
+import tomllib
+
+from livedance.render.keystone import check_corners
+
+log = logging.getLogger(__name__)
+
+
+def state_path() -> Path:
+    base = os.environ.get("XDG_CONFIG_HOME") or os.path.join(os.path.expanduser("~"), ".config")
+    return Path(base) / "livedance" / "stage.toml"
+
+
+def load_state(path: Path | None = None) -> dict:
+    """{'keystone': [8 floats], 'monitor': str} as saved; a damaged file is reported and
+    ignored (the show starts with the config's values), never fatal."""
+    path = path or state_path()
+    if not path.is_file():
+        return {}
+    try:
+        data = tomllib.loads(path.read_text())
+        out = {}
+        if "keystone" in data:
+            out["keystone"] = list(check_corners(data["keystone"]))
+        if "monitor" in data:
+            out["monitor"] = str(data["monitor"])
+        return out
+    except (OSError, tomllib.TOMLDecodeError, ValueError, TypeError) as exc:
+        log.warning("%s: ignoring saved stage calibration: %s", path, exc)
+        return {}
+
+
+def save_state(keystone, monitor: str, path: Path | None = None) -> Path:  # noqa: ANN001
+    path = path or state_path()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    corners = ", ".join(f"{x:.5f}" for x in check_corners(keystone))
+    text = ("# livedance stage calibration (written by the projection window)\n"
+            f"keystone = [{corners}]\nmonitor = {monitor!r}\n").replace("'", '"')
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)  # atomic: a crash never leaves half a file
+    return path

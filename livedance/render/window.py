@@ -1,0 +1,274 @@
+"""The projection window (moderngl-window, glfw): draws the latest pose at the display
+rate, fullscreen on a chosen monitor, with keys for cameras, themes, keystone and more.
+
+The engine hands poses to a PoseSlot (one reference swap per tick, no locks); the window
+reads the newest whenever it draws, so a slow GPU drops render frames, never output ticks.
+
+Keys: 1-4 camera presets (front, three-quarter, orbit, top), C next camera, T next theme,
+B beat accents, H HUD, L trails, Space blackout, +/- dimmer, F fullscreen, K keystone
+edit (Tab next corner, arrows move it, Shift = fine, R reset, S save), Esc/Q close.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from livedance.errors import InputError
+from livedance.render.stage import StageFrame, StageRenderer, StageSettings
+
+log = logging.getLogger(__name__)
+
+
+def rest_pose() -> np.ndarray:
+    """The SMPL rest pose standing on the floor: shown until the first pose arrives."""
+    from livedance.motion.skeleton import SMPL_SKELETON
+
+    p = SMPL_SKELETON.rest_positions().astype(np.float32)
+    p[:, 1] -= p[:, 1].min()
+    return p
+
+
+class PoseSlot:
+    """Engine output: keeps the newest pose as a StageFrame for the window."""
+
+    needs_euler = False
+
+    def __init__(self) -> None:
+        self.frame: StageFrame | None = None
+        self._fps = 0.0
+
+    def __call__(self, pose, engine) -> None:  # noqa: ANN001 - Pose, Engine
+        iv = engine.stats.tick_intervals_ms
+        if iv:
+            self._fps += (1000.0 / max(iv[-1], 1e-3) - self._fps) * 0.05
+        ex = engine.ex
+        self.frame = StageFrame(pose.positions, beat_phase=float(ex.beat.phase),
+                                bpm=float(ex.beat.bpm), fps=self._fps,
+                                latency_ms=engine.latency_frames() * 1000.0 / engine.fps,
+                                level=float(ex.info.rms), time=pose.frame / engine.fps)
+
+
+def display_available() -> str | None:
+    """None when a window can open, else why not."""
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        return "no display (DISPLAY is not set)"
+    try:
+        import glfw
+    except ImportError:
+        return "the glfw package is not installed (pip install glfw)"
+    glfw.ERROR_REPORTING = "ignore"
+    if not glfw.init():
+        return f"cannot connect to display {os.environ.get('DISPLAY', '')!r}"
+    return None
+
+
+@dataclass
+class Monitor:
+    index: int
+    name: str
+    width: int
+    height: int
+    refresh: int
+    handle: object
+
+
+def list_monitors() -> list[Monitor]:
+    import glfw
+
+    if not glfw.init():
+        return []
+    out = []
+    for i, m in enumerate(glfw.get_monitors() or []):
+        mode = glfw.get_video_mode(m)
+        out.append(Monitor(i, glfw.get_monitor_name(m).decode(errors="replace")
+                           if isinstance(glfw.get_monitor_name(m), bytes)
+                           else str(glfw.get_monitor_name(m)), mode.size.width,
+                           mode.size.height, mode.refresh_rate, m))
+    return out
+
+
+def pick_monitor(spec: str, monitors: list[Monitor]) -> Monitor:
+    """By index ("1") or name substring ("HDMI"); empty = the first (primary)."""
+    if not monitors:
+        raise InputError("no monitors found on this display")
+    listing = "; ".join(f"{m.index}: {m.name} {m.width}x{m.height}@{m.refresh}Hz"
+                        for m in monitors)
+    if not spec:
+        return monitors[0]
+    if spec.strip().isdigit():
+        i = int(spec)
+        if i < len(monitors):
+            return monitors[i]
+        raise InputError(f"[render] monitor {spec}: no such monitor; monitors: {listing}")
+    hits = [m for m in monitors if spec.lower() in m.name.lower()]
+    if not hits:
+        raise InputError(f"[render] monitor {spec!r}: no monitor name contains it; "
+                         f"monitors: {listing}")
+    return hits[0]
+
+
+class StageWindow:
+    def __init__(self, settings: StageSettings, size=(1280, 720), monitor: str = "",  # noqa: ANN001
+                 fullscreen: bool = False, shader_dir: str | None = None,
+                 samples: int | None = None, show=None, title: str = "livedance",  # noqa: ANN001
+                 save_state_to=None) -> None:  # noqa: ANN001
+        import glfw
+        from moderngl_window.context.glfw import Window
+
+        self.settings = settings
+        self.show = show
+        self.monitor_spec = monitor
+        self.save_state_to = save_state_to
+        monitors = list_monitors()
+        self.monitor = pick_monitor(monitor, monitors)
+        self.win = Window(title=title, size=tuple(size), resizable=True, vsync=True,
+                          fullscreen=False, cursor=not fullscreen, samples=0)
+        self._glfw = glfw
+        self.ctx = self.win.ctx
+        self._windowed = (tuple(size), None)
+        if fullscreen:
+            self.set_fullscreen(True)
+        else:
+            mx, my = glfw.get_monitor_pos(self.monitor.handle)
+            glfw.set_window_pos(self.win._window, mx + 40, my + 40)
+        self.fullscreen = fullscreen
+        self.stage = StageRenderer(self.ctx, self.win.buffer_size, settings,
+                                   shader_dir=shader_dir, samples=samples)
+        self.dev = shader_dir is not None
+        self.keystone_edit = False
+        self.frames = 0
+        self.win.key_event_func = self._on_key
+        self.win.resize_func = lambda w, h: None
+
+    def set_fullscreen(self, on: bool) -> None:
+        glfw, m = self._glfw, self.monitor
+        if on:
+            glfw.set_window_monitor(self.win._window, m.handle, 0, 0, m.width, m.height,
+                                    m.refresh)
+            self.win.cursor = False
+        else:
+            (w, h), _ = self._windowed
+            mx, my = glfw.get_monitor_pos(m.handle)
+            glfw.set_window_monitor(self.win._window, None, mx + 40, my + 40, w, h, 0)
+            self.win.cursor = True
+        self.fullscreen = on
+
+    # -- keys --
+    def _on_key(self, key, action, modifiers) -> None:  # noqa: ANN001
+        k = self.win.keys
+        if action != k.ACTION_PRESS:
+            return
+        s, show = self.settings, self.show
+        fine = 0.001 if modifiers.shift else 0.01
+        presets = {k.NUMBER_1: "front", k.NUMBER_2: "three_quarter", k.NUMBER_3: "orbit",
+                   k.NUMBER_4: "top"}
+        if key in (k.ESCAPE, k.Q):
+            self.win.close()
+        elif self.keystone_edit and key in (k.LEFT, k.RIGHT, k.UP, k.DOWN):
+            dx = {k.LEFT: -fine, k.RIGHT: fine}.get(key, 0.0)
+            dy = {k.DOWN: -fine, k.UP: fine}.get(key, 0.0)
+            ks = self.stage.keystone
+            ks.selected = show.keystone_corner if show else ks.selected
+            if ks.nudge(dx, dy):
+                s.keystone = list(ks.corners)
+        elif self.keystone_edit and key == k.TAB:
+            if show:
+                show.action("keystone_corner")
+            else:
+                self.stage.keystone.selected = (self.stage.keystone.selected + 1) % 4
+        elif self.keystone_edit and key == k.R:
+            s.keystone = [0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0]
+        elif key == k.S:
+            self.save()
+        elif key == k.K:
+            self.keystone_edit = not self.keystone_edit
+            log.info("keystone edit %s", "on" if self.keystone_edit else "off")
+        elif key in presets:
+            s.camera = presets[key]
+        elif key == k.C:
+            self._act("next_camera")
+        elif key == k.T:
+            self._act("next_theme")
+        elif key == k.B:
+            s.beat_accents = not s.beat_accents
+        elif key == k.H:
+            s.hud = not s.hud
+        elif key == k.L:
+            s.trail_length = 0 if s.trail_length else 60
+        elif key == k.SPACE:
+            s.blackout = not s.blackout
+        elif key in (k.EQUAL, k.NUMPAD_ADD):
+            s.dimmer = min(1.0, s.dimmer + 0.1)
+        elif key in (k.MINUS, k.NUMPAD_SUBTRACT):
+            s.dimmer = max(0.0, s.dimmer - 0.1)
+        elif key == k.F:
+            self.set_fullscreen(not self.fullscreen)
+
+    def _act(self, name: str) -> None:
+        if self.show is not None:
+            self.show.action(name)
+        else:
+            from livedance.control.params import ShowControl
+
+            ShowControl(None, self.settings).action(name)
+
+    def save(self) -> None:
+        from livedance.render.state import save_state
+
+        path = save_state(self.settings.keystone, self.monitor_spec, self.save_state_to)
+        log.info("stage calibration saved to %s", path)
+
+    # -- loop --
+    def run(self, slot: PoseSlot, stop: threading.Event, duration: float | None = None,
+            max_fps: float | None = None) -> int:
+        """Draw until the window closes, `stop` is set or `duration` passes; returns the
+        number of frames drawn. Paced to the monitor's refresh rate when the display has
+        no vsync (Xvfb), so it never spins a core for nothing."""
+        period = 1.0 / (max_fps or self.monitor.refresh or 60)
+        t0 = time.perf_counter()
+        next_t = t0
+        last_reload = t0
+        rest = StageFrame(rest_pose())
+        try:
+            while not self.win.is_closing and not stop.is_set():
+                now = time.perf_counter()
+                if duration is not None and now - t0 >= duration:
+                    break
+                if self.dev and now - last_reload > 0.5:
+                    self.stage.shaders.reload_changed()
+                    last_reload = now
+                if list(self.stage.keystone.corners) != list(self.settings.keystone):
+                    try:
+                        self.stage.keystone.set(self.settings.keystone)
+                    except ValueError as exc:
+                        log.warning("keystone: %s", exc)
+                        self.settings.keystone = list(self.stage.keystone.corners)
+                self.stage.resize(self.win.buffer_size)
+                frame = slot.frame if slot.frame is not None else rest
+                self.stage.draw(frame, self.ctx.screen)
+                self.win.swap_buffers()
+                self.frames += 1
+                next_t += period
+                delay = next_t - time.perf_counter()
+                if delay > 0:
+                    time.sleep(delay)
+                else:
+                    next_t = time.perf_counter()  # fell behind: drop, do not catch up
+        finally:
+            if self.keystone_edit or self.settings.keystone != [0.0, 0.0, 1.0, 0.0, 1.0,
+                                                                 1.0, 0.0, 1.0]:
+                try:
+                    self.save()
+                except OSError as exc:
+                    log.warning("could not save the stage calibration: %s", exc)
+        return self.frames
+
+    def close(self) -> None:
+        self.stage.release()
+        self.win.destroy()
