@@ -162,6 +162,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
                         args.seconds, args.stride)
         print(json.dumps(res) if args.json else format_bench(res))
         return EXIT_OK
+    if args.target == "render":
+        from livedance.render.bench import format_bench, run_bench
+
+        res = run_bench(frames=60 if args.quick else 240)
+        print(json.dumps(res) if args.json else format_bench(res))
+        return EXIT_OK
     if args.target == "dancer":
         from livedance.eval.report import dancer_report, format_report
         from livedance.model.defaults import default_model_path
@@ -220,6 +226,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     from livedance.motion.files import load_motion, save_motion
     from livedance.motion.motion import SmplMotion
 
+    if not args.out and not args.video:
+        raise LivedanceError("give --out MOTION and/or --video OUT")
     rt = FactRuntime(args.model or default_model_path())
     cfg = rt.config
     feats = extract_features(args.music, 48000, cfg.fps)
@@ -236,9 +244,50 @@ def cmd_render(args: argparse.Namespace) -> int:
         seed = load_seed(args.seed)
     vec = generate(rt, feats, seed, frames, stride=args.stride, alignment=args.alignment)
     motion = SmplMotion.from_vector(vec, fps=cfg.fps)
-    save_motion(motion, args.out)
-    print(f"{args.music} -> {args.out}: {len(motion)} frames ({motion.duration:.1f} s) at "
-          f"{cfg.fps} fps, stride {args.stride}, alignment {args.alignment or cfg.alignment}")
+    if args.out:
+        save_motion(motion, args.out)
+        print(f"{args.music} -> {args.out}: {len(motion)} frames ({motion.duration:.1f} s) "
+              f"at {cfg.fps} fps, stride {args.stride}, alignment "
+              f"{args.alignment or cfg.alignment}")
+    if args.video:
+        from livedance.audio.filesource import read_audio
+        from livedance.features.extractor import track_audio
+        from livedance.render.offscreen import parse_size, write_video
+
+        beats = track_audio(read_audio(args.music, 48000), 48000, cfg.fps).beats
+        print(write_video(motion.joints().astype("float32"), cfg.fps, args.video,
+                          parse_size(args.size), _render_settings(args),
+                          music=args.music, beats=beats))
+    return EXIT_OK
+
+
+def _render_settings(args: argparse.Namespace):
+    from livedance.render.stage import StageSettings
+
+    cfg = load_cli_config(args)
+    r = cfg.render
+    return StageSettings(theme=args.theme or r.theme, camera=args.camera or r.camera,
+                         beat_accents=r.beat_accents, trail_length=r.trail_length,
+                         hud=False, dimmer=r.dimmer, keystone=list(r.keystone))
+
+
+def cmd_snapshot(args: argparse.Namespace) -> int:
+    from livedance.motion.files import load_motion
+    from livedance.render.offscreen import parse_size, render_motion_frames, save_png
+
+    size = parse_size(args.size)
+    settings = _render_settings(args)
+    joints = load_motion(args.motion).joints().astype("float32")
+    n = len(joints)
+    if not -n <= args.frame < n:
+        raise InputError(f"{args.motion}: --frame {args.frame} is out of range (the motion "
+                         f"has {n} frames, 0..{n - 1})")
+    f = args.frame % n
+    # Settle the camera on this pose, as the live camera would after a moment.
+    for _, img in render_motion_frames(joints[f:f + 1], 60.0, size, settings):
+        save_png(img, args.out)
+    print(f"{args.motion} frame {f} -> {args.out} ({size[0]}x{size[1]}, camera "
+          f"{settings.camera})")
     return EXIT_OK
 
 
@@ -382,11 +431,13 @@ def build_parser() -> argparse.ArgumentParser:
                                    "eager), sustainable fps per stride, weight sizes. engine: "
                                    "offline fps and a real-time run through the JACK input "
                                    "(tick timing, drops, model steps, CPU, memory, audio-in "
-                                   "to OSC-out latency of clicks). dancer: "
+                                   "to OSC-out latency of clicks). render: offscreen "
+                                   "frames per second of the stage at 720p and 1080p. "
+                                   "dancer: "
                                    "the quality report of a dancer model on held-out music "
                                    "and motion, with baselines, long-run behaviour and "
                                    "music-following.")
-    p.add_argument("target", choices=("features", "model", "engine", "dancer"))
+    p.add_argument("target", choices=("features", "model", "engine", "render", "dancer"))
     p.add_argument("--seconds", type=float, default=30.0,
                    help="engine: length of the real-time run (default 30)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -456,7 +507,13 @@ def build_parser() -> argparse.ArgumentParser:
                                    "motion, keep the first predicted frame of each step "
                                    "(--stride K keeps K).")
     p.add_argument("music", metavar="MUSIC_FILE")
-    p.add_argument("--out", required=True, metavar="OUT.npz|OUT.bvh")
+    p.add_argument("--out", metavar="OUT.npz|OUT.bvh", help="write the motion")
+    p.add_argument("--video", metavar="OUT.mp4|DIR", help="render the dance: MP4 with the "
+                   "music (needs ffmpeg) or a folder of PNG frames")
+    p.add_argument("--size", default="1280x720", metavar="WxH", help="video size")
+    p.add_argument("--camera", choices=("front", "three_quarter", "orbit", "top"))
+    p.add_argument("--theme", help="colour theme (neon, white, fire, ice, mono)")
+    _add_config_args(p)
     p.add_argument("--model", metavar="MODEL.onnx", help="default: the shipped model")
     p.add_argument("--seed", metavar="NAME", help="named seed motion shipped with livedance "
                    "(see `livedance info --seeds`), or 'standing'; default cmu05_02")
@@ -467,6 +524,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="music window alignment (default: the model's)")
     p.add_argument("--stride", type=int, default=1, help="predicted frames kept per step")
     p.set_defaults(func=cmd_render)
+
+    p = sub.add_parser("snapshot", help="render one frame of a motion to a PNG (offscreen)",
+                       description="Offscreen through EGL: no display needed.")
+    p.add_argument("motion", metavar="MOTION", help="npz, BVH or AIST++ pkl")
+    p.add_argument("--frame", type=int, default=0, help="frame index (negative: from the end)")
+    p.add_argument("--out", required=True, metavar="OUT.png")
+    p.add_argument("--camera", choices=("front", "three_quarter", "orbit", "top"))
+    p.add_argument("--theme", help="colour theme (neon, white, fire, ice, mono)")
+    p.add_argument("--size", default="1280x720", metavar="WxH")
+    _add_config_args(p)
+    p.set_defaults(func=cmd_snapshot)
 
     p = sub.add_parser("eval", help="the paper's dance metrics over folders of motion",
                        description="FID_k, FID_g, Dist_k, Dist_g and BeatAlign (both "

@@ -100,3 +100,33 @@ def tiny_model(tmp_path_factory) -> Path:
     cfg = load_model_config("tiny")
     return export_onnx(FACT(cfg).eval(), identity_norm(cfg),
                        tmp_path_factory.mktemp("tiny") / "tiny.onnx")[0]
+
+
+def _x_up(display: str) -> bool:
+    try:
+        return subprocess.run(["xdpyinfo"], env=dict(os.environ, DISPLAY=display),
+                              capture_output=True, timeout=5).returncode == 0
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+
+
+@pytest.fixture(scope="session")
+def x_display() -> str:
+    """A real X server (Xvfb, 1920x1080): the one .ci/services.sh started, else one started
+    here. Tests pass it to child processes as DISPLAY; this process never opens GLX."""
+    assert shutil.which("Xvfb"), "Xvfb is not installed (apt install xvfb; see .ci/run)"
+    display = os.environ.get("LIVEDANCE_XDISPLAY")
+    if display and _x_up(display):
+        yield display
+        return
+    display = ":97"
+    proc = subprocess.Popen(["Xvfb", display, "-screen", "0", "1920x1080x24", "-nolisten",
+                             "tcp"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 15
+    while not _x_up(display):
+        assert proc.poll() is None, f"Xvfb {display} exited with {proc.returncode}"
+        assert time.monotonic() < deadline, f"Xvfb {display} did not come up"
+        time.sleep(0.1)
+    yield display
+    proc.terminate()
+    proc.wait(10)

@@ -38,7 +38,9 @@ def check_corners(corners) -> tuple[float, ...]:
     h = homography(c)
     # A fold-over (non-convex quad) would mirror part of the picture: refuse it.
     q = c.reshape(4, 2)
-    cross = [np.cross(q[(i + 1) % 4] - q[i], q[(i + 2) % 4] - q[(i + 1) % 4]) for i in range(4)]
+    e1 = np.roll(q, -1, axis=0) - q
+    e2 = np.roll(q, -2, axis=0) - np.roll(q, -1, axis=0)
+    cross = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
     if not (all(x > 0 for x in cross) or all(x < 0 for x in cross)):
         raise ValueError(f"keystone {c.tolist()}: the corners do not form a convex quad")
     del h

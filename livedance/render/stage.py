@@ -229,6 +229,7 @@ class StageRenderer:
         view = self.rig.update(p[0], frame.time, dt)
         w, h = self.size
         vp, eye = view_proj(view, self.rig.target, w / h)
+        self.last_view_proj, self.last_eye = vp, eye  # for tests and picking
         vp_bytes = vp.T.astype("f4").tobytes()
         accent = self._accent
 
@@ -328,13 +329,16 @@ class StageRenderer:
 
     # -- HUD --
     def _load_font(self):
+        import importlib.util
         import json
         from pathlib import Path
 
-        import moderngl_window
         from PIL import Image
 
-        base = Path(moderngl_window.__file__).parent / "text" / "bitmapped" / "bitmapped"
+        # Locate moderngl-window's bundled font without importing the package (slow).
+        spec = importlib.util.find_spec("moderngl_window")
+        base = Path(next(iter(spec.submodule_search_locations))) / "text" / "bitmapped" / \
+            "bitmapped"
         meta = json.loads((base / "text" / "meta.json").read_text())
         img = np.asarray(Image.open(base / "textures" / "VeraMono.png").convert("RGBA"))
         cw, ch, n = meta["character_width"], meta["character_height"], meta["characters"]

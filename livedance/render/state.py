@@ -12,6 +12,11 @@ import tomllib
 
 from livedance.render.keystone import check_corners
 
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
 log = logging.getLogger(__name__)
 
 

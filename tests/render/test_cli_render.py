@@ -1,0 +1,118 @@
+"""The renderer through the `livedance` script: snapshot, render --video (PNG sequence and
+MP4 with the music), bench render, and the real projection window under Xvfb (a
+screenshot of the X screen shows the dancer), its fallback without a display, and a
+monitor that does not exist."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import soundfile as sf
+from PIL import Image, ImageGrab
+
+from livedance.audio.demo import DemoTrack
+
+
+def run(*args, check=True, env=None, timeout=300):
+    proc = subprocess.run([sys.executable, "-m", "livedance", *map(str, args)],
+                          capture_output=True, text=True, timeout=timeout,
+                          env=env or dict(os.environ))
+    if check and proc.returncode != 0:
+        raise AssertionError(f"livedance {args}: rc {proc.returncode}\n{proc.stderr}")
+    return proc
+
+
+@pytest.fixture(scope="module")
+def motion_npz(tmp_path_factory, cmu_bvh_files):
+    out = tmp_path_factory.mktemp("render") / "m.npz"
+    run("convert", cmu_bvh_files[1], "--out", out)
+    return out
+
+
+def test_snapshot_writes_a_png_with_the_dancer(motion_npz, tmp_path):
+    for cam in ("front", "top"):
+        out = tmp_path / f"{cam}.png"
+        run("snapshot", motion_npz, "--frame", "120", "--out", out, "--camera", cam,
+            "--size", "320x180")
+        img = np.asarray(Image.open(out).convert("RGB"))
+        assert img.shape == (180, 320, 3)
+        assert 0.002 < (img.max(axis=2) > 60).mean() < 0.25  # a figure on black
+    bad = run("snapshot", motion_npz, "--frame", "99999", "--out", tmp_path / "x.png",
+              check=False)
+    assert bad.returncode == 3 and "out of range" in bad.stderr
+    bad = run("snapshot", motion_npz, "--out", tmp_path / "x.png", "--size", "big",
+              check=False)
+    assert bad.returncode == 3 and "WIDTHxHEIGHT" in bad.stderr
+
+
+def test_render_video_png_sequence_and_mp4_with_music(tiny_model, tmp_path):
+    music = tmp_path / "m.wav"
+    sf.write(music, DemoTrack("house", seed=1, bpm=124).render(5.0)[0], 48000)
+    run("render", music, "--model", tiny_model, "--video", tmp_path / "frames",
+        "--size", "160x90", "--duration", "4.5")
+    frames = sorted((tmp_path / "frames").glob("frame_*.png"))
+    assert len(frames) == 270  # 4.5 s at 60 fps
+    assert shutil.which("ffmpeg"), "ffmpeg is not installed (apt install ffmpeg; .ci/run)"
+    mp4 = tmp_path / "dance.mp4"
+    run("render", music, "--model", tiny_model, "--video", mp4, "--size", "160x90",
+        "--duration", "4.5")
+    probe = subprocess.run(["ffprobe", "-v", "error", "-show_entries",
+                            "stream=codec_type,nb_frames", "-of", "json", mp4],
+                           capture_output=True, text=True, check=True)
+    streams = {s["codec_type"]: s for s in json.loads(probe.stdout)["streams"]}
+    assert set(streams) == {"video", "audio"}
+    assert abs(int(streams["video"]["nb_frames"]) - 270) <= 1
+
+
+def test_bench_render_json():
+    res = json.loads(run("bench", "render", "--json", "--quick").stdout)
+    assert "llvmpipe" in res["renderer"] or res["renderer"]
+    assert set(res["offscreen_fps"]) == {"1280x720", "1920x1080"}
+    assert all(v > 0 for v in res["offscreen_fps"].values())
+
+
+def test_real_window_under_xvfb_shows_the_dancer(tiny_model, x_display, tmp_path):
+    env = dict(os.environ, DISPLAY=x_display, XDG_CONFIG_HOME=str(tmp_path))
+    proc = subprocess.Popen([sys.executable, "-m", "livedance", "demo", "--model",
+                             str(tiny_model), "--duration", "8", "-q", "--set",
+                             "osc.control_port=0", "--osc", "127.0.0.1:9479"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        shot = None
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.5)
+            img = np.asarray(ImageGrab.grab(xdisplay=x_display).convert("RGB"))
+            if (img.max(axis=2) > 60).mean() > 0.002:
+                shot = img
+                break
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert shot is not None, "no dancer on the X screen"
+    Image.fromarray(shot).save(tmp_path / "screen.png")
+    bright = np.argwhere(shot.max(axis=2) > 60)
+    # The window (1280x720 at +40+40) holds the figure: tall and narrow, not a fill.
+    assert (bright[:, 0] > 40).all() and (bright[:, 0] < 40 + 720).all()
+    assert 0.002 < len(bright) / shot[..., 0].size < 0.1
+    frames = int(out.split("window frames")[0].rsplit(",", 1)[1])
+    assert frames > 60
+
+
+def test_window_falls_back_to_headless_and_bad_monitor(tiny_model, x_display):
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    proc = run("demo", "--model", tiny_model, "--duration", "1", "-q", "--set",
+               "osc.control_port=0", env=env)
+    assert "no display" in proc.stderr and "running headless" in proc.stderr
+    proc = run("demo", "--model", tiny_model, "--duration", "1", "-q", "--set",
+               "osc.control_port=0", "--monitor", "7", check=False,
+               env=dict(os.environ, DISPLAY=x_display))
+    assert proc.returncode == 3
+    assert "monitor 7: no such monitor; monitors: 0:" in proc.stderr
