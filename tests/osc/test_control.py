@@ -65,3 +65,33 @@ def test_allow_list_rejects_other_senders():
         assert not c.freeze
     finally:
         srv.stop()
+
+
+def test_stage_controls_from_oscsend_are_validated():
+    from livedance.control.params import ShowControl
+    from livedance.render.stage import StageSettings
+
+    c, st = Controls(), StageSettings()
+    show = ShowControl(c, st, seeds=["cmu05_02", "cmu05_05"])
+    srv = ControlServer(c, 0, show=show).start()
+    try:
+        p = srv.port
+        oscsend(p, "/livedance/ctl/camera", "s", "top")
+        oscsend(p, "/livedance/ctl/dimmer", "f", 0.25)
+        oscsend(p, "/livedance/ctl/blackout", "i", 1)
+        oscsend(p, "/livedance/ctl/keystone", "ffffffff", 0.1, 0, 1, 0, 1, 1, 0, 0.9)
+        oscsend(p, "/livedance/ctl/next_seed")
+        oscsend(p, "/livedance/ctl/trail_length", "i", 90)
+        wait_for(lambda: srv.applied == 6)
+        assert st.camera == "top" and st.dimmer == 0.25 and st.blackout
+        assert st.keystone == pytest.approx([0.1, 0, 1, 0, 1, 1, 0, 0.9])
+        assert c.seed_name == "cmu05_05" and c.reseed and st.trail_length == 90
+        oscsend(p, "/livedance/ctl/camera", "s", "side")
+        oscsend(p, "/livedance/ctl/dimmer", "f", 3.0)
+        oscsend(p, "/livedance/ctl/keystone", "ffffffff", 0, 0, 1, 0, 0, 1, 1, 1)  # bow-tie
+        oscsend(p, "/livedance/ctl/keystone", "fff", 0, 0, 1)
+        wait_for(lambda: srv.ignored == 4)
+        assert st.camera == "top" and st.dimmer == 0.25
+        assert st.keystone == pytest.approx([0.1, 0, 1, 0, 1, 1, 0, 0.9])
+    finally:
+        srv.stop()
