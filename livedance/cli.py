@@ -343,6 +343,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         flags.append(f"render.monitor={json.dumps(args.monitor)}")
     if args.dev_shaders:
         flags.append(f"render.shader_dir={json.dumps(args.dev_shaders)}")
+    if args.record:
+        flags.append(f"record.dir={json.dumps(args.record)}")
     cfg = load_cli_config(args, flags)
     spec = args.input or ("demo" if cfg.audio.source == "demo" else
                           f"file:{cfg.audio.file}" if cfg.audio.source == "file"
@@ -354,6 +356,29 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"stopped after {res['ticks']} ticks; dropped {res['dropped_ticks']}, held "
           f"{res['held']}, {res['model_steps']} model steps"
           + (f", {res['window_frames']} window frames" if res["window_frames"] else ""))
+    for take in res["takes"]:
+        print(f"recorded {take}")
+    if res["record_error"]:
+        print(f"livedance {args.command}: {res['record_error']}", file=sys.stderr)
+    return EXIT_OK
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from livedance.record.replay import run_replay
+
+    cfg = load_cli_config(args)
+    window = False if args.no_window else None
+    res = run_replay(cfg, args.session, args.osc or cfg.osc.targets, loop=args.loop,
+                     t_from=args.t_from, t_to=args.t_to, window=window, quiet=args.quiet)
+    print(f"replayed {res['frames']} of {res['poses']} frames from {res['take']} "
+          f"({res['duration_s']:.1f} s recorded)")
+    return EXIT_OK
+
+
+def cmd_export_motion(args: argparse.Namespace) -> int:
+    from livedance.record.export import export_motion
+
+    print(export_motion(args.source, args.out))
     return EXIT_OK
 
 
@@ -569,9 +594,39 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--monitor", metavar="INDEX|NAME", help="monitor for the window")
         p.add_argument("--dev-shaders", metavar="DIR", help="load shaders from DIR and "
                        "hot-reload them when they change")
+        p.add_argument("--record", metavar="DIR", help="rehearsal recording: takes go to "
+                       "DIR/take-NNN (audio, features, poses, events, controls, config, "
+                       "model); replay with `livedance replay`")
         p.add_argument("-q", "--quiet", action="store_true", help="no status line")
         _add_config_args(p)
         p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("replay", help="replay a recorded take over OSC and to the window",
+                       description="Sends the recorded pose stream and events at their "
+                                   "recorded timing, byte for byte the OSC of the live run. "
+                                   "A damaged take replays up to the damage.")
+    p.add_argument("session", metavar="DIR", help="a take folder, or a --record folder (its "
+                   "newest take)")
+    p.add_argument("--osc", action="append", metavar="HOST:PORT[/PROFILE]",
+                   help="OSC target (repeatable); default [osc] targets")
+    p.add_argument("--loop", action="store_true", help="start again at the end")
+    p.add_argument("--from", dest="t_from", type=float, metavar="S",
+                   help="start S seconds into the take")
+    p.add_argument("--to", dest="t_to", type=float, metavar="S", help="stop at S seconds")
+    p.add_argument("--no-window", action="store_true", help="OSC only")
+    p.add_argument("-q", "--quiet", action="store_true")
+    _add_config_args(p)
+    p.set_defaults(func=cmd_replay)
+
+    p = sub.add_parser("export-motion", help="export a take or motion file to BVH, npz or "
+                                             "CSV",
+                       description="BVH (Blender, MotionBuilder), AIST++-style npz "
+                                   "(smpl_poses, smpl_trans), CSV of joint positions "
+                                   "(TouchDesigner tables).")
+    p.add_argument("source", metavar="DIR|NPZ", help="a recorded take (or --record folder) "
+                   "or a motion file (npz, bvh, pkl)")
+    p.add_argument("--out", required=True, metavar="OUT.bvh|OUT.npz|OUT.csv")
+    p.set_defaults(func=cmd_export_motion)
 
     p = sub.add_parser("config", help="print the effective configuration as TOML")
     _add_config_args(p)

@@ -112,8 +112,9 @@ class MidiConfig:
 
 @dataclass
 class RecordConfig:
-    dir: str = _f("", "session folder for rehearsal recording; empty = not recording")
+    dir: str = _f("", "folder for rehearsal takes (DIR/take-NNN); empty = no recorder")
     audio: bool = _f(True, "record the input audio")
+    autostart: bool = _f(True, "start recording with the show (else on a MIDI/OSC action)")
 
 
 @dataclass

@@ -81,6 +81,20 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
     settings, monitor = stage_settings(cfg)
     show = ShowControl(eng.controls, settings, seeds=list(eng.seeds),
                        max_stride=eng.runtime.config.n_pred)
+    recorder = None
+    if cfg.record.dir:
+        from livedance.config import to_toml
+        from livedance.record.recorder import Recorder
+
+        recorder = Recorder(cfg.record.dir, eng.source.sample_rate, eng.fps,
+                            config_toml=to_toml(cfg), model_path=eng.runtime.path,
+                            record_audio=cfg.record.audio)
+        osc.taps.append(recorder)
+        eng.audio_taps.append(recorder)
+        show.recorder = recorder
+        show.on_event = recorder.control
+        if cfg.record.autostart:
+            recorder.start()
     win = open_window(cfg, settings, monitor, show) if want_window else None
     slot = None
     if win is not None:
@@ -139,6 +153,8 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
             signal.signal(s, h)
         if ctl:
             ctl.stop()
+        if recorder is not None:
+            recorder.close()
         osc.close()
         if not quiet:
             print(file=sys.stderr)
@@ -146,7 +162,9 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
     iv = np.array(st.tick_intervals_ms) if st.tick_intervals_ms else np.zeros(1)
     return {"ticks": st.ticks, "dropped_ticks": st.dropped_ticks, "held": st.held_frames,
             "model_steps": eng.motion.steps, "tick_ms_p99": float(np.percentile(iv, 99)),
-            "window_frames": win.frames if win is not None else 0}
+            "window_frames": win.frames if win is not None else 0,
+            "takes": [str(t) for t in recorder.takes] if recorder else [],
+            "record_error": recorder.error if recorder else None}
 
 
 def _status_line(eng, stop: threading.Event) -> None:  # noqa: ANN001

@@ -71,6 +71,7 @@ class Engine:
         self.events: deque = deque(maxlen=1000)  # (address, types, args) for the outputs
         self.input_latency_s = input_latency_s
         self.seeds = seeds or {}
+        self.audio_taps: list = []  # tap.audio(hop, frame, features) per hop (recorder)
         self.audio_frame = -1
         self._handoff: np.ndarray | None = None
         self._handoff_frame = -1
@@ -81,13 +82,16 @@ class Engine:
 
     def _prepare(self) -> None:
         # Decided once per run, not on every tick: does any output need Euler angles?
-        self._want_euler = any(getattr(o, "needs_euler", False) for o in self.outputs)
+        self._want_euler = any(getattr(o, "needs_euler", False) for o in self.outputs) or \
+            any(getattr(t, "needs_euler", False) for t in self.audio_taps)
 
     # -- shared steps --
     def _audio_step(self, hop: np.ndarray) -> None:
         ex = self.ex
         ex.process(hop)
         a = ex.info.index
+        for tap in self.audio_taps:
+            tap.audio(hop, a, ex.frame)
         if ex.beat.beat:
             self.stats.beats += 1
             self.events.append(("/livedance/beat", "if", (ex.beat.beat_index, ex.beat.bpm)))

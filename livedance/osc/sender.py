@@ -57,6 +57,9 @@ class OscOut:
         self.sock.setblocking(False)
         self.encoders = {t.profile: PoseEncoder(t.profile) for t in targets}
         self.sent = 0
+        # Listeners that see every pose and event as sent (the rehearsal recorder): a
+        # replay feeding the same values back re-encodes the same bytes.
+        self.taps: list = []
         for t in targets:
             try:
                 info = socket.getaddrinfo(t.host, t.port, socket.AF_INET, socket.SOCK_DGRAM)
@@ -81,6 +84,8 @@ class OscOut:
 
     def send_pose(self, frame: int, seconds: float, phase: float, positions: np.ndarray,
                   quats: np.ndarray, trans: np.ndarray, euler: np.ndarray | None) -> None:
+        for tap in self.taps:
+            tap.pose(frame, seconds, phase, positions, quats, trans, euler)
         for profile, enc in self.encoders.items():
             datagrams = enc.encode(frame, seconds, phase, positions, quats, trans,
                                    euler if enc.needs_euler else None)
@@ -90,6 +95,8 @@ class OscOut:
                         self._send(t, d)
 
     def send_event(self, address: str, types: str, args: tuple) -> None:
+        for tap in self.taps:
+            tap.event(address, types, args)
         data = message(address, types, args)
         for t in self.targets:
             self._send(t, data)

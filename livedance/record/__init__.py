@@ -1,0 +1,1 @@
+"""Rehearsal recording: crash-safe session folders, and reading them back."""

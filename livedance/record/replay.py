@@ -1,0 +1,109 @@
+"""Replay a recorded take: the recorded poses and events go out over OSC (and to the
+window) at their recorded timing. The values are those the live run handed to the OSC
+encoder, so the datagrams are byte for byte those of the live run."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+from livedance.record.session import Session
+
+
+def replay(session: Session, osc, slot=None, loop: bool = False,  # noqa: ANN001
+           t_from: float | None = None, t_to: float | None = None,
+           stop: threading.Event | None = None, speed: float = 1.0) -> int:
+    """Send the take; returns the number of pose frames sent. `t_from`/`t_to` are seconds
+    from the start of the take (wall clock of the recording)."""
+    from livedance.render.stage import StageFrame
+
+    stop = stop or threading.Event()
+    poses = session.poses
+    if not poses:
+        return 0
+    w0 = poses[0].wall
+    lo = 0.0 if t_from is None else t_from
+    hi = float("inf") if t_to is None else t_to
+    idx = [i for i, p in enumerate(poses) if lo <= p.wall - w0 <= hi]
+    sent = 0
+    bpm = 0.0
+    while idx and not stop.is_set():
+        for ev in session.pre_events if idx[0] == 0 else ():
+            osc.send_event(*ev)
+        start = time.monotonic()
+        base = poses[idx[0]].wall
+        for i in idx:
+            p = poses[i]
+            delay = (p.wall - base) / speed - (time.monotonic() - start)
+            if delay > 0 and stop.wait(delay):
+                break
+            osc.send_pose(p.frame, p.seconds, p.phase, p.positions, p.quats, p.trans,
+                          p.euler)
+            for ev in session.events[i]:
+                osc.send_event(*ev)
+                if ev[0] == "/livedance/beat":
+                    bpm = float(ev[2][1])
+            if slot is not None:
+                slot.frame = StageFrame(p.positions, beat_phase=p.phase, bpm=bpm,
+                                        fps=session.fps, time=p.wall - w0)
+            sent += 1
+        if not loop:
+            break
+    return sent
+
+
+def run_replay(cfg, path, targets: list[str], loop: bool = False,  # noqa: ANN001
+               t_from: float | None = None, t_to: float | None = None,
+               window: bool | None = None, quiet: bool = False) -> dict:
+    """`livedance replay`: open the take, send it over OSC and to the window (where a
+    display exists), stop on Ctrl-C/SIGTERM, the window closing, or the end."""
+    import signal
+
+    from livedance.engine.app import open_window, stage_settings
+    from livedance.osc.sender import OscOut, parse_target
+    from livedance.record.session import open_session
+
+    session = open_session(path)
+    note = session.describe_damage()
+    if note and not quiet:
+        import sys
+
+        print(f"livedance replay: {note}", file=sys.stderr)
+    osc = OscOut([parse_target(t, cfg.osc.profile) for t in targets])
+    want = cfg.render.window if window is None else window
+    settings, monitor = stage_settings(cfg)
+    win = open_window(cfg, settings, monitor, None) if want else None
+    stop = threading.Event()
+    old = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT,
+                                                                   signal.SIGTERM)}
+
+    class Slot:
+        frame = None
+
+    slot = Slot() if win is not None else None
+    result: dict = {"frames": 0}
+    try:
+        if win is None:
+            result["frames"] = replay(session, osc, None, loop, t_from, t_to, stop)
+        else:
+            def worker() -> None:
+                try:
+                    result["frames"] = replay(session, osc, slot, loop, t_from, t_to, stop)
+                finally:
+                    stop.set()
+
+            t = threading.Thread(target=worker, name="livedance-replay", daemon=True)
+            t.start()
+            try:
+                win.run(slot, stop)
+            finally:
+                stop.set()
+                t.join(timeout=5)
+                win.close()
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        osc.close()
+    result.update(take=str(session.path), poses=len(session.poses),
+                  duration_s=session.duration, damage=note)
+    return result

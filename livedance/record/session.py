@@ -1,0 +1,107 @@
+"""Opening a recorded take: find it (a take folder, or the newest take in a folder of
+takes), read its metadata and stream up to any damage, and turn it into motion."""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from livedance.errors import InputError
+from livedance.record.stream import CONTROL, EVENT, FEATURES, POSE, Damage, PoseRec, StreamReader
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Session:
+    path: Path
+    meta: dict
+    poses: list[PoseRec] = field(default_factory=list)
+    events: list[list[tuple[str, str, tuple]]] = field(default_factory=list)  # after pose i
+    pre_events: list[tuple[str, str, tuple]] = field(default_factory=list)
+    controls: list[dict] = field(default_factory=list)
+    features: list[tuple[int, np.ndarray]] = field(default_factory=list)
+    damage: Damage | None = None
+
+    @property
+    def fps(self) -> float:
+        return float(self.meta.get("fps", 60))
+
+    @property
+    def duration(self) -> float:
+        return self.poses[-1].wall - self.poses[0].wall if self.poses else 0.0
+
+    def describe_damage(self) -> str | None:
+        d = self.damage
+        if d is None:
+            return None
+        return (f"{self.path / 'stream.ldr'}: {d.reason} at byte {d.offset} (after {d.records} "
+                f"records, {d.seconds:.2f} s of audio clock); using what comes before")
+
+    def motion(self):  # noqa: ANN201 - SmplMotion
+        """The dance as shown: one frame per output tick, local rotations and root."""
+        from livedance.motion.motion import SmplMotion
+        from livedance.motion.rotations import quaternion_to_matrix
+
+        if not self.poses:
+            raise InputError(f"{self.path}: the take holds no poses")
+        quats = np.stack([p.quats for p in self.poses]).astype(np.float64)
+        quats /= np.linalg.norm(quats, axis=-1, keepdims=True)
+        trans = np.stack([p.trans for p in self.poses]).astype(np.float64)
+        return SmplMotion(quaternion_to_matrix(quats), trans, self.fps)
+
+    def positions(self) -> np.ndarray:
+        return np.stack([p.positions for p in self.poses])
+
+
+def resolve_take(path: str | Path) -> Path:
+    p = Path(path)
+    if not p.exists():
+        raise InputError(f"{p}: no such session folder")
+    if (p / "stream.ldr").is_file():
+        return p
+    takes = sorted(t for t in p.glob("take-*") if (t / "stream.ldr").is_file())
+    if not takes:
+        raise InputError(f"{p}: not a recorded take (no stream.ldr) and holds no take-NNN "
+                         "folders")
+    log.info("%s: using the newest take, %s", p, takes[-1].name)
+    return takes[-1]
+
+
+def open_session(path: str | Path) -> Session:
+    take = resolve_take(path)
+    meta: dict = {}
+    mp = take / "session.json"
+    try:
+        meta = json.loads(mp.read_text())
+    except FileNotFoundError:
+        log.warning("%s: missing; assuming 60 fps", mp)
+    except (OSError, json.JSONDecodeError) as exc:
+        log.warning("%s: unreadable (%s); assuming 60 fps", mp, exc)
+    if meta.get("format", 1) > 1:
+        raise InputError(f"{mp}: format {meta['format']} is newer than this livedance reads "
+                         "(1); upgrade livedance")
+    s = Session(take, meta)
+    reader = StreamReader(take / "stream.ldr")
+    for kind, rec in reader:
+        if kind == POSE:
+            s.poses.append(rec)
+            s.events.append([])
+        elif kind == EVENT:
+            ev = (rec["a"], rec["ty"], tuple(rec["v"]))
+            (s.events[-1] if s.events else s.pre_events).append(ev)
+        elif kind == CONTROL:
+            s.controls.append(rec)
+        elif kind == FEATURES:
+            s.features.append(rec)
+    s.damage = reader.damage
+    if s.damage is not None:
+        log.warning("%s", s.describe_damage())
+    if not meta.get("complete", False) and s.damage is None:
+        log.warning("%s: the take was not closed cleanly (crash or kill); it reads to its "
+                    "end", take)
+    return s

@@ -1,0 +1,261 @@
+"""Rehearsal recording through the `livedance` script with real UDP peers: a take replays
+byte for byte the OSC the live run sent; a SIGKILL mid-take loses under a second and the
+take still replays and exports; a damaged take replays up to the damage and says where;
+the disk filling up (a real tmpfs) stops the recording, not the show; recording started
+and stopped by OSC actions; export to BVH read by bvhio, npz and CSV."""
+
+import json
+import os
+import resource
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import soundfile as sf
+
+from livedance.record.session import open_session
+
+
+class Catcher:
+    """A UDP receiver collecting every datagram, in order."""
+
+    def __init__(self) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.2)
+        self.port = self.sock.getsockname()[1]
+        self.data: list[bytes] = []
+        self.last = time.monotonic()
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                d = self.sock.recv(65536)
+            except TimeoutError:
+                continue
+            self.data.append(d)
+            self.last = time.monotonic()
+
+    def close(self, quiet_s: float = 0.6) -> list[bytes]:
+        while time.monotonic() - self.last < quiet_s:
+            time.sleep(0.1)
+        self._stop.set()
+        self.thread.join()
+        self.sock.close()
+        return self.data
+
+
+def frame_seconds(datagrams: list[bytes]) -> list[float]:
+    """Seconds of every /livedance/frame message (first message of each core bundle)."""
+    out = []
+    tag = b"/livedance/frame\x00\x00\x00\x00,iff\x00\x00\x00\x00"
+    for d in datagrams:
+        k = d.find(tag)
+        if k >= 0:
+            out.append(struct.unpack(">f", d[k + len(tag) + 4:k + len(tag) + 8])[0])
+    return out
+
+
+def livedance(*args, **kw):
+    return subprocess.Popen([sys.executable, "-m", "livedance", *map(str, args)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+
+
+def show_args(model, *extra):
+    return ["run", "--input", "demo:house", "--model", model, "--no-window", "-q",
+            "--set", "osc.control_port=0", *extra]
+
+
+def replay_to(take, *targets_profiles):
+    catchers = [Catcher() for _ in targets_profiles]
+    osc = []
+    for c, prof in zip(catchers, targets_profiles, strict=True):
+        osc += ["--osc", f"127.0.0.1:{c.port}/{prof}"]
+    proc = livedance("replay", take, "--no-window", *osc)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    return [c.close() for c in catchers], out, err
+
+
+def test_replay_is_byte_for_byte_the_live_osc(tiny_model, tmp_path):
+    core, td = Catcher(), Catcher()
+    proc = livedance(*show_args(tiny_model, "--duration", "3", "--record", tmp_path / "rec",
+                                "--osc", f"127.0.0.1:{core.port}/core",
+                                "--osc", f"127.0.0.1:{td.port}/td"))
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    live_core, live_td = core.close(), td.close()
+    take = tmp_path / "rec" / "take-001"
+    assert f"recorded {take}" in out
+    meta = json.loads((take / "session.json").read_text())
+    assert meta["complete"] and meta["fps"] == 60 and (take / "model.onnx").is_file()
+    (rep_core, rep_td), rout, _ = replay_to(tmp_path / "rec", "core", "td")
+    assert len(live_core) > 400 and len(live_td) > 400
+    assert rep_core == live_core
+    assert rep_td == live_td
+    s = open_session(take)
+    assert s.damage is None and len(s.poses) > 150 and len(s.features) > 150
+    audio, sr = sf.read(take / "audio.wav", dtype="float32")
+    assert sr == 48000 and abs(len(audio) / sr - len(s.features) / 60) < 0.05
+    assert np.abs(audio).max() > 0.05  # the demo music, not silence
+
+
+def test_sigkill_loses_under_a_second_and_the_take_still_replays(tiny_model, tmp_path):
+    core = Catcher()
+    proc = livedance(*show_args(tiny_model, "--duration", "60", "--record", tmp_path / "r",
+                                "--osc", f"127.0.0.1:{core.port}"))
+    try:
+        deadline = time.monotonic() + 60
+        while len(frame_seconds(core.data)) < 60 * 4 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert proc.poll() is None
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    live = core.close()
+    live_last = frame_seconds(live)[-1]
+    take = tmp_path / "r" / "take-001"
+    s = open_session(take)
+    assert not s.meta["complete"]
+    assert live_last - s.poses[-1].seconds < 1.0, (live_last, s.poses[-1].seconds)
+    (rep,), _, err = replay_to(take, "core")
+    # The replay is the live stream up to where the take ends.
+    assert len(rep) > 0 and rep == live[:len(rep)]
+    assert len(live) - len(rep) < 60 * 6  # < 1 s of datagrams (3 bundles + events/frame)
+    audio, sr = sf.read(take / "audio.wav", dtype="float32")
+    assert abs(len(audio) / sr - s.poses[-1].seconds) < 1.0
+    out = subprocess.run([sys.executable, "-m", "livedance", "export-motion", take, "--out",
+                          tmp_path / "k.bvh"], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+
+
+def test_damaged_take_replays_up_to_the_damage_and_says_where(tiny_model, tmp_path):
+    proc = livedance(*show_args(tiny_model, "--duration", "2", "--record", tmp_path / "d"))
+    assert proc.wait(120) == 0
+    take = tmp_path / "d" / "take-001"
+    full = open_session(take)
+    data = bytearray((take / "stream.ldr").read_bytes())
+    cut = len(data) // 2
+    data[cut] ^= 0xFF  # flip a byte in the middle
+    (take / "stream.ldr").write_bytes(bytes(data))
+    s = open_session(take)
+    assert s.damage is not None and 0 < len(s.poses) < len(full.poses)
+    assert s.damage.offset <= cut
+    (rep,), out, err = replay_to(take, "core")
+    assert "checksum mismatch at byte" in err and f"{len(s.poses)} of {len(s.poses)}" in out
+    # Cut short inside a record: the same, "cut short".
+    (take / "stream.ldr").write_bytes(bytes(data[:cut - 7]))
+    (_,), out, err = replay_to(take, "core")
+    assert "cut short" in err or "checksum" in err
+
+
+def _small_disk(path):
+    """A real filesystem that fills up: a 1 MiB tmpfs (root), else a 1 MiB file-size limit
+    (RLIMIT_FSIZE; writes then fail with EFBIG, the same error path)."""
+    path.mkdir()
+    if os.geteuid() == 0 and subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs",
+                                             str(path)], capture_output=True).returncode == 0:
+        return None, lambda: subprocess.run(["umount", "-l", str(path)], check=False)
+
+    def limit():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (1 << 20, 1 << 20))
+    return limit, lambda: None
+
+
+def test_disk_full_stops_the_recording_not_the_show(tiny_model, tmp_path):
+    disk = tmp_path / "disk"
+    preexec, cleanup = _small_disk(disk)
+    try:
+        proc = livedance(*show_args(tiny_model, "--duration", "8", "--record", disk / "rec"),
+                         preexec_fn=preexec)
+        out, err = proc.communicate(timeout=120)
+        assert proc.returncode == 0, err
+        assert "recording stopped" in err and ("No space left" in err or "too large" in err)
+        ticks = int(out.split("stopped after ")[1].split()[0])
+        assert ticks > 8 * 60 * 0.8  # the show ran its full length
+        s = open_session(disk / "rec")
+        assert 0 < s.duration < 7.5  # what fitted is kept and opens
+    finally:
+        cleanup()
+
+
+def test_recording_started_and_stopped_by_osc_actions(tiny_model, tmp_path):
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    port = sock.getsockname()[1]
+    sock.close()
+    proc = livedance("run", "--input", "demo", "--model", tiny_model, "--no-window", "-q",
+                     "--duration", "6", "--record", tmp_path / "a", "--set",
+                     "record.autostart=false", "--set", f"osc.control_port={port}")
+    try:
+        time.sleep(2.5)
+        subprocess.run(["oscsend", "localhost", str(port), "/livedance/ctl/record_start"],
+                       check=True)
+        time.sleep(1.5)
+        subprocess.run(["oscsend", "localhost", str(port), "/livedance/ctl/energy", "f",
+                        "1.5"], check=True)
+        time.sleep(0.5)
+        subprocess.run(["oscsend", "localhost", str(port), "/livedance/ctl/record_stop"],
+                       check=True)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    s = open_session(tmp_path / "a" / "take-001")
+    assert s.meta["complete"] and 1.0 < s.duration < 3.5
+    assert {"kind": "param", "name": "energy", "value": 1.5}.items() <= \
+        next(c for c in s.controls if c["name"] == "energy").items()
+
+
+def names_order():
+    from livedance.motion.skeleton import SMPL_JOINT_NAMES
+
+    return SMPL_JOINT_NAMES
+
+
+def test_export_motion_formats(tiny_model, tmp_path):
+    import bvhio
+
+    proc = livedance(*show_args(tiny_model, "--duration", "2", "--record", tmp_path / "e"))
+    assert proc.wait(120) == 0
+    s = open_session(tmp_path / "e")
+    n = len(s.poses)
+    for ext in ("bvh", "npz", "csv"):
+        r = subprocess.run([sys.executable, "-m", "livedance", "export-motion",
+                            tmp_path / "e", "--out", tmp_path / f"m.{ext}"],
+                           capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+    root = bvhio.readAsHierarchy(str(tmp_path / "m.bvh"))
+    names = [j.Name for j, _, _ in root.layout()]
+    assert len(names) == 24 and names[0] == "pelvis" and "right_hand" in names
+    assert bvhio.readAsBvh(str(tmp_path / "m.bvh")).FrameCount == n
+    joints = {j.Name: j for j, _, _ in root.layout()}
+    root.loadPose(n - 1)  # the independent parser's FK agrees with the recorded positions
+    pos = np.array([list(joints[nm].PositionWorld) for nm in names_order()]) / 100.0
+    assert np.abs(pos - s.positions()[-1]).max() < 1e-3
+    z = np.load(tmp_path / "m.npz")
+    assert z["smpl_poses"].shape == (n, 72) and z["smpl_trans"].shape == (n, 3)
+    csv = np.loadtxt(tmp_path / "m.csv", delimiter=",", skiprows=1)
+    assert csv.shape == (n, 2 + 72)
+    assert np.allclose(csv[:, 2:].reshape(n, 24, 3), s.positions(), atol=1e-5)
+    # The BVH's FK matches the recorded joint positions.
+    from livedance.motion.files import load_motion
+
+    back = load_motion(tmp_path / "m.bvh").joints()
+    assert np.abs(back - s.positions()).max() < 1e-3
+    bad = subprocess.run([sys.executable, "-m", "livedance", "export-motion", tmp_path / "e",
+                          "--out", tmp_path / "m.fbx"], capture_output=True, text=True)
+    assert bad.returncode == 3 and "expected one of .bvh, .npz, .csv" in bad.stderr
