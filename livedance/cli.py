@@ -86,16 +86,53 @@ def cmd_config(args: argparse.Namespace) -> int:
 
 def cmd_devices(args: argparse.Namespace) -> int:
     from livedance.audio.device import list_input_devices
+    from livedance.control.midi import list_ports
 
     devices = list_input_devices()
+    cfg = load_cli_config(args)
+    try:
+        midi = list_ports(cfg.midi.api)
+    except InputError as exc:
+        midi, midi_note = [], str(exc)
+    else:
+        midi_note = ""
     if args.json:
-        print(json.dumps({"audio_inputs": [vars(d) for d in devices]}))
+        print(json.dumps({"audio_inputs": [vars(d) for d in devices], "midi_inputs": midi}))
         return EXIT_OK
     print("audio inputs:" if devices else "audio inputs: none found")
     for d in devices:
         mark = " (default)" if d.default else ""
         print(f"  [{d.index}] {d.name}{mark}: {d.hostapi}, {d.channels} ch, "
               f"{d.default_rate:g} Hz")
+    note = f" ({midi_note})" if midi_note else ""
+    print("MIDI inputs:" if midi else f"MIDI inputs: none found{note}")
+    for i, name in enumerate(midi):
+        print(f"  [{i}] {name}")
+    return EXIT_OK
+
+
+def cmd_midi(args: argparse.Namespace) -> int:
+    from livedance.control.mapping import (
+        DEFAULT_MAPPING,
+        load_mapping,
+        mapping_path,
+        save_mapping,
+        user_mapping_path,
+    )
+    from livedance.control.midi import learn
+
+    cfg = load_cli_config(args)
+    port = args.port or cfg.midi.input
+    if not port:
+        raise InputError("midi learn: give --port NAME (or set [midi] input)")
+    src = Path(args.mapping) if args.mapping else mapping_path(cfg.midi.mapping)
+    mapping = load_mapping(src) if src.is_file() else load_mapping(DEFAULT_MAPPING)
+    # The built-in mapping is package data: learned bindings go to the user's file.
+    dest = Path(args.mapping) if args.mapping else (
+        src if src != DEFAULT_MAPPING else user_mapping_path())
+    mapping, what = learn(port, args.target, mapping, api=cfg.midi.api, timeout=args.timeout)
+    save_mapping(mapping, dest)
+    print(f"bound {what}; saved to {dest}")
     return EXIT_OK
 
 
@@ -424,8 +461,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="one JSON object per file")
     p.set_defaults(func=cmd_info)
 
-    p = sub.add_parser("devices", help="list audio input devices")
+    p = sub.add_parser("midi", help="MIDI: learn a binding",
+                       description="midi learn TARGET: pick a parameter (energy, "
+                                   "latency_offset_ms, stride, orbit, dimmer, trail_length, "
+                                   "keystone_x, keystone_y) or an action (reseed, "
+                                   "freeze_toggle, next_seed, ...), move a control: it is "
+                                   "bound and saved.")
+    p.add_argument("mode", choices=("learn",))
+    p.add_argument("target", metavar="PARAM|ACTION")
+    p.add_argument("--port", metavar="NAME", help="MIDI input (name substring); default "
+                   "[midi] input")
+    p.add_argument("--mapping", metavar="FILE", help="mapping file to update (default: the "
+                   "one in use; the built-in one is copied to ~/.config/livedance/midi.toml)")
+    p.add_argument("--timeout", type=float, default=30.0, metavar="S")
+    _add_config_args(p)
+    p.set_defaults(func=cmd_midi)
+
+    p = sub.add_parser("devices", help="list audio input devices and MIDI ports")
     p.add_argument("--json", action="store_true")
+    _add_config_args(p)
     p.set_defaults(func=cmd_devices)
 
     p = sub.add_parser("features", help="compute the 35-dim music features of a file",

@@ -106,8 +106,11 @@ class RenderConfig:
 @dataclass
 class MidiConfig:
     input: str = _f("", "MIDI input port: name substring; empty = no MIDI")
-    mapping: str = _f("", "MIDI mapping file; empty = the built-in mapping")
+    mapping: str = _f("", "MIDI mapping file; empty = ~/.config/livedance/midi.toml if "
+                          "`midi learn` wrote one, else the built-in configs/midi/default.toml")
     clock: bool = _f(False, "follow MIDI clock for tempo and phase")
+    api: str = _f("", "rtmidi API: empty = the platform default; UNIX_JACK, LINUX_ALSA, "
+                      "MACOSX_CORE, WINDOWS_MM")
 
 
 @dataclass

@@ -6,7 +6,7 @@ Parameters (continuous or chosen): energy, latency_offset_ms, stride, freeze, se
 orbit, theme, dimmer, blackout, hud, trail_length, beat_accents, keystone (8 floats) and
 keystone_x/keystone_y (the selected corner). Actions: reseed, freeze_toggle, next_seed,
 prev_seed, blackout_toggle, record_toggle, record_start, record_stop, tap_tempo,
-next_camera, next_theme, keystone_corner.
+tempo_auto (back to the audio tracker), next_camera, next_theme, keystone_corner.
 """
 
 from __future__ import annotations
@@ -48,8 +48,8 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
     Param("keystone_y", "float", -1.0, 2.0, "y of the selected keystone corner"),
 )}
 ACTIONS = ("reseed", "freeze_toggle", "next_seed", "prev_seed", "blackout_toggle",
-           "record_toggle", "record_start", "record_stop", "tap_tempo", "next_camera",
-           "next_theme", "keystone_corner")
+           "record_toggle", "record_start", "record_stop", "tap_tempo", "tempo_auto",
+           "next_camera", "next_theme", "keystone_corner")
 
 
 class ShowControl:
@@ -163,6 +163,9 @@ class ShowControl:
                 r.stop()
         elif name == "tap_tempo":
             self._tap()
+        elif name == "tempo_auto":
+            if self.tempo is not None:
+                self.tempo.release()
         else:
             raise ValueError(f"unknown action {name!r}; actions: {', '.join(ACTIONS)}")
         self._event("action", name, None)

@@ -81,6 +81,16 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
     settings, monitor = stage_settings(cfg)
     show = ShowControl(eng.controls, settings, seeds=list(eng.seeds),
                        max_stride=eng.runtime.config.n_pred)
+    from livedance.control.tempo import ExternalTempo
+
+    eng.tempo = show.tempo = ExternalTempo()  # tap tempo, MIDI clock
+    midi = None
+    if cfg.midi.input:
+        from livedance.control.mapping import load_mapping, mapping_path
+        from livedance.control.midi import MidiInput
+
+        midi = MidiInput(cfg.midi.input, load_mapping(mapping_path(cfg.midi.mapping)), show,
+                         tempo=eng.tempo, clock=cfg.midi.clock, api=cfg.midi.api).start()
     recorder = None
     if cfg.record.dir:
         from livedance.config import to_toml
@@ -155,6 +165,8 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
             ctl.stop()
         if recorder is not None:
             recorder.close()
+        if midi is not None:
+            midi.close()
         osc.close()
         if not quiet:
             print(file=sys.stderr)
@@ -176,7 +188,7 @@ def _status_line(eng, stop: threading.Event) -> None:  # noqa: ANN001
         fps = (st.ticks - last_ticks) / (now - last_t)
         last_t, last_ticks = now, st.ticks
         src = eng.source.status()
-        line = (f"fps {fps:5.1f} | bpm {eng.ex.beat.bpm:5.1f} | latency "
+        line = (f"fps {fps:5.1f} | bpm {eng.bpm():5.1f} | latency "
                 f"{eng.latency_frames() * 1000 / eng.fps:4.0f} ms | dropped {st.dropped_ticks}"
                 f" | held {st.held_frames} | steps {eng.motion.steps}"
                 + (f" | {src.message}" if src.lost else ""))

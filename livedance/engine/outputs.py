@@ -16,9 +16,8 @@ class OscOutput:
         self._ticks_at_status = 0
 
     def __call__(self, pose: Pose, engine) -> None:  # noqa: ANN001 - Engine (circular)
-        ex = engine.ex
         seconds = pose.frame / engine.fps
-        self.osc.send_pose(pose.frame, seconds, ex.beat.phase, pose.positions, pose.quats,
+        self.osc.send_pose(pose.frame, seconds, engine.beat_phase(), pose.positions, pose.quats,
                            pose.trans, pose.euler)
         while engine.events:
             address, types, args = engine.events.popleft()

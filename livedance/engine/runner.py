@@ -72,6 +72,7 @@ class Engine:
         self.input_latency_s = input_latency_s
         self.seeds = seeds or {}
         self.audio_taps: list = []  # tap.audio(hop, frame, features) per hop (recorder)
+        self.tempo = None  # ExternalTempo (MIDI clock, tap tempo) or None
         self.audio_frame = -1
         self._handoff: np.ndarray | None = None
         self._handoff_frame = -1
@@ -92,7 +93,12 @@ class Engine:
         a = ex.info.index
         for tap in self.audio_taps:
             tap.audio(hop, a, ex.frame)
-        if ex.beat.beat:
+        ext = self.tempo
+        if ext is not None and ext.active:  # MIDI clock / tap tempo overrides the tracker
+            if ext.take_beats():
+                self.stats.beats += 1
+                self.events.append(("/livedance/beat", "if", (ext.beat_index, ext.bpm)))
+        elif ex.beat.beat:
             self.stats.beats += 1
             self.events.append(("/livedance/beat", "if", (ex.beat.beat_index, ex.beat.bpm)))
         if ex.info.onset:
@@ -107,6 +113,18 @@ class Engine:
             c.reseed = False
             seed = self.seeds.get(c.seed_name) if c.seed_name else None
             self.motion.reseed(seed)
+
+    def beat_phase(self) -> float:
+        ext = self.tempo
+        if ext is not None and ext.active:
+            return float(ext.phase())
+        return float(self.ex.beat.phase)
+
+    def bpm(self) -> float:
+        ext = self.tempo
+        if ext is not None and ext.active:
+            return float(ext.bpm)
+        return float(self.ex.beat.bpm)
 
     def latency_frames(self) -> int:
         """Latency compensation in frames: the input latency (given, or what the source

@@ -1,0 +1,229 @@
+"""MIDI through real JACK MIDI ports on the JACK dummy server (mido's rtmidi UNIX_JACK
+backend): CCs and notes change the show as seen in its OSC output, MIDI clock at a known
+tempo sets the BPM, a lost port is reopened by name, `midi learn` binds and saves, and
+bad ports and mapping files give clear errors."""
+
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+from pythonosc.osc_bundle import OscBundle
+from pythonosc.osc_message import OscMessage
+
+from livedance.control.mapping import load_mapping
+from livedance.errors import ConfigError
+
+mido = pytest.importorskip("mido")  # a hard dependency of livedance: always present
+
+
+def jack_backend():
+    return mido.Backend("mido.backends.rtmidi/UNIX_JACK")
+
+
+class OscLog:
+    """Every OSC message received, decoded with python-osc: (time, address, params)."""
+
+    def __init__(self) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.2)
+        self.port = self.sock.getsockname()[1]
+        self.msgs: list[tuple[float, str, list]] = []
+        self._stop = threading.Event()
+        self.t = threading.Thread(target=self._run, daemon=True)
+        self.t.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                d = self.sock.recv(65536)
+            except TimeoutError:
+                continue
+            now = time.monotonic()
+            if OscBundle.dgram_is_bundle(d):
+                for m in OscBundle(d):
+                    self.msgs.append((now, m.address, list(m.params)))
+            else:
+                m = OscMessage(d)
+                self.msgs.append((now, m.address, list(m.params)))
+
+    def since(self, t0: float, address: str) -> list[list]:
+        return [p for t, a, p in list(self.msgs) if t >= t0 and a == address]
+
+    def close(self) -> None:
+        self._stop.set()
+        self.t.join()
+        self.sock.close()
+
+
+def wait_until(pred, timeout=20.0, step=0.1):
+    t0 = time.monotonic()
+    while not pred():
+        assert time.monotonic() - t0 < timeout, "timed out"
+        time.sleep(step)
+
+
+@pytest.fixture
+def show(jack_server, tiny_model, tmp_path):
+    """A running show with MIDI in from a virtual JACK MIDI port the test owns."""
+    b = jack_backend()
+    port_name = f"ldtest{os.getpid()}"
+    out = b.open_output(port_name, virtual=True)
+    osc = OscLog()
+    args = [sys.executable, "-m", "livedance", "run", "--input", "demo:house", "--model",
+            str(tiny_model), "--no-window", "-q", "--duration", "40", "--osc",
+            f"127.0.0.1:{osc.port}", "--set", "osc.control_port=0", "--set",
+            f'midi.input="{port_name}"', "--set", 'midi.api="UNIX_JACK"', "--set",
+            "midi.clock=true"]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    state = {"out": out, "osc": osc, "proc": proc, "name": port_name, "backend": b}
+    try:
+        wait_until(lambda: osc.since(0, "/livedance/frame") or proc.poll() is not None, 60)
+        assert proc.poll() is None, proc.communicate()[1]
+        time.sleep(1.0)  # the show's MIDI port connected
+        yield state
+    finally:
+        proc.terminate()
+        try:
+            stdout, stderr = proc.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            stdout, stderr = proc.communicate()
+        state["stderr"] = stderr
+        osc.close()
+        state["out"].close()
+
+
+def quats(osc, t0, joint="left_knee"):
+    return [p for p in osc.since(t0, f"/livedance/p1/{joint}/rot")]
+
+
+def test_cc_sets_energy_and_note_freezes_seen_in_osc(show):
+    out, osc = show["out"], show["osc"]
+    t0 = time.monotonic()
+    out.send(mido.Message("control_change", control=1, value=0))  # energy -> 0
+    time.sleep(1.0)
+    t1 = time.monotonic()
+    wait_until(lambda: len(quats(osc, t1)) > 20)
+    q = np.array(quats(osc, t1))
+    assert np.allclose(q, [0, 0, 0, 1], atol=1e-4)  # energy 0: every joint at rest
+    out.send(mido.Message("control_change", control=1, value=127))  # energy -> 2
+    time.sleep(1.0)
+    t2 = time.monotonic()
+    wait_until(lambda: len(quats(osc, t2)) > 20)
+    assert not np.allclose(np.array(quats(osc, t2)), [0, 0, 0, 1], atol=1e-3)
+    out.send(mido.Message("note_on", note=37, velocity=100))  # freeze_toggle
+    time.sleep(1.0)
+    t3 = time.monotonic()
+    wait_until(lambda: len(osc.since(t3, "/livedance/p1/pelvis/pos")) > 30)
+    frozen = np.array(osc.since(t3, "/livedance/p1/pelvis/pos"))
+    assert np.ptp(frozen, axis=0).max() < 1e-6  # the pose holds
+    assert t0 < t3
+
+
+def test_midi_clock_sets_the_bpm(show):
+    out, osc = show["out"], show["osc"]
+    bpm = 100.0
+    period = 60.0 / (bpm * 24)
+    out.send(mido.Message("start"))
+    t0 = time.monotonic()
+    k = 0
+    while time.monotonic() - t0 < 6.0:
+        k += 1
+        out.send(mido.Message("clock"))
+        delay = t0 + k * period - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+    beats = osc.since(t0 + 2.0, "/livedance/beat")
+    assert len(beats) >= 5
+    tempos = np.array([b[1] for b in beats])
+    assert np.median(tempos) == pytest.approx(bpm, abs=1.5)
+    out.send(mido.Message("stop"))
+
+
+def test_lost_port_is_reopened_by_name(show):
+    b, osc = show["backend"], show["osc"]
+    show["out"].close()  # the controller is unplugged
+    time.sleep(2.5)
+    assert show["proc"].poll() is None  # the show goes on
+    show["out"] = b.open_output(show["name"], virtual=True)  # plugged back in
+    time.sleep(2.5)
+    show["out"].send(mido.Message("control_change", control=1, value=0))
+    time.sleep(1.0)
+    t1 = time.monotonic()
+    wait_until(lambda: len(quats(osc, t1)) > 20)
+    assert np.allclose(np.array(quats(osc, t1)), [0, 0, 0, 1], atol=1e-4)
+
+
+def test_midi_learn_binds_and_saves(jack_server, tmp_path):
+    b = jack_backend()
+    name = f"ldlearn{os.getpid()}"
+    out = b.open_output(name, virtual=True)
+    try:
+        mapping = tmp_path / "m.toml"
+        proc = subprocess.Popen([sys.executable, "-m", "livedance", "midi", "learn", "dimmer",
+                                 "--port", name, "--mapping", str(mapping), "--timeout", "30",
+                                 "--set", 'midi.api="UNIX_JACK"'], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        line = proc.stdout.readline()
+        assert "listening on" in line, proc.stderr.read() if proc.poll() else line
+        time.sleep(0.5)
+        out.send(mido.Message("control_change", channel=2, control=21, value=40))
+        stdout, stderr = proc.communicate(timeout=30)
+        assert proc.returncode == 0, stderr
+        assert "bound CC 21 (channel 2) -> dimmer" in stdout
+        m = load_mapping(mapping)
+        b21 = m.find_cc(2, 21)
+        assert b21 is not None and b21.param == "dimmer" and m.find_cc(0, 21) is None
+        assert any(c.param == "energy" for c in m.cc)  # the rest of the mapping kept
+    finally:
+        out.close()
+
+
+def test_unknown_port_lists_ports_and_devices_lists_midi(jack_server, tiny_model):
+    b = jack_backend()
+    name = f"ldlist{os.getpid()}"
+    out = b.open_output(name, virtual=True)
+    try:
+        r = subprocess.run([sys.executable, "-m", "livedance", "devices", "--set",
+                            'midi.api="UNIX_JACK"'], capture_output=True, text=True, timeout=60)
+        assert r.returncode == 0 and "MIDI inputs:" in r.stdout and name in r.stdout
+        r = subprocess.run([sys.executable, "-m", "livedance", "run", "--input", "demo",
+                            "--model", str(tiny_model), "--no-window", "--duration", "1",
+                            "--set", 'midi.input="NoSuchController"', "--set",
+                            'midi.api="UNIX_JACK"', "--set", "osc.control_port=0"],
+                           capture_output=True, text=True, timeout=60)
+        assert r.returncode == 3
+        assert "MIDI input 'NoSuchController': no port name contains it; ports:" in r.stderr
+        assert name in r.stderr
+    finally:
+        out.close()
+
+
+@pytest.mark.parametrize("text,line,match", [
+    ("[[cc]]\ncc = 1\nparam = 'energy'\n\n[[cc]]\ncc = 2\nparam = 'enrgy'\n", 7,
+     "param 'enrgy' is not a continuous parameter"),
+    ("[[note]]\nnote = 200\naction = 'reseed'\n", 2, "note must be an integer 0-127"),
+    ("[[note]]\nnote = 36\naction = 'explode'\n", 3, "action 'explode' is unknown"),
+    ("[[cc]]\ncc = 3\nparam = 'dimmer'\nmax = 5.0\n", 4, "max 5.0 is outside dimmer"),
+    ("[[cc]]\ncc = 3\nparam = 'dimmer'\ncolour = 1\n", 4, "unknown key 'colour'"),
+])
+def test_malformed_mapping_names_file_and_line(tmp_path, text, line, match):
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    with pytest.raises(ConfigError, match=rf"bad.toml:{line}: .*{match}"):
+        load_mapping(f)
+    f.write_text("[[cc]\ncc = 1\n")
+    with pytest.raises(ConfigError, match=r"bad.toml: not valid TOML: .*line 1"):
+        load_mapping(f)
+
+
+def test_shipped_mapping_loads():
+    m = load_mapping()
+    assert m.find_cc(0, 1).param == "energy" and m.find_note(5, 42).action == "tap_tempo"
