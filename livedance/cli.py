@@ -195,8 +195,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from livedance.engine.bench import format_bench, run_bench
         from livedance.model.defaults import default_model_path
 
+        cfg = load_cli_config(args)
         res = run_bench(Path(args.model) if args.model else default_model_path(),
-                        args.seconds, args.stride)
+                        args.seconds, args.stride, cfg.model.threads, cfg.model.spin)
         print(json.dumps(res) if args.json else format_bench(res))
         return EXIT_OK
     if args.target == "render":
@@ -529,6 +530,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stride", type=int, default=4, help="engine/dancer: the live stride")
     p.add_argument("--music", metavar="DIR", help="folder with the shared music "
                    "(default: ../shared/data/music next to the checkout)")
+    _add_config_args(p)
     p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("train", help="train a FACT model on paired dance and music",

@@ -60,6 +60,10 @@ class ModelConfig:
     stride: int = _f(4, "predicted frames kept per model step (1 = the paper's loop)",
                      range=(1, 20))
     seed_motion: str = _f("", "named seed motion; empty = the default one")
+    threads: int = _f(1, "onnxruntime intra-op threads for the live engine (0 = all cores)",
+                      range=(0, 256))
+    spin: bool = _f(False, "let onnxruntime's threads spin between steps (faster steps, "
+                           "a core burnt)")
 
 
 @dataclass
@@ -68,6 +72,10 @@ class EngineConfig:
     latency_offset_ms: float = _f(0.0, "signed user latency offset added to the measured one",
                                   range=(-1000, 1000))
     energy: float = _f(1.0, "motion energy scale", range=(0, 4))
+    realtime_priority: bool = _f(True, "run the output tick at a real-time priority "
+                                       "(SCHED_FIFO) where the system allows it")
+    tick_spin_ms: float = _f(1.5, "wait out the last part of each tick period awake (ms)",
+                             range=(0.0, 10.0))
 
 
 @dataclass

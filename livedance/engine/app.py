@@ -24,7 +24,8 @@ def build_engine(cfg: Config, input_spec: str, model: str | None, targets: list[
     from livedance.model.runtime import FactRuntime
     from livedance.osc.sender import OscOut, parse_target
 
-    rt = FactRuntime(model or cfg.model.path or default_model_path(), cfg.model.provider)
+    rt = FactRuntime(model or cfg.model.path or default_model_path(), cfg.model.provider,
+                     threads=cfg.model.threads, spin=cfg.model.spin)
     rt.check_features(cfg.features.fps)
     seeds = {n: load_seed(n) for n in seed_names()}
     seed = seeds.get(cfg.model.seed_motion or DEFAULT_SEED)
@@ -38,6 +39,8 @@ def build_engine(cfg: Config, input_spec: str, model: str | None, targets: list[
     osc = OscOut([parse_target(t, cfg.osc.profile) for t in targets])
     eng = Engine(source, rt, seed, [OscOutput(osc)], fps=cfg.engine.fps,
                  stride=cfg.model.stride, seeds=seeds)
+    eng.tick_priority = cfg.engine.realtime_priority
+    eng.tick_spin_s = cfg.engine.tick_spin_ms / 1000.0
     eng.controls.latency_offset_ms = cfg.engine.latency_offset_ms
     eng.controls.energy = cfg.engine.energy
     return eng, osc

@@ -40,7 +40,8 @@ def _pct(x, q) -> float:
     return round(float(np.percentile(np.asarray(x), q)), 2) if len(x) else 0.0
 
 
-def offline_fps(model: Path, seconds: float = 30.0, stride: int = 4) -> float:
+def offline_fps(model: Path, seconds: float = 30.0, stride: int = 4, threads: int = 1,
+                spin: bool = False) -> float:
     import soundfile as sf
 
     from livedance.audio.demo import DemoTrack
@@ -52,7 +53,8 @@ def offline_fps(model: Path, seconds: float = 30.0, stride: int = 4) -> float:
     with tempfile.TemporaryDirectory() as td:
         f = Path(td) / "music.wav"
         sf.write(f, DemoTrack("house", seed=77).render(seconds)[0], 48000)
-        eng = Engine(FileSource(f, 48000), FactRuntime(model), load_seed(), [], stride=stride)
+        eng = Engine(FileSource(f, 48000), FactRuntime(model, threads=threads, spin=spin),
+                     load_seed(), [], stride=stride)
         t0 = time.perf_counter()
         n = eng.run_offline()
         return round(n / (time.perf_counter() - t0), 1)
@@ -64,7 +66,8 @@ def _jack_up(server: str) -> bool:
     return out.strip() == "running"  # it exits 0 and prints "not running" otherwise
 
 
-def realtime(model: Path, seconds: float = 30.0, stride: int = 4) -> dict:
+def realtime(model: Path, seconds: float = 30.0, stride: int = 4, threads: int = 1,
+             spin: bool = False) -> dict:
     from pythonosc.dispatcher import Dispatcher
     from pythonosc.osc_server import ThreadingOSCUDPServer
 
@@ -93,7 +96,8 @@ def realtime(model: Path, seconds: float = 30.0, stride: int = 4) -> dict:
     click = (rng.uniform(-0.8, 0.8, int(0.004 * 48000))).astype(np.float32)
     clicks: list[float] = []
     try:
-        return _measure(model, seconds, stride, onsets, rx, clicks, every, click, rng)
+        return _measure(model, seconds, stride, onsets, rx, clicks, every, click, rng,
+                        threads, spin)
     finally:
         rx.shutdown()
         rx.server_close()
@@ -102,7 +106,8 @@ def realtime(model: Path, seconds: float = 30.0, stride: int = 4) -> dict:
             jackd.wait(10)
 
 
-def _measure(model, seconds, stride, onsets, rx, clicks, every, click, rng) -> dict:  # noqa: ANN001
+def _measure(model, seconds, stride, onsets, rx, clicks, every, click, rng, threads=1,  # noqa: ANN001
+             spin=False) -> dict:
     import jack
 
     from livedance.audio.device import DeviceSource
@@ -132,7 +137,8 @@ def _measure(model, seconds, stride, onsets, rx, clicks, every, click, rng) -> d
 
     src = DeviceSource("system", 48000, 256)
     osc = OscOut([parse_target(f"127.0.0.1:{rx.server_address[1]}")])
-    eng = Engine(src, FactRuntime(model), load_seed(), [OscOutput(osc)], stride=stride,
+    eng = Engine(src, FactRuntime(model, threads=threads, spin=spin), load_seed(),
+                 [OscOutput(osc)], stride=stride,
                  input_latency_s=0.0)
     rss0, cpu0, wall0 = _rss_mb(), _cpu_s(), time.monotonic()
     result: dict = {}
@@ -178,9 +184,11 @@ def _measure(model, seconds, stride, onsets, rx, clicks, every, click, rng) -> d
     return result
 
 
-def run_bench(model: Path, seconds: float = 30.0, stride: int = 4) -> dict:
-    return {"realtime": realtime(model, seconds, stride),
-            "offline": {"fps": offline_fps(model, min(seconds, 30.0), stride)}}
+def run_bench(model: Path, seconds: float = 30.0, stride: int = 4, threads: int = 1,
+              spin: bool = False) -> dict:
+    return {"realtime": realtime(model, seconds, stride, threads, spin),
+            "offline": {"fps": offline_fps(model, min(seconds, 30.0), stride, threads, spin)},
+            "runtime": {"threads": threads, "spin": spin}}
 
 
 def format_bench(res: dict) -> str:

@@ -15,6 +15,10 @@ class OscOutput:
         self._last_status = 0.0
         self._ticks_at_status = 0
 
+    def event_now(self, address: str, types: str, args: tuple) -> None:
+        """Called by the audio thread for beats, onsets and levels as they are found."""
+        self.osc.send_event(address, types, args)
+
     def __call__(self, pose: Pose, engine) -> None:  # noqa: ANN001 - Engine (circular)
         seconds = pose.frame / engine.fps
         self.osc.send_pose(pose.frame, seconds, engine.beat_phase(), pose.positions, pose.quats,

@@ -14,6 +14,8 @@ Offline (`run_offline`) does the same work in one thread, hop by hop, as fast as
 from __future__ import annotations
 
 import logging
+import os
+import sys
 import threading
 import time
 from collections import deque
@@ -54,6 +56,28 @@ class Stats:
 Output = Callable[[Pose, "Engine"], None]
 
 
+def _realtime_priority():  # noqa: ANN202 - a restore function or None
+    """Put the calling thread in SCHED_FIFO (Linux; needs CAP_SYS_NICE or an rtprio
+    limit, as audio users usually have); returns how to undo it, or None if not allowed."""
+    if not hasattr(os, "sched_setscheduler"):
+        return None
+    tid = threading.get_native_id()
+    try:
+        old = os.sched_getscheduler(tid), os.sched_getparam(tid)
+        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(10))
+    except (OSError, AttributeError) as exc:
+        log.debug("tick thread stays at normal priority: %s", exc)
+        return None
+    log.debug("tick thread runs SCHED_FIFO 10")
+
+    def restore() -> None:
+        try:
+            os.sched_setscheduler(tid, old[0], old[1])
+        except OSError:
+            pass
+    return restore
+
+
 class Engine:
     def __init__(self, source, runtime, seed: np.ndarray, outputs: list[Output],
                  fps: int = 60, stride: int = 4, input_latency_s: float | None = None,
@@ -73,6 +97,8 @@ class Engine:
         self.seeds = seeds or {}
         self.audio_taps: list = []  # tap.audio(hop, frame, features) per hop (recorder)
         self.tempo = None  # ExternalTempo (MIDI clock, tap tempo) or None
+        self.tick_spin_s = 0.0015  # wait the last 1.5 ms of each tick period awake
+        self.tick_priority = True  # try a real-time scheduling class for the tick thread
         self.audio_frame = -1
         self._handoff: np.ndarray | None = None
         self._handoff_frame = -1
@@ -80,11 +106,16 @@ class Engine:
         self._stop = threading.Event()
         self._frozen: Pose | None = None
         self._want_euler = False
+        self._event_sinks: list = []
 
     def _prepare(self) -> None:
         # Decided once per run, not on every tick: does any output need Euler angles?
         self._want_euler = any(getattr(o, "needs_euler", False) for o in self.outputs) or \
             any(getattr(t, "needs_euler", False) for t in self.audio_taps)
+        # Outputs that take events the moment the audio thread finds them (a beat or onset
+        # then leaves within the hop that holds it, not at the next tick: up to a frame
+        # less latency). The rest get them from `events` on the tick.
+        self._event_sinks = [o.event_now for o in self.outputs if hasattr(o, "event_now")]
 
     # -- shared steps --
     def _audio_step(self, hop: np.ndarray) -> None:
@@ -97,14 +128,21 @@ class Engine:
         if ext is not None and ext.active:  # MIDI clock / tap tempo overrides the tracker
             if ext.take_beats():
                 self.stats.beats += 1
-                self.events.append(("/livedance/beat", "if", (ext.beat_index, ext.bpm)))
+                self._event(("/livedance/beat", "if", (ext.beat_index, ext.bpm)))
         elif ex.beat.beat:
             self.stats.beats += 1
-            self.events.append(("/livedance/beat", "if", (ex.beat.beat_index, ex.beat.bpm)))
+            self._event(("/livedance/beat", "if", (ex.beat.beat_index, ex.beat.bpm)))
         if ex.info.onset:
-            self.events.append(("/livedance/onset", "f", (ex.frame[0],)))
-        self.events.append(("/livedance/audio/rms", "f", (ex.info.rms,)))
+            self._event(("/livedance/onset", "f", (ex.frame[0],)))
+        self._event(("/livedance/audio/rms", "f", (ex.info.rms,)))
         self.audio_frame = a
+
+    def _event(self, ev: tuple) -> None:
+        if self._event_sinks:
+            for sink in self._event_sinks:
+                sink(*ev)
+        else:
+            self.events.append(ev)
 
     def _apply_controls(self) -> None:
         c = self.controls
@@ -188,6 +226,10 @@ class Engine:
     # -- real time: three threads --
     def run(self, duration: float | None = None) -> None:
         self._prepare()
+        # Hand the interpreter lock over within 1 ms (default 5 ms) so the tick thread is
+        # not kept waiting behind the model or audio thread's Python work.
+        old_switch = sys.getswitchinterval()
+        sys.setswitchinterval(min(old_switch, 0.001))
         threads = [threading.Thread(target=self._audio_loop, name="livedance-audio",
                                     daemon=True),
                    threading.Thread(target=self._model_loop, name="livedance-model",
@@ -202,6 +244,7 @@ class Engine:
                 self._wake.set()
                 for t in threads:
                     t.join(timeout=5)
+                sys.setswitchinterval(old_switch)
 
     def stop(self) -> None:
         self._stop.set()
@@ -232,15 +275,28 @@ class Engine:
 
     def _tick_loop(self, duration: float | None) -> None:
         period = 1.0 / self.fps
+        restore = _realtime_priority() if self.tick_priority else None
+        try:
+            self._tick_schedule(duration, period)
+        finally:
+            if restore is not None:
+                restore()
+
+    def _tick_schedule(self, duration: float | None, period: float) -> None:
         start = time.monotonic()
         k = 0
         last = None
+        spin = self.tick_spin_s
         while not self._stop.is_set():
             k += 1
             target = start + k * period
             now = time.monotonic()
-            if target > now:
-                time.sleep(target - now)
+            if target - spin > now:
+                time.sleep(target - spin - now)
+            # The last stretch is waited out awake: the OS wakes a sleeper up to a
+            # millisecond or more late, a spin does not.
+            while time.monotonic() < target:
+                pass
             now = time.monotonic()
             if now - target > period:  # late by more than a frame: skip ahead, count it
                 missed = int((now - target) / period)

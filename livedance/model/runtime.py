@@ -47,7 +47,8 @@ def read_metadata(meta: dict[str, str], where: str) -> ModelInfo:
 class FactRuntime:
     """Runs one prediction step: seed motion window + music window -> n_pred frames."""
 
-    def __init__(self, path: str | Path, provider: str = "cpu", threads: int = 0) -> None:
+    def __init__(self, path: str | Path, provider: str = "cpu", threads: int = 0,
+                 spin: bool = True) -> None:
         import onnxruntime as ort
 
         self.path = Path(path)
@@ -65,6 +66,9 @@ class FactRuntime:
         opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
         if threads:
             opts.intra_op_num_threads = threads
+        # Spinning worker threads shave a few ms off a step but burn a core between steps,
+        # which the live engine's tick, audio and window threads need (see docs/model.md).
+        opts.add_session_config_entry("session.intra_op.allow_spinning", "1" if spin else "0")
         opts.log_severity_level = 3
         try:
             self.session = ort.InferenceSession(str(self.path), opts,

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import socket
+import threading
 import time
 from dataclasses import dataclass
 
@@ -60,6 +61,9 @@ class OscOut:
         # Listeners that see every pose and event as sent (the rehearsal recorder): a
         # replay feeding the same values back re-encodes the same bytes.
         self.taps: list = []
+        # The tick and audio threads both send; the lock keeps each send and its tap
+        # together (recorded order = wire order). Held only around non-blocking sends.
+        self._lock = threading.Lock()
         for t in targets:
             try:
                 info = socket.getaddrinfo(t.host, t.port, socket.AF_INET, socket.SOCK_DGRAM)
@@ -84,22 +88,24 @@ class OscOut:
 
     def send_pose(self, frame: int, seconds: float, phase: float, positions: np.ndarray,
                   quats: np.ndarray, trans: np.ndarray, euler: np.ndarray | None) -> None:
-        for tap in self.taps:
-            tap.pose(frame, seconds, phase, positions, quats, trans, euler)
-        for profile, enc in self.encoders.items():
-            datagrams = enc.encode(frame, seconds, phase, positions, quats, trans,
-                                   euler if enc.needs_euler else None)
-            for t in self.targets:
-                if t.profile == profile:
-                    for d in datagrams:
-                        self._send(t, d)
+        with self._lock:
+            for tap in self.taps:
+                tap.pose(frame, seconds, phase, positions, quats, trans, euler)
+            for profile, enc in self.encoders.items():
+                datagrams = enc.encode(frame, seconds, phase, positions, quats, trans,
+                                       euler if enc.needs_euler else None)
+                for t in self.targets:
+                    if t.profile == profile:
+                        for d in datagrams:
+                            self._send(t, d)
 
     def send_event(self, address: str, types: str, args: tuple) -> None:
-        for tap in self.taps:
-            tap.event(address, types, args)
         data = message(address, types, args)
-        for t in self.targets:
-            self._send(t, data)
+        with self._lock:
+            for tap in self.taps:
+                tap.event(address, types, args)
+            for t in self.targets:
+                self._send(t, data)
 
     def close(self) -> None:
         self.sock.close()
