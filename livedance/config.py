@@ -72,6 +72,8 @@ class EngineConfig:
     latency_offset_ms: float = _f(0.0, "signed user latency offset added to the measured one",
                                   range=(-1000, 1000))
     energy: float = _f(1.0, "motion energy scale", range=(0, 4))
+    stage_radius_m: float = _f(1.0, "stage leash: ease the dancer back when the root leaves "
+                                     "this circle (m); 0 = off", range=(0.0, 100.0))
     realtime_priority: bool = _f(True, "run the output tick at a real-time priority "
                                        "(SCHED_FIFO) where the system allows it")
     tick_spin_ms: float = _f(1.5, "wait out the last part of each tick period awake (ms)",

@@ -26,6 +26,7 @@ import numpy as np
 
 from livedance.engine.core import MotionState, Pose, pose_from_vector
 from livedance.features.extractor import FeatureExtractor
+from livedance.motion.leash import StageLeash
 
 log = logging.getLogger(__name__)
 
@@ -97,6 +98,7 @@ class Engine:
         self.seeds = seeds or {}
         self.audio_taps: list = []  # tap.audio(hop, frame, features) per hop (recorder)
         self.tempo = None  # ExternalTempo (MIDI clock, tap tempo) or None
+        self.leash = StageLeash(fps=fps)  # keeps the root on stage (what is shown only)
         self.tick_spin_s = 0.0015  # wait the last 1.5 ms of each tick period awake
         self.tick_priority = True  # try a real-time scheduling class for the tick thread
         self.audio_frame = -1
@@ -182,6 +184,10 @@ class Engine:
             self.stats.held_frames += 1
         pose = pose_from_vector(vec, f, held, self.controls.energy,
                                 want_euler=self._want_euler)
+        off = self.leash.update(pose.trans)
+        if off.any():
+            pose.positions += off
+            pose.trans += off
         self._frozen = pose
         return pose
 

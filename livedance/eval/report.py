@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from livedance.eval.metrics import beat_align, evaluate, motion_beats
+from livedance.motion.leash import leash_joints
 from livedance.motion.motion import SmplMotion
 from livedance.motion.skeleton import SMPL_PARENTS
 
@@ -149,7 +150,9 @@ def long_run(rt, seed: np.ndarray, real: list[np.ndarray], stride: int,
     parents = np.array(SMPL_PARENTS[1:])
     bones = np.linalg.norm(j[:, 1:] - j[:, parents], axis=-1)
     feet = j[:, [10, 11], 1].min(axis=1)
-    root = j[:, 0] - j[0, 0]
+    root_raw = j[:, 0] - j[0, 0]
+    shown = leash_joints(j, fps=FPS)  # what the live engine shows (stage leash, 1 m)
+    root = shown[:, 0] - shown[0, 0]
     return {"seconds": seconds, "stride": stride,
             "speed_first_minute": round(speed(j[:minute]), 3),
             "speed_last_minute": round(speed(j[-minute:]), 3),
@@ -158,6 +161,8 @@ def long_run(rt, seed: np.ndarray, real: list[np.ndarray], stride: int,
             "last_over_real": round(speed(j[-minute:]) / real_speed, 3),
             "root_max_horizontal_m": round(float(np.linalg.norm(root[:, [0, 2]],
                                                                 axis=1).max()), 3),
+            "root_max_horizontal_m_raw": round(float(np.linalg.norm(root_raw[:, [0, 2]],
+                                                                    axis=1).max()), 3),
             "lowest_foot_m": {"median": round(float(np.median(feet)), 3),
                               "p5": round(float(np.percentile(feet, 5)), 3),
                               "p95": round(float(np.percentile(feet, 95)), 3)},
