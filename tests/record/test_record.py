@@ -259,3 +259,27 @@ def test_export_motion_formats(tiny_model, tmp_path):
     bad = subprocess.run([sys.executable, "-m", "livedance", "export-motion", tmp_path / "e",
                           "--out", tmp_path / "m.fbx"], capture_output=True, text=True)
     assert bad.returncode == 3 and "expected one of .bvh, .npz, .csv" in bad.stderr
+
+
+def test_replay_draws_in_the_window(tiny_model, tmp_path, x_display):
+    from PIL import ImageGrab
+
+    proc = livedance(*show_args(tiny_model, "--duration", "3", "--record", tmp_path / "w"))
+    assert proc.wait(120) == 0
+    env = dict(os.environ, DISPLAY=x_display, XDG_CONFIG_HOME=str(tmp_path))
+    rep = livedance("replay", tmp_path / "w", "--loop", "--osc", "127.0.0.1:9481", env=env)
+    try:
+        seen = False
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and rep.poll() is None and not seen:
+            img = np.asarray(ImageGrab.grab(xdisplay=x_display).convert("RGB"))
+            seen = (img.max(axis=2) > 60).mean() > 0.002
+            time.sleep(0.3)
+        rep.send_signal(signal.SIGTERM)
+        out, err = rep.communicate(timeout=30)
+    finally:
+        if rep.poll() is None:
+            rep.kill()
+    assert seen, "the replay drew nothing"
+    assert rep.returncode == 0, err
+    assert "replayed" in out

@@ -116,3 +116,29 @@ def test_window_falls_back_to_headless_and_bad_monitor(tiny_model, x_display):
                env=dict(os.environ, DISPLAY=x_display))
     assert proc.returncode == 3
     assert "monitor 7: no such monitor; monitors: 0:" in proc.stderr
+
+
+def test_sigterm_with_the_window_open_stops_cleanly(tiny_model, x_display, tmp_path):
+    import signal
+
+    env = dict(os.environ, DISPLAY=x_display, XDG_CONFIG_HOME=str(tmp_path))
+    proc = subprocess.Popen([sys.executable, "-m", "livedance", "demo", "--model",
+                             str(tiny_model), "--duration", "60", "-q", "--set",
+                             "osc.control_port=0", "--osc", "127.0.0.1:9480"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:  # wait for the window to draw
+            img = np.asarray(ImageGrab.grab(xdisplay=x_display).convert("RGB"))
+            if (img.max(axis=2) > 60).mean() > 0.002:
+                break
+            time.sleep(0.5)
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=30)
+        assert time.monotonic() - t0 < 10
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert "window frames" in out
