@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from livedance.engine.core import MotionState, Pose, pose_from_vector
+from livedance.engine.core import BeatSync, MotionState, Pose, pose_from_vector
 from livedance.features.extractor import FeatureExtractor
 from livedance.motion.leash import StageLeash
 
@@ -99,6 +99,9 @@ class Engine:
         self.audio_taps: list = []  # tap.audio(hop, frame, features) per hop (recorder)
         self.tempo = None  # ExternalTempo (MIDI clock, tap tempo) or None
         self.leash = StageLeash(fps=fps)  # keeps the root on stage (what is shown only)
+        self.sync = BeatSync(fps)  # motion clock: plays the dance onto the beat
+        self.mtime = -1.0  # motion time of the current audio frame
+        self.motion_frame = -1
         self.tick_spin_s = 0.0015  # wait the last 1.5 ms of each tick period awake
         self.tick_priority = True  # try a real-time scheduling class for the tick thread
         self.audio_frame = -1
@@ -137,6 +140,8 @@ class Engine:
         if ex.info.onset:
             self._event(("/livedance/onset", "f", (ex.frame[0],)))
         self._event(("/livedance/audio/rms", "f", (ex.info.rms,)))
+        self.mtime = self.sync.advance(self.beat_phase(), self.bpm())
+        self.motion_frame = int(np.floor(self.mtime))
         self.audio_frame = a
 
     def _event(self, ev: tuple) -> None:
@@ -176,14 +181,15 @@ class Engine:
         return int(round(ms * self.fps / 1000))
 
     def pose_now(self) -> Pose:
-        f = self.audio_frame + self.latency_frames()
+        lat = self.latency_frames()
+        f = self.audio_frame + lat
         if self.controls.freeze and self._frozen is not None:
             return self._frozen
-        vec, held = self.motion.vector_at(f)
+        vec, held, blend = self.motion.vector_at_time(self.mtime + lat * self.sync.rate)
         if held:
             self.stats.held_frames += 1
         pose = pose_from_vector(vec, f, held, self.controls.energy,
-                                want_euler=self._want_euler)
+                                want_euler=self._want_euler, project=blend)
         off = self.leash.update(pose.trans)
         if off.any():
             pose.positions += off
@@ -202,6 +208,7 @@ class Engine:
         t0 = time.perf_counter()
         try:
             self.motion.step(window, frame)
+            self.sync.update_beats(self.motion)
         except Exception:  # noqa: BLE001 - a failing step degrades, never stops
             log.exception("model step failed; re-seeding")
             self.motion.reseed()
@@ -222,8 +229,8 @@ class Engine:
                     break
                 self._audio_step(block)
                 self._apply_controls()
-                if self.motion.needs_step(self.audio_frame):  # one try per hop
-                    self._model_step(self.ex.window.view(), self.audio_frame)
+                if self.motion.needs_step(self.motion_frame):  # one try per hop
+                    self._model_step(self.ex.window.view(), self.motion_frame)
                 self.stats.ticks += 1
                 self._emit(self.pose_now())
                 n += 1
@@ -263,9 +270,9 @@ class Engine:
                 self._stop.set()
                 break
             self._audio_step(block)
-            if self.motion.needs_step(self.audio_frame) and self._handoff is None:
+            if self.motion.needs_step(self.motion_frame) and self._handoff is None:
                 self._handoff = self.ex.window.view().copy()
-                self._handoff_frame = self.audio_frame
+                self._handoff_frame = self.motion_frame
                 self._wake.set()
 
     def _model_loop(self) -> None:

@@ -21,19 +21,33 @@ FPS = 60
 SR = 48000
 
 
-def _features(audio: np.ndarray) -> np.ndarray:
+def _features(audio: np.ndarray, with_beats: bool = False):  # noqa: ANN202
+    """(T, 35) features; with_beats: also the tracker's beat phase and BPM per frame (what
+    the live engine's beat sync follows)."""
     from livedance.features.extractor import FeatureExtractor
 
     ex = FeatureExtractor(SR, FPS)
     hop = ex.hop
-    return np.array([ex.process(audio[i:i + hop]).copy()
-                     for i in range(0, len(audio) - hop + 1, hop)], dtype=np.float32)
+    feats, phase, bpm = [], [], []
+    for i in range(0, len(audio) - hop + 1, hop):
+        feats.append(ex.process(audio[i:i + hop]).copy())
+        phase.append(ex.beat.phase)
+        bpm.append(ex.beat.bpm)
+    feats = np.array(feats, dtype=np.float32)
+    return (feats, np.array(phase), np.array(bpm)) if with_beats else feats
 
 
-def _generate(runtime, feats: np.ndarray, seed: np.ndarray, frames: int,
+def _generate(runtime, feats, seed: np.ndarray, frames: int,  # noqa: ANN001
               stride: int) -> np.ndarray:
     """Stride 1: the paper's loop (`livedance.model.generate`). Stride > 1: exactly what
-    the live engine does (its MotionState: forecast, stride, crossfades)."""
+    the live engine does (its MotionState: forecast, stride, crossfades); given
+    (feats, phase, bpm), with the engine's beat sync too."""
+    sync = None
+    if isinstance(feats, tuple):
+        from livedance.engine.core import BeatSync
+
+        feats, phase, bpm = feats
+        sync = BeatSync(FPS)
     if stride == 1:
         from livedance.model.generate import generate
 
@@ -45,9 +59,13 @@ def _generate(runtime, feats: np.ndarray, seed: np.ndarray, frames: int,
     state = MotionState(runtime, seed, stride)
     out = np.empty((frames, runtime.config.motion_dim), np.float32)
     for a in range(frames):
-        if state.needs_step(a):
-            state.step(audio_window(feats, a, runtime.config, "causal"), a)
-        out[a] = state.vector_at(a)[0]
+        m = float(a) if sync is None else sync.advance(phase[a], bpm[a])
+        f = int(np.floor(m))
+        if state.needs_step(f):
+            state.step(audio_window(feats, a, runtime.config, "causal"), f)
+            if sync is not None:
+                sync.update_beats(state)
+        out[a] = state.vector_at_time(m)[0]
     return SmplMotion.from_vector(out, FPS).joints()
 
 
@@ -100,7 +118,8 @@ def dancer_report(model: str | Path, motion_dir: Path, music_dir: Path | None,
         music.append(("vibe_ace", audio, np.asarray(track_audio(audio).beats)))
     frames = int(seconds * FPS)
     seed = load_seed()[-cfg.motion_frames:]
-    feats = [_features(a) for _, a, _ in music]
+    fb = [_features(a, with_beats=True) for _, a, _ in music]
+    feats = [f for f, _, _ in fb]
     beats = [b[b < seconds] for _, _, b in music]
     rows: dict[str, dict] = {}
     # Real dance on unrelated music (the paper's "random" row) and warped pairs (ceiling).
@@ -125,7 +144,9 @@ def dancer_report(model: str | Path, motion_dir: Path, music_dir: Path | None,
     gen1 = [_generate(rt, f, seed, frames, 1) for f in feats]
     rows["ours, stride 1"] = _row(gen1, real, beats)
     genk = [_generate(rt, f, seed, frames, live_stride) for f in feats]
-    rows[f"ours, stride {live_stride} (live)"] = _row(genk, real, beats)
+    rows[f"ours, stride {live_stride}, no beat sync"] = _row(genk, real, beats)
+    gens = [_generate(rt, f, seed, frames, live_stride) for f in fb]
+    rows[f"ours, stride {live_stride} + beat sync (live)"] = _row(gens, real, beats)
     out = {"model": str(model), "seconds": seconds, "held_out_music": [n for n, _, _ in music],
            "table": rows}
     out["long_run"] = long_run(rt, seed, real, live_stride, 60.0 if quick else 600.0)
@@ -139,8 +160,7 @@ def long_run(rt, seed: np.ndarray, real: list[np.ndarray], stride: int,
     from livedance.audio.demo import DemoTrack
 
     audio, _ = DemoTrack("house", seed=1090, bpm=122).render(seconds + 1)
-    feats = _features(audio)
-    j = _generate(rt, feats, seed, int(seconds * FPS), stride)
+    j = _generate(rt, _features(audio, with_beats=True), seed, int(seconds * FPS), stride)
     minute = min(60 * FPS, len(j) // 2)
 
     def speed(x: np.ndarray) -> float:
@@ -178,9 +198,10 @@ def music_following(rt, seed: np.ndarray, stride: int, seconds: float,
     a1, b1 = DemoTrack("house", seed=1070, bpm=100).render(seconds + 1)
     a2, b2 = DemoTrack("house", seed=1070, bpm=130).render(seconds + 1)
     a3, _ = DemoTrack("breakbeat", seed=1071, bpm=100).render(seconds + 1)
-    j1 = _generate(rt, _features(a1), seed, frames, stride)
-    j2 = _generate(rt, _features(a2), seed, frames, stride)
-    j3 = _generate(rt, _features(a3), seed, frames, stride)
+    # As the live engine plays it: stride and beat sync.
+    j1 = _generate(rt, _features(a1, True), seed, frames, stride)
+    j2 = _generate(rt, _features(a2, True), seed, frames, stride)
+    j3 = _generate(rt, _features(a3, True), seed, frames, stride)
     # The same seed on different music: how far apart the two dances are (Dist_k, Dist_g,
     # normalised by real dance like the table; real clips are about 11 / 5 apart).
     diff = evaluate([j1, j3], real)

@@ -1,8 +1,8 @@
 """The stage leash: keeps the dancer's root on the stage. Generated dance wanders (the
 model's root translation drifts a little each step, and over minutes that adds up); a
 performer has a stage. When the root leaves a circle of `radius` metres around where the
-show started, an offset eases it back at up to `speed` m/s, slow enough to read as the
-dancer's own travel. Applied to what is shown (OSC, window, recording), never to the
+show started, an offset eases it back at `speed` m/s at the edge, faster the further
+out it is (+2 m/s per metre beyond), gentle enough to read as the dancer's own travel. Applied to what is shown (OSC, window, recording), never to the
 model's own history, so it does not change what the model predicts."""
 
 from __future__ import annotations
@@ -26,7 +26,9 @@ class StageLeash:
         d = root[[0, 2]] + self.offset[[0, 2]] - self.origin[[0, 2]]
         r = float(np.hypot(d[0], d[1]))
         if r > self.radius and np.isfinite(r):
-            step = min(r - self.radius, self.speed * dt)
+            # The further out, the faster back: gentle at the edge, firm beyond it.
+            excess = r - self.radius
+            step = min(excess, (self.speed + 2.0 * excess) * dt)
             self.offset[[0, 2]] -= (step / r) * d
         return self.offset
 

@@ -51,7 +51,9 @@ def test_offline_run_one_pose_per_hop_and_deterministic(tiny_model):
         poses = collect(eng)
         assert eng.run_offline() == 180
         runs.append(np.array([p.positions for p in poses]))
-        assert eng.motion.steps >= 180 // 4 and eng.stats.held_frames == 0
+        # Beat sync plays the motion at 0.8-1.25x: steps follow the motion clock.
+        assert eng.motion.steps >= eng.motion_frame // 4 and eng.stats.held_frames == 0
+        assert 0.8 * 179 - 2 <= eng.mtime <= 1.25 * 179 + 2
     assert np.array_equal(runs[0], runs[1])
     assert np.isfinite(runs[0]).all()
 
@@ -163,3 +165,20 @@ def test_newer_model_format_is_refused_before_the_show(tiny_model, tmp_path):
     onnx.save(proto, str(plain))
     with pytest.raises(InputError, match="not a livedance model"):
         FactRuntime(plain)
+
+
+def test_beat_sync_rate_stays_in_range_and_is_1x_without_tempo():
+    from livedance.engine.core import BeatSync
+
+    sync = BeatSync(60.0)
+    sync.kbeats = np.array([5.0, 40.0])
+    rates = []
+    for _ in range(60):
+        sync.advance(0.2, 120.0)
+        rates.append(sync.rate)
+    assert 0.8 <= min(rates) and max(rates) <= 1.25
+    off = BeatSync(60.0)
+    off.kbeats = np.array([3.0])
+    for _ in range(30):
+        off.advance(0.5, 0.0)  # no tempo: 1x
+    assert off.rate == 1.0 and off.m == 29.0

@@ -16,7 +16,15 @@ def test_drifting_root_is_eased_back_inside_the_radius():
     # The body moves as one (bones keep their length) and the offset moves slowly.
     assert np.allclose(out[:, 1:] - out[:, :1], joints[:, 1:] - joints[:, :1], atol=1e-5)
     step = np.abs(np.diff(out[:, 0, 0] - joints[:, 0, 0]))
-    assert step.max() <= 0.25 / 60 + 1e-6
+    assert step.max() <= 0.3 / 60  # slow drift: eased back at about the edge speed
+
+
+def test_a_fast_run_outward_is_held_near_the_edge():
+    t = np.arange(20 * 60) / 60.0
+    joints = np.zeros((len(t), 24, 3), np.float32)
+    joints[:, :, 2] = (1.0 * t)[:, None]  # running away at 1 m/s for 20 s
+    out = leash_joints(joints, radius=1.0, speed=0.25)
+    assert np.abs(out[:, 0, 2]).max() < 1.5
 
 
 def test_on_stage_dance_is_untouched_and_radius_zero_is_off():
