@@ -72,6 +72,8 @@ class EngineConfig:
     latency_offset_ms: float = _f(0.0, "signed user latency offset added to the measured one",
                                   range=(-1000, 1000))
     energy: float = _f(1.0, "motion energy scale", range=(0, 4))
+    beat_sync: bool = _f(True, "play the dance at 0.8-1.25x so its kinematic beats land on "
+                                "the music's beats")
     stage_radius_m: float = _f(1.0, "stage leash: ease the dancer back when the root leaves "
                                      "this circle (m); 0 = off", range=(0.0, 100.0))
     realtime_priority: bool = _f(True, "run the output tick at a real-time priority "

@@ -40,6 +40,7 @@ def build_engine(cfg: Config, input_spec: str, model: str | None, targets: list[
     eng = Engine(source, rt, seed, [OscOutput(osc)], fps=cfg.engine.fps,
                  stride=cfg.model.stride, seeds=seeds)
     eng.leash.radius = cfg.engine.stage_radius_m
+    eng.sync.enabled = cfg.engine.beat_sync
     eng.tick_priority = cfg.engine.realtime_priority
     eng.tick_spin_s = cfg.engine.tick_spin_ms / 1000.0
     eng.controls.latency_offset_ms = cfg.engine.latency_offset_ms

@@ -2,8 +2,9 @@
 model's root translation drifts a little each step, and over minutes that adds up); a
 performer has a stage. When the root leaves a circle of `radius` metres around where the
 show started, an offset eases it back at `speed` m/s at the edge, faster the further
-out it is (+2 m/s per metre beyond), gentle enough to read as the dancer's own travel. Applied to what is shown (OSC, window, recording), never to the
-model's own history, so it does not change what the model predicts."""
+out it is (+2 m/s per metre beyond), gentle enough to read as the dancer's own travel.
+Applied to what is shown (OSC, window, recording), never to the model's own history, so
+it does not change what the model predicts."""
 
 from __future__ import annotations
 
