@@ -141,27 +141,8 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
         if win is None:
             eng.run(duration)
         else:
-            # GL lives on the main thread; the engine's own threads keep the show's clock.
-            failed: list[BaseException] = []
-
-            def engine_main() -> None:
-                try:
-                    eng.run(duration)
-                except BaseException as exc:  # noqa: BLE001 - reported on the main thread
-                    failed.append(exc)
-                finally:
-                    stop.set()
-
-            t = threading.Thread(target=engine_main, name="livedance-engine", daemon=True)
-            t.start()
-            try:
-                win.run(slot, stop)
-            finally:
-                eng.stop()
-                t.join(timeout=10)
-                win.close()
-            if failed:
-                raise failed[0]
+            with_window(win, slot, stop, lambda: eng.run(duration), on_close=eng.stop,
+                        name="livedance-engine")
     finally:
         stop.set()
         for s, h in old.items():
@@ -182,6 +163,34 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
             "window_frames": win.frames if win is not None else 0,
             "takes": [str(t) for t in recorder.takes] if recorder else [],
             "record_error": recorder.error if recorder else None}
+
+
+def with_window(win, slot, stop: threading.Event, work, on_close=None,  # noqa: ANN001
+                name: str = "livedance-worker") -> None:
+    """Run `work` on a thread while the window draws `slot` on this one (GL lives on the
+    main thread); either ending ends both. An exception in `work` is raised here."""
+    failed: list[BaseException] = []
+
+    def main() -> None:
+        try:
+            work()
+        except BaseException as exc:  # noqa: BLE001 - reported on the main thread
+            failed.append(exc)
+        finally:
+            stop.set()
+
+    t = threading.Thread(target=main, name=name, daemon=True)
+    t.start()
+    try:
+        win.run(slot, stop)
+    finally:
+        stop.set()
+        if on_close is not None:
+            on_close()
+        t.join(timeout=10)
+        win.close()
+    if failed:
+        raise failed[0]
 
 
 def _status_line(eng, stop: threading.Event) -> None:  # noqa: ANN001

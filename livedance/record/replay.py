@@ -59,7 +59,7 @@ def run_replay(cfg, path, targets: list[str], loop: bool = False,  # noqa: ANN00
     display exists), stop on Ctrl-C/SIGTERM, the window closing, or the end."""
     import signal
 
-    from livedance.engine.app import open_window, stage_settings
+    from livedance.engine.app import open_window, stage_settings, with_window
     from livedance.osc.sender import OscOut, parse_target
     from livedance.record.session import open_session
 
@@ -83,23 +83,13 @@ def run_replay(cfg, path, targets: list[str], loop: bool = False,  # noqa: ANN00
     slot = Slot() if win is not None else None
     result: dict = {"frames": 0}
     try:
-        if win is None:
-            result["frames"] = replay(session, osc, None, loop, t_from, t_to, stop)
-        else:
-            def worker() -> None:
-                try:
-                    result["frames"] = replay(session, osc, slot, loop, t_from, t_to, stop)
-                finally:
-                    stop.set()
+        def work() -> None:
+            result["frames"] = replay(session, osc, slot, loop, t_from, t_to, stop)
 
-            t = threading.Thread(target=worker, name="livedance-replay", daemon=True)
-            t.start()
-            try:
-                win.run(slot, stop)
-            finally:
-                stop.set()
-                t.join(timeout=5)
-                win.close()
+        if win is None:
+            work()
+        else:
+            with_window(win, slot, stop, work, name="livedance-replay")
     finally:
         for s, h in old.items():
             signal.signal(s, h)

@@ -1,6 +1,7 @@
 """GLSL programs from `shaders/`: one file per program with VERTEX_SHADER/FRAGMENT_SHADER
-sections, compile errors reported as file:line, the last good program kept when a reload
-fails, and hot reload by modification time (dev mode)."""
+sections and `#include "x.glsl"` of shared code, compile errors reported as file:line (of
+the included file where the error is there), the last good program kept when a reload
+fails, and hot reload by modification time of the file or what it includes (dev mode)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,8 @@ from pathlib import Path
 
 log = logging.getLogger(__name__)
 SHADER_DIR = Path(__file__).parent / "shaders"
-_GL_LINE = re.compile(r"^\s*\d+:(\d+)\((\d+)\):\s*(.*)$")  # Mesa: 0:LINE(COL): message
+_GL_LINE = re.compile(r"^\s*(\d+):(\d+)\((\d+)\):\s*(.*)$")  # Mesa: SRC:LINE(COL): message
+_INCLUDE = re.compile(r'^\s*#include\s+"([^"]+)"\s*$')
 
 
 class ShaderError(Exception):
@@ -21,45 +23,103 @@ class ShaderError(Exception):
 @dataclass
 class _Entry:
     path: Path
-    mtime: float
+    mtimes: dict  # every file the program is built from -> its mtime
     program: object  # moderngl.Program
 
 
+def expand_includes(text: str, path: Path, stage: str = "") -> tuple[str, list[Path]]:
+    """Inline `#include "file.glsl"` (one level, relative to the file) for one stage.
+    `#line N S` directives keep the compiler's line numbers those of each file (S indexes
+    the returned file list, so errors can name the included file). An include inside the
+    other stage's section becomes a blank line: the preprocessor skips that section, and
+    would skip the `#line` directives with it."""
+    files = [path]
+    out = []
+    depth, section = 0, ""
+    for n, line in enumerate(text.splitlines(), start=1):
+        t = line.strip()
+        if t.startswith(("#if", "#ifdef", "#ifndef")):
+            depth += 1
+            if depth == 1 and "VERTEX_SHADER" in t:
+                section = "VERTEX_SHADER"
+        elif t.startswith("#elif") and depth == 1 and "FRAGMENT_SHADER" in t:
+            section = "FRAGMENT_SHADER"
+        elif t.startswith("#endif"):
+            depth -= 1
+            if depth == 0:
+                section = ""
+        m = _INCLUDE.match(line)
+        if not m:
+            out.append(line)
+            continue
+        if stage and section and section != stage:
+            out.append("")
+            continue
+        inc = path.parent / m.group(1)
+        try:
+            body = inc.read_text()
+        except OSError as exc:
+            raise ShaderError(f"{path}:{n}: cannot include {m.group(1)!r}: "
+                              f"{exc.strerror or exc}") from None
+        files.append(inc)
+        out += [f"#line 1 {len(files) - 1}", *body.splitlines(), f"#line {n + 1} 0"]
+    return "\n".join(out) + "\n", files
+
+
 def _stage_source(text: str, stage: str) -> str:
-    # `#line 1` makes the compiler's line numbers those of the file.
-    return f"#version 330 core\n#define {stage}\n#line 1\n{text}"
+    # `#line 1 0` makes the compiler's line numbers those of the file.
+    return f"#version 330 core\n#define {stage}\n#line 1 0\n{text}"
 
 
-def format_error(path: Path, stage: str, message: str) -> str:
+def format_error(files, stage: str, message: str) -> str:  # noqa: ANN001
+    files = files if isinstance(files, list) else [Path(files)]
     lines = []
     for raw in str(message).splitlines():
         m = _GL_LINE.match(raw)
         if m:
-            lines.append(f"{path}:{m.group(1)}:{m.group(2)}: {stage}: {m.group(3)}")
+            src = int(m.group(1))
+            where = files[src] if src < len(files) else files[0]
+            lines.append(f"{where}:{m.group(2)}:{m.group(3)}: {stage}: {m.group(4)}")
         elif raw.strip():
-            lines.append(f"{path}: {stage}: {raw.strip()}")
-    return "\n".join(lines) or f"{path}: {stage}: does not compile"
+            lines.append(f"{files[0]}: {stage}: {raw.strip()}")
+    return "\n".join(lines) or f"{files[0]}: {stage}: does not compile"
 
 
 def compile_program(ctx, path: Path):  # noqa: ANN001 - moderngl.Context
+    """(program, the files it was built from)."""
     import moderngl
 
+    path = Path(path)
     try:
-        text = Path(path).read_text()
+        text = path.read_text()
     except OSError as exc:
         raise ShaderError(f"{path}: cannot read shader: {exc.strerror or exc}") from None
     for stage in ("VERTEX_SHADER", "FRAGMENT_SHADER"):
         if f"defined {stage}" not in text:
             raise ShaderError(f"{path}: has no '#if defined {stage}' section")
-    # Compile each stage on its own first so the error names the stage that failed.
+    vert, files_v = expand_includes(text, path, "VERTEX_SHADER")
+    frag, files_f = expand_includes(text, path, "FRAGMENT_SHADER")
+    files = files_v + [f for f in files_f if f not in files_v]
     try:
-        return ctx.program(vertex_shader=_stage_source(text, "VERTEX_SHADER"),
-                           fragment_shader=_stage_source(text, "FRAGMENT_SHADER"))
+        prog = ctx.program(vertex_shader=_stage_source(vert, "VERTEX_SHADER"),
+                           fragment_shader=_stage_source(frag, "FRAGMENT_SHADER"))
     except moderngl.Error as exc:
         msg = str(exc)
         stage = "fragment" if "fragment_shader" in msg.lower() or "FRAGMENT" in msg else \
             "vertex" if "vertex_shader" in msg.lower() or "VERTEX" in msg else "link"
-        raise ShaderError(format_error(path, stage, msg)) from None
+        raise ShaderError(format_error(files_f if stage == "fragment" else files_v, stage,
+                                       msg)) from None
+    return prog, files
+
+
+def _mtimes(files: list[Path]) -> dict:
+    out = {}
+    for f in files:
+        try:
+            out[f] = f.stat().st_mtime
+        except OSError:
+            out[f] = None
+    return out
 
 
 class ShaderLibrary:
@@ -78,7 +138,8 @@ class ShaderLibrary:
             path = self.directory / f"{name}.glsl"
             if not path.is_file():
                 raise ShaderError(f"{path}: shader file not found")
-            e = _Entry(path, path.stat().st_mtime, compile_program(self.ctx, path))
+            prog, files = compile_program(self.ctx, path)
+            e = _Entry(path, _mtimes(files), prog)
             self._programs[name] = e
         return e.program
 
@@ -86,21 +147,19 @@ class ShaderLibrary:
         """Recompile changed files; returns the names that were replaced."""
         changed = []
         for name, e in self._programs.items():
+            now = _mtimes(list(e.mtimes))
+            if now == e.mtimes or now.get(e.path) is None:
+                continue  # unchanged, or deleted while editing: keep the last good program
+            e.mtimes = now
             try:
-                mtime = e.path.stat().st_mtime
-            except OSError:
-                continue  # deleted while editing: keep the last good program
-            if mtime == e.mtime:
-                continue
-            e.mtime = mtime
-            try:
-                prog = compile_program(self.ctx, e.path)
+                prog, files = compile_program(self.ctx, e.path)
             except ShaderError as exc:
                 self.last_error = str(exc)
                 log.error("shader reload failed, keeping the last good program:\n%s", exc)
                 continue
             e.program.release()
             e.program = prog
+            e.mtimes = _mtimes(files)
             self.last_error = None
             changed.append(name)
         return changed

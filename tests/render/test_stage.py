@@ -141,3 +141,27 @@ def test_shader_error_names_file_and_line_and_reload_keeps_the_last_good(tmp_pat
             ShaderLibrary(off.ctx, d).get("nope")
     finally:
         off.release()
+
+
+def test_error_in_an_included_file_names_it_and_edits_to_it_reload(tmp_path, pose):
+    import os
+
+    d = tmp_path / "shaders"
+    shutil.copytree(SHADER_DIR, d)
+    off = OffscreenStage((W, H), StageSettings(beat_accents=False), shader_dir=d)
+    try:
+        settle(off, pose, 5)
+        src = (d / "stage.glsl").read_text().splitlines()
+        line = next(i for i, t in enumerate(src) if "return u_warp" in t) + 1
+        src[line - 1] = "    return u_warp * clip +;"
+        (d / "stage.glsl").write_text("\n".join(src) + "\n")
+        os.utime(d / "stage.glsl", (1, 1))
+        assert off.stage.shaders.reload_changed() == []
+        assert f"stage.glsl:{line}:" in off.stage.shaders.last_error
+        src[line - 1] = "    return u_warp * clip;"
+        (d / "stage.glsl").write_text("\n".join(src) + "\n")
+        os.utime(d / "stage.glsl", (2, 2))
+        assert set(off.stage.shaders.reload_changed()) >= {"body", "floor"}
+        assert off.render(StageFrame(pose), 1 / 30).max() > 60
+    finally:
+        off.release()

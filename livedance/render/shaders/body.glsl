@@ -7,8 +7,7 @@ in vec3 in_a;        // instance: segment start (world, metres)
 in vec3 in_b;        // instance: segment end
 in vec2 in_r;        // instance: radius at a, radius at b
 
-uniform mat4 u_view_proj;
-uniform mat4 u_warp;  // keystone: a projective warp of clip space (identity when off)
+#include "stage.glsl"
 out vec3 v_world;
 out vec3 v_normal;
 
@@ -27,14 +26,7 @@ void main() {
     vec3 p = centre + n * r;
     v_world = p;
     v_normal = n;
-    vec4 clip = u_view_proj * vec4(p, 1.0);
-    // Clip to the unwarped frame so nothing outside the camera's view shows inside the
-    // corner-pinned quad.
-    gl_ClipDistance[0] = clip.w + clip.x;
-    gl_ClipDistance[1] = clip.w - clip.x;
-    gl_ClipDistance[2] = clip.w + clip.y;
-    gl_ClipDistance[3] = clip.w - clip.y;
-    gl_Position = u_warp * clip;
+    gl_Position = stage_position(p);
 }
 #elif defined FRAGMENT_SHADER
 uniform float u_dimmer;  // master dimmer 0..1

@@ -4,8 +4,7 @@
 #if defined VERTEX_SHADER
 in vec2 in_corner;  // -1..1
 in vec4 in_decal;   // instance: x, z, radius, strength
-uniform mat4 u_view_proj;
-uniform mat4 u_warp;  // keystone: a projective warp of clip space (identity when off)
+#include "stage.glsl"
 out vec2 v_local;
 out float v_strength;
 
@@ -13,14 +12,7 @@ void main() {
     v_local = in_corner;
     v_strength = in_decal.w;
     vec2 xz = in_decal.xy + in_corner * in_decal.z;
-    vec4 clip = u_view_proj * vec4(xz.x, 0.001, xz.y, 1.0);
-    // Clip to the unwarped frame so nothing outside the camera's view shows inside the
-    // corner-pinned quad.
-    gl_ClipDistance[0] = clip.w + clip.x;
-    gl_ClipDistance[1] = clip.w - clip.x;
-    gl_ClipDistance[2] = clip.w + clip.y;
-    gl_ClipDistance[3] = clip.w - clip.y;
-    gl_Position = u_warp * clip;
+    gl_Position = stage_position(vec3(xz.x, 0.001, xz.y));
 }
 #elif defined FRAGMENT_SHADER
 uniform float u_dimmer;  // master dimmer 0..1

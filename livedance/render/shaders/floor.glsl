@@ -2,22 +2,14 @@
 // the dancer (shadows and the beat ring are decals drawn on top: decal.glsl).
 #if defined VERTEX_SHADER
 in vec2 in_xz;
-uniform mat4 u_view_proj;
-uniform mat4 u_warp;  // keystone: a projective warp of clip space (identity when off)
+#include "stage.glsl"
 uniform vec2 u_centre;
 uniform float u_extent;
 out vec2 v_xz;
 
 void main() {
     v_xz = u_centre + in_xz * u_extent;
-    vec4 clip = u_view_proj * vec4(v_xz.x, 0.0, v_xz.y, 1.0);
-    // Clip to the unwarped frame so nothing outside the camera's view shows inside the
-    // corner-pinned quad.
-    gl_ClipDistance[0] = clip.w + clip.x;
-    gl_ClipDistance[1] = clip.w - clip.x;
-    gl_ClipDistance[2] = clip.w + clip.y;
-    gl_ClipDistance[3] = clip.w - clip.y;
-    gl_Position = u_warp * clip;
+    gl_Position = stage_position(vec3(v_xz.x, 0.0, v_xz.y));
 }
 #elif defined FRAGMENT_SHADER
 uniform float u_dimmer;  // master dimmer 0..1
