@@ -4,16 +4,13 @@ tempo sets the BPM, a lost port is reopened by name, `midi learn` binds and save
 bad ports and mapping files give clear errors."""
 
 import os
-import socket
 import subprocess
 import sys
-import threading
 import time
 
 import numpy as np
 import pytest
-from pythonosc.osc_bundle import OscBundle
-from pythonosc.osc_message import OscMessage
+from udp_peer import UdpPeer
 
 from livedance.control.mapping import load_mapping
 from livedance.errors import ConfigError
@@ -23,43 +20,6 @@ mido = pytest.importorskip("mido")  # a hard dependency of livedance: always pre
 
 def jack_backend():
     return mido.Backend("mido.backends.rtmidi/UNIX_JACK")
-
-
-class OscLog:
-    """Every OSC message received, decoded with python-osc: (time, address, params)."""
-
-    def __init__(self) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(0.2)
-        self.port = self.sock.getsockname()[1]
-        self.msgs: list[tuple[float, str, list]] = []
-        self._stop = threading.Event()
-        self.t = threading.Thread(target=self._run, daemon=True)
-        self.t.start()
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            try:
-                d = self.sock.recv(65536)
-            except TimeoutError:
-                continue
-            now = time.monotonic()
-            if OscBundle.dgram_is_bundle(d):
-                for m in OscBundle(d):
-                    self.msgs.append((now, m.address, list(m.params)))
-            else:
-                m = OscMessage(d)
-                self.msgs.append((now, m.address, list(m.params)))
-
-    def since(self, t0: float, address: str) -> list[list]:
-        return [p for t, a, p in list(self.msgs) if t >= t0 and a == address]
-
-    def close(self) -> None:
-        self._stop.set()
-        self.t.join()
-        self.sock.close()
 
 
 def wait_until(pred, timeout=20.0, step=0.1):
@@ -75,7 +35,7 @@ def show(jack_server, tiny_model, tmp_path):
     b = jack_backend()
     port_name = f"ldtest{os.getpid()}"
     out = b.open_output(port_name, virtual=True)
-    osc = OscLog()
+    osc = UdpPeer()
     args = [sys.executable, "-m", "livedance", "run", "--input", "demo:house", "--model",
             str(tiny_model), "--no-window", "-q", "--duration", "40", "--osc",
             f"127.0.0.1:{osc.port}", "--set", "osc.control_port=0", "--set",
@@ -84,7 +44,7 @@ def show(jack_server, tiny_model, tmp_path):
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     state = {"out": out, "osc": osc, "proc": proc, "name": port_name, "backend": b}
     try:
-        wait_until(lambda: osc.since(0, "/livedance/frame") or proc.poll() is not None, 60)
+        wait_until(lambda: osc.messages(0, "/livedance/frame") or proc.poll() is not None, 60)
         assert proc.poll() is None, proc.communicate()[1]
         time.sleep(1.0)  # the show's MIDI port connected
         yield state
@@ -101,7 +61,7 @@ def show(jack_server, tiny_model, tmp_path):
 
 
 def quats(osc, t0, joint="left_knee"):
-    return [p for p in osc.since(t0, f"/livedance/p1/{joint}/rot")]
+    return osc.messages(t0, f"/livedance/p1/{joint}/rot")
 
 
 def test_cc_sets_energy_and_note_freezes_seen_in_osc(show):
@@ -121,8 +81,8 @@ def test_cc_sets_energy_and_note_freezes_seen_in_osc(show):
     out.send(mido.Message("note_on", note=37, velocity=100))  # freeze_toggle
     time.sleep(1.0)
     t3 = time.monotonic()
-    wait_until(lambda: len(osc.since(t3, "/livedance/p1/pelvis/pos")) > 30)
-    frozen = np.array(osc.since(t3, "/livedance/p1/pelvis/pos"))
+    wait_until(lambda: len(osc.messages(t3, "/livedance/p1/pelvis/pos")) > 30)
+    frozen = np.array(osc.messages(t3, "/livedance/p1/pelvis/pos"))
     assert np.ptp(frozen, axis=0).max() < 1e-6  # the pose holds
     assert t0 < t3
 
@@ -140,7 +100,7 @@ def test_midi_clock_sets_the_bpm(show):
         delay = t0 + k * period - time.monotonic()
         if delay > 0:
             time.sleep(delay)
-    beats = osc.since(t0 + 2.0, "/livedance/beat")
+    beats = osc.messages(t0 + 2.0, "/livedance/beat")
     assert len(beats) >= 5
     tempos = np.array([b[1] for b in beats])
     assert np.median(tempos) == pytest.approx(bpm, abs=1.5)

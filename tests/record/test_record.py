@@ -12,46 +12,13 @@ import socket
 import struct
 import subprocess
 import sys
-import threading
 import time
 
 import numpy as np
 import soundfile as sf
+from udp_peer import UdpPeer
 
 from livedance.record.session import open_session
-
-
-class Catcher:
-    """A UDP receiver collecting every datagram, in order."""
-
-    def __init__(self) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(0.2)
-        self.port = self.sock.getsockname()[1]
-        self.data: list[bytes] = []
-        self.last = time.monotonic()
-        self._stop = threading.Event()
-        self.thread = threading.Thread(target=self._run, daemon=True)
-        self.thread.start()
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            try:
-                d = self.sock.recv(65536)
-            except TimeoutError:
-                continue
-            self.data.append(d)
-            self.last = time.monotonic()
-
-    def close(self, quiet_s: float = 0.6) -> list[bytes]:
-        while time.monotonic() - self.last < quiet_s:
-            time.sleep(0.1)
-        self._stop.set()
-        self.thread.join()
-        self.sock.close()
-        return self.data
 
 
 def frame_seconds(datagrams: list[bytes]) -> list[float]:
@@ -76,24 +43,24 @@ def show_args(model, *extra):
 
 
 def replay_to(take, *targets_profiles):
-    catchers = [Catcher() for _ in targets_profiles]
+    catchers = [UdpPeer() for _ in targets_profiles]
     osc = []
     for c, prof in zip(catchers, targets_profiles, strict=True):
         osc += ["--osc", f"127.0.0.1:{c.port}/{prof}"]
     proc = livedance("replay", take, "--no-window", *osc)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err
-    return [c.close() for c in catchers], out, err
+    return [c.close(0.6) for c in catchers], out, err
 
 
 def test_replay_is_byte_for_byte_the_live_osc(tiny_model, tmp_path):
-    core, td = Catcher(), Catcher()
+    core, td = UdpPeer(), UdpPeer()
     proc = livedance(*show_args(tiny_model, "--duration", "3", "--record", tmp_path / "rec",
                                 "--osc", f"127.0.0.1:{core.port}/core",
                                 "--osc", f"127.0.0.1:{td.port}/td"))
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err
-    live_core, live_td = core.close(), td.close()
+    live_core, live_td = core.close(0.6), td.close(0.6)
     take = tmp_path / "rec" / "take-001"
     assert f"recorded {take}" in out
     meta = json.loads((take / "session.json").read_text())
@@ -110,7 +77,7 @@ def test_replay_is_byte_for_byte_the_live_osc(tiny_model, tmp_path):
 
 
 def test_sigkill_loses_under_a_second_and_the_take_still_replays(tiny_model, tmp_path):
-    core = Catcher()
+    core = UdpPeer()
     proc = livedance(*show_args(tiny_model, "--duration", "60", "--record", tmp_path / "r",
                                 "--osc", f"127.0.0.1:{core.port}"))
     try:
@@ -123,7 +90,7 @@ def test_sigkill_loses_under_a_second_and_the_take_still_replays(tiny_model, tmp
     finally:
         if proc.poll() is None:
             proc.kill()
-    live = core.close()
+    live = core.close(0.6)
     live_last = frame_seconds(live)[-1]
     take = tmp_path / "r" / "take-001"
     s = open_session(take)
