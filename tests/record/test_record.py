@@ -250,3 +250,25 @@ def test_replay_draws_in_the_window(tiny_model, tmp_path, x_display):
     assert seen, "the replay drew nothing"
     assert rep.returncode == 0, err
     assert "replayed" in out
+
+
+def test_replay_from_to_sends_that_stretch_at_its_timing(tiny_model, tmp_path):
+    proc = livedance(*show_args(tiny_model, "--duration", "3", "--record", tmp_path / "ft"))
+    assert proc.wait(120) == 0
+    s = open_session(tmp_path / "ft")
+    peer = UdpPeer()
+    t0 = time.monotonic()
+    rep = livedance("replay", tmp_path / "ft", "--no-window", "--from", "1", "--to", "2",
+                    "--osc", f"127.0.0.1:{peer.port}")
+    out, err = rep.communicate(timeout=60)
+    assert rep.returncode == 0, err
+    peer.close(0.5)
+    n = int(out.split("replayed ")[1].split()[0])
+    w0 = s.poses[0].wall
+    expect = sum(1 <= p.wall - w0 <= 2 for p in s.poses)
+    assert n == expect and 50 <= n <= 70
+    frames = peer.messages(address="/livedance/frame")
+    assert len(frames) == 3 * n  # three core bundles per frame
+    span = peer.times[-1] - peer.times[0]
+    assert 0.8 < span < 1.6  # sent over about the second it covers, not in a burst
+    assert time.monotonic() - t0 < 30
