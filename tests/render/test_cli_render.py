@@ -142,3 +142,46 @@ def test_sigterm_with_the_window_open_stops_cleanly(tiny_model, x_display, tmp_p
             proc.kill()
     assert proc.returncode == 0, err
     assert "window frames" in out
+
+
+def test_keys_edit_and_save_the_keystone_and_escape_closes(tiny_model, x_display, tmp_path):
+    """Real key presses (xdotool through the X server) into the real window."""
+    assert shutil.which("xdotool"), "xdotool is not installed (apt install xdotool; .ci/run)"
+    env = dict(os.environ, DISPLAY=x_display, XDG_CONFIG_HOME=str(tmp_path))
+    proc = subprocess.Popen([sys.executable, "-m", "livedance", "demo", "--model",
+                             str(tiny_model), "--duration", "60", "-q", "--set",
+                             "osc.control_port=0", "--osc", "127.0.0.1:9482"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        deadline = time.monotonic() + 60
+        wid = ""
+        while time.monotonic() < deadline and not wid:
+            r = subprocess.run(["xdotool", "search", "--name", "livedance"], env=env,
+                               capture_output=True, text=True)
+            wid = r.stdout.split()[0] if r.stdout.split() else ""
+            time.sleep(0.3)
+        assert wid, "the window did not appear"
+        time.sleep(1.0)
+
+        def key(*names):
+            # No window manager on Xvfb: focus the window, then type (XTEST events).
+            subprocess.run(["xdotool", "windowfocus", "--sync", wid, "key", "--delay", "80",
+                            *names], env=env, check=True, capture_output=True)
+
+        key("k", "Right", "Right", "Right", "Up", "s")
+        saved = tmp_path / "livedance" / "stage.toml"
+        deadline = time.monotonic() + 10
+        while not saved.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert saved.exists(), "S did not save the calibration"
+        key("Escape")
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    from livedance.render.state import load_state
+
+    ks = load_state(tmp_path / "livedance" / "stage.toml")["keystone"]
+    assert ks[0] == pytest.approx(0.03, abs=1e-6) and ks[1] == pytest.approx(0.01, abs=1e-6)
+    assert ks[2:] == pytest.approx([1.0, 0.0, 1.0, 1.0, 0.0, 1.0])
