@@ -89,13 +89,8 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
     from livedance.control.tempo import ExternalTempo
 
     eng.tempo = show.tempo = ExternalTempo()  # tap tempo, MIDI clock
-    midi = None
-    if cfg.midi.input:
-        from livedance.control.mapping import load_mapping, mapping_path
-        from livedance.control.midi import MidiInput
-
-        midi = MidiInput(cfg.midi.input, load_mapping(mapping_path(cfg.midi.mapping)), show,
-                         tempo=eng.tempo, clock=cfg.midi.clock, api=cfg.midi.api).start()
+    # Everything that can refuse to start (recorder folder, MIDI port, window, control
+    # port) is opened before the show starts, and what was opened is closed on a refusal.
     recorder = None
     if cfg.record.dir:
         from livedance.config import to_toml
@@ -108,24 +103,35 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
         eng.audio_taps.append(recorder)
         show.recorder = recorder
         show.on_event = recorder.control
-        if cfg.record.autostart:
-            recorder.start()
-    win = open_window(cfg, settings, monitor, show) if want_window else None
-    slot = None
-    if win is not None:
-        from livedance.render.window import PoseSlot
+    midi = win = slot = ctl = None
+    try:
+        if cfg.midi.input:
+            from livedance.control.mapping import load_mapping, mapping_path
+            from livedance.control.midi import MidiInput
 
-        slot = PoseSlot()
-        eng.outputs.append(slot)
-    ctl = None
-    if cfg.osc.control_port:
-        try:
-            ctl = ControlServer(eng.controls, cfg.osc.control_port, host=cfg.osc.control_host,
-                                allow=cfg.osc.control_allow, show=show).start()
-        except Exception:
-            if win is not None:
-                win.close()
-            raise
+            midi = MidiInput(cfg.midi.input, load_mapping(mapping_path(cfg.midi.mapping)),
+                             show, tempo=eng.tempo, clock=cfg.midi.clock,
+                             api=cfg.midi.api).start()
+        win = open_window(cfg, settings, monitor, show) if want_window else None
+        if win is not None:
+            from livedance.render.window import PoseSlot
+
+            slot = PoseSlot()
+            eng.outputs.append(slot)
+        if cfg.osc.control_port:
+            ctl = ControlServer(eng.controls, cfg.osc.control_port,
+                                host=cfg.osc.control_host, allow=cfg.osc.control_allow,
+                                show=show).start()
+        if recorder is not None and cfg.record.autostart and recorder.start() is None:
+            from livedance.errors import InputError
+
+            raise InputError(f"--record: {recorder.error}")
+    except BaseException:
+        for closer in (ctl and ctl.stop, midi and midi.close, win and win.close,
+                       osc.close):
+            if closer:
+                closer()
+        raise
     stop = threading.Event()
 
     def on_signal(signum, frame) -> None:  # noqa: ANN001

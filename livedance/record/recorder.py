@@ -87,9 +87,15 @@ class Recorder:
     def start(self) -> Path | None:
         if self._active:
             return self.take
-        self.root.mkdir(parents=True, exist_ok=True)
-        take = next_take(self.root)
-        take.mkdir()
+        try:
+            self.root.mkdir(parents=True, exist_ok=True)
+            take = next_take(self.root)
+            take.mkdir()
+        except OSError as exc:
+            self.error = (f"cannot record to {exc.filename or self.root}: "
+                          f"{exc.strerror or exc}")
+            log.error("%s", self.error)
+            return None
         self.take, self.error = take, None
         self._q.clear()
         self._stop.clear()
