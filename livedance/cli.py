@@ -23,6 +23,13 @@ def _add_config_args(p: argparse.ArgumentParser) -> None:
                    dest="overrides", help="override one config value (repeatable)")
 
 
+def _add_look_args(p: argparse.ArgumentParser) -> None:
+    """Offscreen renders (snapshot, render --video): camera, theme, image size."""
+    p.add_argument("--camera", choices=("front", "three_quarter", "orbit", "top"))
+    p.add_argument("--theme", help="colour theme (neon, white, fire, ice, mono)")
+    p.add_argument("--size", default="1280x720", metavar="WxH", help="image size")
+
+
 def load_cli_config(args: argparse.Namespace, flag_overrides: Sequence[str] = ()):
     """Config from --config, then --set, then the subcommand's own flags (last wins)."""
     from livedance.config import apply_overrides, load_config
@@ -302,11 +309,9 @@ def cmd_render(args: argparse.Namespace) -> int:
 def _render_settings(args: argparse.Namespace):
     from livedance.render.stage import StageSettings
 
-    cfg = load_cli_config(args)
-    r = cfg.render
-    return StageSettings(theme=args.theme or r.theme, camera=args.camera or r.camera,
-                         beat_accents=r.beat_accents, trail_length=r.trail_length,
-                         hud=False, dimmer=r.dimmer, keystone=list(r.keystone))
+    r = load_cli_config(args).render
+    return StageSettings.from_config(r, theme=args.theme or r.theme,
+                                     camera=args.camera or r.camera, hud=False)
 
 
 def cmd_snapshot(args: argparse.Namespace) -> int:
@@ -591,9 +596,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="OUT.npz|OUT.bvh", help="write the motion")
     p.add_argument("--video", metavar="OUT.mp4|DIR", help="render the dance: MP4 with the "
                    "music (needs ffmpeg) or a folder of PNG frames")
-    p.add_argument("--size", default="1280x720", metavar="WxH", help="video size")
-    p.add_argument("--camera", choices=("front", "three_quarter", "orbit", "top"))
-    p.add_argument("--theme", help="colour theme (neon, white, fire, ice, mono)")
+    _add_look_args(p)
     _add_config_args(p)
     p.add_argument("--model", metavar="MODEL.onnx", help="default: the shipped model")
     p.add_argument("--seed", metavar="NAME", help="named seed motion shipped with livedance "
@@ -611,9 +614,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("motion", metavar="MOTION", help="npz, BVH or AIST++ pkl")
     p.add_argument("--frame", type=int, default=0, help="frame index (negative: from the end)")
     p.add_argument("--out", required=True, metavar="OUT.png")
-    p.add_argument("--camera", choices=("front", "three_quarter", "orbit", "top"))
-    p.add_argument("--theme", help="colour theme (neon, white, fire, ice, mono)")
-    p.add_argument("--size", default="1280x720", metavar="WxH")
+    _add_look_args(p)
     _add_config_args(p)
     p.set_defaults(func=cmd_snapshot)
 

@@ -11,6 +11,7 @@ same checks.
 from __future__ import annotations
 
 import dataclasses
+import os
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,6 +23,22 @@ except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
 from livedance.errors import ConfigError
+
+
+def user_config_dir() -> Path:
+    """$XDG_CONFIG_HOME/livedance (default ~/.config/livedance): what livedance saves for
+    the user (stage calibration, learned MIDI bindings)."""
+    base = os.environ.get("XDG_CONFIG_HOME") or os.path.join(os.path.expanduser("~"), ".config")
+    return Path(base) / "livedance"
+
+
+def write_text_atomic(path: Path, text: str) -> Path:
+    """Write via a temporary file and rename: a crash never leaves half a file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+    return path
 
 
 def _f(default: Any, help: str, range: tuple[float, float] | None = None,

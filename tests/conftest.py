@@ -75,16 +75,21 @@ def _start_jackd_fixture():
     return start_jackd
 
 
-def start_jackd(server: str) -> subprocess.Popen:
-    proc = subprocess.Popen(["jackd", "-n", server, "--no-realtime", "-d", "dummy",
-                             "-r", "48000", "-p", "256"], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+def _start_service(cmd: list[str], is_up, what: str) -> subprocess.Popen:
+    """Start a server process and wait (15 s at most) until `is_up()` says it answers."""
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 15
-    while not _jack_up(server):
-        assert proc.poll() is None, f"jackd -n {server} exited with {proc.returncode}"
-        assert time.monotonic() < deadline, f"jackd -n {server} did not come up"
+    while not is_up():
+        assert proc.poll() is None, f"{what} exited with {proc.returncode}"
+        assert time.monotonic() < deadline, f"{what} did not come up"
         time.sleep(0.1)
     return proc
+
+
+def start_jackd(server: str) -> subprocess.Popen:
+    return _start_service(["jackd", "-n", server, "--no-realtime", "-d", "dummy", "-r",
+                           "48000", "-p", "256"], lambda: _jack_up(server),
+                          f"jackd -n {server}")
 
 
 @pytest.fixture(scope="session")
@@ -120,13 +125,8 @@ def x_display() -> str:
         yield display
         return
     display = ":97"
-    proc = subprocess.Popen(["Xvfb", display, "-screen", "0", "1920x1080x24", "-nolisten",
-                             "tcp"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 15
-    while not _x_up(display):
-        assert proc.poll() is None, f"Xvfb {display} exited with {proc.returncode}"
-        assert time.monotonic() < deadline, f"Xvfb {display} did not come up"
-        time.sleep(0.1)
+    proc = _start_service(["Xvfb", display, "-screen", "0", "1920x1080x24", "-nolisten",
+                           "tcp"], lambda: _x_up(display), f"Xvfb {display}")
     yield display
     proc.terminate()
     proc.wait(10)

@@ -3,11 +3,11 @@ actions. Errors name the file and line. `save_mapping` writes what `midi learn` 
 
 from __future__ import annotations
 
-import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from livedance.config import user_config_dir, write_text_atomic
 from livedance.control.params import ACTIONS, PARAMS
 from livedance.errors import ConfigError
 
@@ -18,8 +18,7 @@ except ModuleNotFoundError:  # Python 3.10
 
 DEFAULT_MAPPING = Path(__file__).parent / "midi_maps" / "default.toml"
 def user_mapping_path() -> Path:
-    base = os.environ.get("XDG_CONFIG_HOME") or os.path.join(os.path.expanduser("~"), ".config")
-    return Path(base) / "livedance" / "midi.toml"
+    return user_config_dir() / "midi.toml"
 
 
 def mapping_path(configured: str = "") -> Path:
@@ -161,8 +160,4 @@ def save_mapping(m: Mapping, path: str | Path) -> Path:
     for b in m.note:
         out += ["[[note]]", f"note = {b.note}", f'action = "{b.action}"'] + \
             ([f"channel = {b.channel}"] if b.channel is not None else []) + [""]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text("\n".join(out))
-    os.replace(tmp, path)
-    return path
+    return write_text_atomic(path, "\n".join(out))

@@ -88,7 +88,6 @@ class MidiInput:
         self.reopened = 0
         self.received = 0
         self.ignored = 0
-        self.listener = None  # e.g. midi learn: called with every message first
         self._stop = threading.Event()
         self._open(self.port_name)
         self._thread = threading.Thread(target=self._supervise, name="livedance-midi",
@@ -131,8 +130,6 @@ class MidiInput:
         self.received += 1
         msg_time = t
         try:
-            if self.listener is not None:
-                self.listener(msg)
             t = msg.type
             if t == "control_change":
                 b = self.mapping.find_cc(msg.channel, msg.control)

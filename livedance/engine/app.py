@@ -56,9 +56,7 @@ def stage_settings(cfg: Config):
 
     r = cfg.render
     saved = load_state()
-    return StageSettings(theme=r.theme, camera=r.camera, beat_accents=r.beat_accents,
-                         trail_length=r.trail_length, hud=r.hud, dimmer=r.dimmer,
-                         keystone=list(saved.get("keystone", r.keystone))), \
+    return StageSettings.from_config(r, keystone=list(saved.get("keystone", r.keystone))), \
         saved.get("monitor", r.monitor)
 
 

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from livedance.config import write_text_atomic
 from livedance.record.stream import (
     CONTROL,
     EVENT,
@@ -149,9 +150,7 @@ class Recorder:
 
     # -- writer thread --
     def _write_meta(self) -> None:
-        tmp = self.take / "session.json.tmp"
-        tmp.write_text(json.dumps(self._meta, indent=1))
-        os.replace(tmp, self.take / "session.json")
+        write_text_atomic(self.take / "session.json", json.dumps(self._meta, indent=1))
 
     def _writer(self) -> None:
         take = self.take

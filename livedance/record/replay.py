@@ -77,10 +77,9 @@ def run_replay(cfg, path, targets: list[str], loop: bool = False,  # noqa: ANN00
     old = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT,
                                                                    signal.SIGTERM)}
 
-    class Slot:
-        frame = None
+    from livedance.render.window import PoseSlot
 
-    slot = Slot() if win is not None else None
+    slot = PoseSlot() if win is not None else None
     result: dict = {"frames": 0}
     try:
         def work() -> None:

@@ -35,7 +35,7 @@ def check_corners(corners) -> tuple[float, ...]:
                          "corners)")
     if np.any(c < -1.0) or np.any(c > 2.0):
         raise ValueError(f"keystone {c.tolist()}: corners must lie within -1..2")
-    h = homography(c)
+    homography(c)  # raises if degenerate
     # A fold-over (non-convex quad) would mirror part of the picture: refuse it.
     q = c.reshape(4, 2)
     e1 = np.roll(q, -1, axis=0) - q
@@ -43,7 +43,6 @@ def check_corners(corners) -> tuple[float, ...]:
     cross = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
     if not (all(x > 0 for x in cross) or all(x < 0 for x in cross)):
         raise ValueError(f"keystone {c.tolist()}: the corners do not form a convex quad")
-    del h
     return tuple(float(x) for x in c)
 
 

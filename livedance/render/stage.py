@@ -57,6 +57,15 @@ class StageSettings:
     keystone: list[float] = field(default_factory=lambda: [0.0, 0.0, 1.0, 0.0, 1.0, 1.0,
                                                            0.0, 1.0])
 
+    @classmethod
+    def from_config(cls, r, **override) -> StageSettings:  # noqa: ANN001 - RenderConfig
+        """From the config's [render] section; keyword arguments replace fields."""
+        values = dict(theme=r.theme, camera=r.camera, beat_accents=r.beat_accents,
+                      trail_length=r.trail_length, hud=r.hud, dimmer=r.dimmer,
+                      keystone=list(r.keystone))
+        values.update(override)
+        return cls(**values)
+
 
 def _set(prog, name: str, value) -> None:  # noqa: ANN001
     # A uniform an edited shader no longer uses is optimised away: skip it, do not fail.
@@ -69,6 +78,13 @@ def _write(prog, name: str, data: bytes) -> None:  # noqa: ANN001
     u = prog.get(name, None)
     if u is not None:
         u.write(data)
+
+
+def _stage_uniforms(prog, view_proj: bytes, warp: bytes, dimmer: float) -> None:  # noqa: ANN001
+    """What every program including stage.glsl takes: camera, keystone warp, dimmer."""
+    _write(prog, "u_view_proj", view_proj)
+    _write(prog, "u_warp", warp)
+    _set(prog, "u_dimmer", dimmer)
 
 
 class StageRenderer:
@@ -91,8 +107,8 @@ class StageRenderer:
         self._mesh_ibo = ctx.buffer(idx.astype("i4").tobytes())
         self._seg = np.empty((body.N_SEGMENTS, 8), np.float32)
         self._seg_vbo = ctx.buffer(reserve=self._seg.nbytes, dynamic=True)
-        self._floor_vbo = ctx.buffer(np.array([-1, -1, 1, -1, -1, 1, 1, 1], "f4").tobytes())
-        self._corner_vbo = ctx.buffer(np.array([-1, -1, 1, -1, -1, 1, 1, 1], "f4").tobytes())
+        # -1..1 square: the floor quad (scaled in its shader) and each decal's corners
+        self._square_vbo = ctx.buffer(np.array([-1, -1, 1, -1, -1, 1, 1, 1], "f4").tobytes())
         self._decals = np.zeros((len(body.SHADOW_JOINTS), 4), np.float32)
         self._decal_vbo = ctx.buffer(reserve=self._decals.nbytes, dynamic=True)
         self._ring_vbo = ctx.buffer(reserve=16, dynamic=True)
@@ -147,10 +163,10 @@ class StageRenderer:
                                           (self._seg_vbo, "3f 3f 2f/i", "in_a", "in_b", "in_r")],
                                    index_buffer=self._mesh_ibo)
         elif name == "floor":
-            vao = ctx.vertex_array(prog, [(self._floor_vbo, "2f", "in_xz")])
+            vao = ctx.vertex_array(prog, [(self._square_vbo, "2f", "in_xz")])
         elif name in ("decal", "ring"):
             vbo = self._decal_vbo if name == "decal" else self._ring_vbo
-            vao = ctx.vertex_array(prog, [(self._corner_vbo, "2f", "in_corner"),
+            vao = ctx.vertex_array(prog, [(self._square_vbo, "2f", "in_corner"),
                                           (vbo, "4f/i", "in_decal")])
         elif name == "trail":
             vao = ctx.vertex_array(prog, [(self._trail_vbo, "3f 1f", "in_pos", "in_alpha")])
@@ -161,10 +177,6 @@ class StageRenderer:
             raise KeyError(name)
         self._vaos[name] = (prog, vao)
         return prog, vao
-
-    def set_theme(self, name: str) -> None:
-        theme(name)
-        self.settings.theme = name
 
     # -- drawing --
     def _update_accent(self, frame: StageFrame, dt: float) -> None:
@@ -244,9 +256,7 @@ class StageRenderer:
         ctx.disable(mgl.BLEND)
         # floor
         prog, vao = self._vao("floor")
-        _write(prog, "u_view_proj", vp_bytes)
-        _write(prog, "u_warp", warp)
-        _set(prog, "u_dimmer", dimmer)
+        _stage_uniforms(prog, vp_bytes, warp, dimmer)
         centre = self.rig.target[[0, 2]]
         _set(prog, "u_centre", (float(centre[0]), float(centre[1])))
         _set(prog, "u_extent", 9.0)
@@ -258,9 +268,7 @@ class StageRenderer:
         ctx.disable(mgl.DEPTH_TEST)
         ctx.enable(mgl.BLEND)
         prog, vao = self._vao("decal")
-        _write(prog, "u_view_proj", vp_bytes)
-        _write(prog, "u_warp", warp)
-        _set(prog, "u_dimmer", dimmer)
+        _stage_uniforms(prog, vp_bytes, warp, dimmer)
         _set(prog, "u_rim", col["rim"])
         sj = p[body.SHADOW_JOINTS]
         h = np.maximum(sj[:, 1], 0.0)
@@ -274,9 +282,7 @@ class StageRenderer:
         vao.render(mgl.TRIANGLE_STRIP, instances=len(dec))
         if self._ring >= 0.0:
             prog, vao = self._vao("ring")
-            _write(prog, "u_view_proj", vp_bytes)
-            _write(prog, "u_warp", warp)
-            _set(prog, "u_dimmer", dimmer)
+            _stage_uniforms(prog, vp_bytes, warp, dimmer)
             _set(prog, "u_rim", col["rim"])
             ring = np.array([p[0, 0], p[0, 2], 0.5 + 2.7 * self._ring,
                              0.8 * (1.0 - self._ring)], np.float32)
@@ -289,9 +295,7 @@ class StageRenderer:
         ctx.enable(mgl.DEPTH_TEST)
         # body
         prog, vao = self._vao("body")
-        _write(prog, "u_view_proj", vp_bytes)
-        _write(prog, "u_warp", warp)
-        _set(prog, "u_dimmer", dimmer)
+        _stage_uniforms(prog, vp_bytes, warp, dimmer)
         _set(prog, "u_eye", tuple(float(x) for x in eye))
         _set(prog, "u_body", col["body"])
         _set(prog, "u_rim", col["rim"])
@@ -307,9 +311,7 @@ class StageRenderer:
         if n_trail > 1:
             nv = self._trail_ribbons(eye, n_trail)
             prog, vao = self._vao("trail")
-            _write(prog, "u_view_proj", vp_bytes)
-            _write(prog, "u_warp", warp)
-            _set(prog, "u_dimmer", dimmer)
+            _stage_uniforms(prog, vp_bytes, warp, dimmer)
             _set(prog, "u_rim", col["rim"])
             ctx.enable(mgl.BLEND)
             ctx.blend_func = mgl.ONE, mgl.ONE

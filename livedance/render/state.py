@@ -5,11 +5,11 @@ laid over the config's [render] section at start."""
 from __future__ import annotations
 
 import logging
-import os
 from pathlib import Path
 
 import tomllib
 
+from livedance.config import user_config_dir, write_text_atomic
 from livedance.render.keystone import check_corners
 
 try:
@@ -21,8 +21,7 @@ log = logging.getLogger(__name__)
 
 
 def state_path() -> Path:
-    base = os.environ.get("XDG_CONFIG_HOME") or os.path.join(os.path.expanduser("~"), ".config")
-    return Path(base) / "livedance" / "stage.toml"
+    return user_config_dir() / "stage.toml"
 
 
 def load_state(path: Path | None = None) -> dict:
@@ -46,11 +45,7 @@ def load_state(path: Path | None = None) -> dict:
 
 def save_state(keystone, monitor: str, path: Path | None = None) -> Path:  # noqa: ANN001
     path = path or state_path()
-    path.parent.mkdir(parents=True, exist_ok=True)
     corners = ", ".join(f"{x:.5f}" for x in check_corners(keystone))
     text = ("# livedance stage calibration (written by the projection window)\n"
             f"keystone = [{corners}]\nmonitor = {monitor!r}\n").replace("'", '"')
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)  # atomic: a crash never leaves half a file
-    return path
+    return write_text_atomic(path, text)

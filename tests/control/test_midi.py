@@ -8,14 +8,13 @@ import subprocess
 import sys
 import time
 
+import mido
 import numpy as np
 import pytest
 from udp_peer import UdpPeer
 
 from livedance.control.mapping import load_mapping
 from livedance.errors import ConfigError
-
-mido = pytest.importorskip("mido")  # a hard dependency of livedance: always present
 
 
 def jack_backend():

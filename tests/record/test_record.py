@@ -17,6 +17,7 @@ import time
 import numpy as np
 import soundfile as sf
 from udp_peer import UdpPeer
+from x_screen import dancer_on_screen
 
 from livedance.record.session import open_session
 
@@ -230,19 +231,12 @@ def test_export_motion_formats(tiny_model, tmp_path):
 
 
 def test_replay_draws_in_the_window(tiny_model, tmp_path, x_display):
-    from PIL import ImageGrab
-
     proc = livedance(*show_args(tiny_model, "--duration", "3", "--record", tmp_path / "w"))
     assert proc.wait(120) == 0
     env = dict(os.environ, DISPLAY=x_display, XDG_CONFIG_HOME=str(tmp_path))
     rep = livedance("replay", tmp_path / "w", "--loop", "--osc", "127.0.0.1:9481", env=env)
     try:
-        seen = False
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and rep.poll() is None and not seen:
-            img = np.asarray(ImageGrab.grab(xdisplay=x_display).convert("RGB"))
-            seen = (img.max(axis=2) > 60).mean() > 0.002
-            time.sleep(0.3)
+        seen = dancer_on_screen(x_display, rep, every=0.3) is not None
         rep.send_signal(signal.SIGTERM)
         out, err = rep.communicate(timeout=30)
     finally:

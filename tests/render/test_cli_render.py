@@ -13,7 +13,8 @@ import time
 import numpy as np
 import pytest
 import soundfile as sf
-from PIL import Image, ImageGrab
+from PIL import Image
+from x_screen import dancer_on_screen
 
 from livedance.audio.demo import DemoTrack
 
@@ -83,14 +84,7 @@ def test_real_window_under_xvfb_shows_the_dancer(tiny_model, x_display, tmp_path
                              "osc.control_port=0", "--osc", "127.0.0.1:9479"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
-        shot = None
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and proc.poll() is None:
-            time.sleep(0.5)
-            img = np.asarray(ImageGrab.grab(xdisplay=x_display).convert("RGB"))
-            if (img.max(axis=2) > 60).mean() > 0.002:
-                shot = img
-                break
+        shot = dancer_on_screen(x_display, proc)
         out, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
@@ -127,12 +121,7 @@ def test_sigterm_with_the_window_open_stops_cleanly(tiny_model, x_display, tmp_p
                              "osc.control_port=0", "--osc", "127.0.0.1:9480"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:  # wait for the window to draw
-            img = np.asarray(ImageGrab.grab(xdisplay=x_display).convert("RGB"))
-            if (img.max(axis=2) > 60).mean() > 0.002:
-                break
-            time.sleep(0.5)
+        dancer_on_screen(x_display, proc)  # wait for the window to draw
         t0 = time.monotonic()
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=30)

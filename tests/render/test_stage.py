@@ -3,6 +3,7 @@ is drawn where FK projects it, for several cameras, through the keystone warp; d
 blackout, MSAA, shader errors with file:line and hot reload keeping the last good
 program."""
 
+import os
 import shutil
 
 import numpy as np
@@ -29,6 +30,18 @@ def settle(off, pose, n=240):
         off.draw(StageFrame(pose), 1 / 30)
     img = off.read()
     return img
+
+
+def edit_line(path, line, text, mtime):
+    """Replace one line of a shader file and give it a distinct mtime (hot reload)."""
+    src = path.read_text().splitlines()
+    src[line - 1] = text
+    path.write_text("\n".join(src) + "\n")
+    os.utime(path, (mtime, mtime))
+
+
+def line_of(path, needle):
+    return next(i for i, t in enumerate(path.read_text().splitlines()) if needle in t) + 1
 
 
 def project(off, p):
@@ -118,12 +131,9 @@ def test_shader_error_names_file_and_line_and_reload_keeps_the_last_good(tmp_pat
     off = OffscreenStage((W, H), StageSettings(beat_accents=False), shader_dir=d)
     try:
         good = settle(off, pose, 30)
-        src = (d / "body.glsl").read_text().splitlines()
-        line = next(i for i, t in enumerate(src) if "float rim" in t) + 1
-        src[line - 1] = "    float rim = pow(1.0 - max(dot(n, view), 0.0), 2.5) +;"
-        (d / "body.glsl").write_text("\n".join(src) + "\n")
-        import os
-        os.utime(d / "body.glsl", (1, 1))  # a different mtime for sure
+        line = line_of(d / "body.glsl", "float rim")
+        edit_line(d / "body.glsl", line,
+                  "    float rim = pow(1.0 - max(dot(n, view), 0.0), 2.5) +;", 1)
         assert off.stage.shaders.reload_changed() == []
         err = off.stage.shaders.last_error
         assert f"body.glsl:{line}:" in err and "fragment" in err
@@ -133,9 +143,8 @@ def test_shader_error_names_file_and_line_and_reload_keeps_the_last_good(tmp_pat
         with pytest.raises(ShaderError, match=rf"body.glsl:{line}:"):
             ShaderLibrary(off.ctx, d).get("body")
         # Fixing the file swaps the new program in.
-        src[line - 1] = "    float rim = pow(1.0 - max(dot(n, view), 0.0), 2.5);"
-        (d / "body.glsl").write_text("\n".join(src) + "\n")
-        os.utime(d / "body.glsl", (2, 2))
+        edit_line(d / "body.glsl", line,
+                  "    float rim = pow(1.0 - max(dot(n, view), 0.0), 2.5);", 2)
         assert off.stage.shaders.reload_changed() == ["body"]
         with pytest.raises(ShaderError, match="nope.glsl: shader file not found"):
             ShaderLibrary(off.ctx, d).get("nope")
@@ -144,23 +153,16 @@ def test_shader_error_names_file_and_line_and_reload_keeps_the_last_good(tmp_pat
 
 
 def test_error_in_an_included_file_names_it_and_edits_to_it_reload(tmp_path, pose):
-    import os
-
     d = tmp_path / "shaders"
     shutil.copytree(SHADER_DIR, d)
     off = OffscreenStage((W, H), StageSettings(beat_accents=False), shader_dir=d)
     try:
         settle(off, pose, 5)
-        src = (d / "stage.glsl").read_text().splitlines()
-        line = next(i for i, t in enumerate(src) if "return u_warp" in t) + 1
-        src[line - 1] = "    return u_warp * clip +;"
-        (d / "stage.glsl").write_text("\n".join(src) + "\n")
-        os.utime(d / "stage.glsl", (1, 1))
+        line = line_of(d / "stage.glsl", "return u_warp")
+        edit_line(d / "stage.glsl", line, "    return u_warp * clip +;", 1)
         assert off.stage.shaders.reload_changed() == []
         assert f"stage.glsl:{line}:" in off.stage.shaders.last_error
-        src[line - 1] = "    return u_warp * clip;"
-        (d / "stage.glsl").write_text("\n".join(src) + "\n")
-        os.utime(d / "stage.glsl", (2, 2))
+        edit_line(d / "stage.glsl", line, "    return u_warp * clip;", 2)
         assert set(off.stage.shaders.reload_changed()) >= {"body", "floor"}
         assert off.render(StageFrame(pose), 1 / 30).max() > 60
     finally:

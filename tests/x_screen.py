@@ -1,0 +1,19 @@
+"""Screenshots of a real X screen (Xvfb) through PIL's xcb reader, independent of our GL."""
+
+import time
+
+import numpy as np
+from PIL import ImageGrab
+
+
+def dancer_on_screen(display: str, proc=None, timeout: float = 60.0,  # noqa: ANN001
+                     every: float = 0.5) -> np.ndarray | None:
+    """The first screenshot in which a figure is lit (> 0.2 % of pixels bright), or None
+    if none came within `timeout` (or `proc` ended first)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and (proc is None or proc.poll() is None):
+        img = np.asarray(ImageGrab.grab(xdisplay=display).convert("RGB"))
+        if (img.max(axis=2) > 60).mean() > 0.002:
+            return img
+        time.sleep(every)
+    return None
