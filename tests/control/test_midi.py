@@ -102,7 +102,11 @@ def test_midi_clock_sets_the_bpm(show):
     beats = osc.messages(t0 + 2.0, "/livedance/beat")
     assert len(beats) >= 5
     tempos = np.array([b[1] for b in beats])
-    assert np.median(tempos) == pytest.approx(bpm, abs=1.5)
+    # Tempo is read from the driver's timestamps (JACK's audio clock, which is what the
+    # music is clocked by too). The dummy driver's clock runs up to a few per cent off wall
+    # time on a stalling VM, while the test paces its clock by wall time: allow 4 %. The
+    # demo track's own tempo (124) is far outside that.
+    assert np.median(tempos) == pytest.approx(bpm, rel=0.04)
     out.send(mido.Message("stop"))
 
 
