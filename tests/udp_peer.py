@@ -13,7 +13,12 @@ from pythonosc.osc_message import OscMessage
 class UdpPeer:
     def __init__(self) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
+        # A large buffer, forced past rmem_max where we may (root): a slow, busy machine
+        # must not drop what the show sent while this thread waits for the GIL.
+        try:
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUFFORCE, 16 << 20)
+        except (OSError, AttributeError):
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 16 << 20)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.settimeout(0.2)
         self.port = self.sock.getsockname()[1]
@@ -34,15 +39,23 @@ class UdpPeer:
             self.times.append(self.last)
             self.data.append(d)
 
-    def messages(self, since: float = 0.0, address: str | None = None) -> list[list]:
-        """Params of every OSC message received at or after `since` (monotonic)."""
+    def decoded(self, since: float = 0.0) -> list[tuple[str, list]]:
+        """(address, params) of every OSC message received at or after `since`
+        (monotonic), in order."""
         out = []
         for t, d in zip(list(self.times), list(self.data), strict=False):
             if t < since:
                 continue
             msgs = list(OscBundle(d)) if OscBundle.dgram_is_bundle(d) else [OscMessage(d)]
-            out += [list(m.params) for m in msgs if address is None or m.address == address]
+            out += [(m.address, list(m.params)) for m in msgs]
         return out
+
+    def messages(self, since: float = 0.0, address: str | None = None) -> list[list]:
+        """Params of every OSC message received at or after `since` (monotonic)."""
+        return [p for a, p in self.decoded(since) if address is None or a == address]
+
+    def addresses(self, prefix: str) -> list[str]:
+        return [a for a, _ in self.decoded() if a.startswith(prefix)]
 
     def close(self, quiet_s: float = 0.0) -> list[bytes]:
         """Stop after `quiet_s` without a datagram; returns all datagrams received."""

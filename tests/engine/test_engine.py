@@ -1,11 +1,9 @@
 import threading
-import time
 
 import numpy as np
 import pytest
 import torch
-from pythonosc.dispatcher import Dispatcher
-from pythonosc.osc_server import ThreadingOSCUDPServer
+from udp_peer import UdpPeer
 
 from livedance.audio.demo import DemoSource
 from livedance.engine.core import MotionState
@@ -17,23 +15,6 @@ from livedance.model.export import export_onnx, identity_norm
 from livedance.model.fact import FACT
 from livedance.model.runtime import FactRuntime
 from livedance.osc.sender import OscOut, parse_target
-
-
-class Receiver:
-    def __init__(self):
-        self.msgs = []
-        d = Dispatcher()
-        d.set_default_handler(lambda a, *args: self.msgs.append((a, args)))
-        self.srv = ThreadingOSCUDPServer(("127.0.0.1", 0), d)
-        self.port = self.srv.server_address[1]
-        threading.Thread(target=self.srv.serve_forever, daemon=True).start()
-
-    def close(self):
-        self.srv.shutdown()
-        self.srv.server_close()
-
-    def addresses(self, prefix):
-        return [a for a, _ in self.msgs if a.startswith(prefix)]
 
 
 def collect(eng):
@@ -98,8 +79,10 @@ def test_late_model_holds_the_pose_instead_of_stalling(tiny_model):
 
 
 def test_realtime_engine_streams_osc_with_controls(tiny_model):
-    rx = Receiver()
-    rx_td = Receiver()
+    # Raw sockets with large buffers, decoded afterwards: a python-osc server thread
+    # cannot keep up with a 60 FPS td stream on a slow machine (it drops, the show not).
+    rx = UdpPeer()
+    rx_td = UdpPeer()
     try:
         osc = OscOut([parse_target(f"127.0.0.1:{rx.port}"),
                       parse_target(f"127.0.0.1:{rx_td.port}/td"),
@@ -109,17 +92,18 @@ def test_realtime_engine_streams_osc_with_controls(tiny_model):
         eng.controls.energy = 0.5
         threading.Timer(1.5, lambda: setattr(eng.controls, "freeze", True)).start()
         eng.run(duration=4.0)
-        time.sleep(0.3)
+        rx.close(quiet_s=0.3)
+        rx_td.close(quiet_s=0.3)
         st = eng.stats
         # ~60 ticks a second; a tick the VM stalled past is counted as dropped, not lost.
         assert 200 <= st.ticks + st.dropped_ticks <= 260 and st.ticks >= 120
-        frames = [args for a, args in rx.msgs if a == "/livedance/frame"]
+        frames = rx.messages(address="/livedance/frame")
         assert len(frames) >= 0.9 * 3 * st.ticks
         assert rx.addresses("/livedance/beat") and rx.addresses("/livedance/status")
         assert rx.addresses("/livedance/audio/rms")
         assert len(rx_td.addresses("/livedance/p1/pelvis:tx")) >= 0.9 * st.ticks
         # Frozen after 1.5 s: the last second of poses does not move.
-        pel = [args for a, args in rx.msgs if a == "/livedance/p1/left_wrist/pos"]
+        pel = rx.messages(address="/livedance/p1/left_wrist/pos")
         assert np.allclose(pel[-30], pel[-1])
         iv = np.array(st.tick_intervals_ms)
         assert np.median(iv) == pytest.approx(1000 / 60, abs=1.0)
