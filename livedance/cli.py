@@ -61,6 +61,9 @@ def cmd_convert(args: argparse.Namespace) -> int:
         save_motion(motion, dst, unit=args.unit)
         if not args.quiet:
             print(f"{src} -> {dst}: {len(motion)} frames at {motion.fps:g} fps")
+            if motion.inferred:
+                print(f"  inferred from their parents (no source joint): "
+                      f"{', '.join(motion.inferred)}")
     return EXIT_OK
 
 
@@ -238,7 +241,10 @@ def cmd_train(args: argparse.Namespace) -> int:
     opts = TrainOptions(steps=args.steps, batch_size=args.batch_size, lr=args.lr,
                         seed=args.seed, device=args.device, val_every=args.val_every,
                         ckpt_every=args.val_every, resume=args.resume,
-                        max_minutes=args.max_minutes)
+                        max_minutes=args.max_minutes, noise=args.noise,
+                        rollout=args.rollout, rollout_stride=args.rollout_stride,
+                        velocity_weight=args.velocity_weight,
+                        snapshot_every=args.snapshot_every)
     res = train(args.data, cfg, args.out, opts, quiet=args.quiet)
     print(f"trained {res['steps']} steps on {res['train_pairs']} pairs "
           f"({res['val_pairs']} validation); best validation loss {res['best_val']:.4f}; "
@@ -557,6 +563,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-minutes", type=float, default=0.0,
                    help="stop with a checkpoint after this long (0 = no limit)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("--noise", type=float, default=0.1,
+                   help="input-window noise (normalised std, drawn per clip from U(0, N))")
+    p.add_argument("--rollout", type=int, default=2,
+                   help="up to N self-fed model steps before each trained one (0: off)")
+    p.add_argument("--rollout-stride", type=int, default=0,
+                   help="frames kept per self-fed step (0: all n_pred)")
+    p.add_argument("--velocity-weight", type=float, default=1.0,
+                   help="weight of the frame-difference (speed) term of the loss")
+    p.add_argument("--snapshot-every", type=int, default=0,
+                   help="also keep the weights of every Nth step in RUN/snapshots/")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_train)
 

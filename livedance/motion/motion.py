@@ -26,6 +26,8 @@ class SmplMotion:
     rotations: np.ndarray
     trans: np.ndarray
     fps: float = 60.0
+    # SMPL joints a retargeting map left out (they follow their parents); provenance only.
+    inferred: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         self.rotations = np.asarray(self.rotations, dtype=np.float64)

@@ -9,6 +9,11 @@ source skeleton's, then the clip is resampled (slerp) to the target frame rate.
 Limbs are then solved by analytic two-bone IK so that wrists and ankles land where the
 scaled source's do (feet stay planted) with elbows and knees bending towards the source's.
 Both skeletons are expected y-up, facing +z, with the left side at +x (CMU and SMPL are).
+
+A map may name only some SMPL joints (a source without toes, with one spine joint fewer,
+without fingers): a SMPL joint without a source follows its parent (no local rotation of
+its own), and rest directions are taken to the nearest mapped joint down the chain.
+The pelvis, hips, knees, ankles, shoulders, elbows and wrists must be mapped.
 """
 
 from __future__ import annotations
@@ -43,9 +48,27 @@ CMU_MAP: dict[str, str] = {
     "right_wrist": "RightHand", "left_hand": "LeftHandIndex1", "right_hand": "RightHandIndex1",
 }
 
+# The "Daz/SecondLife" conversion of CMU (hip, abdomen, chest, lShldr, lThigh, ...), as
+# in the CMU salsa captures: one spine joint fewer than SMPL, no toes. spine2 follows
+# spine1, the toes follow the ankles, the hands follow the wrists (inferred).
+DAZ_MAP: dict[str, str] = {
+    "pelvis": "hip", "left_hip": "lThigh", "right_hip": "rThigh", "spine1": "abdomen",
+    "left_knee": "lShin", "right_knee": "rShin", "spine3": "chest",
+    "left_ankle": "lFoot", "right_ankle": "rFoot", "neck": "neck",
+    "left_collar": "lCollar", "right_collar": "rCollar", "head": "head",
+    "left_shoulder": "lShldr", "right_shoulder": "rShldr", "left_elbow": "lForeArm",
+    "right_elbow": "rForeArm", "left_wrist": "lHand", "right_wrist": "rHand",
+}
+
 IDENTITY_MAP: dict[str, str] = {n: n for n in SMPL_JOINT_NAMES}
 
-BUILTIN_MAPS: dict[str, dict[str, str]] = {"cmu": CMU_MAP, "smpl": IDENTITY_MAP}
+BUILTIN_MAPS: dict[str, dict[str, str]] = {"cmu": CMU_MAP, "daz": DAZ_MAP,
+                                           "smpl": IDENTITY_MAP}
+# A partial map must name at least these: the limbs' IK chains, the pelvis (root) and the
+# size measure (legs).
+REQUIRED_JOINTS = ("pelvis", "left_hip", "right_hip", "left_knee", "right_knee",
+                   "left_ankle", "right_ankle", "left_shoulder", "right_shoulder",
+                   "left_elbow", "right_elbow", "left_wrist", "right_wrist")
 
 # Joints whose rest correction uses two directions: (main child, left child, right child).
 _TWO_AXIS = {"pelvis": ("spine1", "left_hip", "right_hip"),
@@ -71,28 +94,48 @@ def load_joint_map(path: str | Path) -> dict[str, str]:
 def detect_map(skeleton: Skeleton) -> dict[str, str] | None:
     """The built-in map whose source joints all exist in `skeleton`, if any."""
     names = set(skeleton.names)
-    for joint_map in (IDENTITY_MAP, CMU_MAP):
+    for joint_map in (IDENTITY_MAP, CMU_MAP, DAZ_MAP):
         if set(joint_map.values()) <= names:
             return joint_map
     return None
 
 
-def _validate(joint_map: Mapping[str, str], source: Skeleton, where: str) -> list[int]:
+def inferred_joints(joint_map: Mapping[str, str]) -> list[str]:
+    """SMPL joints a map leaves out: they follow their parents."""
+    return [n for n in SMPL_JOINT_NAMES if n not in joint_map]
+
+
+def _validate(joint_map: Mapping[str, str], source: Skeleton, where: str) -> list[int | None]:
+    """Source joint index per SMPL joint; None where the map names no source joint."""
     unknown = [k for k in joint_map if k not in SMPL_JOINT_NAMES]
     if unknown:
         raise InputError(f"{where}: joint map names {unknown[0]!r}, which is not an SMPL joint "
                          f"(SMPL joints: {', '.join(SMPL_JOINT_NAMES)})")
-    missing = [n for n in SMPL_JOINT_NAMES if n not in joint_map]
+    missing = [n for n in REQUIRED_JOINTS if n not in joint_map]
     if missing:
-        raise InputError(f"{where}: joint map has no source joint for {', '.join(missing)}")
-    idx = []
+        raise InputError(f"{where}: joint map has no source joint for {', '.join(missing)} "
+                         f"(a map may leave out other joints, which then follow their "
+                         f"parents, but not these: {', '.join(REQUIRED_JOINTS)})")
+    idx: list[int | None] = []
     for smpl_name in SMPL_JOINT_NAMES:
-        src = joint_map[smpl_name]
+        src = joint_map.get(smpl_name)
+        if src is None:
+            idx.append(None)
+            continue
         if src not in source.names:
             raise InputError(f"{where}: joint map sends {smpl_name!r} to {src!r}, which the "
                              f"source skeleton does not have (it has {', '.join(source.names)})")
         idx.append(source.names.index(src))
     return idx
+
+
+def _filled(idx: list[int | None]) -> list[int]:
+    """Every SMPL joint's source index, an unmapped joint taking its parent's (its source
+    position is then its parent's: a bone of zero length)."""
+    out: list[int] = []
+    for j, i in enumerate(idx):
+        out.append(out[SMPL_SKELETON.parents[j]] if i is None else i)
+    return out
 
 
 def _frame(primary: np.ndarray, lateral: np.ndarray) -> np.ndarray:
@@ -102,9 +145,20 @@ def _frame(primary: np.ndarray, lateral: np.ndarray) -> np.ndarray:
     return np.stack([a, b, np.cross(a, b)], axis=1)
 
 
-def rest_corrections(source: Skeleton, idx: list[int]) -> np.ndarray:
+def _mapped_child(j: int, mapped: list[bool]) -> int | None:
+    """The first child of SMPL joint j, or the nearest mapped joint down that chain."""
+    kids = SMPL_SKELETON.children(j)
+    while kids:
+        if mapped[kids[0]]:
+            return kids[0]
+        kids = SMPL_SKELETON.children(kids[0])
+    return None
+
+
+def rest_corrections(source: Skeleton, idx: list[int | None]) -> np.ndarray:
     """(24, 3, 3) rotations turning SMPL rest bones onto the source's rest bones."""
-    src_rest = source.rest_positions()[idx]  # source rest positions of the mapped joints
+    mapped = [i is not None for i in idx]
+    src_rest = source.rest_positions()[_filled(idx)]  # rest positions of the mapped joints
     smpl_rest = SMPL_SKELETON.rest_positions()
     corr = np.broadcast_to(np.eye(3), (24, 3, 3)).copy()
     for j, name in enumerate(SMPL_JOINT_NAMES):
@@ -119,10 +173,11 @@ def rest_corrections(source: Skeleton, idx: list[int]) -> np.ndarray:
             if min(map(np.linalg.norm, (d_src, l_src))) > 1e-9:
                 corr[j] = _frame(d_src, l_src) @ _frame(d_smpl, l_smpl).T
                 continue
-        if kids:
-            d_src = src_rest[kids[0]] - src_rest[j]
+        kid = _mapped_child(j, mapped) if kids and mapped[j] else None
+        if kid is not None:
+            d_src = src_rest[kid] - src_rest[j]
             if np.linalg.norm(d_src) > 1e-9:
-                corr[j] = rotation_between(smpl_rest[kids[0]] - smpl_rest[j], d_src)
+                corr[j] = rotation_between(smpl_rest[kid] - smpl_rest[j], d_src)
                 continue
         if parent >= 0:  # a leaf, or a bone of zero length in the source: follow the parent
             corr[j] = corr[parent]
@@ -134,11 +189,11 @@ def rest_corrections(source: Skeleton, idx: list[int]) -> np.ndarray:
 _LEG_BONES = ((4, 1), (7, 4), (5, 2), (8, 5))
 
 
-def skeleton_size(skeleton: Skeleton, idx: list[int] | None = None) -> float:
+def skeleton_size(skeleton: Skeleton, idx: list[int | None] | None = None) -> float:
     """Leg length (hip-knee-ankle, both legs) between the (mapped) joints at rest."""
     rest = skeleton.rest_positions()
     if idx is not None:
-        rest = rest[idx]
+        rest = rest[_filled(idx)]
     return float(sum(np.linalg.norm(rest[c] - rest[p]) for c, p in _LEG_BONES))
 
 
@@ -151,11 +206,15 @@ def retarget_bvh(bvh: BvhMotion, joint_map: Mapping[str, str] | None = None,
         if joint_map is None:
             raise InputError(f"{where}: no built-in joint map fits this skeleton (joints: "
                              f"{', '.join(bvh.skeleton.names)}); give one with --map FILE")
-    idx = _validate(joint_map, bvh.skeleton, where)
+    raw_idx = _validate(joint_map, bvh.skeleton, where)
+    idx = _filled(raw_idx)
     scale = skeleton_size(SMPL_SKELETON) / skeleton_size(bvh.skeleton, idx)
     pos, glob = bvh.forward_kinematics()
-    corr = rest_corrections(bvh.skeleton, idx)
+    corr = rest_corrections(bvh.skeleton, raw_idx)
     g = glob[:, idx] @ corr  # (F, 24, 3, 3) SMPL world rotations
+    for j, i in enumerate(raw_idx):  # unmapped: the parent's world rotation (local identity)
+        if i is None:
+            g[:, j] = g[:, SMPL_SKELETON.parents[j]]
     local = np.empty_like(g)
     local[:, 0] = g[:, 0]
     parents = list(SMPL_SKELETON.parents[1:])
@@ -165,8 +224,9 @@ def retarget_bvh(bvh: BvhMotion, joint_map: Mapping[str, str] | None = None,
     if ik and dict(joint_map) != IDENTITY_MAP:  # the same skeleton needs no IK
         local = solve_limbs(local, trans, limb_targets(local, trans, pos[:, idx] * scale,
                                                        bvh.skeleton, idx, scale))
-    motion = SmplMotion(local, trans, bvh.fps)
-    return motion.resample(fps)
+    motion = SmplMotion(local, trans, bvh.fps).resample(fps)
+    motion.inferred = tuple(inferred_joints(joint_map))
+    return motion
 
 
 # (chain root, middle, end) of the four limbs, SMPL indices: arms, then legs.

@@ -83,8 +83,8 @@ def test_unknown_joint_in_map_is_a_clear_error(cmu_bvh_files, tmp_path):
     with pytest.raises(InputError, match="'tail', which is not an SMPL joint"):
         retarget_bvh(bvh, dict(CMU_MAP, tail="Hips"))
     partial = dict(CMU_MAP)
-    del partial["head"]
-    with pytest.raises(InputError, match="no source joint for head"):
+    del partial["left_elbow"]  # a limb joint cannot be inferred
+    with pytest.raises(InputError, match="no source joint for left_elbow"):
         retarget_bvh(bvh, partial)
     (tmp_path / "map.toml").write_text("[joints]\n" + "\n".join(
         f'{k} = "{v}"' for k, v in CMU_MAP.items()))
@@ -108,3 +108,52 @@ def test_example_map_file_is_the_builtin_cmu_map():
 
     example = Path(__file__).resolve().parents[2] / "examples" / "joint_map_cmu.toml"
     assert load_joint_map(example) == CMU_MAP
+
+
+def test_partial_map_infers_joints_that_follow_their_parents(cmu_bvh_files):
+    from livedance.motion.retarget import inferred_joints
+    from livedance.motion.skeleton import SMPL_PARENTS
+
+    bvh = read_bvh(cmu_bvh_files[3])
+    partial = {k: v for k, v in CMU_MAP.items()
+               if k not in ("spine2", "left_foot", "right_foot", "left_hand", "right_hand",
+                            "head")}
+    assert inferred_joints(partial) == ["spine2", "left_foot", "right_foot", "head",
+                                        "left_hand", "right_hand"]
+    full = retarget_bvh(bvh, CMU_MAP, fps=bvh.fps)
+    part = retarget_bvh(bvh, partial, fps=bvh.fps)
+    eye = np.eye(3)
+    for name in inferred_joints(partial):
+        j = SMPL_JOINT_NAMES.index(name)
+        # No rotation of its own: the joint's world rotation is its parent's.
+        assert np.allclose(part.rotations[:, j], eye, atol=1e-6), name
+    # The spine still bends like the source's: spine3 follows the source's Spine1, and the
+    # chest and neck end where the full map puts them (within a few cm).
+    jp, jf = part.joints(), full.joints()
+    for name in ("spine3", "neck", "left_wrist", "right_ankle"):
+        j = SMPL_JOINT_NAMES.index(name)
+        assert np.median(np.linalg.norm(jp[:, j] - jf[:, j], axis=-1)) < 0.05, name
+    # An inferred child keeps its bone at rest relative to its parent.
+    j = SMPL_JOINT_NAMES.index("left_foot")
+    par = SMPL_PARENTS[j]
+    bone = np.linalg.norm(jp[:, j] - jp[:, par], axis=-1)
+    assert np.allclose(bone, bone[0], atol=1e-5)
+
+
+def test_salsa_daz_skeleton_converts_with_the_builtin_map(shared_data):
+    from livedance.motion.retarget import DAZ_MAP, inferred_joints
+
+    f = shared_data / "motion" / "cmu_salsa" / "60_01.bvh"
+    bvh = read_bvh(f)
+    assert detect_map(bvh.skeleton) is DAZ_MAP
+    assert set(inferred_joints(DAZ_MAP)) == {"spine2", "left_foot", "right_foot",
+                                             "left_hand", "right_hand"}
+    motion = retarget_bvh(bvh, fps=60.0)
+    j = motion.joints()
+    assert np.isfinite(j).all() and abs(motion.duration - bvh.num_frames / bvh.fps) < 0.05
+    # Smaller than life in the file (hip ~0.67 m): scaled to SMPL's legs, feet on the floor.
+    assert 0.8 < np.median(j[:, 0, 1]) < 1.0
+    assert abs(np.median(j[:, [10, 11], 1].min(axis=1))) < 0.05
+    # Both partners dance: the joints move like dance (0.3-3 m/s mean joint speed).
+    speed = np.linalg.norm(np.diff(j, axis=0), axis=-1).mean() * 60
+    assert 0.3 < speed < 3.0
