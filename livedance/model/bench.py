@@ -10,8 +10,6 @@ from pathlib import Path
 
 import numpy as np
 
-STRIDES = (1, 2, 5, 10, 20)
-
 
 def _time(fn, reps: int, warmup: int = 2) -> dict[str, float]:
     for _ in range(warmup):
@@ -30,8 +28,8 @@ def bench_preset(name: str, reps: int) -> dict:
     import torch
 
     from livedance.model.config import load_model_config
-    from livedance.model.export import Normalized, export_onnx, identity_norm
-    from livedance.model.fact import FACT
+    from livedance.model.export import export_onnx, identity_norm
+    from livedance.model.fact import FACT, FactIO
     from livedance.model.runtime import FactRuntime
 
     torch.manual_seed(0)
@@ -45,10 +43,12 @@ def bench_preset(name: str, reps: int) -> dict:
         fp32, int8 = export_onnx(model, norm, Path(td) / f"{name}.onnx", int8=True)
         sizes = {"fp32": round(fp32.stat().st_size / 2**20, 2),
                  "int8": round(int8.stat().st_size / 2**20, 2)}
-        rt32, rt8 = FactRuntime(fp32), FactRuntime(int8)
+        # As the live engine runs it: one intra-op thread, no spinning.
+        rt32, rt8 = FactRuntime(fp32, threads=1, spin=False), FactRuntime(int8, threads=1,
+                                                                           spin=False)
         step = {"onnx_fp32": _time(lambda: rt32.predict(motion, audio), reps),
                 "onnx_int8": _time(lambda: rt8.predict(motion, audio), reps)}
-    wrapped = Normalized(model, norm).eval()
+    wrapped = FactIO(model, norm).eval()
     tm, ta = torch.from_numpy(motion)[None], torch.from_numpy(audio)[None]
 
     def eager() -> None:
@@ -57,8 +57,9 @@ def bench_preset(name: str, reps: int) -> dict:
 
     step["torch_eager"] = _time(eager, reps)
     best = min(("onnx_fp32", "onnx_int8"), key=lambda k: step[k]["p99"])
-    max_fps = {str(k): round(1000.0 * k / step[best]["p99"], 1) for k in STRIDES}
-    realtime = next((k for k in STRIDES if 1000.0 * k / step[best]["p99"] >= 60.0), None)
+    strides = range(1, cfg.n_pred + 1)  # every stride the forecast allows
+    max_fps = {str(k): round(1000.0 * k / step[best]["p99"], 1) for k in strides}
+    realtime = next((k for k in strides if 1000.0 * k / step[best]["p99"] >= 60.0), None)
     return {"params": int(model.num_params()), "weights_mb": sizes, "step_ms": step,
             "max_fps": max_fps, "max_fps_path": best, "realtime_stride": realtime,
             "onnx_speedup_vs_torch": round(step["torch_eager"]["p50"] /
@@ -68,7 +69,7 @@ def bench_preset(name: str, reps: int) -> dict:
 def run_bench(presets: list[str] | None = None, quick: bool = False) -> dict:
     import torch
 
-    torch.set_num_threads(max(1, torch.get_num_threads()))
+    torch.set_num_threads(1)  # the same one thread as the onnxruntime rows
     presets = presets or ["live", "paper"]
     out = {}
     for name in presets:

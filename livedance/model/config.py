@@ -40,6 +40,19 @@ class FactConfig:
     # offline only); "causal": the audio_frames frames ending at the current frame.
     alignment: str = "causal"
     fps: int = 60
+    # Frames stacked into one token (motion, music and output): 2 runs the transformer at
+    # 30 Hz on 60 Hz data (half the tokens, a quarter of the attention) and predicts two
+    # frames per output token.
+    frames_per_token: int = 1
+    # Translation- and heading-invariant motion: the window is expressed in the frame of
+    # the last input frame (root on the floor origin, facing +z), so where the dancer
+    # stands and faces never pulls the prediction toward the training clips' positions.
+    canonical: bool = False
+    # Predict each future frame as a change from the last input frame.
+    residual: bool = False
+    # Dance style labels the model is conditioned on (a learned embedding per label);
+    # empty: no style input.
+    styles: list = dataclasses.field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.validate()
@@ -66,6 +79,21 @@ class FactConfig:
         if self.attention_scale not in ATTENTION_SCALES:
             raise bad("attention_scale", f"expected one of {ATTENTION_SCALES}, "
                       f"got {self.attention_scale!r}")
+        k = self.frames_per_token
+        if not isinstance(k, int) or isinstance(k, bool) or k < 1:
+            raise bad("frames_per_token", f"expected a positive integer, got {k!r}")
+        for key in ("motion_frames", "audio_frames", "n_pred"):
+            if getattr(self, key) % k:
+                raise bad(key, f"{getattr(self, key)} is not a multiple of frames_per_token "
+                               f"= {k}")
+        for key in ("canonical", "residual"):
+            if not isinstance(getattr(self, key), bool):
+                raise bad(key, f"expected true or false, got {getattr(self, key)!r}")
+        if not (isinstance(self.styles, list) and all(isinstance(x, str) and x
+                                                      for x in self.styles)
+                and len(set(self.styles)) == len(self.styles)):
+            raise bad("styles", f"expected a list of distinct non-empty names, got "
+                                f"{self.styles!r}")
         if self.alignment not in ALIGNMENTS:
             raise bad("alignment", f"expected one of {ALIGNMENTS}, got {self.alignment!r}")
 

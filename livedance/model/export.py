@@ -13,26 +13,10 @@ from typing import Any
 
 import numpy as np
 import torch
-from torch import nn
 
 from livedance.model.config import FactConfig
-from livedance.model.fact import FACT
+from livedance.model.fact import FACT, FactIO
 from livedance.model.runtime import FORMAT_VERSION
-
-
-class Normalized(nn.Module):
-    """Raw inputs -> normalised -> FACT -> raw outputs."""
-
-    def __init__(self, model: FACT, norm: dict[str, np.ndarray]) -> None:
-        super().__init__()
-        self.model = model
-        for k, v in norm.items():
-            self.register_buffer(k, torch.as_tensor(np.asarray(v, dtype=np.float32)))
-
-    def forward(self, motion: torch.Tensor, audio: torch.Tensor) -> torch.Tensor:
-        m = (motion - self.motion_mean) / self.motion_std
-        a = (audio - self.audio_mean) / self.audio_std
-        return self.model(m, a) * self.motion_std + self.motion_mean
 
 
 def identity_norm(cfg: FactConfig) -> dict[str, np.ndarray]:
@@ -65,18 +49,25 @@ def export_onnx(model: FACT, norm: dict[str, np.ndarray], out: str | Path,
     dimension is dynamic. Returns the written paths."""
     out = Path(out)
     cfg = model.cfg
-    wrapped = Normalized(model, norm).eval()
+    wrapped = FactIO(model, norm).eval()
     motion = torch.zeros(1, cfg.motion_frames, cfg.motion_dim)
+    motion[:, :, 3:] = torch.eye(3).repeat(24, 1, 1).reshape(-1)  # rest pose: a real frame
     audio = torch.zeros(1, cfg.audio_frames, cfg.audio_dim)
+    args: tuple = (motion, audio)
+    names = ["motion", "audio"]
+    axes = {"motion": {0: "batch"}, "audio": {0: "batch"}, "pred": {0: "batch"}}
+    if cfg.styles:  # style index per batch row
+        args += (torch.zeros(1, dtype=torch.long),)
+        names.append("style")
+        axes["style"] = {0: "batch"}
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".partial")  # never leave a half-written model behind
     with torch.no_grad(), warnings.catch_warnings():
         # The tracer warns about unpacking q, k, v from a tensor; shapes are fixed here.
         warnings.simplefilter("ignore", torch.jit.TracerWarning)
-        torch.onnx.export(wrapped, (motion, audio), str(tmp), input_names=["motion", "audio"],
+        torch.onnx.export(wrapped, args, str(tmp), input_names=names,
                           output_names=["pred"], opset_version=17, dynamo=False,
-                          dynamic_axes={"motion": {0: "batch"}, "audio": {0: "batch"},
-                                        "pred": {0: "batch"}})
+                          dynamic_axes=axes)
     meta = metadata(cfg, norm, dict(extra or {}, precision="fp32"))
     _set_metadata(tmp, meta)
     tmp.replace(out)

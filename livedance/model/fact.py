@@ -6,6 +6,11 @@ are concatenated (no positional encoding there) into a deep cross-modal transfor
 first n_pred output tokens are mapped to the next n_pred motion vectors. Full attention
 everywhere, pre-LayerNorm blocks, QKV without bias, GELU (tanh), no final LayerNorm, as
 in the reference code. Torch is only needed for training and export.
+
+Options beyond the paper (FactConfig): frames stacked per token (a 30 Hz transformer on
+60 Hz data), residual output (changes from the last input frame), a style embedding, and
+`FactIO`, the raw-in/raw-out wrapper that training and the exported graph share:
+canonical (translation- and heading-invariant) coordinates and normalisation.
 """
 
 from __future__ import annotations
@@ -71,10 +76,13 @@ class FACT(nn.Module):
     def __init__(self, cfg: FactConfig) -> None:
         super().__init__()
         self.cfg = cfg
-        self.motion = Encoder(cfg, cfg.motion_dim, cfg.motion_frames, cfg.motion_layers)
-        self.audio = Encoder(cfg, cfg.audio_dim, cfg.audio_frames, cfg.audio_layers)
+        k = cfg.frames_per_token
+        self.motion = Encoder(cfg, cfg.motion_dim * k, cfg.motion_frames // k,
+                              cfg.motion_layers)
+        self.audio = Encoder(cfg, cfg.audio_dim * k, cfg.audio_frames // k, cfg.audio_layers)
+        self.style = nn.Embedding(len(cfg.styles), cfg.hidden) if cfg.styles else None
         self.cross = nn.ModuleList(Block(cfg) for _ in range(cfg.cross_layers))
-        self.head = nn.Linear(cfg.hidden, cfg.motion_dim)
+        self.head = nn.Linear(cfg.hidden, cfg.motion_dim * k)
         self.apply(self._init)
 
     @staticmethod
@@ -85,14 +93,95 @@ class FACT(nn.Module):
                 nn.init.zeros_(m.bias)
         elif isinstance(m, Encoder):
             nn.init.normal_(m.pos, std=0.02)
+        elif isinstance(m, nn.Embedding):
+            nn.init.normal_(m.weight, std=0.02)
 
-    def forward(self, motion: torch.Tensor, audio: torch.Tensor) -> torch.Tensor:
-        """(B, motion_frames, motion_dim), (B, audio_frames, audio_dim) ->
-        (B, n_pred, motion_dim): the next n_pred frames (normalised units)."""
-        x = torch.cat([self.motion(motion), self.audio(audio)], dim=1)
+    def forward(self, motion: torch.Tensor, audio: torch.Tensor,
+                style: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, motion_frames, motion_dim), (B, audio_frames, audio_dim) [, (B,) style index]
+        -> (B, n_pred, motion_dim): the next n_pred frames (normalised units)."""
+        cfg = self.cfg
+        k = cfg.frames_per_token
+        b = motion.shape[0]
+        x = torch.cat([self.motion(motion.reshape(b, cfg.motion_frames // k, -1)),
+                       self.audio(audio.reshape(b, cfg.audio_frames // k, -1))], dim=1)
+        if self.style is not None:
+            if style is None:
+                style = torch.zeros(b, dtype=torch.long, device=motion.device)
+            x = x + self.style(style)[:, None]
         for blk in self.cross:
             x = blk(x)
-        return self.head(x[:, : self.cfg.n_pred])
+        out = self.head(x[:, : cfg.n_pred // k]).reshape(b, cfg.n_pred, cfg.motion_dim)
+        if cfg.residual:
+            out = out + motion[:, -1:]
+        return out
 
     def num_params(self) -> int:
         return sum(p.numel() for p in self.parameters())
+
+
+def heading_frame(motion: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The canonical frame of a raw motion window (B, T, 219): its last frame's root on
+    the floor (origin (x, 0, z)) and a rotation about y that turns +z onto the pelvis's
+    facing (the root rotation's z axis projected on the floor)."""
+    last = motion[:, -1]
+    origin = torch.stack([last[:, 0], torch.zeros_like(last[:, 0]), last[:, 2]], dim=-1)
+    hx, hz = last[:, 5], last[:, 11]  # root rotation (row-major at 3..11): column 2, x and z
+    n = torch.sqrt(hx * hx + hz * hz).clamp_min(1e-6)
+    c, s = hz / n, hx / n
+    zero, one = torch.zeros_like(c), torch.ones_like(c)
+    rot = torch.stack([c, zero, s, zero, one, zero, -s, zero, c], dim=-1).reshape(-1, 3, 3)
+    return origin, rot
+
+
+def change_frame(x: torch.Tensor, origin: torch.Tensor, rot: torch.Tensor) -> torch.Tensor:
+    """Express motion vectors (B, T, 219) given in world in the frame (origin, rot):
+    trans' = rot^T (trans - origin), root' = rot^T root; joint rotations are local."""
+    rt = rot.transpose(1, 2)
+    trans = ((x[..., :3] - origin[:, None]) @ rot)  # row vectors: (rot^T v)^T = v^T rot
+    root = rt[:, None] @ x[..., 3:12].reshape(*x.shape[:2], 3, 3)
+    return torch.cat([trans, root.reshape(*x.shape[:2], 9), x[..., 12:]], dim=-1)
+
+
+def restore_frame(x: torch.Tensor, origin: torch.Tensor, rot: torch.Tensor) -> torch.Tensor:
+    """The inverse of `change_frame`."""
+    trans = x[..., :3] @ rot.transpose(1, 2) + origin[:, None]
+    root = rot[:, None] @ x[..., 3:12].reshape(*x.shape[:2], 3, 3)
+    return torch.cat([trans, root.reshape(*x.shape[:2], 9), x[..., 12:]], dim=-1)
+
+
+class FactIO(nn.Module):
+    """Raw motion vectors and raw features in, raw motion vectors out: canonical frame
+    (if the config asks), normalisation, FACT, and back. Training computes its loss in the
+    normalised canonical space (`inputs`, `targets`); the exported graph is this module."""
+
+    def __init__(self, model: FACT, norm: dict) -> None:
+        super().__init__()
+        self.model = model
+        self.canonical = model.cfg.canonical
+        for k, v in norm.items():
+            self.register_buffer(k, torch.as_tensor(v, dtype=torch.float32).clone())
+
+    def frame(self, motion: torch.Tensor):  # noqa: ANN201
+        return heading_frame(motion) if self.canonical else None
+
+    def inputs(self, motion: torch.Tensor, audio: torch.Tensor, fr) -> tuple:  # noqa: ANN001
+        if fr is not None:
+            motion = change_frame(motion, *fr)
+        return ((motion - self.motion_mean) / self.motion_std,
+                (audio - self.audio_mean) / self.audio_std)
+
+    def targets(self, y: torch.Tensor, fr) -> torch.Tensor:  # noqa: ANN001
+        if fr is not None:
+            y = change_frame(y, *fr)
+        return (y - self.motion_mean) / self.motion_std
+
+    def outputs(self, pred: torch.Tensor, fr) -> torch.Tensor:  # noqa: ANN001
+        y = pred * self.motion_std + self.motion_mean
+        return restore_frame(y, *fr) if fr is not None else y
+
+    def forward(self, motion: torch.Tensor, audio: torch.Tensor,
+                style: torch.Tensor | None = None) -> torch.Tensor:
+        fr = self.frame(motion)
+        m, a = self.inputs(motion, audio, fr)
+        return self.outputs(self.model(m, a, style), fr)

@@ -79,13 +79,32 @@ class FactRuntime:
                                   str(self.path))
         cfg = self.info.config
         shapes = {i.name: i.shape for i in self.session.get_inputs()}
-        if set(shapes) != {"motion", "audio"} or shapes["motion"][1:] != [
+        want = {"motion", "audio"} | ({"style"} if cfg.styles else set())
+        if set(shapes) != want or shapes["motion"][1:] != [
                 cfg.motion_frames, cfg.motion_dim] or shapes["audio"][1:] != [
                 cfg.audio_frames, cfg.audio_dim]:
             raise InputError(f"{self.path}: inputs {shapes} do not match its config "
                              f"(motion {cfg.motion_frames}x{cfg.motion_dim}, audio "
                              f"{cfg.audio_frames}x{cfg.audio_dim})")
         self.provider = provider
+        self._style = np.zeros(1, np.int64) if cfg.styles else None
+
+    @property
+    def styles(self) -> list[str]:
+        return list(self.config.styles)
+
+    @property
+    def style(self) -> str | None:
+        return self.config.styles[int(self._style[0])] if self._style is not None else None
+
+    def set_style(self, name: str) -> None:
+        """Condition the following steps on style `name` (one of `styles`)."""
+        if not self.config.styles:
+            raise InputError(f"{self.path}: this model has no styles (asked for {name!r})")
+        if name not in self.config.styles:
+            raise InputError(f"style {name!r}: {self.path.name} knows "
+                             f"{', '.join(self.config.styles)}")
+        self._style = np.full(1, self.config.styles.index(name), np.int64)
 
     @property
     def config(self) -> FactConfig:
@@ -104,5 +123,8 @@ class FactRuntime:
         single = motion.ndim == 2
         m = np.ascontiguousarray(motion[None] if single else motion, dtype=np.float32)
         a = np.ascontiguousarray(audio[None] if single else audio, dtype=np.float32)
-        out = self.session.run(["pred"], {"motion": m, "audio": a})[0]
+        feed = {"motion": m, "audio": a}
+        if self._style is not None:
+            feed["style"] = np.repeat(self._style, len(m))
+        out = self.session.run(["pred"], feed)[0]
         return out[0] if single else out

@@ -6,6 +6,9 @@ Two layouts are read directly:
   cross-modal split lists in `DIR/splits/` (ignore list applied).
 - paired folder: `DIR/NAME.npz` (livedance motion) next to `DIR/NAME.{wav,flac,ogg,mp3}`;
   a `DIR/splits/val.txt` list of names (optional) selects validation pairs.
+- styles: a folder of paired folders, `DIR/STYLE/...` (e.g. `DIR/modern`, `DIR/salsa`):
+  each subfolder's name is the style label of its pairs. AIST++ pairs are labelled by
+  their genre (gBR -> break, ...).
 
 Music features come from the streaming extractor run offline over the audio file, so the
 model trains on the numbers it will see live. They are cached per audio file in the run.
@@ -35,6 +38,7 @@ class Pair:
     motion: np.ndarray  # (T, 219) motion vectors at the model fps
     features: np.ndarray  # (offset + T, 35) music features at the same fps
     offset: int = 0  # feature frame of motion frame 0 (music before the dance starts)
+    style: str = ""
 
 
 def _features(audio: Path, cache: Path | None, sample_rate: int, fps: int) -> np.ndarray:
@@ -60,15 +64,42 @@ def _find_audio(folder: Path, stem: str) -> Path | None:
     return None
 
 
+AIST_GENRES = {"gBR": "break", "gPO": "pop", "gLO": "lock", "gMH": "middle_hiphop",
+               "gLH": "la_hiphop", "gHO": "house", "gWA": "waack", "gKR": "krump",
+               "gJS": "street_jazz", "gJB": "ballet_jazz"}
+
+
+def style_folders(data: Path) -> list[Path]:
+    """The style subfolders of a folder of paired folders (none for a plain one)."""
+    if (data / "motions").is_dir() or any(data.glob("*.npz")):
+        return []
+    return sorted(d for d in data.iterdir() if d.is_dir() and any(d.glob("*.npz")))
+
+
 def load_pairs(data: str | Path, cfg: FactConfig, cache: Path | None = None,
                sample_rate: int = 48000) -> tuple[list[Pair], list[Pair]]:
-    """(train, val) pairs from an AIST++ folder or a paired folder."""
-    from livedance.motion.aistpp import load_aistpp_pkl, load_split, music_id
-    from livedance.motion.npzfile import load_npz
-
+    """(train, val) pairs from an AIST++ folder, a paired folder, or a folder of style
+    folders of pairs."""
     data = Path(data)
     if not data.is_dir():
         raise InputError(f"{data}: not a folder")
+    subs = style_folders(data)
+    if subs:
+        train: list[Pair] = []
+        val: list[Pair] = []
+        for d in subs:
+            t, v = _load_pairs(d, cfg, cache, sample_rate, style=d.name)
+            train += t
+            val += v
+        return train, val
+    return _load_pairs(data, cfg, cache, sample_rate)
+
+
+def _load_pairs(data: Path, cfg: FactConfig, cache: Path | None, sample_rate: int,
+                style: str = "") -> tuple[list[Pair], list[Pair]]:
+    from livedance.motion.aistpp import load_aistpp_pkl, load_split, music_id
+    from livedance.motion.npzfile import load_npz
+
     train: list[Pair] = []
     val: list[Pair] = []
     skipped: list[str] = []
@@ -89,6 +120,7 @@ def load_pairs(data: str | Path, cfg: FactConfig, cache: Path | None = None,
                 skipped.append(f"{name} (no music {music_id(name)})")
                 continue
             pair = _make_pair(name, load_aistpp_pkl(f), audio, cfg, cache, sample_rate)
+            pair.style = AIST_GENRES.get(name[:3], name[:3])
             (val if name in names_val else train).append(pair)
     else:
         val_names: set[str] = set()
@@ -103,6 +135,7 @@ def load_pairs(data: str | Path, cfg: FactConfig, cache: Path | None = None,
             with np.load(f) as d:
                 offset_s = float(d["music_offset_s"]) if "music_offset_s" in d.files else 0.0
             pair = _make_pair(f.stem, load_npz(f), audio, cfg, cache, sample_rate, offset_s)
+            pair.style = style
             (val if f.stem in val_names else train).append(pair)
     if skipped:
         log.warning("skipped %d motion files: %s", len(skipped), "; ".join(skipped[:5]))
@@ -128,16 +161,6 @@ def _make_pair(name: str, motion: SmplMotion, audio: Path, cfg: FactConfig,
     return Pair(name, motion.vector()[:n].astype(np.float32), feats[:offset + n], offset)
 
 
-def normalization(pairs: list[Pair]) -> dict[str, np.ndarray]:
-    """Per-dimension mean and std over the training set (std floored: constant dims)."""
-    m = np.concatenate([p.motion for p in pairs])
-    a = np.concatenate([p.features[p.offset:] for p in pairs])
-    return {"motion_mean": m.mean(0).astype(np.float32),
-            "motion_std": np.maximum(m.std(0), 1e-3).astype(np.float32),
-            "audio_mean": a.mean(0).astype(np.float32),
-            "audio_std": np.maximum(a.std(0), 1e-3).astype(np.float32)}
-
-
 def audio_window(features: np.ndarray, current: int, cfg: FactConfig,
                  alignment: str | None = None) -> np.ndarray:
     """The music window for predicting frame `current + 1`, edge-padded.
@@ -157,32 +180,40 @@ def audio_window(features: np.ndarray, current: int, cfg: FactConfig,
 
 
 class WindowSampler:
-    """Random (motion window, music window, target) triples from a list of pairs."""
+    """Random training clips from a list of pairs: raw motion vectors long enough for a
+    motion window, `rollout` model steps of `stride` frames and the n_pred targets, with
+    the music window of each step and the pair's style index (`styles`)."""
 
-    def __init__(self, pairs: list[Pair], cfg: FactConfig, norm: dict[str, np.ndarray],
-                 seed: int = 0) -> None:
+    def __init__(self, pairs: list[Pair], cfg: FactConfig, seed: int = 0,
+                 max_rollout: int = 0, stride: int | None = None) -> None:
         self.pairs = pairs
         self.cfg = cfg
-        self.norm = norm
         self.rng = np.random.default_rng(seed)
-        need = cfg.motion_frames + cfg.n_pred
-        self.weights = np.array([len(p.motion) - need + 1 for p in pairs], dtype=np.float64)
-        self.weights /= self.weights.sum()
+        self.stride = stride or cfg.n_pred
+        self.max_len = cfg.motion_frames + max_rollout * self.stride + cfg.n_pred
+        w = np.array([len(p.motion) - self.max_len + 1 for p in pairs], dtype=np.float64)
+        if not (w > 0).any():
+            raise InputError(f"no pair is {self.max_len} frames long (motion window, "
+                             f"{max_rollout} rollout steps and the targets)")
+        self.weights = np.maximum(w, 0) / np.maximum(w, 0).sum()
+        self.styles = list(cfg.styles)
 
-    def batch(self, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        cfg, nm = self.cfg, self.norm
-        m = np.empty((size, cfg.motion_frames, cfg.motion_dim), np.float32)
-        a = np.empty((size, cfg.audio_frames, cfg.audio_dim), np.float32)
-        y = np.empty((size, cfg.n_pred, cfg.motion_dim), np.float32)
+    def batch(self, size: int, rollout: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(size, L, 219) raw motion (L = motion_frames + rollout * stride + n_pred),
+        (size, rollout + 1, audio_frames, 35) raw music windows, (size,) style index."""
+        cfg = self.cfg
+        length = cfg.motion_frames + rollout * self.stride + cfg.n_pred
+        m = np.empty((size, length, cfg.motion_dim), np.float32)
+        a = np.empty((size, rollout + 1, cfg.audio_frames, cfg.audio_dim), np.float32)
+        st = np.zeros(size, np.int64)
         which = self.rng.choice(len(self.pairs), size=size, p=self.weights)
         for i, k in enumerate(which):
             p = self.pairs[k]
-            s = int(self.rng.integers(0, len(p.motion) - cfg.motion_frames - cfg.n_pred + 1))
-            cur = s + cfg.motion_frames - 1
-            m[i] = p.motion[s:cur + 1]
-            a[i] = audio_window(p.features, cur + p.offset, cfg)
-            y[i] = p.motion[cur + 1:cur + 1 + cfg.n_pred]
-        m = (m - nm["motion_mean"]) / nm["motion_std"]
-        a = (a - nm["audio_mean"]) / nm["audio_std"]
-        y = (y - nm["motion_mean"]) / nm["motion_std"]
-        return m, a, y
+            s = int(self.rng.integers(0, len(p.motion) - length + 1))
+            m[i] = p.motion[s:s + length]
+            for r in range(rollout + 1):
+                cur = s + cfg.motion_frames - 1 + r * self.stride
+                a[i, r] = audio_window(p.features, cur + p.offset, cfg)
+            if self.styles:
+                st[i] = self.styles.index(p.style)
+        return m, a, st

@@ -2,6 +2,13 @@
 periodic validation, checkpoints, resume, seeds, CPU/CUDA, and DistributedDataParallel
 under torchrun (each rank draws its own windows; rank 0 validates and writes).
 
+Against exposure bias (trained on real windows, run on its own output, an autoregressive
+regressor calms down): the input window is noised, and a batch may first roll the model
+out for up to `rollout` steps of `rollout_stride` frames on its own (projected) output,
+without gradients, before the trained step predicts the real continuation from a window
+that ends in the model's own frames (scheduled sampling). A velocity term keeps the
+predicted speed, which plain L2 on poses lets drift toward the mean.
+
 A run folder holds: config.toml (the model preset), norm.npz (normalisation),
 checkpoint.pt (latest), best.pt (lowest validation loss), log.jsonl (one line per
 report), cache/ (music features).
@@ -22,8 +29,8 @@ import torch
 
 from livedance.errors import InputError
 from livedance.model.config import FactConfig
-from livedance.model.fact import FACT
-from livedance.train.data import WindowSampler, load_pairs, normalization
+from livedance.model.fact import FACT, FactIO, change_frame, heading_frame
+from livedance.train.data import WindowSampler, load_pairs
 
 
 @dataclass
@@ -40,6 +47,11 @@ class TrainOptions:
     log_every: int = 50
     resume: bool = False
     max_minutes: float = 0.0  # stop (with a checkpoint) after this long; 0 = no limit
+    noise: float = 0.0  # input-window noise: std drawn per clip from U(0, noise), normalised
+    rollout: int = 0  # most self-fed steps before the trained one (0 = plain teacher forcing)
+    rollout_stride: int = 0  # frames kept per self-fed step (0 = n_pred)
+    velocity_weight: float = 0.0  # weight of the frame-difference term
+    snapshot_every: int = 0  # also keep the weights of every Nth step (snapshots/)
 
 
 def _dist() -> tuple[int, int, int]:
@@ -63,9 +75,11 @@ def _device(name: str, local_rank: int) -> torch.device:
 
 
 def save_checkpoint(path: Path, model: torch.nn.Module, opt: torch.optim.Optimizer,
-                    step: int, cfg: FactConfig, norm: dict, best: float) -> None:
+                    step: int, cfg: FactConfig, norm: dict, best: float,
+                    weights_only: bool = False) -> None:
     tmp = path.with_name(path.name + ".partial")
-    torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "step": step,
+    torch.save({"model": model.state_dict(),
+                "optimizer": {} if weights_only else opt.state_dict(), "step": step,
                 "config": cfg.to_dict(), "norm": {k: np.asarray(v) for k, v in norm.items()},
                 "best_val": best, "format": 1}, tmp)
     tmp.replace(path)  # a crash mid-write never leaves a broken checkpoint
@@ -90,6 +104,64 @@ def model_from_checkpoint(ck: dict) -> FACT:
     model = FACT(FactConfig.from_dict(ck["config"], "checkpoint"))
     model.load_state_dict(ck["model"])
     return model.eval()
+
+
+def normalization(sampler: WindowSampler, cfg: FactConfig, n: int = 4000) -> dict:
+    """Per-dimension mean and std of motion (in the canonical frame, if the model uses it)
+    and music over `n` random training windows (std floored: constant dims)."""
+    m, a, _ = sampler.batch(n)
+    mt = torch.from_numpy(m[:, :cfg.motion_frames + cfg.n_pred])
+    if cfg.canonical:  # the frame of the window's last input frame, targets included
+        mt = change_frame(mt, *heading_frame(mt[:, :cfg.motion_frames]))
+    mt = mt.reshape(-1, cfg.motion_dim).numpy()
+    at = a[:, 0].reshape(-1, cfg.audio_dim)
+    return {"motion_mean": mt.mean(0).astype(np.float32),
+            "motion_std": np.maximum(mt.std(0), 1e-3).astype(np.float32),
+            "audio_mean": at.mean(0).astype(np.float32),
+            "audio_std": np.maximum(at.std(0), 1e-3).astype(np.float32)}
+
+
+def project_rotations(x: torch.Tensor) -> torch.Tensor:
+    """Motion vectors with each 3x3 block projected onto the nearest rotation (SVD,
+    determinant fixed), as the runtime does before feeding frames back."""
+    r = x[..., 3:].reshape(-1, 3, 3)
+    u, _, vh = torch.linalg.svd(r)
+    d = torch.sign(torch.linalg.det(u @ vh))
+    fix = torch.ones_like(u[..., 0])
+    fix[:, 2] = d
+    rot = (u * fix[:, None, :]) @ vh
+    return torch.cat([x[..., :3], rot.reshape(*x.shape[:-1], 216)], dim=-1)
+
+
+def clip_loss(io: FactIO, m: torch.Tensor, a: torch.Tensor, st: torch.Tensor | None,
+              rollout: int, stride: int, noise: float, velocity_weight: float,
+              gen: torch.Generator | None = None) -> torch.Tensor:
+    """The loss on one batch of clips (see the module docstring)."""
+    cfg = io.model.cfg
+    mf, n = cfg.motion_frames, cfg.n_pred
+    win = m[:, :mf]
+    if rollout:
+        with torch.no_grad():
+            io.eval()
+            for r in range(rollout):
+                pred = project_rotations(io(win, a[:, r], st)[:, :stride])
+                win = torch.cat([win[:, stride:], pred], dim=1)
+            io.train()
+    fr = io.frame(win)
+    mi, ai = io.inputs(win, a[:, rollout], fr)
+    if noise:
+        sd = torch.rand(mi.shape[0], 1, 1, generator=gen, device=mi.device) * noise
+        mi = mi + sd * torch.randn(mi.shape, generator=gen, device=mi.device)
+    out = io.model(mi, ai, st)
+    start = mf + rollout * stride
+    y = io.targets(m[:, start:start + n], fr)
+    loss = torch.mean((out - y) ** 2)
+    if velocity_weight:
+        last = io.targets(win[:, -1:], fr)  # the clean last input frame
+        dv = torch.diff(torch.cat([last, out], 1), dim=1) - torch.diff(torch.cat([last, y], 1),
+                                                                         dim=1)
+        loss = loss + velocity_weight * torch.mean(dv ** 2) * n  # per-frame diffs are small
+    return loss
 
 
 def _lr(step: int, opts: TrainOptions) -> float:
@@ -118,15 +190,27 @@ def train(data: str | Path, cfg: FactConfig, out: str | Path, opts: TrainOptions
     elif (out / "checkpoint.pt").exists():
         raise InputError(f"{out}: already holds a run; use --resume or another --out")
     train_pairs, val_pairs = load_pairs(data, cfg, cache=out / "cache")
-    norm = ck["norm"] if ck else normalization(train_pairs)
+    if not ck:  # the styles the data labels (none, or one alone: no style input)
+        labels = sorted({p.style for p in train_pairs})
+        cfg = FactConfig.from_dict(dict(cfg.to_dict(), styles=labels if len(labels) > 1
+                                        else []))
+    unknown = sorted({p.style for p in train_pairs + val_pairs} - set(cfg.styles))
+    if cfg.styles and unknown:
+        raise InputError(f"{data}: style {unknown[0]!r} is not one the run knows "
+                         f"({', '.join(cfg.styles)})")
+    stride = opts.rollout_stride or cfg.n_pred
+    sampler = WindowSampler(train_pairs, cfg, seed=opts.seed * 1000 + rank
+                            + (ck["step"] if ck else 0), max_rollout=opts.rollout,
+                            stride=stride)
+    norm = ck["norm"] if ck else normalization(sampler, cfg)
     if main:
         out.mkdir(parents=True, exist_ok=True)
         (out / "config.toml").write_text(_config_toml(cfg))
         np.savez(out / "norm.npz", **norm)
-    sampler = WindowSampler(train_pairs, cfg, norm, seed=opts.seed * 1000 + rank
-                            + (ck["step"] if ck else 0))
-    val_sampler = WindowSampler(val_pairs or train_pairs, cfg, norm, seed=12345)
+    val_sampler = WindowSampler(val_pairs or train_pairs, cfg, seed=12345)
     val_batches = [val_sampler.batch(opts.batch_size) for _ in range(4)]
+    gen = torch.Generator(device=device).manual_seed(opts.seed * 7919 + rank)
+    rng = np.random.default_rng(opts.seed * 31 + rank + (ck["step"] if ck else 0))
     model = FACT(cfg).to(device)
     opt = torch.optim.AdamW(model.parameters(), lr=opts.lr, weight_decay=opts.weight_decay)
     step, best = 0, float("inf")
@@ -134,10 +218,11 @@ def train(data: str | Path, cfg: FactConfig, out: str | Path, opts: TrainOptions
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
         step, best = int(ck["step"]), float(ck.get("best_val", float("inf")))
-    net = model
+    io = FactIO(model, norm).to(device)
+    net = io
     if world > 1:
         net = torch.nn.parallel.DistributedDataParallel(
-            model, device_ids=[local] if device.type == "cuda" else None)
+            io, device_ids=[local] if device.type == "cuda" else None)
     t0 = time.monotonic()
     start_step = step
     history = []
@@ -146,9 +231,11 @@ def train(data: str | Path, cfg: FactConfig, out: str | Path, opts: TrainOptions
     while step < opts.steps:
         for g in opt.param_groups:
             g["lr"] = _lr(step, opts)
-        m, a, y = (torch.from_numpy(x).to(device) for x in sampler.batch(opts.batch_size))
+        r = int(rng.integers(0, opts.rollout + 1))
+        m, a, st = (torch.from_numpy(x).to(device) for x in sampler.batch(opts.batch_size, r))
         net.train()
-        loss = torch.mean((net(m, a) - y) ** 2)
+        loss = clip_loss(net.module if world > 1 else net, m, a, st if cfg.styles else None,
+                         r, stride, opts.noise, opts.velocity_weight, gen)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
@@ -156,10 +243,14 @@ def train(data: str | Path, cfg: FactConfig, out: str | Path, opts: TrainOptions
         step += 1
         timed_out = opts.max_minutes and (time.monotonic() - t0) > opts.max_minutes * 60
         if main and (step % opts.val_every == 0 or step == opts.steps or timed_out):
-            last_val = _validate(model, val_batches, device)
+            last_val = _validate(io, val_batches, device)
             if last_val < best:
                 best = last_val
                 save_checkpoint(out / "best.pt", model, opt, step, cfg, norm, best)
+        if main and opts.snapshot_every and step % opts.snapshot_every == 0:
+            (out / "snapshots").mkdir(exist_ok=True)
+            save_checkpoint(out / "snapshots" / f"step{step:06d}.pt", model, opt, step, cfg,
+                            norm, best, weights_only=True)
         if main and (step % opts.ckpt_every == 0 or step == opts.steps or timed_out):
             save_checkpoint(out / "checkpoint.pt", model, opt, step, cfg, norm, best)
         if main and (step % opts.log_every == 0 or step == opts.steps or timed_out):
@@ -190,12 +281,14 @@ def train(data: str | Path, cfg: FactConfig, out: str | Path, opts: TrainOptions
 
 
 @torch.no_grad()
-def _validate(model: FACT, batches: list, device: torch.device) -> float:
-    model.eval()
+def _validate(io: FactIO, batches: list, device: torch.device) -> float:
+    """L2 on the next n_pred frames from real windows (normalised canonical units)."""
+    io.eval()
     losses = []
-    for m, a, y in batches:
-        pred = model(torch.from_numpy(m).to(device), torch.from_numpy(a).to(device))
-        losses.append(float(torch.mean((pred - torch.from_numpy(y).to(device)) ** 2)))
+    styled = bool(io.model.cfg.styles)
+    for m, a, st in batches:
+        m, a, st = (torch.from_numpy(x).to(device) for x in (m, a, st))
+        losses.append(float(clip_loss(io, m, a, st if styled else None, 0, 0, 0.0, 0.0)))
     return float(np.mean(losses))
 
 

@@ -8,8 +8,8 @@ import torch
 
 from livedance.errors import ConfigError, InputError, LivedanceError
 from livedance.model.config import FactConfig, load_model_config, preset_names
-from livedance.model.export import Normalized, export_onnx
-from livedance.model.fact import FACT
+from livedance.model.export import export_onnx
+from livedance.model.fact import FACT, FactIO
 from livedance.model.runtime import FactRuntime
 from livedance.train.data import audio_window
 
@@ -90,7 +90,7 @@ def test_onnxruntime_equals_torch_fp32_and_int8_tolerance(exported):
     x = RNG.normal(size=(3, cfg.motion_frames, 219)).astype(np.float32)
     a = RNG.normal(size=(3, cfg.audio_frames, 35)).astype(np.float32)
     with torch.no_grad():
-        ref = Normalized(model, norm)(torch.from_numpy(x), torch.from_numpy(a)).numpy()
+        ref = FactIO(model, norm)(torch.from_numpy(x), torch.from_numpy(a)).numpy()
     out = FactRuntime(fp32).predict(x, a)
     assert out.shape == ref.shape
     assert np.abs(out - ref).max() <= 1e-4

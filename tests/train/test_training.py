@@ -13,8 +13,8 @@ from livedance.errors import InputError
 from livedance.model.config import load_model_config
 from livedance.motion.files import load_motion
 from livedance.motion.npzfile import save_npz
-from livedance.train.data import WindowSampler, load_pairs, normalization
-from livedance.train.loop import TrainOptions, load_checkpoint, train
+from livedance.train.data import WindowSampler, load_pairs
+from livedance.train.loop import TrainOptions, load_checkpoint, normalization, train
 
 
 @pytest.fixture(scope="module")
@@ -45,17 +45,53 @@ def test_pairs_windows_and_normalization(pairs_dir, tmp_path):
     assert p.motion.shape[1] == 219 and p.features.shape[1] == 35
     assert len(p.motion) == len(p.features)
     assert list((tmp_path / "cache").glob("*.npy"))  # features cached per audio file
-    norm = normalization(train_pairs)
-    m, a, y = WindowSampler(train_pairs, cfg, norm, seed=0).batch(16)
-    assert m.shape == (16, cfg.motion_frames, 219) and a.shape == (16, cfg.audio_frames, 35)
-    assert y.shape == (16, cfg.n_pred, 219)
-    assert abs(float(np.concatenate([m, y], 1).mean())) < 0.5
+    sampler = WindowSampler(train_pairs, cfg, seed=0, max_rollout=2, stride=5)
+    m, a, st = sampler.batch(16)
+    assert m.shape == (16, cfg.motion_frames + cfg.n_pred, 219)
+    assert a.shape == (16, 1, cfg.audio_frames, 35) and st.shape == (16,)
+    # A clip for two self-fed steps of 5 frames: longer motion, one music window per step.
+    m, a, _ = sampler.batch(4, rollout=2)
+    assert m.shape == (4, cfg.motion_frames + 10 + cfg.n_pred, 219)
+    assert a.shape == (4, 3, cfg.audio_frames, 35)
+    norm = normalization(sampler, cfg, n=200)
+    z = (m.reshape(-1, 219) - norm["motion_mean"]) / norm["motion_std"]
+    assert abs(float(z.mean())) < 0.5 and norm["motion_std"].min() >= 1e-3
+
+
+def test_style_folders_label_pairs_and_condition_the_model(pairs_dir, tmp_path):
+    data = tmp_path / "styled"
+    for style in ("modern", "salsa"):
+        shutil.copytree(pairs_dir, data / style)
+    cfg = load_model_config("tiny")
+    train_pairs, val_pairs = load_pairs(data, cfg)
+    assert {p.style for p in train_pairs} == {"modern", "salsa"}
+    run = tmp_path / "run"
+    train(data, cfg, run, opts(steps=20, rollout=2, rollout_stride=5, noise=0.1,
+                               velocity_weight=1.0), quiet=True)
+    ck = load_checkpoint(run)
+    assert ck["config"]["styles"] == ["modern", "salsa"]
+    from livedance.model.export import export_onnx
+    from livedance.model.runtime import FactRuntime
+    from livedance.train.loop import model_from_checkpoint
+
+    path = export_onnx(model_from_checkpoint(ck), ck["norm"], tmp_path / "m.onnx")[0]
+    rt = FactRuntime(path)
+    assert rt.styles == ["modern", "salsa"] and rt.style == "modern"
+    x = train_pairs[0].motion[:cfg.motion_frames]
+    music = train_pairs[0].features[:cfg.audio_frames]
+    a = rt.predict(x, music)
+    rt.set_style("salsa")
+    b = rt.predict(x, music)
+    assert rt.style == "salsa" and not np.allclose(a, b)
+    with pytest.raises(InputError, match="style 'tango'"):
+        rt.set_style("tango")
 
 
 def test_training_learns_checkpoints_and_resumes(pairs_dir, tmp_path):
     cfg = load_model_config("tiny")
     run = tmp_path / "run"
-    res = train(pairs_dir, cfg, run, opts(steps=120), quiet=True)
+    res = train(pairs_dir, cfg, run, opts(steps=120, rollout=1, noise=0.05,
+                                          velocity_weight=0.5), quiet=True)
     hist = res["history"]
     assert res["steps"] == 120 and hist[-1]["loss"] < hist[0]["loss"] * 0.8
     for f in ("checkpoint.pt", "best.pt", "config.toml", "norm.npz", "log.jsonl"):
