@@ -77,6 +77,8 @@ class ModelConfig:
     stride: int = _f(4, "predicted frames kept per model step (1 = the paper's loop)",
                      range=(1, 20))
     seed_motion: str = _f("", "named seed motion; empty = the default one")
+    style: str = _f("", "dance style of a styled model (livedance info MODEL lists them); "
+                        "empty = its first")
     threads: int = _f(1, "onnxruntime intra-op threads for the live engine (0 = all cores)",
                       range=(0, 256))
     spin: bool = _f(False, "let onnxruntime's threads spin between steps (faster steps, "

@@ -99,7 +99,10 @@ def _describe_onnx(path: Path) -> dict[str, Any]:
                     "size": f"hidden {cfg.hidden}, heads {cfg.heads}, layers "
                             f"{cfg.audio_layers}/{cfg.motion_layers}/{cfg.cross_layers}",
                     "windows": f"motion {cfg.motion_frames}, audio {cfg.audio_frames}, "
-                               f"predicts {cfg.n_pred}",
+                               f"predicts {cfg.n_pred}"
+                               + (f" ({cfg.frames_per_token} frames per token)"
+                                  if cfg.frames_per_token > 1 else ""),
+                    "styles": ", ".join(cfg.styles) or "none",
                     **{k: v for k, v in info.extra.items()}})
     else:
         out["metadata"] = "none (not a livedance model)"

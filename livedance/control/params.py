@@ -2,11 +2,11 @@
 source (OSC control in, MIDI, the window's keys). A value is checked (type, range, choice)
 before it touches the engine or the stage; a bad one raises ValueError saying why.
 
-Parameters (continuous or chosen): energy, latency_offset_ms, stride, freeze, seed, camera,
+Parameters (continuous or chosen): energy, latency_offset_ms, stride, freeze, seed, style, camera,
 orbit, theme, dimmer, blackout, hud, trail_length, beat_accents, keystone (8 floats) and
 keystone_x/keystone_y (the selected corner). Actions: reseed, freeze_toggle, next_seed,
-prev_seed, blackout_toggle, record_toggle, record_start, record_stop, tap_tempo,
-tempo_auto (back to the audio tracker), next_camera, next_theme, keystone_corner.
+prev_seed, next_style, prev_style, blackout_toggle, record_toggle, record_start,
+record_stop, tap_tempo, tempo_auto (back to the audio tracker), next_camera, next_theme, keystone_corner.
 """
 
 from __future__ import annotations
@@ -36,6 +36,7 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
     Param("stride", "int", 1, 20, "predicted frames kept per model step"),
     Param("freeze", "bool", doc="hold the current pose"),
     Param("seed", "choice", doc="named seed motion (switching reseeds)"),
+    Param("style", "choice", doc="dance style of a styled model (switching crossfades)"),
     Param("camera", "choice", doc="camera preset"),
     Param("orbit", "float", -math.pi, math.pi, "extra camera azimuth (radians)"),
     Param("theme", "choice", doc="colour theme"),
@@ -47,7 +48,8 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
     Param("keystone_x", "float", -1.0, 2.0, "x of the selected keystone corner"),
     Param("keystone_y", "float", -1.0, 2.0, "y of the selected keystone corner"),
 )}
-ACTIONS = ("reseed", "freeze_toggle", "next_seed", "prev_seed", "blackout_toggle",
+ACTIONS = ("reseed", "freeze_toggle", "next_seed", "prev_seed", "next_style", "prev_style",
+           "blackout_toggle",
            "record_toggle", "record_start", "record_stop", "tap_tempo", "tempo_auto",
            "next_camera", "next_theme", "keystone_corner")
 
@@ -59,13 +61,14 @@ class ShowControl:
     sink) are plugged in by the app when they exist."""
 
     def __init__(self, controls: Any, stage: Any = None, seeds: list[str] | None = None,
-                 max_stride: int = 20) -> None:
+                 max_stride: int = 20, styles: list[str] | None = None) -> None:
         from livedance.render.camera import PRESETS
         from livedance.render.themes import THEMES
 
         self.controls = controls
         self.stage = stage  # StageSettings or None (headless)
         self.seeds = list(seeds or [])
+        self.styles = list(styles or [])
         self.max_stride = max_stride
         self.cameras = list(PRESETS)
         self.themes = list(THEMES)
@@ -76,7 +79,8 @@ class ShowControl:
         self._taps: list[float] = []
 
     def _choices(self, name: str) -> list[str]:
-        return {"seed": self.seeds, "camera": self.cameras, "theme": self.themes}[name]
+        return {"seed": self.seeds, "style": self.styles, "camera": self.cameras,
+                "theme": self.themes}[name]
 
     def check(self, name: str, value: Any) -> Any:
         """The value converted and checked, or ValueError naming the parameter."""
@@ -105,7 +109,7 @@ class ShowControl:
     def set(self, name: str, value: Any) -> Any:
         v = self.check(name, value)
         c, s = self.controls, self.stage
-        if name in ("energy", "latency_offset_ms", "stride", "freeze"):
+        if name in ("energy", "latency_offset_ms", "stride", "freeze", "style"):
             setattr(c, name, v)
         elif name == "seed":
             c.seed_name, c.reseed = v, True
@@ -141,6 +145,11 @@ class ShowControl:
                 i = self.seeds.index(c.seed_name) if c.seed_name in self.seeds else 0
                 i = (i + (1 if name == "next_seed" else -1)) % len(self.seeds)
                 c.seed_name, c.reseed = self.seeds[i], True
+        elif name in ("next_style", "prev_style"):
+            if self.styles:
+                i = self.styles.index(c.style) if c.style in self.styles else 0
+                c.style = self.styles[(i + (1 if name == "next_style" else -1)) %
+                                      len(self.styles)]
         elif name == "blackout_toggle":
             if s is not None:
                 s.blackout = not s.blackout

@@ -27,6 +27,13 @@ def build_engine(cfg: Config, input_spec: str, model: str | None, targets: list[
     rt = FactRuntime(model or cfg.model.path or default_model_path(), cfg.model.provider,
                      threads=cfg.model.threads, spin=cfg.model.spin)
     rt.check_features(cfg.features.fps)
+    if cfg.model.style:
+        from livedance.errors import ConfigError, InputError
+
+        try:
+            rt.set_style(cfg.model.style)
+        except InputError as exc:
+            raise ConfigError(f"[model] style: {exc}") from None
     seeds = {n: load_seed(n) for n in seed_names()}
     seed = seeds.get(cfg.model.seed_motion or DEFAULT_SEED)
     if seed is None:
@@ -45,6 +52,7 @@ def build_engine(cfg: Config, input_spec: str, model: str | None, targets: list[
     eng.tick_spin_s = cfg.engine.tick_spin_ms / 1000.0
     eng.controls.latency_offset_ms = cfg.engine.latency_offset_ms
     eng.controls.energy = cfg.engine.energy
+    eng.controls.style = rt.style or ""
     return eng, osc
 
 
@@ -83,7 +91,7 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
     eng, osc = build_engine(cfg, input_spec, model, targets)
     settings, monitor = stage_settings(cfg)
     show = ShowControl(eng.controls, settings, seeds=list(eng.seeds),
-                       max_stride=eng.runtime.config.n_pred)
+                       max_stride=eng.runtime.config.n_pred, styles=eng.runtime.styles)
     from livedance.control.tempo import ExternalTempo
 
     eng.tempo = show.tempo = ExternalTempo()  # tap tempo, MIDI clock

@@ -54,6 +54,7 @@ class MotionState:
         self.steps = 0
         self.reseeds = 0
         self.last_vec = self.history[-1].copy()
+        self.speed = 0.0  # mean joint speed of the frames committed lately (m/s, smoothed)
 
     @property
     def stride(self) -> int:
@@ -63,14 +64,17 @@ class MotionState:
     def stride(self, k: int) -> None:
         self._stride = int(min(max(k, 1), self.runtime.config.n_pred))
 
-    def reseed(self, seed: np.ndarray | None = None) -> None:
-        """Restart from a seed motion, placed where the dancer stands now."""
+    def reseed(self, seed: np.ndarray | None = None, crossfade: bool = False) -> None:
+        """Restart from a seed motion, placed where the dancer stands now and turned to
+        face where the dancer faces. `crossfade` keeps the forecast being shown, so the
+        next step's prediction (from the seed) blends into it instead of cutting."""
         s = np.array(seed[-self.m:] if seed is not None else self.seed, dtype=np.float32)
-        here = self.history[-1, [0, 2]]
+        here = self.history[-1]
         if np.isfinite(here).all():
-            s[:, [0, 2]] += here - s[-1, [0, 2]]
+            s = align_to(s, here)
         self.history = s
-        self.tentative = self.tentative[:0]
+        if not crossfade or not np.isfinite(self.tentative).all():
+            self.tentative = self.tentative[:0]
         self.reseeds += 1
 
     def needs_step(self, audio_frame: int) -> bool:
@@ -99,6 +103,14 @@ class MotionState:
         self.tentative = pred[k:]
         self.c += k
         self.steps += 1
+        self._track_speed(k)
+
+    def _track_speed(self, k: int) -> None:
+        trans, rots = from_motion_vector(self.history[-k - 1:], project=False)
+        pos, _ = forward_kinematics(rots, trans)
+        v = float(np.linalg.norm(np.diff(pos, axis=0), axis=-1).mean()) * self.cfg.fps
+        a = min(1.0, k / 30.0)  # about half a second of smoothing whatever the stride
+        self.speed += (v - self.speed) * a
 
     def _advance_to(self, frame: int) -> None:
         """Commit tentative frames (or hold the last one) up to `frame`."""
@@ -141,6 +153,56 @@ class MotionState:
         return last, True
 
 
+def heading(vec: np.ndarray) -> float:
+    """Yaw (radians about +y) of the pelvis's facing in a motion vector."""
+    return float(np.arctan2(vec[5], vec[11]))  # root rotation column 2: x and z
+
+
+def align_to(seed: np.ndarray, here: np.ndarray) -> np.ndarray:
+    """`seed` (T, 219) moved and turned about y so its last frame stands where the motion
+    vector `here` stands and faces where it faces (feet stay on the floor: y unchanged)."""
+    yaw = heading(here) - heading(seed[-1])
+    c, s = np.cos(yaw), np.sin(yaw)
+    rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]], np.float32)
+    out = seed.copy()
+    xz = seed[:, [0, 2]] - seed[-1, [0, 2]]
+    out[:, 0] = rot[0, 0] * xz[:, 0] + rot[0, 2] * xz[:, 1] + here[0]
+    out[:, 2] = rot[2, 0] * xz[:, 0] + rot[2, 2] * xz[:, 1] + here[2]
+    root = rot @ seed[:, 3:12].reshape(-1, 3, 3)
+    out[:, 3:12] = root.reshape(-1, 9)
+    return out
+
+
+class Reviver:
+    """The runtime guard against a dancer who winds down (the second line of defence; the
+    model is trained against it): when the motion's speed stays under `floor` for `bars`
+    bars, a re-seed is due; the engine does it on the next bar line, with a crossfade,
+    from the next named seed, and counts it."""
+
+    def __init__(self, fps: float, floor: float = 0.3, bars: float = 2.0) -> None:
+        self.fps, self.floor, self.bars = fps, floor, bars
+        self.low_frames = 0.0
+        self.due = False
+        self.count = 0
+
+    def update(self, speed: float, bpm: float, frames: int) -> None:
+        """After a model step that committed `frames` frames at `speed` (m/s)."""
+        if self.floor <= 0:
+            return
+        self.low_frames = self.low_frames + frames if speed < self.floor else 0.0
+        bar = 4 * 60.0 * self.fps / (bpm if bpm > 0 else 120.0)
+        if self.low_frames >= self.bars * bar:
+            self.due = True
+
+    def fire(self) -> bool:
+        """On a bar line: whether to re-seed now (then the count goes up)."""
+        if not self.due:
+            return False
+        self.due, self.low_frames = False, 0.0
+        self.count += 1
+        return True
+
+
 def pose_from_vector(vec: np.ndarray, frame: int, held: bool, energy: float = 1.0,
                      want_euler: bool = False, project: bool = False) -> Pose:
     # Forecast vectors are already projected onto rotations: no SVD on the tick, unless
@@ -159,28 +221,43 @@ def pose_from_vector(vec: np.ndarray, frame: int, held: bool, energy: float = 1.
                 trans[0].astype(np.float32), euler, held)
 
 
+LEVELS = (0.5, 1.0, 2.0)  # kinematic beats per music beat that beat sync may lock to
+
+
 class BeatSync:
-    """Beat sync: the model's motion is played at 0.8-1.25x (the speed range the training
-    pairs were warped with) so that its kinematic beats (minima of joint speed) land on
-    the music's beats. Each audio frame advances the motion clock by `rate`; the rate
-    eases toward the one that brings the next kinematic beat in the forecast onto the next
-    beat of the tracker (or MIDI clock). No tempo, or no kinematic beat in sight: 1x.
+    """Beat sync: the model's motion is played at `lo`..`hi` times its speed so that its
+    kinematic beats (minima of joint speed) land on the music's beats. Each audio frame
+    advances the motion clock by `rate`; the rate eases toward the one that brings the
+    next kinematic beat in the forecast onto the beat grid of the tracker (or MIDI clock).
+    No tempo, or no kinematic beat in sight: 1x.
+
+    Metrical level: the dance may step on every beat, every other beat, or twice a beat
+    (LEVELS). The level that needs the least warp of the dance's own kinematic beat period
+    is chosen, with hysteresis: a better level must stay better by `switch_margin` (in
+    log rate) for `switch_beats` music beats. So 80-180 BPM are all danced in time, and a
+    tempo change moves the level or the rate within a bar or two.
 
     `advance` runs on the audio thread, `update_beats` after each model step; they share
-    only `kbeats`, replaced whole (no locks)."""
+    only `kbeats` and `k_period`, replaced whole (no locks)."""
 
-    def __init__(self, fps: float = 60.0, lo: float = 0.8, hi: float = 1.25,
+    def __init__(self, fps: float = 60.0, lo: float = 0.75, hi: float = 1.35,
                  enabled: bool = True, ease: float = 0.25) -> None:
         self.fps, self.lo, self.hi, self.enabled, self.ease = fps, lo, hi, enabled, ease
         self.m = -1.0  # motion time of the current audio frame
         self.rate = 1.0
         self.kbeats = np.empty(0)
+        self.k_period = 0.0  # the dance's own kinematic beat period (motion frames), 0: unknown
+        self.level = 1.0
+        self.level_changes = 0
+        self.switch_margin, self.switch_beats = 0.12, 4.0
         self.kp, self.ki = 2.0, 0.2  # tuned on demo tracks (seeds 2001-2006) not in the report
         self._i = 0.0
         self._p = 0.0
+        self._better = 0.0  # frames the best other level has been clearly better
+        self._candidate = 1.0
 
     def update_beats(self, state: MotionState) -> None:
-        first, frames = state.frames_around_now()
+        first, frames = state.frames_around_now(back=60)
         if len(frames) < 4:
             return
         trans, rots = from_motion_vector(frames, project=False)
@@ -193,21 +270,62 @@ class BeatSync:
         peak = np.array([sm[max(k - 6, 0):k + 7].max() for k in minima])
         minima = minima[sm[minima] < 0.8 * peak] if len(minima) else minima
         # speed[k] is the motion between frames k and k+1: its time is k + 0.5
-        self.kbeats = first + minima + 0.5
+        kb = first + minima + 0.5
+        if len(kb) >= 3:  # the dance's own beat period, smoothed over steps
+            iv = float(np.median(np.diff(kb)))
+            if 6.0 <= iv <= 120.0:
+                self.k_period = iv if self.k_period == 0 else 0.8 * self.k_period + 0.2 * iv
+        self.kbeats = kb[kb > first + 48]  # the recent past and the forecast
 
-    def advance(self, phase: float, bpm: float) -> float:
+    def _need(self, level: float, bpm: float) -> float:
+        """|log| of the rate that level needs (its warp of the dance), plus 1 where that
+        rate is outside lo..hi (the level could not lock)."""
+        grid = 60.0 * self.fps / bpm / level  # audio frames per kinematic beat wanted
+        rate = self.k_period / grid
+        return abs(float(np.log(rate))) + (0.0 if self.lo <= rate <= self.hi else 1.0)
+
+    def _choose_level(self, bpm: float) -> None:
+        if self.k_period <= 0:
+            return
+        need = {lv: self._need(lv, bpm) for lv in LEVELS}
+        best = min(need, key=need.get)
+        if best == self.level or need[best] > need[self.level] - self.switch_margin:
+            self._better = 0.0
+            return
+        if best != self._candidate:
+            self._candidate, self._better = best, 0.0
+        self._better += 1.0
+        if self._better >= self.switch_beats * 60.0 * self.fps / bpm:
+            self.level, self._better = best, 0.0
+            self.level_changes += 1
+            # Start the integral at the rate the new level needs: no slow re-learning.
+            grid = 60.0 * self.fps / bpm / best
+            self._i = float(np.clip(self.k_period / grid - 1.0, self.lo - 1, self.hi - 1))
+
+    def grid_phase(self, phase: float, beat: int) -> float:
+        """Phase (0..1) on the grid of the current level: twice a beat, every beat, or
+        every other beat (by the beat count's parity)."""
+        if self.level >= 2.0:
+            return (2.0 * phase) % 1.0
+        if self.level <= 0.5:
+            return ((max(beat, 0) % 2) + phase) / 2.0
+        return phase
+
+    def advance(self, phase: float, bpm: float, beat: int = 0) -> float:
         """One audio frame: advance the motion clock. A phase-locked loop: each kinematic
-        beat that plays is compared with the beat grid (late: its phase after a beat;
-        early: before one); the rate gets a proportional kick and an integral that
+        beat that plays is compared with the beat grid (late: its phase after a grid
+        line; early: before one); the rate gets a proportional kick and an integral that
         learns the tempo ratio between the dance and the music."""
         if not (self.enabled and bpm > 0):
             self._i *= 0.99  # no tempo: relax back to 1x
             target = 1.0 + self._i
         else:
+            self._choose_level(bpm)
             m0, m1 = self.m, self.m + self.rate
             crossed = self.kbeats[(self.kbeats > m0) & (self.kbeats <= m1)]
             if crossed.size:
-                err = phase if phase < 0.5 else phase - 1.0  # beats late (+) or early (-)
+                ph = self.grid_phase(phase, beat)
+                err = ph if ph < 0.5 else ph - 1.0  # grid periods late (+) or early (-)
                 self._i = float(np.clip(self._i + self.ki * err, self.lo - 1, self.hi - 1))
                 self._p = self.kp * err
             self._p *= 0.97

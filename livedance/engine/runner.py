@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from livedance.engine.core import BeatSync, MotionState, Pose, pose_from_vector
+from livedance.engine.core import BeatSync, MotionState, Pose, Reviver, pose_from_vector
 from livedance.features.extractor import FeatureExtractor
 from livedance.motion.leash import StageLeash
 
@@ -41,6 +41,7 @@ class Controls:
     stride: int = 4
     reseed: bool = False
     seed_name: str = ""
+    style: str = ""  # dance style of a styled model ("" = as loaded)
 
 
 @dataclass
@@ -49,6 +50,8 @@ class Stats:
     dropped_ticks: int = 0  # ticks that came more than one period late
     held_frames: int = 0  # ticks with no forecast (pose held)
     model_overruns: int = 0  # steps that took longer than their stride's worth of time
+    revivals: int = 0  # re-seeds by the low-energy guard
+    step_errors: int = 0  # model steps that failed (re-seeded)
     tick_intervals_ms: deque = field(default_factory=lambda: deque(maxlen=36000))
     step_ms: deque = field(default_factory=lambda: deque(maxlen=36000))
     beats: int = 0
@@ -100,6 +103,8 @@ class Engine:
         self.tempo = None  # ExternalTempo (MIDI clock, tap tempo) or None
         self.leash = StageLeash(fps=fps)  # keeps the root on stage (what is shown only)
         self.sync = BeatSync(fps)  # motion clock: plays the dance onto the beat
+        self.reviver = Reviver(fps)  # re-seeds a dancer who winds down, on a bar line
+        self._bar_line = False  # set by the audio thread on a downbeat, taken by the model
         self.mtime = -1.0  # motion time of the current audio frame
         self.motion_frame = -1
         self.tick_spin_s = 0.0015  # wait the last 1.5 ms of each tick period awake
@@ -137,10 +142,13 @@ class Engine:
         elif ex.beat.beat:
             self.stats.beats += 1
             self._event(("/livedance/beat", "if", (ex.beat.beat_index, ex.beat.bpm)))
+        if self.reviver.due and (ex.beat.beat or (ext is not None and ext.active)) and \
+                self.beat_count() % 4 == 0:
+            self._bar_line = True
         if ex.info.onset:
             self._event(("/livedance/onset", "f", (ex.frame[0],)))
         self._event(("/livedance/audio/rms", "f", (ex.info.rms,)))
-        self.mtime = self.sync.advance(self.beat_phase(), self.bpm())
+        self.mtime = self.sync.advance(self.beat_phase(), self.bpm(), self.beat_count())
         self.motion_frame = int(np.floor(self.mtime))
         self.audio_frame = a
 
@@ -154,16 +162,37 @@ class Engine:
     def _apply_controls(self) -> None:
         c = self.controls
         self.motion.stride = c.stride
+        if c.style and c.style != self.runtime.style:
+            try:
+                self.runtime.set_style(c.style)  # the next step crossfades into it
+            except Exception as exc:  # noqa: BLE001 - validated before; never stop the show
+                log.warning("style %r ignored: %s", c.style, exc)
+                c.style = self.runtime.style or ""
         if c.reseed:
             c.reseed = False
             seed = self.seeds.get(c.seed_name) if c.seed_name else None
-            self.motion.reseed(seed)
+            self.motion.reseed(seed, crossfade=True)
+        if self._bar_line:
+            self._bar_line = False
+            if self.reviver.fire():
+                names = sorted(self.seeds)
+                seed = self.seeds[names[self.reviver.count % len(names)]] if names else None
+                self.motion.reseed(seed, crossfade=True)
+                self.stats.revivals += 1
+                log.info("the dance wound down for %g bars: re-seeded on a bar line",
+                         self.reviver.bars)
 
     def beat_phase(self) -> float:
         ext = self.tempo
         if ext is not None and ext.active:
             return float(ext.phase())
         return float(self.ex.beat.phase)
+
+    def beat_count(self) -> int:
+        ext = self.tempo
+        if ext is not None and ext.active:
+            return int(ext.beat_index)
+        return int(self.ex.beat.beat_index)
 
     def bpm(self) -> float:
         ext = self.tempo
@@ -209,8 +238,12 @@ class Engine:
         try:
             self.motion.step(window, frame)
             self.sync.update_beats(self.motion)
-        except Exception:  # noqa: BLE001 - a failing step degrades, never stops
-            log.exception("model step failed; re-seeding")
+            self.reviver.update(self.motion.speed, self.bpm(), self.motion.stride)
+        except Exception as exc:  # noqa: BLE001 - a failing step degrades, never stops
+            self.stats.step_errors += 1
+            if self.stats.step_errors == 1 or self.stats.step_errors % 600 == 0:
+                log.warning("model step failed (%d so far): %s; re-seeding",
+                            self.stats.step_errors, exc)
             self.motion.reseed()
         dt = time.perf_counter() - t0
         self.stats.step_ms.append(dt * 1000)

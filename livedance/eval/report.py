@@ -28,13 +28,14 @@ def _features(audio: np.ndarray, with_beats: bool = False):  # noqa: ANN202
 
     ex = FeatureExtractor(SR, FPS)
     hop = ex.hop
-    feats, phase, bpm = [], [], []
+    feats, phase, bpm, count = [], [], [], []
     for i in range(0, len(audio) - hop + 1, hop):
         feats.append(ex.process(audio[i:i + hop]).copy())
         phase.append(ex.beat.phase)
         bpm.append(ex.beat.bpm)
+        count.append(ex.beat.beat_index)
     feats = np.array(feats, dtype=np.float32)
-    return (feats, np.array(phase), np.array(bpm)) if with_beats else feats
+    return (feats, np.array(phase), np.array(bpm), np.array(count)) if with_beats else feats
 
 
 def _generate(runtime, feats, seed: np.ndarray, frames: int,  # noqa: ANN001
@@ -46,7 +47,7 @@ def _generate(runtime, feats, seed: np.ndarray, frames: int,  # noqa: ANN001
     if isinstance(feats, tuple):
         from livedance.engine.core import BeatSync
 
-        feats, phase, bpm = feats
+        feats, phase, bpm, count = feats
         sync = BeatSync(FPS)
     if stride == 1:
         from livedance.model.generate import generate
@@ -59,7 +60,7 @@ def _generate(runtime, feats, seed: np.ndarray, frames: int,  # noqa: ANN001
     state = MotionState(runtime, seed, stride)
     out = np.empty((frames, runtime.config.motion_dim), np.float32)
     for a in range(frames):
-        m = float(a) if sync is None else sync.advance(phase[a], bpm[a])
+        m = float(a) if sync is None else sync.advance(phase[a], bpm[a], int(count[a]))
         f = int(np.floor(m))
         if state.needs_step(f):
             state.step(audio_window(feats, a, runtime.config, "causal"), f)
@@ -119,7 +120,7 @@ def dancer_report(model: str | Path, motion_dir: Path, music_dir: Path | None,
     frames = int(seconds * FPS)
     seed = load_seed()[-cfg.motion_frames:]
     fb = [_features(a, with_beats=True) for _, a, _ in music]
-    feats = [f for f, _, _ in fb]
+    feats = [f[0] for f in fb]
     beats = [b[b < seconds] for _, _, b in music]
     rows: dict[str, dict] = {}
     # Real dance on unrelated music (the paper's "random" row) and warped pairs (ceiling).

@@ -161,9 +161,120 @@ def test_beat_sync_rate_stays_in_range_and_is_1x_without_tempo():
     for _ in range(60):
         sync.advance(0.2, 120.0)
         rates.append(sync.rate)
-    assert 0.8 <= min(rates) and max(rates) <= 1.25
+    assert sync.lo <= min(rates) and max(rates) <= sync.hi
     off = BeatSync(60.0)
     off.kbeats = np.array([3.0])
     for _ in range(30):
         off.advance(0.5, 0.0)  # no tempo: 1x
     assert off.rate == 1.0 and off.m == 29.0
+
+
+@pytest.mark.parametrize(("bpm", "level"), [(60.0, 2.0), (80.0, 2.0), (120.0, 1.0),
+                                            (150.0, 1.0), (180.0, 0.5), (240.0, 0.5)])
+def test_beat_sync_picks_the_metrical_level_needing_least_warp(bpm, level):
+    """A dance stepping every 30 frames (120 steps a minute) on music at `bpm`: the level
+    (kinematic beats per music beat) is the one whose grid is nearest the dance's own."""
+    from livedance.engine.core import BeatSync
+
+    sync = BeatSync(60.0)
+    sync.k_period = 30.0
+    beat = 60.0 * 60.0 / bpm
+    for f in range(int(6 * beat) + 2):  # six beats: past the hysteresis (four)
+        sync.advance((f % beat) / beat, bpm, int(f // beat))
+    assert sync.level == level
+    assert sync.level_changes == (0 if level == 1.0 else 1)
+
+
+def test_beat_sync_level_has_hysteresis():
+    from livedance.engine.core import BeatSync
+
+    sync = BeatSync(60.0)
+    sync.k_period = 30.0
+    # 134 BPM: level 1 needs rate 1.12, level 2 0.56 (out of range): level 1 holds; a
+    # short burst of another tempo does not switch it.
+    for f in range(600):
+        sync.advance(0.3, 134.0, f // 27)
+    assert sync.level == 1.0
+    for f in range(30):  # two beats at 240 BPM
+        sync.advance(0.3, 240.0, f // 15)
+    assert sync.level == 1.0 and sync.level_changes == 0
+
+
+def _frozen_model(tmp_path):
+    """A residual FACT whose changes are all zero: it repeats the last input frame (a
+    dancer who stopped), the state the low-energy guard exists for."""
+    cfg = load_model_config("tiny")
+    cfg = type(cfg).from_dict(dict(cfg.to_dict(), residual=True, canonical=True))
+    model = FACT(cfg).eval()
+    with torch.no_grad():
+        model.head.weight.zero_()
+        model.head.bias.zero_()
+    return export_onnx(model, identity_norm(cfg), tmp_path / "frozen.onnx")[0]
+
+
+def test_a_dancer_who_stops_is_reseeded_on_a_bar_line(tmp_path):
+    from livedance.model.defaults import load_seed, seed_names
+
+    rt = FactRuntime(_frozen_model(tmp_path))
+    seeds = {n: load_seed(n) for n in seed_names()}
+    eng = Engine(DemoSource("house", seed=3, realtime=False, seconds=24, bpm=120), rt,
+                 load_seed(), [], stride=4, seeds=seeds)
+    bars = []
+    eng.audio_taps.append(type("Tap", (), {"audio": lambda self, hop, f, x: bars.append(
+        (f, eng.beat_count(), eng.stats.revivals))})())
+    eng.run_offline()
+    assert eng.stats.revivals >= 2  # it stopped again after each re-seed
+    # Each re-seed came at least two bars (4 s at 120 BPM) after the dance stopped...
+    first = next(f for f, _, r in bars if r >= 1)
+    assert first >= 2 * 4 * 0.5 * 60
+    # ...and on a bar line: the beat count at the frame it happened is a multiple of 4.
+    at = [b for (f, b, r), (_, _, r0) in zip(bars[1:], bars[:-1], strict=True) if r > r0]
+    assert at and all(b % 4 == 0 for b in at)
+
+
+def test_reseed_stands_and_faces_where_the_dancer_is():
+    from livedance.engine.core import align_to, heading
+    from livedance.motion.rotations import axis_angle_to_matrix
+
+    seed = load_seed()
+    here = seed[-1].copy()
+    turn = axis_angle_to_matrix(np.array([0.0, 2.0, 0.0]))
+    here[3:12] = (turn @ seed[-1, 3:12].reshape(3, 3)).reshape(-1)
+    here[[0, 2]] = [3.0, -1.5]
+    out = align_to(seed, here)
+    assert np.allclose(out[-1, [0, 2]], [3.0, -1.5], atol=1e-5)
+    assert heading(out[-1]) == pytest.approx(heading(here), abs=1e-5)
+    assert np.allclose(out[:, 1], seed[:, 1])  # height unchanged: feet on the floor
+    # The seed's own path is turned, not stretched.
+    d0 = np.linalg.norm(np.diff(seed[:, [0, 2]], axis=0), axis=1)
+    d1 = np.linalg.norm(np.diff(out[:, [0, 2]], axis=0), axis=1)
+    assert np.allclose(d0, d1, atol=1e-5)
+
+
+def test_unknown_style_is_a_clear_error_at_start_and_a_style_switch_changes_the_dance(
+        tmp_path):
+    from livedance.config import Config
+    from livedance.engine.app import build_engine
+    from livedance.errors import ConfigError
+
+    cfg = load_model_config("tiny")
+    cfg = type(cfg).from_dict(dict(cfg.to_dict(), styles=["modern", "salsa"]))
+    torch.manual_seed(4)
+    path = export_onnx(FACT(cfg).eval(), identity_norm(cfg), tmp_path / "styled.onnx")[0]
+    conf = Config()
+    conf.model.style = "tango"
+    with pytest.raises(ConfigError, match=r"\[model\] style: style 'tango'.*modern, salsa"):
+        build_engine(conf, "demo", str(path), [])
+    conf.model.style = "salsa"
+    eng, osc = build_engine(conf, "demo", str(path), [], realtime=False)
+    osc.close()
+    assert eng.runtime.style == "salsa" and eng.controls.style == "salsa"
+    runs = {}
+    for style in ("modern", "salsa"):
+        eng = Engine(DemoSource("house", seed=2, realtime=False, seconds=2), FactRuntime(path),
+                     load_seed(), [], stride=4)
+        eng.controls.style = style
+        poses = collect(eng)
+        eng.run_offline()
+        runs[style] = np.array([p.positions for p in poses])
+    assert not np.allclose(runs["modern"], runs["salsa"])

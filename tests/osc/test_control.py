@@ -95,3 +95,25 @@ def test_stage_controls_from_oscsend_are_validated():
         assert st.keystone == pytest.approx([0.1, 0, 1, 0, 1, 1, 0, 0.9])
     finally:
         srv.stop()
+
+
+def test_style_control_from_oscsend_is_validated():
+    from livedance.control.params import ShowControl
+
+    c = Controls()
+    show = ShowControl(c, None, styles=["modern", "salsa"])
+    srv = ControlServer(c, 0, show=show).start()
+    try:
+        p = srv.port
+        oscsend(p, "/livedance/ctl/style", "s", "salsa")
+        wait_for(lambda: srv.applied == 1)
+        assert c.style == "salsa"
+        oscsend(p, "/livedance/ctl/style", "s", "tango")  # unknown: logged, ignored
+        oscsend(p, "/livedance/ctl/style", "i", 1)
+        wait_for(lambda: srv.ignored == 2)
+        assert c.style == "salsa"
+        oscsend(p, "/livedance/ctl/next_style")
+        wait_for(lambda: srv.applied == 2)
+        assert c.style == "modern"
+    finally:
+        srv.stop()
