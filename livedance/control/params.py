@@ -2,11 +2,12 @@
 source (OSC control in, MIDI, the window's keys). A value is checked (type, range, choice)
 before it touches the engine or the stage; a bad one raises ValueError saying why.
 
-Parameters (continuous or chosen): energy, latency_offset_ms, stride, freeze, seed, style, camera,
-orbit, theme, dimmer, blackout, hud, trail_length, beat_accents, keystone (8 floats) and
-keystone_x/keystone_y (the selected corner). Actions: reseed, freeze_toggle, next_seed,
+Parameters (continuous or chosen): energy, latency_offset_ms, stride, freeze, seed, style,
+camera, orbit, theme, dimmer, blackout, hud, trail_length, beat_accents, keystone (8 floats)
+and keystone_x/keystone_y (the selected corner). Actions: reseed, freeze_toggle, next_seed,
 prev_seed, next_style, prev_style, blackout_toggle, record_toggle, record_start,
-record_stop, tap_tempo, tempo_auto (back to the audio tracker), next_camera, next_theme, keystone_corner.
+record_stop, tap_tempo, tempo_auto (back to the audio tracker), next_camera, next_theme,
+keystone_corner.
 """
 
 from __future__ import annotations
