@@ -206,8 +206,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from livedance.model.defaults import default_model_path
 
         cfg = load_cli_config(args)
+        stride = cfg.model.stride if args.stride is None else args.stride
         res = run_bench(Path(args.model) if args.model else default_model_path(),
-                        args.seconds, args.stride, cfg.model.threads, cfg.model.spin)
+                        args.seconds, stride, cfg.model.threads, cfg.model.spin,
+                        cfg.model.stride_min)
         print(json.dumps(res) if args.json else format_bench(res))
         return EXIT_OK
     if args.target == "render":
@@ -226,8 +228,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
         if motion is None or not motion.is_dir():
             raise InputError("give --motion DIR (the CMU subject 05 BVH folder)")
         music = Path(args.music) if args.music else shared
+        salsa = Path(args.salsa) if args.salsa else (
+            motion.parent / "cmu_salsa" if (motion.parent / "cmu_salsa").is_dir() else None)
         res = dancer_report(args.model or default_model_path(), motion, music,
-                            live_stride=args.stride, quick=args.quick)
+                            live_stride=args.stride or 0, quick=args.quick, salsa_dir=salsa,
+                            sheet=Path(args.sheet) if args.sheet else None)
         print(json.dumps(res) if args.json else format_report(res))
         return EXIT_OK
     raise LivedanceError(f"unknown benchmark {args.target!r}")
@@ -270,36 +275,47 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    from livedance.features.extractor import extract_features
     from livedance.model.defaults import default_model_path, load_seed
-    from livedance.model.generate import generate, neutral_seed
+    from livedance.model.generate import neutral_seed
     from livedance.model.runtime import FactRuntime
     from livedance.motion.files import load_motion, save_motion
-    from livedance.motion.motion import SmplMotion
 
     if not args.out and not args.video:
         raise LivedanceError("give --out MOTION and/or --video OUT")
-    rt = FactRuntime(args.model or default_model_path())
-    cfg = rt.config
-    feats = extract_features(args.music, 48000, cfg.fps)
-    if len(feats) < cfg.audio_frames:
-        raise InputError(f"{args.music}: {len(feats) / cfg.fps:.1f} s of music is shorter "
-                             f"than one model window ({cfg.audio_frames / cfg.fps:.1f} s)")
-    frames = len(feats) if args.duration is None else min(len(feats),
-                                                           int(args.duration * cfg.fps))
+    if args.duration is not None and not args.duration > 0:
+        raise LivedanceError(f"--duration {args.duration}: expected a positive number of "
+                             "seconds")
+    conf = load_cli_config(args)
+    model = args.model or conf.model.path or default_model_path()
+    cfg = FactRuntime(model).config
     if args.seed_motion:
         seed = load_motion(args.seed_motion, fps=cfg.fps).vector().astype("float32")
     elif args.seed == "standing":
         seed = neutral_seed(cfg.motion_frames)
     else:
         seed = load_seed(args.seed)
-    vec = generate(rt, feats, seed, frames, stride=args.stride, alignment=args.alignment)
-    motion = SmplMotion.from_vector(vec, fps=cfg.fps)
+    if args.paper_loop:
+        motion, how = _render_paper_loop(args, model, seed)
+    else:  # the live engine's own path, offline: what the show plays
+        from livedance.engine.app import build_engine
+        from livedance.engine.offline import play
+
+        if args.stride:
+            conf.model.stride = args.stride
+        eng, osc = build_engine(conf, f"file:{args.music}", model, [], realtime=False,
+                                seed=seed)
+        osc.close()
+        take = play(eng, None if args.duration is None else int(args.duration * cfg.fps))
+        if not len(take.positions):
+            raise InputError(f"{args.music}: holds no audio to dance to")
+        motion = take.motion()
+        how = (f"as played live: stride {take.stride}, beat sync "
+               f"{'on' if conf.engine.beat_sync else 'off'}, stage leash "
+               f"{conf.engine.stage_radius_m:g} m, {take.revivals} re-seeds")
     if args.out:
         save_motion(motion, args.out)
         print(f"{args.music} -> {args.out}: {len(motion)} frames ({motion.duration:.1f} s) "
-              f"at {cfg.fps} fps, stride {args.stride}, alignment "
-              f"{args.alignment or cfg.alignment}")
+              f"at {cfg.fps} fps, {how}")
     if args.video:
         from livedance.audio.filesource import read_audio
         from livedance.features.extractor import track_audio
@@ -310,6 +326,28 @@ def cmd_render(args: argparse.Namespace) -> int:
                           parse_size(args.size), _render_settings(args),
                           music=args.music, beats=beats))
     return EXIT_OK
+
+
+def _render_paper_loop(args: argparse.Namespace, model: str, seed):  # noqa: ANN001, ANN202
+    """The paper's autoregressive loop (research): stride 1 unless --stride, no beat sync,
+    no leash, the chosen alignment."""
+    from livedance.features.extractor import extract_features
+    from livedance.model.generate import generate
+    from livedance.model.runtime import FactRuntime
+    from livedance.motion.motion import SmplMotion
+
+    rt = FactRuntime(model)
+    cfg = rt.config
+    feats = extract_features(args.music, 48000, cfg.fps)
+    if len(feats) < cfg.audio_frames:
+        raise InputError(f"{args.music}: {len(feats) / cfg.fps:.1f} s of music is shorter "
+                         f"than one model window ({cfg.audio_frames / cfg.fps:.1f} s)")
+    frames = len(feats) if args.duration is None else min(len(feats),
+                                                           int(args.duration * cfg.fps))
+    stride = args.stride or 1
+    vec = generate(rt, feats, seed, frames, stride=stride, alignment=args.alignment)
+    return SmplMotion.from_vector(vec, fps=cfg.fps), (
+        f"paper loop: stride {stride}, alignment {args.alignment or cfg.alignment}")
 
 
 def _render_settings(args: argparse.Namespace):
@@ -373,7 +411,8 @@ def cmd_pairs(args: argparse.Namespace) -> int:
     train_music += [file_track(Path(f)) for f in args.music or []]
     val_music += [file_track(Path(f)) for f in args.val_music or []]
     res = build_pairs(motions, train_music, val_music, val_motions, Path(args.out),
-                      per_motion=args.per_motion, mirror=not args.no_mirror)
+                      per_motion=args.per_motion, mirror=not args.no_mirror,
+                      calm=args.calm)
     print(f"{res['pairs']} pairs ({res['val_pairs']} validation) in {args.out}; BeatAlign "
           f"warped {res['warped_beat_align']:.3f} vs random pairing "
           f"{res['random_beat_align']:.3f}")
@@ -538,7 +577,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", metavar="MODEL.onnx",
                    help="engine/dancer: model (default: the shipped one)")
     p.add_argument("--motion", metavar="DIR", help="dancer: CMU subject 05 BVH folder")
-    p.add_argument("--stride", type=int, default=4, help="engine/dancer: the live stride")
+    p.add_argument("--salsa", metavar="DIR", help="dancer: CMU salsa BVH folder (default: "
+                   "cmu_salsa beside --motion)")
+    p.add_argument("--sheet", metavar="PNG", help="dancer: write a contact sheet of one take")
+    p.add_argument("--stride", type=int, default=None,
+                   help="engine: the live stride (default [model] stride: self-tuning); "
+                        "dancer: the stride offline (default 4, as auto plays offline)")
     p.add_argument("--music", metavar="DIR", help="folder with the shared music "
                    "(default: ../shared/data/music next to the checkout)")
     _add_config_args(p)
@@ -593,6 +637,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--demo-seconds", type=float, default=40.0)
     p.add_argument("--per-motion", type=int, default=8, help="music pairings per clip")
     p.add_argument("--no-mirror", action="store_true")
+    p.add_argument("--calm", type=float, default=0.35, metavar="A",
+                   help="follow the music's energy: upper-body movement left where the music "
+                        "is quietest (0-1; 1 = off)")
     p.set_defaults(func=cmd_pairs)
 
     p = sub.add_parser("export", help="export a trained run to ONNX for the live engine")
@@ -605,9 +652,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_export)
 
     p = sub.add_parser("render", help="generate dance for a music file offline",
-                       description="Autoregressive generation as in the paper: from a seed "
-                                   "motion, keep the first predicted frame of each step "
-                                   "(--stride K keeps K).")
+                       description="Runs the live engine over the music as fast as possible "
+                                   "(stride, beat sync, crossfades, stage leash: what the "
+                                   "show plays). --paper-loop runs the paper's autoregressive "
+                                   "loop instead (keep the first predicted frame of each step; "
+                                   "--stride K keeps K).")
     p.add_argument("music", metavar="MUSIC_FILE")
     p.add_argument("--out", metavar="OUT.npz|OUT.bvh", help="write the motion")
     p.add_argument("--video", metavar="OUT.mp4|DIR", help="render the dance: MP4 with the "
@@ -620,9 +669,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed-motion", metavar="FILE", help="motion file whose last frames "
                    "seed the generation (overrides --seed)")
     p.add_argument("--duration", type=float, metavar="S", help="seconds (default: the music)")
+    p.add_argument("--paper-loop", action="store_true",
+                   help="the paper's stride-1 loop without beat sync or leash (research)")
     p.add_argument("--alignment", choices=("paper", "causal"),
-                   help="music window alignment (default: the model's)")
-    p.add_argument("--stride", type=int, default=1, help="predicted frames kept per step")
+                   help="music window alignment of --paper-loop (default: the model's)")
+    p.add_argument("--stride", type=int, default=0,
+                   help="predicted frames kept per step (default: as live; 1 with "
+                        "--paper-loop)")
     p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("snapshot", help="render one frame of a motion to a PNG (offscreen)",

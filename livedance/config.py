@@ -42,8 +42,9 @@ def write_text_atomic(path: Path, text: str) -> Path:
 
 
 def _f(default: Any, help: str, range: tuple[float, float] | None = None,
-       choices: tuple[str, ...] | None = None) -> Any:
-    meta = {"help": help, "range": range, "choices": choices}
+       choices: tuple[str, ...] | None = None, auto: Any = None) -> Any:
+    # auto: the value the string "auto" stands for (a numeric setting that can self-tune)
+    meta = {"help": help, "range": range, "choices": choices, "auto": auto}
     if isinstance(default, list):
         return field(default_factory=lambda: list(default), metadata=meta)
     return field(default=default, metadata=meta)
@@ -74,8 +75,10 @@ class ModelConfig:
     path: str = _f("", "ONNX model file; empty = the model shipped with livedance")
     provider: str = _f("cpu", "onnxruntime execution provider",
                        choices=("cpu", "cuda", "coreml", "directml"))
-    stride: int = _f(4, "predicted frames kept per model step (1 = the paper's loop)",
-                     range=(1, 20))
+    stride: int = _f(0, "predicted frames kept per model step (1 = the paper's loop); 0 or "
+                        "\"auto\" = self-tuning: the smallest this machine affords",
+                     range=(0, 20), auto=0)
+    stride_min: int = _f(2, "smallest stride the self-tuning picks", range=(1, 20))
     seed_motion: str = _f("", "named seed motion; empty = the default one")
     style: str = _f("", "dance style of a styled model (livedance info MODEL lists them); "
                         "empty = its first")
@@ -212,6 +215,8 @@ def _check_scalar(value: Any, tp: type) -> Any:
 
 
 def _convert(value: Any, tp: Any, meta: dict, where: str) -> Any:
+    if meta.get("auto") is not None and value == "auto":
+        return meta["auto"]
     origin = typing.get_origin(tp)
     try:
         if origin is list:

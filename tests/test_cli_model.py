@@ -36,23 +36,52 @@ def test_export_metadata_visible_in_info(trained):
 
 
 @pytest.mark.parametrize("fmt,stride,alignment", [("npz", 1, "causal"), ("bvh", 4, "paper")])
-def test_render_music_to_motion(trained, tmp_path, fmt, stride, alignment):
+def test_render_paper_loop_music_to_motion(trained, tmp_path, fmt, stride, alignment):
     music = tmp_path / "m.wav"
     sf.write(music, DemoTrack("house", seed=9).render(3.0)[0], 48000)
     out = tmp_path / f"dance.{fmt}"
-    run("render", music, "--model", trained / "model.onnx", "--out", out, "--stride",
-        str(stride), "--alignment", alignment, "--seed-motion", trained / "pairs" /
-        next(p.name for p in (trained / "pairs").glob("*.npz")))
+    proc = run("render", music, "--model", trained / "model.onnx", "--out", out, "--stride",
+               str(stride), "--alignment", alignment, "--paper-loop", "--seed-motion",
+               trained / "pairs" / next(p.name for p in (trained / "pairs").glob("*.npz")))
+    assert "paper loop" in proc.stdout
     motion = load_motion(out)
     assert len(motion) == pytest.approx(180, abs=1) and np.isfinite(motion.joints()).all()
+
+
+def test_render_plays_what_the_live_engine_plays(trained, tmp_path):
+    """`render` and the live engine running the same file as fast as possible produce the
+    same motion (beat sync, stride, crossfades, leash and all)."""
+    from livedance.config import Config
+    from livedance.engine.app import build_engine
+    from livedance.engine.offline import play
+
+    music = tmp_path / "m.wav"
+    sf.write(music, DemoTrack("funk", seed=4, bpm=104).render(6.0)[0], 48000)
+    out = tmp_path / "dance.npz"
+    proc = run("render", music, "--model", trained / "model.onnx", "--out", out)
+    assert "as played live: stride 4, beat sync on" in proc.stdout
+    rendered = load_npz(out).joints()
+    eng, osc = build_engine(Config(), f"file:{music}", str(trained / "model.onnx"), [],
+                            realtime=False)
+    osc.close()
+    live = play(eng).positions
+    assert rendered.shape == live.shape == (360, 24, 3)
+    assert np.abs(rendered - live).max() < 1e-3
+    # Not the paper loop: that is a different dance.
+    run("render", music, "--model", trained / "model.onnx", "--out", tmp_path / "p.npz",
+        "--paper-loop")
+    assert np.abs(load_npz(tmp_path / "p.npz").joints() - live).max() > 0.01
 
 
 def test_render_errors(trained, tmp_path):
     short = tmp_path / "short.wav"
     sf.write(short, np.zeros(4800, np.float32), 48000)
     proc = run("render", short, "--model", trained / "model.onnx", "--out", tmp_path / "x.npz",
-               check=False)
+               "--paper-loop", check=False)
     assert proc.returncode == 3 and "shorter than one model window" in proc.stderr
+    proc = run("render", short, "--model", trained / "model.onnx", "--out", tmp_path / "x.npz",
+               "--duration", "-1", check=False)
+    assert proc.returncode == 1 and "--duration -1" in proc.stderr
     bad = tmp_path / "bad.onnx"
     bad.write_bytes(b"nope")
     proc = run("render", short, "--model", bad, "--out", tmp_path / "x.npz", check=False)
@@ -78,9 +107,10 @@ def test_bench_model_json():
     res = json.loads(run("bench", "model", "--preset", "tiny", "--quick", "--json").stdout)
     r = res["presets"]["tiny"]
     assert set(r["step_ms"]) == {"onnx_fp32", "onnx_int8", "torch_eager"}
-    assert set(r["max_fps"]) == {"1", "2", "5", "10", "20"}
+    assert set(r["max_fps"]) == {str(k) for k in range(1, 11)}  # every stride of n_pred 10
     assert r["params"] > 0 and r["weights_mb"]["int8"] < r["weights_mb"]["fp32"]
-    assert r["realtime_stride"] in (1, 2, 5, 10, 20)
+    fits = [int(k) for k, v in r["max_fps"].items() if v >= 60.0]
+    assert r["realtime_stride"] == (min(fits) if fits else None)
 
 
 def test_bench_engine_json(jack_server, tiny_model):

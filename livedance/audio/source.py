@@ -84,3 +84,20 @@ class Pacer:
         delay = self._t0 + pos / self.sample_rate - now
         if delay > 0:
             time.sleep(delay)
+
+
+class ArraySource(AudioSource):
+    """Samples already in memory (mono float32 at `sample_rate`), as fast as possible:
+    offline renders and reports run them through the live engine."""
+
+    def __init__(self, audio: np.ndarray, sample_rate: int = 48000, name: str = "array") -> None:
+        super().__init__(sample_rate, name)
+        self.audio = np.asarray(audio, dtype=np.float32).reshape(-1)
+        self.latency_s = 0.0
+
+    def _next(self, out: np.ndarray, timeout: float | None) -> bool:
+        i = self.position
+        if i + len(out) > len(self.audio):
+            return False
+        out[:] = self.audio[i:i + len(out)]
+        return True

@@ -34,7 +34,7 @@ class Param:
 PARAMS: dict[str, Param] = {p.name: p for p in (
     Param("energy", "float", 0.0, 2.0, "motion energy (rotation scale from rest)"),
     Param("latency_offset_ms", "float", -1000.0, 1000.0, "signed user latency offset"),
-    Param("stride", "int", 1, 20, "predicted frames kept per model step"),
+    Param("stride", "int", 0, 20, "predicted frames kept per model step (0 = self-tuning)"),
     Param("freeze", "bool", doc="hold the current pose"),
     Param("seed", "choice", doc="named seed motion (switching reseeds)"),
     Param("style", "choice", doc="dance style of a styled model (switching crossfades)"),

@@ -16,7 +16,7 @@ log = logging.getLogger(__name__)
 
 
 def build_engine(cfg: Config, input_spec: str, model: str | None, targets: list[str],
-                 realtime: bool = True):
+                 realtime: bool = True, seed: np.ndarray | None = None):
     from livedance.audio.select import open_source
     from livedance.engine.outputs import OscOutput
     from livedance.engine.runner import Engine
@@ -35,7 +35,8 @@ def build_engine(cfg: Config, input_spec: str, model: str | None, targets: list[
         except InputError as exc:
             raise ConfigError(f"[model] style: {exc}") from None
     seeds = {n: load_seed(n) for n in seed_names()}
-    seed = seeds.get(cfg.model.seed_motion or DEFAULT_SEED)
+    if seed is None:
+        seed = seeds.get(cfg.model.seed_motion or DEFAULT_SEED)
     if seed is None:
         from livedance.errors import InputError
 
@@ -45,7 +46,7 @@ def build_engine(cfg: Config, input_spec: str, model: str | None, targets: list[
                          block_size=cfg.audio.block_size, channels=cfg.audio.channels or None)
     osc = OscOut([parse_target(t, cfg.osc.profile) for t in targets])
     eng = Engine(source, rt, seed, [OscOutput(osc)], fps=cfg.engine.fps,
-                 stride=cfg.model.stride, seeds=seeds)
+                 stride=cfg.model.stride, seeds=seeds, stride_min=cfg.model.stride_min)
     eng.leash.radius = cfg.engine.stage_radius_m
     eng.sync.enabled = cfg.engine.beat_sync
     eng.tick_priority = cfg.engine.realtime_priority

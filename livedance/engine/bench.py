@@ -40,7 +40,7 @@ def _pct(x, q) -> float:
     return round(float(np.percentile(np.asarray(x), q)), 2) if len(x) else 0.0
 
 
-def offline_fps(model: Path, seconds: float = 30.0, stride: int = 4, threads: int = 1,
+def offline_fps(model: Path, seconds: float = 30.0, stride: int = 0, threads: int = 1,
                 spin: bool = False) -> float:
     import soundfile as sf
 
@@ -66,8 +66,8 @@ def _jack_up(server: str) -> bool:
     return out.strip() == "running"  # it exits 0 and prints "not running" otherwise
 
 
-def realtime(model: Path, seconds: float = 30.0, stride: int = 4, threads: int = 1,
-             spin: bool = False) -> dict:
+def realtime(model: Path, seconds: float = 30.0, stride: int = 0, threads: int = 1,
+             spin: bool = False, stride_min: int = 2) -> dict:
     from pythonosc.dispatcher import Dispatcher
     from pythonosc.osc_server import ThreadingOSCUDPServer
 
@@ -97,7 +97,7 @@ def realtime(model: Path, seconds: float = 30.0, stride: int = 4, threads: int =
     clicks: list[float] = []
     try:
         return _measure(model, seconds, stride, onsets, rx, clicks, every, click, rng,
-                        threads, spin)
+                        threads, spin, stride_min)
     finally:
         rx.shutdown()
         rx.server_close()
@@ -107,7 +107,7 @@ def realtime(model: Path, seconds: float = 30.0, stride: int = 4, threads: int =
 
 
 def _measure(model, seconds, stride, onsets, rx, clicks, every, click, rng, threads=1,  # noqa: ANN001
-             spin=False) -> dict:
+             spin=False, stride_min=2) -> dict:
     import jack
 
     from livedance.audio.device import DeviceSource
@@ -138,7 +138,7 @@ def _measure(model, seconds, stride, onsets, rx, clicks, every, click, rng, thre
     src = DeviceSource("system", 48000, 256)
     osc = OscOut([parse_target(f"127.0.0.1:{rx.server_address[1]}")])
     eng = Engine(src, FactRuntime(model, threads=threads, spin=spin), load_seed(),
-                 [OscOutput(osc)], stride=stride,
+                 [OscOutput(osc)], stride=stride, stride_min=stride_min,
                  input_latency_s=0.0)
     rss0, cpu0, wall0 = _rss_mb(), _cpu_s(), time.monotonic()
     result: dict = {}
@@ -172,6 +172,12 @@ def _measure(model, seconds, stride, onsets, rx, clicks, every, click, rng, thre
                   "tick_ms": {"p50": _pct(iv, 50), "p99": _pct(iv, 99)},
                   "jitter_ms_p99": _pct(np.abs(iv - period), 99),
                   "dropped_ticks": int(st.dropped_ticks),
+                  "held_frames": int(st.held_frames),
+                  "held_percent": round(100.0 * st.held_frames / max(st.ticks, 1), 3),
+                  "stride": eng.stride_now(),
+                  "stride_mode": "auto" if stride == 0 else "fixed",
+                  "stride_changes": eng.tuner.changes,
+                  "revivals": int(st.revivals),
                   "model_step_ms": {"p50": _pct(st.step_ms, 50), "p99": _pct(st.step_ms, 99)},
                   "cpu_percent": round(cpu, 1),
                   "rss_mb": {"start": round(rss0, 1), "end": round(_rss_mb(), 1)},
@@ -184,9 +190,9 @@ def _measure(model, seconds, stride, onsets, rx, clicks, every, click, rng, thre
     return result
 
 
-def run_bench(model: Path, seconds: float = 30.0, stride: int = 4, threads: int = 1,
-              spin: bool = False) -> dict:
-    return {"realtime": realtime(model, seconds, stride, threads, spin),
+def run_bench(model: Path, seconds: float = 30.0, stride: int = 0, threads: int = 1,
+              spin: bool = False, stride_min: int = 2) -> dict:
+    return {"realtime": realtime(model, seconds, stride, threads, spin, stride_min),
             "offline": {"fps": offline_fps(model, min(seconds, 30.0), stride, threads, spin)},
             "runtime": {"threads": threads, "spin": spin}}
 
@@ -198,7 +204,9 @@ def format_bench(res: dict) -> str:
     else:
         head = (f"realtime ({r['seconds']:.0f} s): {r['fps']} fps, tick p50 {r['tick_ms']['p50']}"
                 f" / p99 {r['tick_ms']['p99']} ms, jitter p99 {r['jitter_ms_p99']} ms, dropped "
-                f"{r['dropped_ticks']}, model step p50 {r['model_step_ms']['p50']} / p99 "
+                f"{r['dropped_ticks']}, held {r['held_frames']} ({r['held_percent']} %), "
+                f"stride {r['stride']} ({r['stride_mode']}), model step p50 "
+                f"{r['model_step_ms']['p50']} / p99 "
                 f"{r['model_step_ms']['p99']} ms, CPU {r['cpu_percent']} %, RSS "
                 f"{r['rss_mb']['start']} -> {r['rss_mb']['end']} MB, audio-in to OSC-out p50 "
                 f"{r['audio_to_osc_ms']['p50']} / p99 {r['audio_to_osc_ms']['p99']} ms "

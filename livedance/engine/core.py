@@ -55,6 +55,7 @@ class MotionState:
         self.reseeds = 0
         self.last_vec = self.history[-1].copy()
         self.speed = 0.0  # mean joint speed of the frames committed lately (m/s, smoothed)
+        self.pelvis_y = 1.0  # height of the last committed frame's pelvis (m)
 
     @property
     def stride(self) -> int:
@@ -111,6 +112,7 @@ class MotionState:
         v = float(np.linalg.norm(np.diff(pos, axis=0), axis=-1).mean()) * self.cfg.fps
         a = min(1.0, k / 30.0)  # about half a second of smoothing whatever the stride
         self.speed += (v - self.speed) * a
+        self.pelvis_y = float(pos[-1, 0, 1])
 
     def _advance_to(self, frame: int) -> None:
         """Commit tentative frames (or hold the last one) up to `frame`."""
@@ -174,18 +176,25 @@ def align_to(seed: np.ndarray, here: np.ndarray) -> np.ndarray:
 
 
 class Reviver:
-    """The runtime guard against a dancer who winds down (the second line of defence; the
-    model is trained against it): when the motion's speed stays under `floor` for `bars`
-    bars, a re-seed is due; the engine does it on the next bar line, with a crossfade,
-    from the next named seed, and counts it."""
+    """The runtime guard against a dancer who winds down or goes wild (the second line of
+    defence; the model is trained against both): when the motion's speed stays under
+    `floor` for `bars` bars, a re-seed is due on the next bar line; when it is implausible
+    (joints faster than `ceiling` m/s, or the pelvis outside `height` m) for half a
+    second, at once. The engine re-seeds with a crossfade from the next named seed and
+    counts it."""
 
-    def __init__(self, fps: float, floor: float = 0.3, bars: float = 2.0) -> None:
+    def __init__(self, fps: float, floor: float = 0.3, bars: float = 2.0,
+                 ceiling: float = 4.0, height: tuple[float, float] = (0.25, 1.6)) -> None:
         self.fps, self.floor, self.bars = fps, floor, bars
+        self.ceiling, self.height = ceiling, height
         self.low_frames = 0.0
-        self.due = False
+        self.wild_frames = 0.0
+        self.due = False  # on the next bar line
+        self.urgent = False  # at the next step
         self.count = 0
+        self.wild = 0  # how many of the re-seeds were for implausible motion
 
-    def update(self, speed: float, bpm: float, frames: int) -> None:
+    def update(self, speed: float, bpm: float, frames: int, pelvis_y: float = 1.0) -> None:
         """After a model step that committed `frames` frames at `speed` (m/s)."""
         if self.floor <= 0:
             return
@@ -193,12 +202,20 @@ class Reviver:
         bar = 4 * 60.0 * self.fps / (bpm if bpm > 0 else 120.0)
         if self.low_frames >= self.bars * bar:
             self.due = True
+        lo, hi = self.height
+        bad = speed > self.ceiling or not lo <= pelvis_y <= hi
+        self.wild_frames = self.wild_frames + frames if bad else 0.0
+        if self.wild_frames >= 0.5 * self.fps:
+            self.urgent = True
 
-    def fire(self) -> bool:
-        """On a bar line: whether to re-seed now (then the count goes up)."""
-        if not self.due:
+    def fire(self, bar_line: bool) -> bool:
+        """Whether to re-seed now (then the count goes up): urgent ones at once, a wound
+        down dancer on a bar line."""
+        if not (self.urgent or (self.due and bar_line)):
             return False
-        self.due, self.low_frames = False, 0.0
+        self.wild += self.urgent
+        self.due = self.urgent = False
+        self.low_frames = self.wild_frames = 0.0
         self.count += 1
         return True
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from livedance.engine.core import BeatSync, MotionState, Pose, Reviver, pose_from_vector
+from livedance.engine.stride import OFFLINE_STRIDE, StrideTuner
 from livedance.features.extractor import FeatureExtractor
 from livedance.motion.leash import StageLeash
 
@@ -38,7 +39,7 @@ class Controls:
     freeze: bool = False
     energy: float = 1.0
     latency_offset_ms: float = 0.0
-    stride: int = 4
+    stride: int = 0  # frames kept per model step; 0 = self-tuning (engine/stride.py)
     reseed: bool = False
     seed_name: str = ""
     style: str = ""  # dance style of a styled model ("" = as loaded)
@@ -84,17 +85,19 @@ def _realtime_priority():  # noqa: ANN202 - a restore function or None
 
 class Engine:
     def __init__(self, source, runtime, seed: np.ndarray, outputs: list[Output],
-                 fps: int = 60, stride: int = 4, input_latency_s: float | None = None,
-                 seeds: dict[str, np.ndarray] | None = None) -> None:
+                 fps: int = 60, stride: int = 0, input_latency_s: float | None = None,
+                 seeds: dict[str, np.ndarray] | None = None, stride_min: int = 1) -> None:
         self.source = source
         self.runtime = runtime
         self.fps = fps
         cfg = runtime.config
         runtime.check_features(fps)
         self.ex = FeatureExtractor(source.sample_rate, fps, window_frames=cfg.audio_frames)
-        self.motion = MotionState(runtime, seed, stride)
+        self.tuner = StrideTuner(fps, cfg.n_pred, lo=stride_min)
+        self.motion = MotionState(runtime, seed, stride or OFFLINE_STRIDE)
         self.outputs = outputs
         self.controls = Controls(stride=stride)
+        self._offline = False
         self.stats = Stats()
         self.events: deque = deque(maxlen=1000)  # (address, types, args) for the outputs
         self.input_latency_s = input_latency_s
@@ -159,9 +162,30 @@ class Engine:
         else:
             self.events.append(ev)
 
+    def stride_now(self) -> int:
+        """The stride in use: the controls' (1..n_pred), or the tuner's when they say 0
+        (auto); offline runs are deterministic, so auto is a fixed stride there."""
+        c = self.controls.stride
+        if c:
+            return c
+        return OFFLINE_STRIDE if self._offline else self.tuner.stride
+
+    def _warmup(self) -> None:
+        """Time a few steps before the show: the self-tuning stride starts from them."""
+        cfg = self.runtime.config
+        music = np.zeros((cfg.audio_frames, cfg.audio_dim), np.float32)
+        times = []
+        for _ in range(6):
+            t0 = time.perf_counter()
+            self.runtime.predict(self.motion.history, music)
+            times.append((time.perf_counter() - t0) * 1000)
+        self.motion.stride = self.tuner.warmup(times[1:])
+        log.info("model step %.1f ms here: stride %d", float(np.median(times[1:])),
+                 self.tuner.stride)
+
     def _apply_controls(self) -> None:
         c = self.controls
-        self.motion.stride = c.stride
+        self.motion.stride = self.stride_now()
         if c.style and c.style != self.runtime.style:
             try:
                 self.runtime.set_style(c.style)  # the next step crossfades into it
@@ -172,15 +196,15 @@ class Engine:
             c.reseed = False
             seed = self.seeds.get(c.seed_name) if c.seed_name else None
             self.motion.reseed(seed, crossfade=True)
-        if self._bar_line:
-            self._bar_line = False
-            if self.reviver.fire():
-                names = sorted(self.seeds)
-                seed = self.seeds[names[self.reviver.count % len(names)]] if names else None
-                self.motion.reseed(seed, crossfade=True)
-                self.stats.revivals += 1
-                log.info("the dance wound down for %g bars: re-seeded on a bar line",
-                         self.reviver.bars)
+        bar_line, self._bar_line = self._bar_line, False
+        wild = self.reviver.urgent
+        if self.reviver.fire(bar_line):
+            names = sorted(self.seeds)
+            seed = self.seeds[names[self.reviver.count % len(names)]] if names else None
+            self.motion.reseed(seed, crossfade=True)
+            self.stats.revivals += 1
+            log.info("re-seeded: the dance %s", "went wild (too fast, or off the floor)"
+                     if wild else f"wound down for {self.reviver.bars:g} bars")
 
     def beat_phase(self) -> float:
         ext = self.tempo
@@ -238,7 +262,8 @@ class Engine:
         try:
             self.motion.step(window, frame)
             self.sync.update_beats(self.motion)
-            self.reviver.update(self.motion.speed, self.bpm(), self.motion.stride)
+            self.reviver.update(self.motion.speed, self.bpm(), self.motion.stride,
+                                self.motion.pelvis_y)
         except Exception as exc:  # noqa: BLE001 - a failing step degrades, never stops
             self.stats.step_errors += 1
             if self.stats.step_errors == 1 or self.stats.step_errors % 600 == 0:
@@ -247,6 +272,8 @@ class Engine:
             self.motion.reseed()
         dt = time.perf_counter() - t0
         self.stats.step_ms.append(dt * 1000)
+        if not self._offline:
+            self.tuner.update(dt * 1000)
         if dt > self.motion.stride / self.fps:
             self.stats.model_overruns += 1
 
@@ -254,6 +281,7 @@ class Engine:
     def run_offline(self, max_frames: int | None = None) -> int:
         hop = self.ex.hop
         n = 0
+        self._offline = True
         self._prepare()
         with self.source:
             while max_frames is None or n < max_frames:
@@ -271,7 +299,10 @@ class Engine:
 
     # -- real time: three threads --
     def run(self, duration: float | None = None) -> None:
+        self._offline = False
         self._prepare()
+        if self.controls.stride == 0:
+            self._warmup()
         # Hand the interpreter lock over within 1 ms (default 5 ms) so the tick thread is
         # not kept waiting behind the model or audio thread's Python work.
         old_switch = sys.getswitchinterval()

@@ -186,3 +186,26 @@ def evaluate(generated: list[np.ndarray], real: list[np.ndarray], fps: float = 6
             out["BeatAlign"] = {"motion_to_music": float(np.mean(m2m)),
                                 "music_to_motion": float(np.mean(mu2m))}
     return out
+
+
+def foot_skating(joints: np.ndarray, fps: float = 60.0) -> float:
+    """PFC, the physical foot contact score of EDGE (Tseng et al., CVPR 2023): per frame,
+    the slower (horizontal speed) joint of each foot, left times right, times the root's
+    acceleration (upward part only, scaled by the clip's largest); the mean over frames.
+    Low when one foot is planted while the body accelerates. Computed as EDGE does, at
+    30 frames per second (every other frame of 60 FPS motion), y up here."""
+    step = max(1, int(round(fps / 30.0)))
+    j = np.asarray(joints, np.float64)[::step]
+    dt = step / fps
+    if len(j) < 4:
+        return 0.0
+    root_v = np.diff(j[:, 0], axis=0) / dt
+    root_a = np.diff(root_v, axis=0) / dt
+    root_a[:, 1] = np.maximum(root_a[:, 1], 0.0)  # falling is free: only upward counts
+    root_a = np.linalg.norm(root_a, axis=-1)
+    root_a = root_a / max(float(root_a.max()), 1e-9)
+    feet = j[:, [7, 10, 8, 11]][:, :, [0, 2]]  # ankles and toes, horizontal
+    foot_v = np.linalg.norm(feet[2:] - feet[1:-1], axis=-1)
+    left = np.minimum(foot_v[:, 0], foot_v[:, 1])
+    right = np.minimum(foot_v[:, 2], foot_v[:, 3])
+    return float(np.mean(left * right * root_a))

@@ -1,9 +1,16 @@
-"""`livedance bench dancer`: the quality report of a dancer model, measured on held-out
-music and motion, with baselines measured the same way, long-run behaviour and
-music-following.
+"""`livedance bench dancer`: the quality report of a dancer model, measured as the live
+engine plays it (`livedance.engine.offline`: stride, beat sync, crossfades, the
+low-energy guard, the stage leash) on held-out music and motion, with baselines measured
+the same way.
 
-Held out from the default model's training: motion clips 05_15 and 05_16, demo tracks
-with seeds >= 1000 and "Vibe Ace". Real dance for FID is all CMU subject 05 dance clips.
+Held out from the default model's training: motion clips 05_15 and 05_16 (modern) and
+salsa trial 14 (60_14, 61_14); demo tracks with seeds >= 1000 and "Vibe Ace". Real dance
+for FID: every CMU dance clip at hand (subject 05 and the salsa).
+
+Sections: the paper's table (BeatAlign, FID, Dist) per style; a 10-minute run (speed per
+10 s window, freezing, drift, feet, foot skating against real dance's, re-seeds); tempo
+following over cuts and a ramp (84-174 BPM); energy (drop vs breakdown speed); the beat
+against a half-beat shift; and a contact sheet PNG of one take.
 """
 
 from __future__ import annotations
@@ -12,65 +19,46 @@ from pathlib import Path
 
 import numpy as np
 
-from livedance.eval.metrics import beat_align, evaluate, motion_beats
-from livedance.motion.leash import leash_joints
+from livedance.eval.metrics import beat_align, evaluate, foot_skating, motion_beats
 from livedance.motion.motion import SmplMotion
 from livedance.motion.skeleton import SMPL_PARENTS
 
 FPS = 60
 SR = 48000
+HELD_OUT = ("05_15", "05_16", "60_14", "61_14")
+TEMPO_SET = (("house", 84.0, None), ("techno", 128.0, None), ("breakbeat", 174.0, None),
+             ("funk", 100.0, 140.0), ("disco", 150.0, None), ("boom_bap", 92.0, None))
+LEVELS = (0.5, 1.0, 2.0)
 
 
-def _features(audio: np.ndarray, with_beats: bool = False):  # noqa: ANN202
-    """(T, 35) features; with_beats: also the tracker's beat phase and BPM per frame (what
-    the live engine's beat sync follows)."""
+def _speed(j: np.ndarray) -> np.ndarray:
+    """Mean joint speed per frame step (m/s)."""
+    return np.linalg.norm(np.diff(j, axis=0), axis=-1).mean(axis=-1) * FPS
+
+
+def _paper_loop(rt, audio: np.ndarray, seed: np.ndarray, frames: int) -> np.ndarray:  # noqa: ANN001
     from livedance.features.extractor import FeatureExtractor
+    from livedance.model.generate import generate
 
     ex = FeatureExtractor(SR, FPS)
     hop = ex.hop
-    feats, phase, bpm, count = [], [], [], []
-    for i in range(0, len(audio) - hop + 1, hop):
-        feats.append(ex.process(audio[i:i + hop]).copy())
-        phase.append(ex.beat.phase)
-        bpm.append(ex.beat.bpm)
-        count.append(ex.beat.beat_index)
-    feats = np.array(feats, dtype=np.float32)
-    return (feats, np.array(phase), np.array(bpm), np.array(count)) if with_beats else feats
+    feats = np.array([ex.process(audio[i:i + hop]).copy()
+                      for i in range(0, len(audio) - hop + 1, hop)], np.float32)
+    vec = generate(rt, feats, seed, frames, stride=1)
+    return SmplMotion.from_vector(vec, FPS).joints()
 
 
-def _generate(runtime, feats, seed: np.ndarray, frames: int,  # noqa: ANN001
-              stride: int) -> np.ndarray:
-    """Stride 1: the paper's loop (`livedance.model.generate`). Stride > 1: exactly what
-    the live engine does (its MotionState: forecast, stride, crossfades); given
-    (feats, phase, bpm), with the engine's beat sync too."""
-    sync = None
-    if isinstance(feats, tuple):
-        from livedance.engine.core import BeatSync
+def _live(rt, audio: np.ndarray, seed: np.ndarray, seeds: dict, frames: int, stride: int,  # noqa: ANN001
+          beat_sync: bool = True, style: str = ""):  # noqa: ANN202
+    from livedance.engine.offline import dance
 
-        feats, phase, bpm, count = feats
-        sync = BeatSync(FPS)
-    if stride == 1:
-        from livedance.model.generate import generate
-
-        vec = generate(runtime, feats, seed, frames, stride=1)
-        return SmplMotion.from_vector(vec, FPS).joints()
-    from livedance.engine.core import MotionState
-    from livedance.train.data import audio_window
-
-    state = MotionState(runtime, seed, stride)
-    out = np.empty((frames, runtime.config.motion_dim), np.float32)
-    for a in range(frames):
-        m = float(a) if sync is None else sync.advance(phase[a], bpm[a], int(count[a]))
-        f = int(np.floor(m))
-        if state.needs_step(f):
-            state.step(audio_window(feats, a, runtime.config, "causal"), f)
-            if sync is not None:
-                sync.update_beats(state)
-        out[a] = state.vector_at_time(m)[0]
-    return SmplMotion.from_vector(out, FPS).joints()
+    if style:
+        rt.set_style(style)
+    return dance(rt, audio, seed, SR, seeds=seeds, fps=FPS, stride=stride,
+                 beat_sync=beat_sync, frames=frames, style=style)
 
 
-def _untrained(cfg, tmp: Path) -> Path:
+def _untrained(cfg, tmp: Path) -> Path:  # noqa: ANN001
     import torch
 
     from livedance.model.export import export_onnx, identity_norm
@@ -84,28 +72,41 @@ def _row(gen: list[np.ndarray], real: list[np.ndarray], beats: list[np.ndarray])
     r = evaluate(gen, real, FPS, [b * FPS for b in beats])
     return {"BeatAlign_motion_to_music": round(r["BeatAlign"]["motion_to_music"], 4),
             "BeatAlign_music_to_motion": round(r["BeatAlign"]["music_to_motion"], 4),
-            **{k: round(r[k], 3) for k in ("FID_k", "FID_g", "Dist_k", "Dist_g")}}
+            **{k: round(r[k], 3) for k in ("FID_k", "FID_g", "Dist_k", "Dist_g")},
+            "speed_m_s": round(float(np.mean([_speed(j).mean() for j in gen])), 3)}
+
+
+def _real_dance(motion_dirs: list[Path]) -> dict[str, SmplMotion]:
+    from livedance.motion.files import load_motion
+
+    clips = {}
+    for d in motion_dirs:
+        for p in sorted(d.glob("*.bvh")):
+            if p.stem != "05_01":  # a walk, not dance
+                clips[p.stem] = load_motion(p, fps=FPS)
+    return clips
 
 
 def dancer_report(model: str | Path, motion_dir: Path, music_dir: Path | None,
-                  live_stride: int = 4, quick: bool = False) -> dict:
+                  live_stride: int = 0, quick: bool = False, salsa_dir: Path | None = None,
+                  sheet: Path | None = None) -> dict:
     import tempfile
 
     from livedance.audio.demo import DemoTrack
+    from livedance.engine.stride import OFFLINE_STRIDE
     from livedance.features.extractor import track_audio
-    from livedance.model.defaults import load_seed
+    from livedance.model.defaults import load_seed, seed_names
     from livedance.model.runtime import FactRuntime
-    from livedance.motion.files import load_motion
     from livedance.train.pairing import warp_to_music
 
     rt = FactRuntime(model)
     cfg = rt.config
+    stride = live_stride or OFFLINE_STRIDE
     seconds = 20.0 if quick else 60.0
-    clips = {p.stem: load_motion(p, fps=FPS) for p in sorted(motion_dir.glob("*.bvh"))
-             if p.stem != "05_01"}
+    dirs = [motion_dir] + ([salsa_dir] if salsa_dir is not None and salsa_dir.is_dir() else [])
+    clips = _real_dance(dirs)
     real = [m.joints() for m in clips.values()]
-    held_motion = [clips[k] for k in ("05_15", "05_16") if k in clips]
-    # Held-out music: demo tracks (exact beats) and Vibe Ace (tracker beats).
+    held_motion = [clips[k] for k in HELD_OUT if k in clips]
     music = []
     for k, (genre, bpm) in enumerate([("house", 124), ("boom_bap", 92), ("funk", 104),
                                       ("disco", 118)][: 2 if quick else 4]):
@@ -118,14 +119,13 @@ def dancer_report(model: str | Path, motion_dir: Path, music_dir: Path | None,
         audio = read_audio(vibe, SR)
         music.append(("vibe_ace", audio, np.asarray(track_audio(audio).beats)))
     frames = int(seconds * FPS)
+    seeds = {n: load_seed(n) for n in seed_names()}
     seed = load_seed()[-cfg.motion_frames:]
-    fb = [_features(a, with_beats=True) for _, a, _ in music]
-    feats = [f[0] for f in fb]
     beats = [b[b < seconds] for _, _, b in music]
     rows: dict[str, dict] = {}
     # Real dance on unrelated music (the paper's "random" row) and warped pairs (ceiling).
     rnd, rnd_beats, warped, warped_beats = [], [], [], []
-    for (_, audio, b), k in zip(music, range(len(music)), strict=True):
+    for k, (_, audio, b) in enumerate(music):
         m = held_motion[k % len(held_motion)]
         rnd.append(m.joints())
         rnd_beats.append(b[b < m.duration])
@@ -140,95 +140,222 @@ def dancer_report(model: str | Path, motion_dir: Path, music_dir: Path | None,
     rows["frozen pose"] = _row([frozen] * len(music), real, beats)
     with tempfile.TemporaryDirectory() as td:
         un = FactRuntime(_untrained(cfg, Path(td)))
-        rows["untrained model"] = _row([_generate(un, f, seed, frames, live_stride)
-                                        for f in feats], real, beats)
-    gen1 = [_generate(rt, f, seed, frames, 1) for f in feats]
-    rows["ours, stride 1"] = _row(gen1, real, beats)
-    genk = [_generate(rt, f, seed, frames, live_stride) for f in feats]
-    rows[f"ours, stride {live_stride}, no beat sync"] = _row(genk, real, beats)
-    gens = [_generate(rt, f, seed, frames, live_stride) for f in fb]
-    rows[f"ours, stride {live_stride} + beat sync (live)"] = _row(gens, real, beats)
-    out = {"model": str(model), "seconds": seconds, "held_out_music": [n for n, _, _ in music],
-           "table": rows}
-    out["long_run"] = long_run(rt, seed, real, live_stride, 60.0 if quick else 600.0)
-    out["music_following"] = music_following(rt, seed, live_stride, 20.0 if quick else 40.0,
-                                             real)
+        rows["untrained model"] = _row([_live(un, a, seed, seeds, frames, stride).positions
+                                        for _, a, _ in music], real, beats)
+    styles = rt.styles or [""]
+    rows["ours, the paper's loop (stride 1, no beat sync, no leash)"] = _row(
+        [_paper_loop(rt, a, seed, frames) for _, a, _ in music], real, beats)
+    rows[f"ours, stride {stride}, no beat sync"] = _row(
+        [_live(rt, a, seed, seeds, frames, stride, beat_sync=False, style=styles[0]).positions
+         for _, a, _ in music], real, beats)
+    for style in styles:
+        rows[f"ours, live{f' ({style})' if style else ''}"] = _row(
+            [_live(rt, a, seed, seeds, frames, stride, style=style).positions
+             for _, a, _ in music], real, beats)
+    out = {"model": str(model), "seconds": seconds, "stride": stride,
+           "styles": rt.styles, "held_out_music": [n for n, _, _ in music],
+           "real_dance_clips": len(real), "table": rows}
+    out["long_run"] = long_run(rt, seed, seeds, real, stride, 60.0 if quick else 600.0,
+                               styles[0])
+    out["tempo"] = tempo_following(rt, seed, seeds, stride, 12.0 if quick else 24.0,
+                                   styles[0], quick)
+    out["energy"] = energy_following(rt, seed, seeds, stride, styles[0], quick, sheet)
+    out["music_following"] = music_following(rt, seed, seeds, stride,
+                                             20.0 if quick else 40.0, real, styles[0])
     return out
 
 
-def long_run(rt, seed: np.ndarray, real: list[np.ndarray], stride: int,
-             seconds: float) -> dict:
+def long_run(rt, seed: np.ndarray, seeds: dict, real: list[np.ndarray], stride: int,  # noqa: ANN001
+             seconds: float, style: str = "") -> dict:
     from livedance.audio.demo import DemoTrack
 
     audio, _ = DemoTrack("house", seed=1090, bpm=122).render(seconds + 1)
-    j = _generate(rt, _features(audio, with_beats=True), seed, int(seconds * FPS), stride)
+    take = _live(rt, audio, seed, seeds, int(seconds * FPS), stride, style=style)
+    j = take.positions
+    sp = _speed(j)
+    win = 10 * FPS
+    windows = [float(sp[i:i + win].mean()) for i in range(0, len(sp) - win + 1, win)]
     minute = min(60 * FPS, len(j) // 2)
-
-    def speed(x: np.ndarray) -> float:
-        return float(np.linalg.norm(np.diff(x, axis=0), axis=-1).mean() * FPS)
-
-    real_speed = float(np.mean([speed(r) for r in real]))
+    real_speed = float(np.mean([_speed(r).mean() for r in real]))
     parents = np.array(SMPL_PARENTS[1:])
     bones = np.linalg.norm(j[:, 1:] - j[:, parents], axis=-1)
     feet = j[:, [10, 11], 1].min(axis=1)
-    root_raw = j[:, 0] - j[0, 0]
-    shown = leash_joints(j, fps=FPS)  # what the live engine shows (stage leash, 1 m)
-    root = shown[:, 0] - shown[0, 0]
-    return {"seconds": seconds, "stride": stride,
-            "speed_first_minute": round(speed(j[:minute]), 3),
-            "speed_last_minute": round(speed(j[-minute:]), 3),
+    root = j[:, 0] - j[0, 0]
+    pfc_real = float(np.mean([foot_skating(r, FPS) for r in real]))
+    pfc = float(np.mean([foot_skating(j[i:i + win], FPS) for i in range(0, len(j) - win + 1,
+                                                                         win)]))
+    return {"seconds": seconds, "stride": take.stride,
+            "speed_mean": round(float(sp.mean()), 3),
+            "speed_per_10s": [round(w, 3) for w in windows],
+            "speed_min_10s": round(min(windows), 3) if windows else 0.0,
+            "windows_below_0.5": int(sum(w < 0.5 for w in windows)),
+            "speed_first_minute": round(float(sp[:minute].mean()), 3),
+            "speed_last_minute": round(float(sp[-minute:].mean()), 3),
             "speed_real_dance": round(real_speed, 3),
-            "last_over_first": round(speed(j[-minute:]) / max(speed(j[:minute]), 1e-9), 3),
-            "last_over_real": round(speed(j[-minute:]) / real_speed, 3),
+            "last_over_first": round(float(sp[-minute:].mean() / max(sp[:minute].mean(),
+                                                                      1e-9)), 3),
+            "mean_over_real": round(float(sp.mean()) / real_speed, 3),
+            "revivals": take.revivals,
             "root_max_horizontal_m": round(float(np.linalg.norm(root[:, [0, 2]],
                                                                 axis=1).max()), 3),
-            "root_max_horizontal_m_raw": round(float(np.linalg.norm(root_raw[:, [0, 2]],
-                                                                    axis=1).max()), 3),
             "lowest_foot_m": {"median": round(float(np.median(feet)), 3),
                               "p5": round(float(np.percentile(feet, 5)), 3),
                               "p95": round(float(np.percentile(feet, 95)), 3)},
+            "foot_skating_PFC": round(pfc, 4), "foot_skating_PFC_real": round(pfc_real, 4),
+            "PFC_over_real": round(pfc / max(pfc_real, 1e-9), 3),
             "nan": bool(~np.isfinite(j).all()),
             "bone_length_max_std_m": round(float(bones.std(axis=0).max()), 6)}
 
 
-def music_following(rt, seed: np.ndarray, stride: int, seconds: float,
-                    real: list[np.ndarray]) -> dict:
+def tempo_set(piece_s: float, quick: bool = False):  # noqa: ANN201
+    """Demo music with hard tempo cuts and a ramp: (audio, beats in s, [(start, end, name)])."""
+    from livedance.audio.demo import DemoTrack
+
+    parts = TEMPO_SET[:3] if quick else TEMPO_SET
+    audio, beats, spans, t = [], [], [], 0.0
+    for k, (genre, bpm, end) in enumerate(parts):
+        tr = DemoTrack(genre, seed=1200 + k, bpm=bpm, bpm_end=end, ramp_bars=12,
+                       breakdowns=False, intro=False)
+        dur = piece_s * (1.5 if end else 1.0)
+        a, b = tr.render(dur)
+        a = a[:int(dur * SR)]
+        audio.append(a)
+        beats.append(b[b < dur] + t)
+        spans.append((t, t + dur, f"{genre} {bpm:.0f}" + (f"->{end:.0f}" if end else "")
+                      + " BPM"))
+        t += dur
+    return np.concatenate(audio), np.concatenate(beats), spans
+
+
+def _rate(times: np.ndarray) -> float:
+    """Events per minute from their median interval (robust to a missed or extra one)."""
+    return 60.0 / float(np.median(np.diff(times))) if len(times) >= 3 else 0.0
+
+
+def tempo_following(rt, seed: np.ndarray, seeds: dict, stride: int, piece_s: float,  # noqa: ANN001
+                    style: str = "", quick: bool = False) -> dict:
+    """Over cuts and a ramp: in each 12-s segment, is the dance's kinematic beat rate at
+    1/2, 1 or 2 times the music's (within 10 %)?"""
+    audio, beats, spans = tempo_set(piece_s, quick)
+    take = _live(rt, audio, seed, seeds, len(audio) // (SR // FPS), stride, style=style)
+    kb = motion_beats(take.positions) / FPS
+    segs, locked = [], 0
+    seg = 12.0
+    for t0 in np.arange(0.0, len(audio) / SR - seg + 1e-6, seg):
+        m = beats[(beats >= t0) & (beats < t0 + seg)]
+        k = kb[(kb >= t0) & (kb < t0 + seg)]
+        mr, kr = _rate(m), _rate(k)
+        ratio = kr / mr if mr > 0 else 0.0
+        ok = any(abs(ratio / lv - 1.0) <= 0.10 for lv in LEVELS)
+        locked += ok
+        segs.append({"start_s": round(float(t0), 1), "music_bpm": round(mr, 1),
+                     "kinematic_per_min": round(kr, 1), "ratio": round(ratio, 3),
+                     "locked": bool(ok),
+                     "beat_align": round(beat_align(k * FPS, m * FPS, FPS), 3)})
+    return {"pieces": [s[2] for s in spans], "segments": segs,
+            "locked_fraction": round(locked / max(len(segs), 1), 3)}
+
+
+def energy_following(rt, seed: np.ndarray, seeds: dict, stride: int, style: str = "",  # noqa: ANN001
+                     quick: bool = False, sheet: Path | None = None) -> dict:
+    """Demo tracks with an 8-bar drumless breakdown and the drop after it: the dance's
+    speed in the drop over its speed in the breakdown (the first bar of each, a
+    transition, left out)."""
+    from livedance.audio.demo import DemoTrack
+
+    out = []
+    tracks = [("house", 120.0), ("techno", 128.0)][: 1 if quick else 2]
+    takes = []
+    for k, (genre, bpm) in enumerate(tracks):
+        tr = DemoTrack(genre, seed=1300 + k, bpm=bpm)
+        bar = 4 * 60.0 / bpm
+        audio, _ = tr.render(42 * bar)
+        take = _live(rt, audio, seed, seeds, int(41 * bar * FPS), stride, style=style)
+        sp = _speed(take.positions)
+        t = np.arange(len(sp)) / FPS
+        brk = sp[(t >= 25 * bar) & (t < 32 * bar)]  # bars 24-31 are the breakdown
+        drop = sp[(t >= 33 * bar) & (t < 40 * bar)]
+        main = sp[(t >= 9 * bar) & (t < 24 * bar)]
+        out.append({"track": f"demo-{genre} {bpm:.0f} BPM",
+                    "speed_main": round(float(main.mean()), 3),
+                    "speed_breakdown": round(float(brk.mean()), 3),
+                    "speed_drop": round(float(drop.mean()), 3),
+                    "drop_over_breakdown": round(float(drop.mean() / max(brk.mean(), 1e-9)),
+                                                 3)})
+        takes.append((take, bar))
+    res = {"tracks": out, "drop_over_breakdown": round(float(np.mean(
+        [o["drop_over_breakdown"] for o in out])), 3)}
+    if sheet is not None:
+        res["contact_sheet"] = str(write_sheet(takes[0][0].positions, takes[0][1], sheet))
+    return res
+
+
+def write_sheet(joints: np.ndarray, bar: float, path: Path) -> Path:
+    """Eight moments of a take: four of the main part, two of the breakdown, two of the
+    drop, labelled."""
+    from livedance.render.offscreen import contact_sheet, save_png
+    from livedance.render.stage import StageSettings
+
+    times = [10, 14, 18, 22, 27, 30, 34, 38]
+    sections = ["main"] * 4 + ["breakdown"] * 2 + ["drop"] * 2
+    frames = [min(int(b * bar * FPS), len(joints) - 1) for b in times]
+    labels = [f"{f / FPS:5.1f} s  bar {b}  {s}" for f, b, s in zip(frames, times, sections,
+                                                                   strict=True)]
+    img = contact_sheet(joints, FPS, frames, StageSettings(camera="front", hud=False),
+                        labels=labels)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    save_png(img, path)
+    return path
+
+
+def music_following(rt, seed: np.ndarray, seeds: dict, stride: int, seconds: float,  # noqa: ANN001
+                    real: list[np.ndarray], style: str = "") -> dict:
     from livedance.audio.demo import DemoTrack
 
     frames = int(seconds * FPS)
     a1, b1 = DemoTrack("house", seed=1070, bpm=100).render(seconds + 1)
-    a2, b2 = DemoTrack("house", seed=1070, bpm=130).render(seconds + 1)
     a3, _ = DemoTrack("breakbeat", seed=1071, bpm=100).render(seconds + 1)
-    # As the live engine plays it: stride and beat sync.
-    j1 = _generate(rt, _features(a1, True), seed, frames, stride)
-    j2 = _generate(rt, _features(a2, True), seed, frames, stride)
-    j3 = _generate(rt, _features(a3, True), seed, frames, stride)
+    j1 = _live(rt, a1, seed, seeds, frames, stride, style=style).positions
+    j3 = _live(rt, a3, seed, seeds, frames, stride, style=style).positions
     # The same seed on different music: how far apart the two dances are (Dist_k, Dist_g,
     # normalised by real dance like the table; real clips are about 11 / 5 apart).
     diff = evaluate([j1, j3], real)
-    rate1 = len(motion_beats(j1)) / seconds * 60
-    rate2 = len(motion_beats(j2)) / seconds * 60
     kb = motion_beats(j1)
     beats = b1[b1 < seconds] * FPS
     half = 0.5 * 60 / 100 * FPS
+    own = beat_align(kb, beats, FPS)
+    shifted = beat_align(kb, beats + half, FPS)
     return {"different_music_Dist_k": round(diff["Dist_k"], 3),
             "different_music_Dist_g": round(diff["Dist_g"], 3),
-            "kinematic_beats_per_min_at_100bpm": round(rate1, 1),
-            "kinematic_beats_per_min_at_130bpm": round(rate2, 1),
-            "kinematic_rate_ratio_130_over_100": round(rate2 / max(rate1, 1e-9), 3),
-            "BeatAlign_own_beats": round(beat_align(kb, beats, FPS), 4),
-            "BeatAlign_beats_shifted_half_beat": round(beat_align(kb, beats + half, FPS), 4)}
+            "BeatAlign_own_beats": round(own, 4),
+            "BeatAlign_beats_shifted_half_beat": round(shifted, 4),
+            "own_minus_shifted": round(own - shifted, 4)}
 
 
 def format_report(r: dict) -> str:
     cols = ["BeatAlign_motion_to_music", "BeatAlign_music_to_motion", "FID_k", "FID_g",
-            "Dist_k", "Dist_g"]
-    head = "| | BeatAlign m->M | BeatAlign M->m | FID_k | FID_g | Dist_k | Dist_g |"
-    lines = [f"{r['seconds']:.0f}-second generations on held-out music: "
-             f"{', '.join(r['held_out_music'])}", "", head, "|---" * 7 + "|"]
+            "Dist_k", "Dist_g", "speed_m_s"]
+    head = "| | BeatAlign m->M | BeatAlign M->m | FID_k | FID_g | Dist_k | Dist_g | speed |"
+    lines = [f"{r['seconds']:.0f}-second takes as played live (stride {r['stride']}) on "
+             f"held-out music: {', '.join(r['held_out_music'])}", "", head, "|---" * 8 + "|"]
     for name, row in r["table"].items():
         lines.append(f"| {name} | " + " | ".join(f"{row[c]}" for c in cols) + " |")
-    lines += ["", "long run: " + ", ".join(f"{k} {v}" for k, v in r["long_run"].items()),
-              "", "music following: " + ", ".join(f"{k} {v}" for k, v in
+    lr = r["long_run"]
+    lines += ["", "long run: " + ", ".join(f"{k} {v}" for k, v in lr.items()
+                                          if k != "speed_per_10s"),
+              "speed per 10 s: " + " ".join(f"{v:.2f}" for v in lr["speed_per_10s"]),
+              "", f"tempo following: locked in {r['tempo']['locked_fraction']:.0%} of 12-s "
+                  f"segments over {', '.join(r['tempo']['pieces'])}"]
+    for s in r["tempo"]["segments"]:
+        lines.append(f"  {s['start_s']:6.1f} s: music {s['music_bpm']} BPM, dance "
+                     f"{s['kinematic_per_min']}/min (x{s['ratio']}) "
+                     f"{'locked' if s['locked'] else 'NOT locked'}")
+    lines += ["", f"energy: drop / breakdown speed {r['energy']['drop_over_breakdown']}"]
+    lines += [f"  {t['track']}: main {t['speed_main']}, breakdown {t['speed_breakdown']}, drop "
+              f"{t['speed_drop']} m/s" for t in r["energy"]["tracks"]]
+    if "contact_sheet" in r["energy"]:
+        lines.append(f"  contact sheet: {r['energy']['contact_sheet']}")
+    lines += ["", "music following: " + ", ".join(f"{k} {v}" for k, v in
                                                 r["music_following"].items())]
     return "\n".join(lines)

@@ -8,7 +8,8 @@ stage; anything else is logged and ignored.
 | /livedance/ctl/reseed | (none) or i | restart from the current seed motion |
 | /livedance/ctl/freeze | i 0/1 | hold the current pose |
 | /livedance/ctl/seed | s name | switch to a named seed motion (and reseed) |
-| /livedance/ctl/stride | i 1..20 | predicted frames kept per model step |
+| /livedance/ctl/style | s name | dance style of a styled model (crossfades) |
+| /livedance/ctl/stride | i 0..20 | predicted frames kept per model step (0 = self-tuning) |
 | /livedance/ctl/latency_offset_ms | f -1000..1000 | user latency offset |
 | /livedance/ctl/energy | f 0..2 | motion energy (rotation scale from rest) |
 | /livedance/ctl/camera | s front/three_quarter/orbit/top | camera preset |
@@ -20,8 +21,8 @@ stage; anything else is logged and ignored.
 | /livedance/ctl/keystone | ffffffff | corner-pin x y: bottom-left, -right, top-right, -left |
 | /livedance/ctl/<action> | (none) | an action (below) |
 
-Actions: next_seed, prev_seed, freeze_toggle, blackout_toggle, next_camera, next_theme,
-record_start, record_stop, record_toggle, tap_tempo.
+Actions: next_seed, prev_seed, next_style, prev_style, freeze_toggle, blackout_toggle,
+next_camera, next_theme, record_start, record_stop, record_toggle, tap_tempo.
 """
 
 from __future__ import annotations

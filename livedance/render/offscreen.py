@@ -131,3 +131,29 @@ def write_video(joints: np.ndarray, fps: float, out: str | Path, size, settings:
         save_png(img, out / f"frame_{i:06d}.png")
         n += 1
     return f"{out}/frame_NNNNNN.png: {n} frames at {fps:g} fps"
+
+
+def contact_sheet(joints: np.ndarray, fps: float, frames: list[int], settings: StageSettings,
+                  tile=(360, 270), cols: int = 4, labels: list[str] | None = None) -> np.ndarray:  # noqa: ANN001
+    """One RGB image of the poses at `frames` of `joints` (T, 24, 3), `cols` tiles a row,
+    each drawn after the camera has followed the dance for the half second before it."""
+    from PIL import Image, ImageDraw
+
+    off = OffscreenStage(tile, settings)
+    rows = -(-len(frames) // cols)
+    sheet = Image.new("RGB", (tile[0] * cols, tile[1] * rows))
+    dt = 1.0 / fps
+    try:
+        for n, f in enumerate(frames):
+            for _ in range(int(fps)):  # settle the camera on where the dancer is
+                off.stage.rig.update(joints[max(f - 30, 0)][0], 0.0, dt)
+            img = None
+            for k in range(max(f - 30, 0), f + 1):
+                img = off.render(StageFrame(joints[k], time=k / fps), dt)
+            tile_img = Image.fromarray(img)
+            if labels:
+                ImageDraw.Draw(tile_img).text((8, 8), labels[n], fill=(255, 255, 255))
+            sheet.paste(tile_img, ((n % cols) * tile[0], (n // cols) * tile[1]))
+    finally:
+        off.release()
+    return np.asarray(sheet)

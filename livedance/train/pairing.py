@@ -10,6 +10,13 @@ beats land on the music's beats.
 3. Warp: a monotone cubic (PCHIP) through the matched (music time, motion time) anchors
    gives a smooth warp; the motion is resampled (slerp) at the warped times at 60 FPS.
 
+4. Energy (optional, `calm` < 1): captures danced without music do not get calmer when
+   the music does, so nothing teaches a model to. Where the music is quiet (its causal
+   1-s loudness below the track's loud parts: a breakdown, an intro), the upper body's
+   rotations are drawn toward their 1.5-s moving average, down to `calm` of their
+   movement at 13 dB below; the legs keep stepping (feet stay planted, no skating). The
+   model hears loudness in its features and learns to dance smaller and slower there.
+
 The result is a folder `livedance train` reads: NAME.npz (motion) + NAME.wav (music, with
 `MUSIC_LEAD_S` of music before the motion starts, recorded as `music_offset_s` in the
 npz so the causal music window has history) and splits/val.txt.
@@ -32,6 +39,46 @@ log = logging.getLogger(__name__)
 MIN_RATE, MAX_RATE = 0.8, 1.25
 MUSIC_LEAD_S = 4.0
 FPS = 60
+# SMPL joints of the upper body (spine up, arms, head) that energy following calms.
+UPPER_BODY = (3, 6, 9, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23)
+QUIET_DB = 13.0  # this far below the track's loud parts: the calmest
+
+
+def loudness_db(audio: np.ndarray, sr: int = 48000, fps: int = FPS) -> np.ndarray:
+    """Causal 1-s loudness (dB) per frame relative to the track's loud parts (its 95th
+    percentile): ~0 in the full arrangement, about -13 in a drumless breakdown."""
+    hop = sr // fps
+    n = len(audio) // hop
+    ms = (np.asarray(audio[:n * hop], np.float64).reshape(n, hop) ** 2).mean(axis=1)
+    env = np.convolve(ms, np.ones(fps) / fps)[:n]
+    db = 10 * np.log10(env + 1e-10)
+    return db - np.percentile(db, 95)
+
+
+def follow_energy(motion: SmplMotion, rel_db: np.ndarray, calm: float) -> SmplMotion:
+    """Calm the upper body where the music is quiet (see the module docstring).
+    `rel_db` is per motion frame; `calm` the amplitude left at QUIET_DB below."""
+    from scipy.ndimage import uniform_filter1d
+
+    from livedance.motion.rotations import (
+        matrix_to_quaternion,
+        project_to_so3,
+        quaternion_to_matrix,
+        slerp,
+    )
+
+    if calm >= 1.0:
+        return motion
+    n = len(motion)
+    r = np.clip((np.asarray(rel_db[:n]) + QUIET_DB) / (QUIET_DB - 2.0), 0.0, 1.0)
+    r = uniform_filter1d(np.pad(r, (0, n - len(r)), mode="edge"), 30, mode="nearest")
+    amp = calm + (1.0 - calm) * r
+    rots = motion.rotations.copy()
+    up = list(UPPER_BODY)
+    mean = project_to_so3(uniform_filter1d(rots[:, up], 90, axis=0, mode="nearest"))
+    q = slerp(matrix_to_quaternion(mean), matrix_to_quaternion(rots[:, up]), amp[:, None])
+    rots[:, up] = quaternion_to_matrix(q)
+    return SmplMotion(rots, motion.trans.copy(), motion.fps)
 
 
 @dataclass
@@ -139,14 +186,23 @@ def file_track(path: Path) -> MusicTrack:
 
 def build_pairs(motions: dict[str, SmplMotion], train_music: list[MusicTrack],
                 val_music: list[MusicTrack], val_motions: set[str], out: Path,
-                per_motion: int = 6, mirror: bool = True, seed: int = 0) -> dict:
-    """Write the paired folder; return a summary with BeatAlign of warped vs random pairs."""
+                per_motion: int = 6, mirror: bool = True, seed: int = 0,
+                calm: float = 1.0) -> dict:
+    """Write the paired folder; return a summary with BeatAlign of warped vs random pairs.
+    `calm` < 1 follows the music's energy (module docstring, step 4)."""
     import soundfile as sf
 
     from livedance.motion.npzfile import save_npz
 
     rng = np.random.default_rng(seed)
     out.mkdir(parents=True, exist_ok=True)
+    cache: dict[str, np.ndarray] = {}
+
+    def loudness(track: MusicTrack) -> np.ndarray:
+        if track.name not in cache:
+            cache[track.name] = loudness_db(track.audio)
+        return cache[track.name]
+
     val_names, report = [], {"pairs": 0, "warped_beat_align": [], "random_beat_align": []}
     for mname, motion in sorted(motions.items()):
         is_val = mname in val_motions
@@ -168,7 +224,12 @@ def build_pairs(motions: dict[str, SmplMotion], train_music: list[MusicTrack],
             # Random pairing: the same motion, unwarped, on the same music at this start.
             plain = motion.slice(0, min(len(motion), len(w.motion)))
             report["random_beat_align"].append(pairing_beat_align(plain, beats_rel))
-            variants = [("", w.motion)] + ([("-mirror", w.motion.mirrored())] if mirror else [])
+            danced = w.motion
+            if calm < 1.0:
+                f0 = int(round(start * FPS))
+                rel = loudness(track)[f0:f0 + len(danced)]
+                danced = follow_energy(danced, rel, calm)
+            variants = [("", danced)] + ([("-mirror", danced.mirrored())] if mirror else [])
             for suffix, mot in variants:
                 name = f"{mname}{suffix}--{track.name}"
                 save_npz(mot, out / f"{name}.npz")

@@ -278,3 +278,20 @@ def test_unknown_style_is_a_clear_error_at_start_and_a_style_switch_changes_the_
         eng.run_offline()
         runs[style] = np.array([p.positions for p in poses])
     assert not np.allclose(runs["modern"], runs["salsa"])
+
+
+def test_a_dancer_gone_wild_is_reseeded_at_once():
+    from livedance.engine.core import Reviver
+
+    r = Reviver(60.0)
+    for _ in range(6):  # 24 frames of a pelvis 3 m up: not yet half a second
+        r.update(1.0, 120.0, 4, pelvis_y=3.0)
+    assert not r.fire(bar_line=False)
+    for _ in range(2):
+        r.update(1.0, 120.0, 4, pelvis_y=3.0)
+    assert r.fire(bar_line=False) and r.count == 1 and r.wild == 1
+    for _ in range(10):
+        r.update(9.0, 120.0, 4)  # joints at 9 m/s
+    assert r.fire(bar_line=False) and r.wild == 2
+    r.update(1.0, 120.0, 4)  # a normal dance: nothing due
+    assert not r.fire(bar_line=True)

@@ -1,0 +1,56 @@
+"""The live engine run offline, as fast as possible, on a file or samples: what `render`
+writes and what `bench dancer` measures is what the show plays (stride, beat sync,
+crossfades, the low-energy guard, the stage leash), frame for frame."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from livedance.engine.core import Pose
+from livedance.engine.runner import Engine
+from livedance.motion.motion import SmplMotion
+from livedance.motion.rotations import quaternion_to_matrix
+
+
+@dataclass
+class Take:
+    positions: np.ndarray  # (T, 24, 3) joints as shown (world, metres)
+    quats: np.ndarray  # (T, 24, 4) local rotations, x y z w
+    trans: np.ndarray  # (T, 3) root as shown
+    fps: float
+    revivals: int  # re-seeds by the low-energy guard
+    stride: int
+
+    def motion(self) -> SmplMotion:
+        return SmplMotion(quaternion_to_matrix(self.quats), self.trans, self.fps)
+
+
+def play(engine: Engine, frames: int | None = None) -> Take:
+    """Run `engine` offline (its source as fast as possible) and keep every pose."""
+    poses: list[Pose] = []
+    engine.outputs.append(lambda pose, _eng: poses.append(pose))
+    engine.run_offline(frames)
+    if not poses:
+        empty = np.zeros((0, 24, 3), np.float32)
+        return Take(empty, np.zeros((0, 24, 4), np.float32), np.zeros((0, 3), np.float32),
+                    engine.fps, 0, engine.stride_now())
+    return Take(np.array([p.positions for p in poses]), np.array([p.quats for p in poses]),
+                np.array([p.trans for p in poses]), engine.fps, engine.stats.revivals,
+                engine.stride_now())
+
+
+def dance(runtime, audio: np.ndarray, seed: np.ndarray, sample_rate: int = 48000,  # noqa: ANN001
+          seeds: dict[str, np.ndarray] | None = None, fps: int = 60, stride: int = 0,
+          beat_sync: bool = True, frames: int | None = None, style: str = "",
+          stage_radius_m: float = 1.0) -> Take:
+    """The engine's dance to `audio` (mono samples), offline."""
+    from livedance.audio.source import ArraySource
+
+    eng = Engine(ArraySource(audio, sample_rate), runtime, seed, [], fps=fps, stride=stride,
+                 seeds=seeds)
+    eng.sync.enabled = beat_sync
+    eng.leash.radius = stage_radius_m
+    eng.controls.style = style
+    return play(eng, frames)
