@@ -217,7 +217,8 @@ def _status_line(eng, stop: threading.Event) -> None:  # noqa: ANN001
         src = eng.source.status()
         line = (f"fps {fps:5.1f} | bpm {eng.bpm():5.1f} | latency "
                 f"{eng.latency_frames() * 1000 / eng.fps:4.0f} ms | dropped {st.dropped_ticks}"
-                f" | held {st.held_frames} | steps {eng.motion.steps}"
+                f" | held {st.held_frames} | stride {eng.stride_now()} | steps "
+                f"{eng.motion.steps} | re-seeds {st.revivals}"
                 + (f" | {src.message}" if src.lost else ""))
         print(("\r" + line) if tty else line, end="" if tty else "\n", file=sys.stderr,
               flush=True)

@@ -33,6 +33,7 @@ class OscOutput:
                 if self._last_status else 0.0
             latency = engine.latency_frames() * 1000.0 / engine.fps
             ok = 1 if engine.motion.reseeds == 0 or engine.motion.steps > 0 else 0
-            self.osc.send_event("/livedance/status", "ffii", (fps, latency, st.dropped_ticks,
-                                                              ok))
+            self.osc.send_event("/livedance/status", "ffiiiii",
+                                (fps, latency, st.dropped_ticks, ok, st.held_frames,
+                                 engine.stride_now(), st.revivals))
             self._last_status, self._ticks_at_status = now, st.ticks

@@ -28,41 +28,83 @@ next_camera, next_theme, record_start, record_stop, record_toggle, tap_tempo.
 from __future__ import annotations
 
 import errno
+import ipaddress
 import logging
+import socket
 import threading
+import time
 from typing import Any
 
 from livedance.control.params import ACTIONS, PARAMS, ShowControl
-from livedance.errors import LivedanceError
+from livedance.errors import ConfigError, LivedanceError
+from livedance.osc.parse import OscParseError, parse_datagram
 
 log = logging.getLogger(__name__)
 
 
+def check_bind_host(host: str) -> str:
+    """The control port's bind address, validated: empty is an error (it would mean every
+    interface); an address beyond loopback is allowed as an explicit choice, with a
+    warning naming it."""
+    host = host.strip()
+    if host.startswith("[") and host.endswith("]"):
+        host = host[1:-1]
+    if not host:
+        raise ConfigError("[osc] control_host: empty; give 127.0.0.1 (this machine only) or, "
+                          "as an explicit choice, 0.0.0.0 (every interface) or one address")
+    if host == "localhost":
+        return "127.0.0.1"
+    try:
+        ip = ipaddress.ip_address(host)
+    except ValueError:
+        raise ConfigError(f"[osc] control_host: {host!r} is not an IP address (e.g. "
+                          "127.0.0.1, 0.0.0.0, ::1)") from None
+    if not ip.is_loopback:
+        where = "every interface" if ip.is_unspecified else f"the interface with {host}"
+        log.warning("OSC control listens on %s (%s): anyone who can reach this machine can "
+                    "steer the show; use [osc] control_allow to limit senders", host, where)
+    return host
+
+
 class ControlServer:
+    """The control port: one thread reading datagrams from its own socket. The sender is
+    checked against the allow-list before a byte is parsed, each sender is rate-limited,
+    datagrams are decoded by the bounded decoder (`livedance.osc.parse`: sizes, element
+    lengths and nesting checked; never recursive), and bundle timetags are honoured by
+    executing on arrival (a control is always wanted now; nothing sleeps on a timetag).
+    A bad datagram is counted and dropped, logged at most once a second."""
+
+    RATE = 200.0  # messages per second a sender may send, on average
+    BURST = 400.0
+
     def __init__(self, controls: Any, port: int, host: str = "127.0.0.1",
                  allow: list[str] | None = None, seeds: list[str] | None = None,
                  max_stride: int = 20, show: ShowControl | None = None) -> None:
-        from pythonosc.dispatcher import Dispatcher
-        from pythonosc.osc_server import ThreadingOSCUDPServer
-
         self.controls = controls
         self.show = show or ShowControl(controls, None, seeds, max_stride)
         self.allow = set(allow or [])
-        self.ignored = 0
+        self.ignored = 0  # well-formed messages refused (unknown, out of range, sender)
         self.applied = 0
-        d = Dispatcher()
-        d.map("/livedance/ctl/*", self._handle, needs_reply_address=True)
-        d.set_default_handler(self._unknown, needs_reply_address=True)
+        self.rejected = 0  # datagrams dropped: malformed, oversized, rate-limited
+        self.future_timetags = 0  # bundles timed for later, executed on arrival
+        self._buckets: dict[str, list[float]] = {}
+        self._last_log = 0.0
+        self._stop = threading.Event()
+        host = check_bind_host(host)
+        family = socket.AF_INET6 if ":" in host else socket.AF_INET
+        self.sock = socket.socket(family, socket.SOCK_DGRAM)
         try:
-            self.server = ThreadingOSCUDPServer((host, port), d)
+            self.sock.bind((host, port))
         except OSError as exc:
+            self.sock.close()
             if exc.errno == errno.EADDRINUSE:
                 raise LivedanceError(f"OSC control port {host}:{port} is already in use; "
                                      "choose another with --set osc.control_port=N") from None
-            raise LivedanceError(f"cannot listen for OSC control on {host}:{port}: {exc}"
-                                 ) from None
-        self.port = self.server.server_address[1]
-        self.thread = threading.Thread(target=self.server.serve_forever, daemon=True,
+            raise LivedanceError(f"cannot listen for OSC control on {host}:{port}: "
+                                 f"{exc.strerror or exc}") from None
+        self.sock.settimeout(0.2)
+        self.port = self.sock.getsockname()[1]
+        self.thread = threading.Thread(target=self._serve, daemon=True,
                                        name="livedance-osc-control")
 
     def start(self) -> ControlServer:
@@ -70,19 +112,78 @@ class ControlServer:
         return self
 
     def stop(self) -> None:
-        self.server.shutdown()
-        self.server.server_close()
+        self._stop.set()
+        if self.thread.is_alive():
+            self.thread.join(timeout=2)
+        self.sock.close()
+
+    close = stop
+
+    def _serve(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data, client = self.sock.recvfrom(65536)
+            except TimeoutError:
+                continue
+            except OSError:
+                if self._stop.is_set():
+                    return
+                continue
+            try:
+                self.feed(data, client)
+            except Exception:  # noqa: BLE001 - nothing a packet does may stop the port
+                self._drop("handler failed", client, exc_info=True)
+
+    def feed(self, data: bytes, client: tuple) -> None:
+        """One datagram from `client` (host, port, ...)."""
+        if self.allow and client[0] not in self.allow:
+            self.ignored += 1
+            return self._drop(f"sender {client[0]} is not in the allow-list", client)
+        if not self._take_token(client[0]):
+            return self._drop("rate limit", client)
+        try:
+            msgs = parse_datagram(data)
+        except OscParseError as exc:
+            return self._drop(str(exc), client)
+        for m in msgs:
+            if m.timetag > 1:
+                self.future_timetags += 1
+            if m.address.startswith("/livedance/ctl/"):
+                self._handle(client, m.address, *m.args)
+            else:
+                self._reject(m.address, "unknown address")
+
+    def _take_token(self, sender: str) -> bool:
+        now = time.monotonic()
+        b = self._buckets.get(sender)
+        if b is None:
+            if len(self._buckets) > 1024:  # a flood of senders: forget the quiet ones
+                self._buckets.clear()
+            b = self._buckets[sender] = [self.BURST, now]
+        b[0] = min(self.BURST, b[0] + (now - b[1]) * self.RATE)
+        b[1] = now
+        if b[0] < 1.0:
+            return False
+        b[0] -= 1.0
+        return True
+
+    def _drop(self, why: str, client: tuple, exc_info: bool = False) -> None:
+        self.rejected += 1
+        now = time.monotonic()
+        if now - self._last_log >= 1.0:
+            self._last_log = now
+            log.warning("OSC control: dropped a datagram from %s (%s); %d dropped so far",
+                        client[0], why, self.rejected, exc_info=exc_info)
 
     def _reject(self, addr: str, why: str) -> None:
         self.ignored += 1
-        log.warning("ignored OSC control %s: %s", addr, why)
-
-    def _unknown(self, client: tuple, addr: str, *args: Any) -> None:
-        self._reject(addr, "unknown address")
+        now = time.monotonic()
+        if now - self._last_log >= 1.0:  # a flood of bad controls must not flood the log
+            self._last_log = now
+            log.warning("ignored OSC control %s: %s (%d ignored so far)", addr[:80], why,
+                        self.ignored)
 
     def _handle(self, client: tuple, addr: str, *args: Any) -> None:
-        if self.allow and client[0] not in self.allow:
-            return self._reject(addr, f"sender {client[0]} is not in the allow-list")
         name = addr.rsplit("/", 1)[-1]
         try:
             if name == "keystone":

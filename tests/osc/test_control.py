@@ -49,7 +49,7 @@ def test_binds_localhost_by_default_and_port_in_use():
     c = Controls()
     srv = ControlServer(c, 0).start()
     try:
-        assert srv.server.server_address[0] == "127.0.0.1"
+        assert srv.sock.getsockname()[0] == "127.0.0.1"
         with pytest.raises(LivedanceError, match="already in use"):
             ControlServer(c, srv.port)
     finally:
