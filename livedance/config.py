@@ -73,8 +73,9 @@ class FeaturesConfig:
 @dataclass
 class ModelConfig:
     path: str = _f("", "ONNX model file; empty = the model shipped with livedance")
-    provider: str = _f("cpu", "onnxruntime execution provider",
-                       choices=("cpu", "cuda", "coreml", "directml"))
+    provider: str = _f("auto", "onnxruntime execution provider; auto = a GPU where the "
+                                "installed onnxruntime has one, else the CPU",
+                       choices=("auto", "cpu", "cuda", "coreml", "directml"))
     stride: int = _f(0, "predicted frames kept per model step (1 = the paper's loop); 0 or "
                         "\"auto\" = self-tuning: the smallest this machine affords",
                      range=(0, 20), auto=0)

@@ -90,6 +90,8 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
 
     want_window = cfg.render.window if window is None else window
     eng, osc = build_engine(cfg, input_spec, model, targets)
+    if eng.runtime.provider_note and not quiet:
+        print(f"livedance: {eng.runtime.provider_note}", file=sys.stderr)
     settings, monitor = stage_settings(cfg)
     show = ShowControl(eng.controls, settings, seeds=list(eng.seeds),
                        max_stride=eng.runtime.config.n_pred, styles=eng.runtime.styles)

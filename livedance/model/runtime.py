@@ -5,6 +5,7 @@ vectors: normalisation is baked in at export; the metadata describes the model."
 from __future__ import annotations
 
 import json
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,6 +18,20 @@ from livedance.model.config import FactConfig
 FORMAT_VERSION = 1
 PROVIDERS = {"cpu": "CPUExecutionProvider", "cuda": "CUDAExecutionProvider",
              "coreml": "CoreMLExecutionProvider", "directml": "DmlExecutionProvider"}
+AUTO_ORDER = ("cuda", "directml", "coreml")  # tried in this order by provider = "auto"
+log = logging.getLogger(__name__)
+
+
+def choose_provider(wanted: str, available: list[str]) -> tuple[str, str | None]:
+    """(provider name, a note for the user or None). "auto" takes the first accelerator
+    the installed onnxruntime has, else the CPU, and says so."""
+    if wanted != "auto":
+        return wanted, None
+    for name in AUTO_ORDER:
+        if PROVIDERS[name] in available:
+            return name, f"model runs on {name} ({PROVIDERS[name]})"
+    return "cpu", ("model runs on the CPU: this onnxruntime has no GPU execution provider "
+                   "(install onnxruntime-gpu for CUDA)")
 
 
 @dataclass
@@ -54,10 +69,14 @@ class FactRuntime:
         self.path = Path(path)
         if not self.path.exists():
             raise InputError(f"{self.path}: no such model file")
-        if provider not in PROVIDERS:
-            raise LivedanceError(f"execution provider {provider!r}: expected one of "
+        if provider not in PROVIDERS and provider != "auto":
+            raise LivedanceError(f"execution provider {provider!r}: expected auto or one of "
                                  f"{', '.join(PROVIDERS)}")
         available = ort.get_available_providers()
+        provider, note = choose_provider(provider, available)
+        if note:
+            log.info(note)
+        self.provider_note = note
         if PROVIDERS[provider] not in available:
             raise LivedanceError(f"execution provider {provider!r} ({PROVIDERS[provider]}) is "
                                  f"not in this onnxruntime build; available: "

@@ -118,7 +118,7 @@ def test_runtime_needs_no_torch_and_reads_metadata(exported):
 
 def test_runtime_errors(exported, tmp_path):
     _, _, (fp32, _) = exported
-    with pytest.raises(LivedanceError, match="'tpu': expected one of cpu, cuda"):
+    with pytest.raises(LivedanceError, match="'tpu': expected auto or one of cpu, cuda"):
         FactRuntime(fp32, provider="tpu")
     with pytest.raises(LivedanceError, match="not in this onnxruntime build; available"):
         FactRuntime(fp32, provider="cuda")
@@ -131,3 +131,17 @@ def test_runtime_errors(exported, tmp_path):
     rt = FactRuntime(fp32)
     with pytest.raises(InputError, match="at 60 fps; the engine makes 35-dim at 30 fps"):
         rt.check_features(30)
+
+
+def test_provider_auto_takes_a_gpu_where_there_is_one_else_the_cpu_and_says_so(exported):
+    from livedance.model.runtime import choose_provider
+
+    assert choose_provider("auto", ["CUDAExecutionProvider", "CPUExecutionProvider"])[0] \
+        == "cuda"
+    name, note = choose_provider("auto", ["CPUExecutionProvider"])
+    assert name == "cpu" and "no GPU execution provider" in note
+    assert choose_provider("cpu", ["CUDAExecutionProvider"]) == ("cpu", None)
+    # This machine has no GPU: auto runs on the CPU, with the note for the user.
+    _, _, (fp32, _) = exported
+    rt = FactRuntime(fp32, provider="auto")
+    assert rt.provider == "cpu" and "CPU" in rt.provider_note
