@@ -31,7 +31,7 @@ def test_to_toml_round_trips(tmp_path):
                                           r"16000 to 192000, got 'fast'"),
     ("[audio]\nsample_rate = 1000\n", r"sample_rate: expected an integer from 16000"),
     ("[engine]\nlatency_offset_ms = true\n", "expected a number"),
-    ("[model]\nprovider = \"tpu\"\n", r"expected one of \"cpu\""),
+    ("[model]\nprovider = \"tpu\"\n", r"expected one of \"auto\", \"cpu\""),
     ("[audio]\nchannels = [1, \"x\"]\n", "expected a list of integers"),
     ("[features]\ntempo_min_bpm = 100\n", "at most half of tempo_max_bpm"),
     ("[audio]\nsample_rate = 44000\n", "multiple of"),
