@@ -295,3 +295,34 @@ def test_a_dancer_gone_wild_is_reseeded_at_once():
     assert r.fire(bar_line=False) and r.wild == 2
     r.update(1.0, 120.0, 4)  # a normal dance: nothing due
     assert not r.fire(bar_line=True)
+
+
+def test_stride_tuner_picks_the_smallest_affordable_stride_with_hysteresis():
+    from livedance.engine.stride import StrideTuner
+
+    t = StrideTuner(60.0, 20, lo=1, margin=2.0, settle_s=1.0)
+    # 6 ms steps: 12 ms of budget with the margin fits one frame (16.7 ms).
+    assert t.warmup([6.0] * 5) == 1
+    # The machine gets busy: 30 ms steps need 60 ms = 4 frames; the move up is at once.
+    for _ in range(10):
+        t.update(30.0)
+    assert t.stride == 4
+    # Free again: it comes down one step at a time, only after settle_s of spare time.
+    for _ in range(2):
+        t.update(6.0)
+    assert t.stride == 4  # the p95 still remembers the busy steps
+    for _ in range(200):
+        t.update(6.0)
+    assert t.stride == 1 and t.changes >= 4
+    assert StrideTuner(60.0, 20, lo=3).warmup([1.0]) == 3  # never below lo
+    assert StrideTuner(60.0, 10).warmup([900.0]) == 10  # never above n_pred
+
+
+def test_realtime_engine_tunes_its_stride_to_the_machine(tiny_model):
+    rt = FactRuntime(tiny_model, threads=1, spin=False)
+    eng = Engine(DemoSource("house", seed=5, realtime=True, bpm=120), rt, load_seed(), [],
+                 stride=0, stride_min=2)
+    eng.run(duration=2.0)
+    # The tiny model's step is far under a frame: auto settles on the smallest allowed.
+    assert eng.tuner.stride == 2 and eng.motion.stride == 2 and eng.stride_now() == 2
+    assert eng.motion.steps > 0 and eng.stats.held_frames <= 0.05 * eng.stats.ticks
