@@ -13,7 +13,14 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from livedance import __version__
-from livedance.errors import EXIT_FAILURE, EXIT_OK, InputError, LivedanceError
+from livedance.errors import (
+    EXIT_BAD_INPUT,
+    EXIT_FAILURE,
+    EXIT_OK,
+    InputError,
+    LivedanceError,
+    UsageError,
+)
 
 
 def _add_config_args(p: argparse.ArgumentParser) -> None:
@@ -283,8 +290,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     if not args.out and not args.video:
         raise LivedanceError("give --out MOTION and/or --video OUT")
     if args.duration is not None and not args.duration > 0:
-        raise LivedanceError(f"--duration {args.duration}: expected a positive number of "
-                             "seconds")
+        raise UsageError(f"--duration {args.duration}: expected a positive number of seconds")
     conf = load_cli_config(args)
     model = args.model or conf.model.path or default_model_path()
     cfg = FactRuntime(model).config
@@ -772,6 +778,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except LivedanceError as exc:
         print(f"livedance {args.command}: error: {exc}", file=sys.stderr)
         return exc.exit_code
+    except OSError as exc:  # a file that cannot be read or written: name it, no traceback
+        if isinstance(exc, BrokenPipeError):
+            return EXIT_FAILURE
+        if exc.filename is None:
+            raise
+        print(f"livedance {args.command}: error: {exc.filename}: {exc.strerror or exc}",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         return 130
     except BrokenPipeError:

@@ -265,20 +265,32 @@ def _apply_table(cfg: Config, data: dict[str, Any], where: str) -> None:
                     _convert(value, hints[key], fields[key].metadata, f"{where}: [{name}] {key}"))
 
 
+def read_toml(path: Path, what: str = "config file") -> tuple[str, dict[str, Any]]:
+    """(text, table) of a TOML file, or a ConfigError naming the file and what is wrong:
+    missing, unreadable, not UTF-8, not TOML, or nested too deep to parse."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such {what}") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read {what} ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: {what} is not UTF-8 text (byte {exc.start})") from None
+    try:
+        return text, tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{path}: not valid TOML: nested too deeply") from None
+
+
 def load_config(path: str | Path | None = None) -> Config:
     """The built-in defaults, updated by the TOML file at `path` if given."""
     cfg = Config()
     if path is None:
         return cfg
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such config file") from None
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    _, data = read_toml(path)
     _apply_table(cfg, data, str(path))
     cfg.validate(str(path))
     return cfg

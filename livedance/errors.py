@@ -26,3 +26,9 @@ class ConfigError(LivedanceError, ValueError):
     """A config file or override is invalid; the message names the file and key."""
 
     exit_code = EXIT_CONFIG
+
+
+class UsageError(LivedanceError):
+    """A command-line value is out of range or inconsistent."""
+
+    exit_code = EXIT_USAGE

@@ -123,3 +123,12 @@ def test_config_command_and_bad_config(tmp_path):
     proc = run("config", "--config", tmp_path / "c.toml", check=False)
     assert proc.returncode == 4
     assert "c.toml: [osc] control_port: expected an integer from 0 to 65535" in proc.stderr
+
+
+def test_output_in_a_missing_folder_is_a_clear_error(tmp_path, cmu_bvh_files):
+    missing = tmp_path / "no" / "such"
+    for args in (["convert", cmu_bvh_files[1], "--out", missing / "x.npz"],
+                 ["export-motion", cmu_bvh_files[1], "--out", missing / "x.csv"]):
+        proc = run(*args, check=False)
+        assert proc.returncode == 3, proc.stderr
+        assert str(missing) in proc.stderr and "Traceback" not in proc.stderr

@@ -81,7 +81,7 @@ def test_render_errors(trained, tmp_path):
     assert proc.returncode == 3 and "shorter than one model window" in proc.stderr
     proc = run("render", short, "--model", trained / "model.onnx", "--out", tmp_path / "x.npz",
                "--duration", "-1", check=False)
-    assert proc.returncode == 1 and "--duration -1" in proc.stderr
+    assert proc.returncode == 2 and "--duration -1" in proc.stderr
     bad = tmp_path / "bad.onnx"
     bad.write_bytes(b"nope")
     proc = run("render", short, "--model", bad, "--out", tmp_path / "x.npz", check=False)

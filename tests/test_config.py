@@ -69,3 +69,23 @@ def test_every_field_documented():
     for sec in dataclasses.fields(Config):
         for f in dataclasses.fields(getattr(Config(), sec.name)):
             assert f.metadata.get("help"), f"{sec.name}.{f.name} has no help text"
+
+
+def test_unreadable_configs_and_mappings_are_clear_errors(tmp_path):
+    from livedance.control.mapping import load_mapping
+    from livedance.errors import ConfigError
+
+    latin = tmp_path / "latin.toml"
+    latin.write_bytes(b"[engine]\n# caf\xe9\nenergy = 1.0\n")
+    with pytest.raises(ConfigError, match="latin.toml: config file is not UTF-8"):
+        load_config(latin)
+    deep = tmp_path / "deep.toml"
+    deep.write_text("x = " + "[" * 5000 + "]" * 5000 + "\n")
+    with pytest.raises(ConfigError, match="deep.toml: not valid TOML"):
+        load_config(deep)
+    with pytest.raises(ConfigError, match="latin.toml: MIDI mapping is not UTF-8"):
+        load_mapping(latin)
+    cc = tmp_path / "cc.toml"
+    cc.write_text("cc = [1, 2]\n")
+    with pytest.raises(ConfigError, match=r"cc.toml: 'cc' must be \[\[cc\]\] tables"):
+        load_mapping(cc)

@@ -7,14 +7,9 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from livedance.config import user_config_dir, write_text_atomic
+from livedance.config import read_toml, user_config_dir, write_text_atomic
 from livedance.control.params import ACTIONS, PARAMS
 from livedance.errors import ConfigError
-
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
 
 DEFAULT_MAPPING = Path(__file__).parent / "midi_maps" / "default.toml"
 def user_mapping_path() -> Path:
@@ -92,14 +87,7 @@ def _key_line(text: str, start: int, key: str) -> int:
 
 def load_mapping(path: str | Path | None = None) -> Mapping:
     path = Path(path) if path else DEFAULT_MAPPING
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read MIDI mapping: {exc.strerror or exc}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    text, data = read_toml(path, "MIDI mapping")
     unknown = set(data) - {"cc", "note"}
     if unknown:
         raise ConfigError(f"{path}: unknown table(s) {', '.join(sorted(unknown))}; expected "
@@ -107,8 +95,9 @@ def load_mapping(path: str | Path | None = None) -> Mapping:
     m = Mapping(path=path)
     for table, lines in (("cc", _entry_lines(text, "cc")), ("note", _entry_lines(text, "note"))):
         entries = data.get(table, [])
-        if not isinstance(entries, list):
-            raise ConfigError(f"{path}: '{table}' must be [[{table}]] tables")
+        if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
+            raise ConfigError(f"{path}: '{table}' must be [[{table}]] tables (got "
+                              f"{str(entries)[:40]})")
         for k, e in enumerate(entries):
             start = lines[k] if k < len(lines) else 1
 
