@@ -45,7 +45,11 @@ class ModelInfo:
 def read_metadata(meta: dict[str, str], where: str) -> ModelInfo:
     if "livedance_format" not in meta:
         raise InputError(f"{where}: not a livedance model (no livedance_format metadata)")
-    version = int(meta["livedance_format"])
+    try:
+        version = int(meta["livedance_format"])
+    except ValueError:
+        raise InputError(f"{where}: livedance_format {meta['livedance_format']!r} is not a "
+                         "format number") from None
     if version > FORMAT_VERSION:
         raise InputError(f"{where}: model format {version} is newer than this livedance "
                          f"reads ({FORMAT_VERSION}); upgrade livedance")
@@ -63,7 +67,7 @@ class FactRuntime:
     """Runs one prediction step: seed motion window + music window -> n_pred frames."""
 
     def __init__(self, path: str | Path, provider: str = "cpu", threads: int = 0,
-                 spin: bool = True) -> None:
+                 spin: bool = True, check: bool = True) -> None:
         import onnxruntime as ort
 
         self.path = Path(path)
@@ -107,6 +111,26 @@ class FactRuntime:
                              f"{cfg.audio_frames}x{cfg.audio_dim})")
         self.provider = provider
         self._style = np.zeros(1, np.int64) if cfg.styles else None
+        if check:
+            self._check_outputs()
+
+    def _check_outputs(self) -> None:
+        """One step on a standing rest pose and silence: the output must have the shape the
+        metadata promises and be finite, or the file is refused here, not mid-show."""
+        cfg = self.config
+        rest = np.zeros((cfg.motion_frames, cfg.motion_dim), np.float32)
+        rest[:, 1] = 0.92
+        rest[:, 3:] = np.tile(np.eye(3, dtype=np.float32).reshape(-1), 24)
+        try:
+            out = self.predict(rest, np.zeros((cfg.audio_frames, cfg.audio_dim), np.float32))
+        except Exception as exc:  # onnxruntime raises its own untyped errors
+            raise InputError(f"{self.path}: the model fails on a test step ({exc})") from None
+        if out.shape != (cfg.n_pred, cfg.motion_dim):
+            raise InputError(f"{self.path}: the model outputs {out.shape}, its metadata "
+                             f"promises ({cfg.n_pred}, {cfg.motion_dim})")
+        if not np.isfinite(out).all():
+            raise InputError(f"{self.path}: the model outputs NaN or infinite values on a "
+                             "test step (a broken export or training run)")
 
     @property
     def styles(self) -> list[str]:

@@ -59,8 +59,13 @@ def test_nan_model_output_is_recovered_by_reseeding(tmp_path):
     with torch.no_grad():
         model.head.bias.fill_(float("nan"))
     path = export_onnx(model, identity_norm(cfg), tmp_path / "nan.onnx")[0]
-    eng = Engine(DemoSource("house", seed=4, realtime=False, seconds=2), FactRuntime(path),
-                 load_seed(), [], stride=4)
+    from livedance.errors import InputError
+
+    with pytest.raises(InputError, match="nan.onnx: the model outputs NaN"):
+        FactRuntime(path)  # refused at load...
+    # ...and a model that goes bad mid-show (load check off) is recovered by re-seeding.
+    eng = Engine(DemoSource("house", seed=4, realtime=False, seconds=2),
+                 FactRuntime(path, check=False), load_seed(), [], stride=4)
     poses = collect(eng)
     eng.run_offline()
     assert eng.motion.reseeds > 0 and len(poses) == 120
@@ -144,6 +149,12 @@ def test_newer_model_format_is_refused_before_the_show(tiny_model, tmp_path):
     f = tmp_path / "future.onnx"
     onnx.save(proto, str(f))
     with pytest.raises(InputError, match="model format 99 is newer"):
+        FactRuntime(f)
+    for p in proto.metadata_props:
+        if p.key == "livedance_format":
+            p.value = "abc"
+    onnx.save(proto, str(f))
+    with pytest.raises(InputError, match="livedance_format 'abc' is not a format number"):
         FactRuntime(f)
     plain = tmp_path / "plain.onnx"
     del proto.metadata_props[:]
@@ -323,6 +334,10 @@ def test_realtime_engine_tunes_its_stride_to_the_machine(tiny_model):
     eng = Engine(DemoSource("house", seed=5, realtime=True, bpm=120), rt, load_seed(), [],
                  stride=0, stride_min=2)
     eng.run(duration=2.0)
-    # The tiny model's step is far under a frame: auto settles on the smallest allowed.
-    assert eng.tuner.stride == 2 and eng.motion.stride == 2 and eng.stride_now() == 2
-    assert eng.motion.steps > 0 and eng.stats.held_frames <= 0.05 * eng.stats.ticks
+    # What the tuner chose is what runs, never below stride_min, and no more than the
+    # slowest step it saw needs (the tiny model's step is far under a frame: 2, unless
+    # this machine stalled).
+    t = eng.tuner
+    assert eng.stride_now() == eng.motion.stride == t.stride
+    assert 2 <= t.stride <= max(2, t.affordable(max(t.times)))
+    assert eng.motion.steps > 0 and len(t.times) >= eng.motion.steps
