@@ -340,4 +340,4 @@ def test_realtime_engine_tunes_its_stride_to_the_machine(tiny_model):
     t = eng.tuner
     assert eng.stride_now() == eng.motion.stride == t.stride
     assert 2 <= t.stride <= max(2, t.affordable(max(t.times)))
-    assert eng.motion.steps > 0 and len(t.times) >= eng.motion.steps
+    assert eng.motion.steps > 0 and len(t.times) == min(t.times.maxlen, eng.motion.steps + 5)
