@@ -32,8 +32,15 @@ class Target:
 
 
 def parse_target(spec: str, default_profile: str = "core") -> Target:
-    """HOST:PORT, HOST:PORT:PROFILE or HOST:PORT/PROFILE."""
+    """HOST:PORT, HOST:PORT:PROFILE or HOST:PORT/PROFILE; an IPv6 host in brackets
+    ([::1]:9000/td)."""
     s = spec.strip().replace("/", ":")
+    host6 = None
+    if s.startswith("["):  # IPv6: [addr]:port[:profile]
+        end = s.find("]")
+        if end < 0:
+            raise ConfigError(f"OSC target {spec!r}: no ']' after the IPv6 address")
+        host6, s = s[1:end], "h" + s[end + 1:]
     parts = s.rsplit(":", 2) if s.count(":") >= 2 else s.rsplit(":", 1)
     if len(parts) == 3 and parts[2] in PROFILES:
         host, port, profile = parts
@@ -46,6 +53,8 @@ def parse_target(spec: str, default_profile: str = "core") -> Target:
         port_n = int(port)
     except ValueError:
         raise ConfigError(f"OSC target {spec!r}: port {port!r} is not a number") from None
+    if host6 is not None:
+        host = host6
     if not 1 <= port_n <= 65535 or not host:
         raise ConfigError(f"OSC target {spec!r}: expected a host and a port 1-65535")
     return Target(host, port_n, profile)
@@ -56,6 +65,7 @@ class OscOut:
         self.targets = targets
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setblocking(False)
+        self.sock6: socket.socket | None = None  # opened for the first IPv6 target
         self.encoders = {t.profile: PoseEncoder(t.profile) for t in targets}
         self.sent = 0
         # Listeners that see every pose and event as sent (the rehearsal recorder): a
@@ -65,18 +75,27 @@ class OscOut:
         # together (recorded order = wire order). Held only around non-blocking sends.
         self._lock = threading.Lock()
         for t in targets:
+            family = socket.AF_INET6 if ":" in t.host else socket.AF_INET
             try:
-                info = socket.getaddrinfo(t.host, t.port, socket.AF_INET, socket.SOCK_DGRAM)
+                info = socket.getaddrinfo(t.host, t.port, family, socket.SOCK_DGRAM)
                 t.addr = info[0][4]
             except OSError as exc:
                 log.warning("OSC target %s:%d cannot be resolved (%s); skipping it", t.host,
                             t.port, exc)
+                continue
+            if family == socket.AF_INET6 and self.sock6 is None:
+                try:
+                    self.sock6 = socket.socket(socket.AF_INET6, socket.SOCK_DGRAM)
+                    self.sock6.setblocking(False)
+                except OSError as exc:
+                    log.warning("OSC target %s: no IPv6 here (%s); skipping it", t.host, exc)
+                    t.addr = None
 
     def _send(self, t: Target, data: bytes | bytearray) -> None:
         if t.addr is None:
             return
         try:
-            self.sock.sendto(data, t.addr)
+            (self.sock6 if len(t.addr) == 4 else self.sock).sendto(data, t.addr)
             self.sent += 1
         except OSError as exc:  # unreachable, buffer full: report, never stop the show
             t.errors += 1
@@ -109,3 +128,5 @@ class OscOut:
 
     def close(self) -> None:
         self.sock.close()
+        if self.sock6 is not None:
+            self.sock6.close()

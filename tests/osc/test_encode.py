@@ -103,3 +103,21 @@ def test_parse_target():
         parse_target("host:x")
     with pytest.raises(ConfigError, match="PROFILE one of core, td, packed"):
         parse_target("host:1:wat")
+
+
+def test_ipv6_targets_parse_and_receive():
+    t = parse_target("[::1]:9000/td")
+    assert (t.host, t.port, t.profile) == ("::1", 9000, "td")
+    assert parse_target("[fe80::1]:7000").profile == "core"
+    from livedance.osc.sender import OscOut
+
+    rx = socket.socket(socket.AF_INET6, socket.SOCK_DGRAM)
+    rx.bind(("::1", 0))
+    rx.settimeout(5)
+    out = OscOut([parse_target(f"[::1]:{rx.getsockname()[1]}")])
+    try:
+        out.send_event("/livedance/beat", "if", (3, 120.0))
+        assert rx.recv(1500) == message("/livedance/beat", "if", (3, 120.0))
+    finally:
+        out.close()
+        rx.close()
