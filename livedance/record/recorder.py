@@ -4,13 +4,17 @@ callback and the output tick only append to queues (no I/O, no locks held).
 A take (DIR/take-NNN/) holds:
 - session.json: format, livedance version, fps, sample rate, start time, model, and at a
   clean stop "complete": true with the duration;
-- config.toml: the effective configuration; model.onnx: a copy of the model used;
+- config.toml: the effective configuration; the model used is stored once per recording
+  folder, content-addressed (DIR/models/SHA.onnx), and session.json names it;
 - audio.wav: the input audio (float32), header patched at every flush;
 - stream.ldr: poses with audio-clock and wall timestamps, every OSC event (beats with
   tempo, onsets, levels, status), control events, features (see record/stream.py).
 Everything is flushed every 0.25 s and fsynced every second: a SIGKILL at any moment
 loses at most the last quarter second, a power cut at most a second. A write error (disk
-full) stops the recording with a clear message; the show goes on.
+full) stops the recording with a clear message naming the take; the show goes on.
+A take lasts at least MIN_TAKE_S: a stop sooner than that is deferred, and a start while
+it is pending continues the same take (a flurry of record toggles makes one take, not
+thirty).
 """
 
 from __future__ import annotations
@@ -19,7 +23,6 @@ import hashlib
 import json
 import logging
 import os
-import shutil
 import threading
 import time
 from collections import deque
@@ -43,6 +46,7 @@ log = logging.getLogger(__name__)
 FLUSH_S = 0.25
 FSYNC_S = 1.0
 FORMAT = 1
+MIN_TAKE_S = 1.0
 
 
 def next_take(root: Path) -> Path:
@@ -79,6 +83,7 @@ class Recorder:
         self._t0 = 0.0
         self._last_t = 0.0
         self._active = False
+        self._stop_at: float | None = None  # a deferred stop (monotonic time)
 
     @property
     def active(self) -> bool:
@@ -87,7 +92,11 @@ class Recorder:
     # -- control --
     def start(self) -> Path | None:
         if self._active:
+            self._stop_at = None  # a stop was pending: the take goes on
             return self.take
+        if self._thread is not None:  # a deferred stop ended the last take: reap it
+            self._thread.join(timeout=10)
+            self._thread = None
         try:
             self.root.mkdir(parents=True, exist_ok=True)
             take = next_take(self.root)
@@ -116,9 +125,15 @@ class Recorder:
         log.info("recording to %s", take)
         return take
 
-    def stop(self) -> None:
+    def stop(self, now: bool = False) -> None:
+        """End the take; one younger than MIN_TAKE_S ends when it reaches that age (unless
+        `now`: the show is closing)."""
         if not self._active and self._thread is None:
             return
+        if not now and self._active and time.monotonic() - self._t0 < MIN_TAKE_S:
+            self._stop_at = self._t0 + MIN_TAKE_S
+            return
+        self._stop_at = None
         self._active = False
         self._stop.set()
         if self._thread is not None:
@@ -126,7 +141,7 @@ class Recorder:
             self._thread = None
 
     def close(self) -> None:
-        self.stop()
+        self.stop(now=True)
 
     # -- taps (real-time threads: append only) --
     def pose(self, frame: int, seconds: float, phase: float, positions: np.ndarray,
@@ -163,6 +178,10 @@ class Recorder:
             self._copy_model(take)
             last_flush = last_sync = time.monotonic()
             while True:
+                due = self._stop_at
+                if due is not None and time.monotonic() >= due:
+                    self._active = False  # the deferred stop: taps stop appending
+                    self._stop.set()
                 stopping = self._stop.is_set()
                 self._drain(stream, wav)
                 now = time.monotonic()
@@ -224,12 +243,22 @@ class Recorder:
             stream.write(b"".join(out))
 
     def _copy_model(self, take: Path) -> None:
+        """The model, stored once per recording folder under its content hash."""
         if self.model_path is None or not self.model_path.is_file():
             return
-        shutil.copyfile(self.model_path, take / "model.onnx")
-        digest = hashlib.sha256((take / "model.onnx").read_bytes()).hexdigest()
-        self._meta["model"] = {"file": "model.onnx", "source": str(self.model_path),
-                               "sha256": digest}
+        data = self.model_path.read_bytes()
+        digest = hashlib.sha256(data).hexdigest()
+        dst = self.root / "models" / f"{digest[:16]}.onnx"
+        if not dst.is_file():
+            try:
+                dst.parent.mkdir(exist_ok=True)
+                tmp = dst.with_name(dst.name + ".partial")
+                tmp.write_bytes(data)
+                os.replace(tmp, dst)
+            except OSError as exc:  # name the recording, not the model we copied from
+                raise OSError(exc.errno, exc.strerror, str(dst)) from None
+        self._meta["model"] = {"file": os.path.relpath(dst, take),
+                               "source": str(self.model_path), "sha256": digest}
         self._write_meta()
 
 

@@ -65,7 +65,7 @@ def test_replay_is_byte_for_byte_the_live_osc(tiny_model, tmp_path):
     take = tmp_path / "rec" / "take-001"
     assert f"recorded {take}" in out
     meta = json.loads((take / "session.json").read_text())
-    assert meta["complete"] and meta["fps"] == 60 and (take / "model.onnx").is_file()
+    assert meta["complete"] and meta["fps"] == 60 and (take / meta["model"]["file"]).is_file()
     (rep_core, rep_td), rout, _ = replay_to(tmp_path / "rec", "core", "td")
     assert len(live_core) > 400 and len(live_td) > 400
     assert rep_core == live_core
@@ -276,3 +276,35 @@ def test_unwritable_record_folder_is_a_clear_error_before_the_show(tiny_model, t
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 3
     assert "--record: cannot record to" in err and "Traceback" not in err
+
+
+def test_a_flurry_of_record_toggles_makes_one_take_and_the_model_is_stored_once(
+        tiny_model, tmp_path):
+    from livedance.record.recorder import Recorder
+
+    rec = Recorder(tmp_path / "rec", 48000, 60, model_path=tiny_model)
+    hop = np.zeros(800, np.float32)
+    feats = np.zeros(35, np.float32)
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 0.6:  # 30 toggles in well under a second
+        rec.start() if not rec.active else rec.stop()
+        rec.audio(hop, 0, feats)
+        time.sleep(0.02)
+    rec.stop()
+    time.sleep(MIN_TAKE_WAIT)  # the deferred stop ends the take at one second
+    assert not rec.active
+    rec.start()  # a later start is a new take
+    rec.audio(hop, 1, feats)
+    time.sleep(1.1)
+    rec.close()
+    takes = sorted((tmp_path / "rec").glob("take-*"))
+    assert [t.name for t in takes] == ["take-001", "take-002"]
+    models = list((tmp_path / "rec" / "models").glob("*.onnx"))
+    assert len(models) == 1  # stored once, content-addressed
+    for t in takes:
+        meta = json.loads((t / "session.json").read_text())
+        assert meta["complete"] and (t / meta["model"]["file"]).resolve() == models[0].resolve()
+        assert meta["duration_s"] >= 0 and not (t / "model.onnx").exists()
+
+
+MIN_TAKE_WAIT = 1.2
