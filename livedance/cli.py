@@ -169,13 +169,11 @@ def cmd_features(args: argparse.Namespace) -> int:
 
 
 def cmd_beats(args: argparse.Namespace) -> int:
-    from livedance.audio.filesource import read_audio
-    from livedance.features.extractor import track_audio
+    from livedance.features.extractor import track_file
 
     cfg = load_cli_config(args, _rate_override(args))
-    audio = read_audio(args.file, cfg.audio.sample_rate)
-    rep = track_audio(audio, cfg.audio.sample_rate, cfg.features.fps,
-                      cfg.features.tempo_min_bpm, cfg.features.tempo_max_bpm)
+    rep = track_file(args.file, cfg.audio.sample_rate, cfg.features.fps,
+                     cfg.features.tempo_min_bpm, cfg.features.tempo_max_bpm)
     out = {"tempo_bpm": round(rep.tempo_bpm, 2), "beats": [round(b, 4) for b in rep.beats],
            "onsets": [round(o, 4) for o in rep.onsets]}
     if args.out:

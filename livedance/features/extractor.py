@@ -128,14 +128,38 @@ def track_audio(samples: np.ndarray, sample_rate: int = 48000, fps: int = 60,
     """Run the streaming tracker over samples as if live; beat and onset times in s."""
     ex = FeatureExtractor(sample_rate, fps, tempo_min=tempo_min, tempo_max=tempo_max)
     hop = ex.hop
-    beats, onsets = [], []
     n = samples.shape[0] // hop
-    buf = np.zeros(hop, dtype=np.float32)
-    for i in range(n + (1 if samples.shape[0] % hop else 0)):
-        chunk = samples[i * hop:(i + 1) * hop]
-        buf[: chunk.shape[0]] = chunk
-        buf[chunk.shape[0]:] = 0.0
-        ex.process(buf)
+
+    def hops():  # noqa: ANN202
+        buf = np.zeros(hop, dtype=np.float32)
+        for i in range(n + (1 if samples.shape[0] % hop else 0)):
+            chunk = samples[i * hop:(i + 1) * hop]
+            buf[: chunk.shape[0]] = chunk
+            buf[chunk.shape[0]:] = 0.0
+            yield buf
+
+    return _track(ex, hops())
+
+
+def track_file(path: str | Path, sample_rate: int = 48000, fps: int = 60,
+               tempo_min: float = 70.0, tempo_max: float = 180.0) -> BeatReport:
+    """`track_audio` over a file, streamed: memory stays flat in the file's length."""
+    from livedance.audio.filesource import FileSource
+
+    ex = FeatureExtractor(sample_rate, fps, tempo_min=tempo_min, tempo_max=tempo_max)
+
+    def hops():  # noqa: ANN202
+        with FileSource(path, sample_rate) as src:
+            while (hop := src.read(ex.hop)) is not None:
+                yield hop
+
+    return _track(ex, hops())
+
+
+def _track(ex: FeatureExtractor, hops) -> BeatReport:  # noqa: ANN001
+    beats, onsets = [], []
+    for hop in hops:
+        ex.process(hop)
         if ex.beat.beat:
             beats.append(ex.beat.beat_time)
         if ex.info.onset:
