@@ -445,6 +445,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     window = False if (args.no_window or args.headless) else None
     res = run_show(cfg, spec, args.model, targets, args.duration, quiet=args.quiet,
                    window=window)
+    if res.get("input_ended"):
+        print(f"livedance {args.command}: the input ended: {res['input_ended']}",
+              file=sys.stderr)
     print(f"stopped after {res['ticks']} ticks; dropped {res['dropped_ticks']}, held "
           f"{res['held']}, {res['model_steps']} model steps"
           + (f", {res['window_frames']} window frames" if res["window_frames"] else ""))

@@ -29,9 +29,13 @@ def open_sound_file(path: str | Path):
     except (sf.LibsndfileError, RuntimeError, TypeError) as exc:
         raise InputError(f"{path}: not a readable audio file (formats: "
                          f"{', '.join(sorted(sf.available_formats()))}): {exc}") from None
-    if f.samplerate <= 0 or f.channels <= 0:
+    if f.samplerate < 4000 or f.samplerate > 768000 or f.channels <= 0:
         f.close()
-        raise InputError(f"{path}: bad header ({f.samplerate} Hz, {f.channels} channels)")
+        raise InputError(f"{path}: bad header ({f.samplerate} Hz, {f.channels} channels; "
+                         "expected 4 kHz-768 kHz and at least one channel)")
+    if f.frames == 0:
+        f.close()
+        raise InputError(f"{path}: holds no audio (0 frames)")
     return f
 
 

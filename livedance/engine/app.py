@@ -173,7 +173,11 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
             print(file=sys.stderr)
     st = eng.stats
     iv = np.array(st.tick_intervals_ms) if st.tick_intervals_ms else np.zeros(1)
+    src = eng.source
+    ended = getattr(src, "_eof", False) and not getattr(src, "loop", False)
     return {"ticks": st.ticks, "dropped_ticks": st.dropped_ticks, "held": st.held_frames,
+            "input_ended": f"{getattr(src, 'path', 'the input')} after "
+                           f"{src.position / src.sample_rate:.1f} s" if ended else None,
             "model_steps": eng.motion.steps, "tick_ms_p99": float(np.percentile(iv, 99)),
             "window_frames": win.frames if win is not None else 0,
             "takes": [str(t) for t in recorder.takes] if recorder else [],
