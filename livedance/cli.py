@@ -40,9 +40,17 @@ def _add_look_args(p: argparse.ArgumentParser) -> None:
 def load_cli_config(args: argparse.Namespace, flag_overrides: Sequence[str] = ()):
     """Config from --config, then --set, then the subcommand's own flags (last wins)."""
     from livedance.config import apply_overrides, load_config
+    from livedance.errors import ConfigError
+    from livedance.render.keystone import check_corners
 
     cfg = load_config(args.config)
-    return apply_overrides(cfg, list(args.overrides) + list(flag_overrides))
+    cfg = apply_overrides(cfg, list(args.overrides) + list(flag_overrides))
+    try:  # the geometry too, not only the types: a bad keystone must fail here, not later
+        check_corners(cfg.render.keystone)
+    except ValueError as exc:
+        raise ConfigError(f"{args.config or 'command line'}: [render] keystone: {exc}") \
+            from None
+    return cfg
 
 
 def cmd_convert(args: argparse.Namespace) -> int:
@@ -357,9 +365,16 @@ def _render_paper_loop(args: argparse.Namespace, model: str, seed):  # noqa: ANN
 def _render_settings(args: argparse.Namespace):
     from livedance.render.stage import StageSettings
 
+    from livedance.render.themes import theme
+
     r = load_cli_config(args).render
-    return StageSettings.from_config(r, theme=args.theme or r.theme,
-                                     camera=args.camera or r.camera, hud=False)
+    try:
+        settings = StageSettings.from_config(r, theme=args.theme or r.theme,
+                                             camera=args.camera or r.camera, hud=False)
+        theme(settings.theme)
+    except ValueError as exc:
+        raise UsageError(f"--theme: {exc}") from None
+    return settings
 
 
 def cmd_snapshot(args: argparse.Namespace) -> int:

@@ -132,3 +132,27 @@ def test_output_in_a_missing_folder_is_a_clear_error(tmp_path, cmu_bvh_files):
         proc = run(*args, check=False)
         assert proc.returncode == 3, proc.stderr
         assert str(missing) in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_bad_values_are_clear_errors_not_tracebacks(tmp_path, cmu_bvh_files):
+    import numpy as np
+
+    strings = tmp_path / "strings.npz"
+    np.savez(strings, smpl_poses=np.array(["a"] * 72), smpl_trans=np.zeros((1, 3)), fps=60)
+    cases = [
+        (["run", "--input", "demo:bogus", "--no-window", "-q", "--duration", "1", "--set",
+          "osc.control_port=0"], 2, "unknown demo genre 'bogus'"),
+        (["snapshot", cmu_bvh_files[1], "--out", tmp_path / "a.png", "--theme", "bogus"], 2,
+         "theme 'bogus'"),
+        (["info", strings], 3, "strings.npz: smpl_poses holds"),
+        (["config", "--set", "render.keystone=[0,0,0,0,0,0,0,0]"], 4, "keystone"),
+        (["config", "--set", "render.keystone=[nan,0,1,0,1,1,0,1]"], 4, "finite"),
+        (["run", "--no-window", "-q", "--duration", "1", "--set",
+          "osc.control_host=999.1.1.1"], 4, "'999.1.1.1' is not an IP address"),
+        (["run", "--no-window", "-q", "--duration", "1", "--set", "osc.control_host="], 4,
+         "control_host: empty"),
+    ]
+    for args, code, why in cases:
+        proc = run(*args, check=False)
+        assert proc.returncode == code and why in proc.stderr, (args, proc.stderr[-500:])
+        assert "Traceback" not in proc.stderr

@@ -13,9 +13,13 @@ def open_source(spec: str, sample_rate: int = 48000, realtime: bool = True,
     spec = spec.strip()
     if spec == "demo" or spec.startswith("demo:"):
         from livedance.audio.demo import DemoSource
+        from livedance.errors import UsageError
 
         genre = spec.split(":", 1)[1] if ":" in spec else "house"
-        return DemoSource(genre, sample_rate=sample_rate, realtime=realtime)
+        try:
+            return DemoSource(genre, sample_rate=sample_rate, realtime=realtime)
+        except ValueError as exc:
+            raise UsageError(f"--input {spec}: {exc}") from None
     if spec.startswith("file:") or Path(spec).suffix and Path(spec).exists():
         from livedance.audio.filesource import FileSource
 

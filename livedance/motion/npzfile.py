@@ -35,6 +35,9 @@ def load_npz(path: str | Path) -> SmplMotion:
     if missing:
         raise InputError(f"{path}: missing key(s) {', '.join(missing)}; "
                          f"found {', '.join(arrays) or 'none'}")
+    for k in ("smpl_poses", "smpl_trans", "joints", "fps"):
+        if k in arrays and not np.issubdtype(arrays[k].dtype, np.number):
+            raise InputError(f"{path}: {k} holds {arrays[k].dtype} values, expected numbers")
     fps = float(np.asarray(arrays.get("fps", 60.0)).reshape(-1)[0])
     if not np.isfinite(fps) or fps <= 0:
         raise InputError(f"{path}: fps must be a positive number, got {fps}")
