@@ -364,7 +364,6 @@ def _render_paper_loop(args: argparse.Namespace, model: str, seed):  # noqa: ANN
 
 def _render_settings(args: argparse.Namespace):
     from livedance.render.stage import StageSettings
-
     from livedance.render.themes import theme
 
     r = load_cli_config(args).render
