@@ -106,6 +106,16 @@ class EngineConfig:
 
 
 @dataclass
+class OutputConfig:
+    smoothing: str = _f("none", "pose smoothing before every output (OSC, window, "
+                                "recording): none or one_euro", choices=("none", "one_euro"))
+    min_cutoff: float = _f(1.0, "One Euro: cutoff (Hz) on slow motion; lower = smoother, "
+                                "more lag", range=(0.01, 60.0))
+    beta: float = _f(0.05, "One Euro: how fast the cutoff rises with speed (less lag on "
+                           "fast moves)", range=(0.0, 100.0))
+
+
+@dataclass
 class OscConfig:
     targets: list[str] = _f(["127.0.0.1:9000"], "OSC targets as host:port[:profile]")
     profile: str = _f("core", "default profile for targets that name none",
@@ -161,6 +171,7 @@ class Config:
     features: FeaturesConfig = field(default_factory=FeaturesConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
     engine: EngineConfig = field(default_factory=EngineConfig)
+    output: OutputConfig = field(default_factory=OutputConfig)
     osc: OscConfig = field(default_factory=OscConfig)
     render: RenderConfig = field(default_factory=RenderConfig)
     midi: MidiConfig = field(default_factory=MidiConfig)

@@ -12,7 +12,8 @@ REPO_CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 def test_default_toml_equals_builtin_defaults():
     assert load_config(REPO_CONFIGS / "default.toml") == Config()
     text = (REPO_CONFIGS / "default.toml").read_text()
-    for section in ("audio", "features", "model", "engine", "osc", "render", "midi", "record"):
+    for section in ("audio", "features", "model", "engine", "output", "osc", "render", "midi",
+                    "record"):
         assert f"[{section}]" in text
 
 

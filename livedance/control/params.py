@@ -47,6 +47,9 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
     Param("trail_length", "int", 0, 600, "motion trail length in frames (0 = off)"),
     Param("beat_accents", "bool", doc="flash and ring on beats"),
     Param("keystone_x", "float", -1.0, 2.0, "x of the selected keystone corner"),
+    Param("smoothing", "bool", doc="One Euro pose smoothing on/off"),
+    Param("smoothing_min_cutoff", "float", 0.01, 60.0, "One Euro cutoff on slow motion (Hz)"),
+    Param("smoothing_beta", "float", 0.0, 100.0, "One Euro speed coefficient"),
     Param("keystone_y", "float", -1.0, 2.0, "y of the selected keystone corner"),
 )}
 ACTIONS = ("reseed", "freeze_toggle", "next_seed", "prev_seed", "next_style", "prev_style",
@@ -110,7 +113,8 @@ class ShowControl:
     def set(self, name: str, value: Any) -> Any:
         v = self.check(name, value)
         c, s = self.controls, self.stage
-        if name in ("energy", "latency_offset_ms", "stride", "freeze", "style"):
+        if name in ("energy", "latency_offset_ms", "stride", "freeze", "style", "smoothing",
+                    "smoothing_min_cutoff", "smoothing_beta"):
             setattr(c, name, v)
         elif name == "seed":
             c.seed_name, c.reseed = v, True

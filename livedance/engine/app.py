@@ -54,6 +54,9 @@ def build_engine(cfg: Config, input_spec: str, model: str | None, targets: list[
     eng.controls.latency_offset_ms = cfg.engine.latency_offset_ms
     eng.controls.energy = cfg.engine.energy
     eng.controls.style = rt.style or ""
+    eng.controls.smoothing = cfg.output.smoothing == "one_euro"
+    eng.controls.smoothing_min_cutoff = cfg.output.min_cutoff
+    eng.controls.smoothing_beta = cfg.output.beta
     return eng, osc
 
 
@@ -92,6 +95,10 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
     eng, osc = build_engine(cfg, input_spec, model, targets)
     if eng.runtime.provider_note and not quiet:
         print(f"livedance: {eng.runtime.provider_note}", file=sys.stderr)
+    if eng.controls.smoothing and not quiet:
+        print(f"livedance: One Euro smoothing adds up to {eng.smoothing_lag_ms():.0f} ms of "
+              f"lag on slow motion (min_cutoff {cfg.output.min_cutoff:g} Hz, beta "
+              f"{cfg.output.beta:g})", file=sys.stderr)
     settings, monitor = stage_settings(cfg)
     show = ShowControl(eng.controls, settings, seeds=list(eng.seeds),
                        max_stride=eng.runtime.config.n_pred, styles=eng.runtime.styles)

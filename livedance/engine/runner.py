@@ -25,9 +25,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from livedance.engine.core import BeatSync, MotionState, Pose, Reviver, pose_from_vector
+from livedance.engine.smoothing import PoseSmoother
 from livedance.engine.stride import OFFLINE_STRIDE, StrideTuner
 from livedance.features.extractor import FeatureExtractor
+from livedance.motion.kinematics import forward_kinematics
 from livedance.motion.leash import StageLeash
+from livedance.motion.rotations import matrix_to_euler, quaternion_to_matrix
 
 log = logging.getLogger(__name__)
 
@@ -43,6 +46,9 @@ class Controls:
     reseed: bool = False
     seed_name: str = ""
     style: str = ""  # dance style of a styled model ("" = as loaded)
+    smoothing: bool = False  # One Euro on the pose stream (engine/smoothing.py)
+    smoothing_min_cutoff: float = 1.0
+    smoothing_beta: float = 0.05
 
 
 @dataclass
@@ -118,6 +124,7 @@ class Engine:
         self._wake = threading.Event()
         self._stop = threading.Event()
         self._frozen: Pose | None = None
+        self._smoother: PoseSmoother | None = None
         self._want_euler = False
         self._event_sinks: list = []
 
@@ -247,8 +254,31 @@ class Engine:
         if off.any():
             pose.positions += off
             pose.trans += off
+        c = self.controls
+        if c.smoothing:
+            pose = self._smooth(pose)
+        elif self._smoother is not None:
+            self._smoother = None  # off: the next time it is on, it starts afresh
         self._frozen = pose
         return pose
+
+    def _smooth(self, pose: Pose) -> Pose:
+        c = self.controls
+        if self._smoother is None:
+            self._smoother = PoseSmoother(self.fps, c.smoothing_min_cutoff, c.smoothing_beta)
+        sm = self._smoother
+        sm.set(c.smoothing_min_cutoff, c.smoothing_beta)
+        trans, quats = sm(pose.trans, pose.quats)
+        rots = quaternion_to_matrix(quats)
+        pos, _ = forward_kinematics(rots[None], trans[None])
+        euler = matrix_to_euler(rots, "xyz") if pose.euler is not None else None
+        return Pose(pose.frame, pos[0].astype(np.float32), quats.astype(np.float32),
+                    trans.astype(np.float32), euler, pose.held)
+
+    def smoothing_lag_ms(self) -> float:
+        """The latency the smoothing adds at most (0 when off)."""
+        c = self.controls
+        return 1000.0 / (2 * np.pi * c.smoothing_min_cutoff) if c.smoothing else 0.0
 
     def _emit(self, pose: Pose) -> None:
         for out in self.outputs:
