@@ -729,7 +729,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="audio device name/index, a file, or the demo generator")
         p.add_argument("--model", metavar="MODEL.onnx", help="default: the shipped model")
         p.add_argument("--osc", action="append", metavar="HOST:PORT[/PROFILE]",
-                       help="OSC target (repeatable; profiles core, td, packed)")
+                       help="OSC target (repeatable; profiles core, td, packed, vmc)")
         p.add_argument("--stride", type=int, help="predicted frames kept per model step")
         p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
         p.add_argument("--no-window", action="store_true",

@@ -119,7 +119,7 @@ class OutputConfig:
 class OscConfig:
     targets: list[str] = _f(["127.0.0.1:9000"], "OSC targets as host:port[:profile]")
     profile: str = _f("core", "default profile for targets that name none",
-                      choices=("core", "td", "packed"))
+                      choices=("core", "td", "packed", "vmc"))
     control_port: int = _f(9001, "UDP port for /livedance/ctl/... messages; 0 = off",
                            range=(0, 65535))
     control_host: str = _f("127.0.0.1", "address the control port listens on (0.0.0.0 = "

@@ -21,8 +21,9 @@ class OscOutput:
 
     def __call__(self, pose: Pose, engine) -> None:  # noqa: ANN001 - Engine (circular)
         seconds = pose.frame / engine.fps
+        tracking = not (pose.held or engine.controls.freeze)  # VMC's tracking flag
         self.osc.send_pose(pose.frame, seconds, engine.beat_phase(), pose.positions, pose.quats,
-                           pose.trans, pose.euler)
+                           pose.trans, pose.euler, tracking)
         while engine.events:
             address, types, args = engine.events.popleft()
             self.osc.send_event(address, types, args)

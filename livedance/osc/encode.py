@@ -13,6 +13,14 @@ Profiles (docs/osc.md):
   world position in metres and local rotation as Euler degrees, rotate order xyz
   (extrinsic x, then y, then z), at most 40 messages per bundle.
 - packed: one bundle: /livedance/frame ,iff, /livedance/p1/pos 72f, /livedance/p1/rot 96f.
+- vmc: the VMC protocol's Performer messages (VirtualMotionCapture, EVMC4U, VMC4B,
+  VSeeFace, Warudo): /VMC/Ext/OK ,iiii (loaded, calibration state, calibration mode,
+  tracking: 0 while the show holds or is frozen), /VMC/Ext/T ,f (seconds),
+  /VMC/Ext/Root/Pos ,sfffffff ("root": the pelvis on the floor) and /VMC/Ext/Bone/Pos
+  ,sfffffff per Unity HumanBodyBones bone (VMC_BONES), local position and local rotation,
+  in Unity's left-handed frame: x mirrored, so an avatar facing +z keeps its left side
+  on its left (position (-x, y, z), quaternion (x, -y, -z, w), as UniVRM converts).
+  Two bundles a frame, each under 1472 bytes.
 """
 
 from __future__ import annotations
@@ -25,7 +33,24 @@ from livedance.motion.skeleton import SMPL_JOINT_NAMES
 
 MAX_DATAGRAM = 1472
 IMMEDIATE = b"\x00\x00\x00\x00\x00\x00\x00\x01"
-PROFILES = ("core", "td", "packed")
+PROFILES = ("core", "td", "packed", "vmc")
+
+# SMPL joint -> Unity HumanBodyBones name (VMC). SMPL's hand joints (the fingers' base)
+# have no single HumanBodyBones bone and are not sent. Both rest poses are T-poses with
+# world-aligned joint frames (VRM's normalized bones), so local rotations carry over.
+VMC_BONES = {
+    "pelvis": "Hips", "left_hip": "LeftUpperLeg", "right_hip": "RightUpperLeg",
+    "spine1": "Spine", "left_knee": "LeftLowerLeg", "right_knee": "RightLowerLeg",
+    "spine2": "Chest", "left_ankle": "LeftFoot", "right_ankle": "RightFoot",
+    "spine3": "UpperChest", "left_foot": "LeftToes", "right_foot": "RightToes",
+    "neck": "Neck", "left_collar": "LeftShoulder", "right_collar": "RightShoulder",
+    "head": "Head", "left_shoulder": "LeftUpperArm", "right_shoulder": "RightUpperArm",
+    "left_elbow": "LeftLowerArm", "right_elbow": "RightLowerArm", "left_wrist": "LeftHand",
+    "right_wrist": "RightHand",
+}
+# Right-handed (x left of a dancer facing +z) to Unity's left-handed frame: mirror x.
+VMC_POS_SIGN = np.array([-1.0, 1.0, 1.0], np.float32)
+VMC_QUAT_SIGN = np.array([1.0, -1.0, -1.0, 1.0], np.float32)
 
 TORSO = ("pelvis", "spine1", "spine2", "spine3", "neck", "head")
 ARMS = ("left_collar", "right_collar", "left_shoulder", "right_shoulder", "left_elbow",
@@ -57,21 +82,31 @@ def message(address: str, types: str, args: tuple = ()) -> bytes:
 class BundleTemplate:
     """A bundle of messages with float/int argument slots filled in place."""
 
-    def __init__(self, messages: list[tuple[str, str]]) -> None:
+    def __init__(self, messages: list[tuple]) -> None:
+        """`messages`: (address, types) or (address, types, strings): an "s" argument is
+        a constant (the next of `strings`), written once; i and f are slots."""
         parts = [b"#bundle\x00", IMMEDIATE]
         float_slots: list[int] = []
         int_slots: list[int] = []
         pos = 16
-        for address, types in messages:
+        for address, types, *rest in messages:
+            strings = list(rest[0]) if rest else []
             head = _pad(address.encode()) + _pad(("," + types).encode())
-            body = len(types) * 4
-            parts.append(struct.pack(">i", len(head) + body))
+            body = b""
+            slots = []
+            for t in types:
+                if t == "s":
+                    body += _pad(strings.pop(0).encode())
+                else:
+                    slots.append((t, len(body)))
+                    body += b"\x00" * 4
+            parts.append(struct.pack(">i", len(head) + len(body)))
             parts.append(head)
-            parts.append(b"\x00" * body)
+            parts.append(body)
             pos += 4 + len(head)
-            for k, t in enumerate(types):
-                (float_slots if t == "f" else int_slots).append((pos + 4 * k) // 4)
-            pos += body
+            for t, off in slots:
+                (float_slots if t == "f" else int_slots).append((pos + off) // 4)
+            pos += len(body)
         self.buf = bytearray(b"".join(parts))
         if len(self.buf) > MAX_DATAGRAM:
             raise ValueError(f"bundle of {len(self.buf)} bytes exceeds {MAX_DATAGRAM}")
@@ -125,16 +160,47 @@ class PoseEncoder:
                         msgs.append((f"{p}/{name}:{ch}", "f"))
                         gather.append(o_pos + 3 * j + c if c < 3 else o_eul + 3 * j + c - 3)
                 self._bundles.append((BundleTemplate(msgs), np.array(gather, np.intp)))
-        else:
+        elif profile == "packed":
             msgs = [frame, (f"{p}/pos", "f" * 72), (f"{p}/rot", "f" * 96)]
             gather = [0, 1] + list(range(o_pos, o_pos + 72)) + list(range(o_quat, o_quat + 96))
             self._bundles.append((BundleTemplate(msgs), np.array(gather, np.intp)))
+        else:
+            self._vmc_setup(idx)
         self._frame_int = np.zeros(1, dtype=np.int32)
         self.needs_euler = profile == "td"
 
+    def _vmc_setup(self, idx: dict[str, int]) -> None:
+        """VMC: flat = [seconds, root pos (3), root quat (4), then per bone local pos (3)
+        and quat (4)]; bundle 0 opens with OK and T and the root."""
+        from livedance.motion.skeleton import SMPL_SKELETON
+
+        names = list(VMC_BONES)
+        self._vmc_joints = np.array([idx[n] for n in names], np.intp)
+        offsets = SMPL_SKELETON.offsets[self._vmc_joints].astype(np.float32) * VMC_POS_SIGN
+        self._vmc = np.zeros(8 + 7 * len(names), np.float32)
+        self._vmc_bone = self._vmc[8:].reshape(len(names), 7)
+        self._vmc_bone[:, :3] = offsets  # bone positions: the rest offsets (Hips: per frame)
+        self._vmc[7] = 1.0  # root rotation: identity (the hips carry the turn)
+        self._vmc_ok = np.array([1, 3, 0, 1], np.int32)
+        bone = "/VMC/Ext/Bone/Pos"
+        half = (len(names) + 1) // 2
+        for b, chunk in enumerate((names[:half], names[half:])):
+            msgs, gather = [], []
+            if b == 0:
+                msgs += [("/VMC/Ext/OK", "iiii"), ("/VMC/Ext/T", "f"),
+                         ("/VMC/Ext/Root/Pos", "sfffffff", ("root",))]
+                gather += list(range(0, 8))
+            for n in chunk:
+                k = names.index(n)
+                msgs.append((bone, "sfffffff", (VMC_BONES[n],)))
+                gather += [8 + 7 * k + c for c in range(7)]
+            self._bundles.append((BundleTemplate(msgs), np.array(gather, np.intp)))
+
     def encode(self, frame: int, seconds: float, phase: float, positions: np.ndarray,
                quats: np.ndarray, trans: np.ndarray,
-               euler: np.ndarray | None = None) -> list[bytearray]:
+               euler: np.ndarray | None = None, tracking: bool = True) -> list[bytearray]:
+        if self.profile == "vmc":
+            return self._encode_vmc(seconds, positions, quats, tracking)
         f = self._flat
         f[0], f[1] = seconds, phase
         f[2:74] = positions.reshape(-1)
@@ -146,4 +212,18 @@ class PoseEncoder:
         out = []
         for tmpl, gather in self._bundles:
             out.append(tmpl.fill(f[gather], self._frame_int if len(tmpl.int_slots) else None))
+        return out
+
+    def _encode_vmc(self, seconds: float, positions: np.ndarray, quats: np.ndarray,
+                    tracking: bool) -> list[bytearray]:
+        v = self._vmc
+        v[0] = seconds
+        pelvis = positions[0]
+        v[1], v[2], v[3] = -pelvis[0], 0.0, pelvis[2]  # root: the pelvis on the floor
+        self._vmc_bone[:, 3:] = quats[self._vmc_joints] * VMC_QUAT_SIGN
+        self._vmc_bone[0, :3] = (0.0, pelvis[1], 0.0)  # hips above the root
+        self._vmc_ok[3] = 1 if tracking else 0
+        out = []
+        for n, (tmpl, gather) in enumerate(self._bundles):
+            out.append(tmpl.fill(v[gather], self._vmc_ok if n == 0 else None))
         return out

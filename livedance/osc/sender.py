@@ -106,13 +106,14 @@ class OscOut:
                             t.errors)
 
     def send_pose(self, frame: int, seconds: float, phase: float, positions: np.ndarray,
-                  quats: np.ndarray, trans: np.ndarray, euler: np.ndarray | None) -> None:
+                  quats: np.ndarray, trans: np.ndarray, euler: np.ndarray | None,
+                  tracking: bool = True) -> None:
         with self._lock:
             for tap in self.taps:
                 tap.pose(frame, seconds, phase, positions, quats, trans, euler)
             for profile, enc in self.encoders.items():
                 datagrams = enc.encode(frame, seconds, phase, positions, quats, trans,
-                                       euler if enc.needs_euler else None)
+                                       euler if enc.needs_euler else None, tracking)
                 for t in self.targets:
                     if t.profile == profile:
                         for d in datagrams:
