@@ -215,8 +215,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         print(json.dumps(res) if args.json else format_bench(res))
         return EXIT_OK
     if args.target == "engine":
-        from livedance.engine.bench import format_bench, run_bench
         from livedance.model.defaults import default_model_path
+        from livedance.show.bench import format_bench, run_bench
 
         cfg = load_cli_config(args)
         stride = cfg.model.stride if args.stride is None else args.stride
@@ -309,8 +309,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     if args.paper_loop:
         motion, how = _render_paper_loop(args, model, seed)
     else:  # the live engine's own path, offline: what the show plays
-        from livedance.engine.app import build_engine
         from livedance.engine.offline import play
+        from livedance.show import build_engine
 
         if args.stride:
             conf.model.stride = args.stride
@@ -438,7 +438,7 @@ def cmd_pairs(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from livedance.engine.app import run_show
+    from livedance.show import run_show
 
     flags = []
     if args.stride:
@@ -473,7 +473,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from livedance.record.replay import run_replay
+    from livedance.show import run_replay
 
     cfg = load_cli_config(args)
     window = False if args.no_window else None

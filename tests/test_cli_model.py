@@ -52,8 +52,8 @@ def test_render_plays_what_the_live_engine_plays(trained, tmp_path):
     """`render` and the live engine running the same file as fast as possible produce the
     same motion (beat sync, stride, crossfades, leash and all)."""
     from livedance.config import Config
-    from livedance.engine.app import build_engine
     from livedance.engine.offline import play
+    from livedance.show import build_engine
 
     music = tmp_path / "m.wav"
     sf.write(music, DemoTrack("funk", seed=4, bpm=104).render(6.0)[0], 48000)

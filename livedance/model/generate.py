@@ -9,9 +9,9 @@ import numpy as np
 
 from livedance.errors import InputError
 from livedance.model.runtime import FactRuntime
+from livedance.model.window import audio_window
 from livedance.motion.skeleton import SMPL_SKELETON
 from livedance.motion.vector import from_motion_vector, to_motion_vector
-from livedance.train.data import audio_window
 
 
 def neutral_seed(frames: int) -> np.ndarray:

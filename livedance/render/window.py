@@ -211,12 +211,20 @@ class StageWindow:
             self.set_fullscreen(not self.fullscreen)
 
     def _act(self, name: str) -> None:
-        if self.show is not None:
+        if self.show is not None:  # validated and logged like OSC and MIDI
             self.show.action(name)
-        else:
-            from livedance.control.params import ShowControl
+            return
+        # No show (a bare window): only the stage's own choices cycle.
+        from livedance.render.camera import PRESETS
+        from livedance.render.themes import THEMES
 
-            ShowControl(None, self.settings).action(name)
+        s = self.settings
+        if name in ("next_camera", "next_theme"):
+            attr, options = ("camera", list(PRESETS)) if name == "next_camera" else \
+                ("theme", list(THEMES))
+            cur = getattr(s, attr)
+            setattr(s, attr, options[(options.index(cur) + 1) % len(options)]
+                    if cur in options else options[0])
 
     def save(self) -> None:
         from livedance.render.state import save_state

@@ -26,6 +26,7 @@ import numpy as np
 from livedance.errors import InputError
 from livedance.features.extractor import extract_features
 from livedance.model.config import FactConfig
+from livedance.model.window import audio_window
 from livedance.motion.motion import SmplMotion
 
 log = logging.getLogger(__name__)
@@ -159,24 +160,6 @@ def _make_pair(name: str, motion: SmplMotion, audio: Path, cfg: FactConfig,
     offset = int(round(offset_s * cfg.fps))
     n = min(len(motion), len(feats) - offset)
     return Pair(name, motion.vector()[:n].astype(np.float32), feats[:offset + n], offset)
-
-
-def audio_window(features: np.ndarray, current: int, cfg: FactConfig,
-                 alignment: str | None = None) -> np.ndarray:
-    """The music window for predicting frame `current + 1`, edge-padded.
-
-    causal: the audio_frames frames ending at `current` (what a live show has).
-    paper: frames current+1-A/2 .. current+A/2 (A = audio_frames), as in the reference
-    code, whose music window starts where the motion window starts: 2 s of future audio
-    at the paper's sizes (offline only).
-    """
-    a = cfg.audio_frames
-    if (alignment or cfg.alignment) == "causal":
-        start = current - a + 1
-    else:
-        start = current + 1 - a // 2
-    idx = np.clip(np.arange(start, start + a), 0, len(features) - 1)
-    return features[idx]
 
 
 class WindowSampler:

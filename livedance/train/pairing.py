@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from livedance.eval.metrics import beat_align, motion_beats
+from livedance.motion.kinematic import beat_align, motion_beats
 from livedance.motion.motion import SmplMotion
 
 log = logging.getLogger(__name__)

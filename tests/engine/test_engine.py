@@ -7,13 +7,13 @@ from udp_peer import UdpPeer
 
 from livedance.audio.demo import DemoSource
 from livedance.engine.core import MotionState
-from livedance.engine.outputs import OscOutput
 from livedance.engine.runner import Engine
 from livedance.model.config import load_model_config
 from livedance.model.defaults import load_seed
 from livedance.model.export import export_onnx, identity_norm
 from livedance.model.fact import FACT
 from livedance.model.runtime import FactRuntime
+from livedance.osc.output import OscOutput
 from livedance.osc.sender import OscOut, parse_target
 
 
@@ -125,7 +125,7 @@ def test_demo_path_needs_no_portaudio_or_display(tiny_model):
     code = (
         "import sys, json\n"
         "from livedance.config import Config\n"
-        "from livedance.engine.app import build_engine\n"
+        "from livedance.show import build_engine\n"
         f"eng, osc = build_engine(Config(), 'demo', {str(tiny_model)!r}, ['127.0.0.1:9479'])\n"
         "eng.run(duration=1.0)\n"
         "print(json.dumps({m: m in sys.modules for m in "
@@ -265,8 +265,8 @@ def test_reseed_stands_and_faces_where_the_dancer_is():
 def test_unknown_style_is_a_clear_error_at_start_and_a_style_switch_changes_the_dance(
         tmp_path):
     from livedance.config import Config
-    from livedance.engine.app import build_engine
     from livedance.errors import ConfigError
+    from livedance.show import build_engine
 
     cfg = load_model_config("tiny")
     cfg = type(cfg).from_dict(dict(cfg.to_dict(), styles=["modern", "salsa"]))

@@ -11,7 +11,7 @@ from livedance.model.config import FactConfig, load_model_config, preset_names
 from livedance.model.export import export_onnx
 from livedance.model.fact import FACT, FactIO
 from livedance.model.runtime import FactRuntime
-from livedance.train.data import audio_window
+from livedance.model.window import audio_window
 
 RNG = np.random.default_rng(0)
 

@@ -111,10 +111,10 @@ def _measure(model, seconds, stride, onsets, rx, clicks, every, click, rng, thre
     import jack
 
     from livedance.audio.device import DeviceSource
-    from livedance.engine.outputs import OscOutput
     from livedance.engine.runner import Engine
     from livedance.model.defaults import load_seed
     from livedance.model.runtime import FactRuntime
+    from livedance.osc.output import OscOutput
     from livedance.osc.sender import OscOut, parse_target
 
     sr = 48000

@@ -3,9 +3,9 @@ import time
 
 import pytest
 
+from livedance.control.osc_in import ControlServer
 from livedance.engine.runner import Controls
 from livedance.errors import LivedanceError
-from livedance.osc.control import ControlServer
 
 
 def oscsend(port, *args):

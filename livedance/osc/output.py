@@ -1,4 +1,5 @@
-"""Outputs fed by the engine's tick: OSC (pose stream, events, 1 Hz status)."""
+"""The engine's OSC output: fed by its tick (pose stream), its audio thread (events, as
+they are found) and a 1 Hz status."""
 
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ class OscOutput:
         """Called by the audio thread for beats, onsets and levels as they are found."""
         self.osc.send_event(address, types, args)
 
-    def __call__(self, pose: Pose, engine) -> None:  # noqa: ANN001 - Engine (circular)
+    def __call__(self, pose: Pose, engine) -> None:  # noqa: ANN001 - an Engine
         seconds = pose.frame / engine.fps
         tracking = not (pose.held or engine.controls.freeze)  # VMC's tracking flag
         self.osc.send_pose(pose.frame, seconds, engine.beat_phase(), pose.positions, pose.quats,

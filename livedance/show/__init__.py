@@ -1,4 +1,6 @@
-"""Assemble and run a show from a config: `livedance run` and `livedance demo`."""
+"""The show harness: assemble and run a show from a config (`livedance run`, `livedance
+demo`) and replay a recorded take (`livedance replay`), composing the engine with its
+outputs (OSC, window, recorder) and controls (OSC in, MIDI)."""
 
 from __future__ import annotations
 
@@ -18,10 +20,10 @@ log = logging.getLogger(__name__)
 def build_engine(cfg: Config, input_spec: str, model: str | None, targets: list[str],
                  realtime: bool = True, seed: np.ndarray | None = None):
     from livedance.audio.select import open_source
-    from livedance.engine.outputs import OscOutput
     from livedance.engine.runner import Engine
     from livedance.model.defaults import DEFAULT_SEED, default_model_path, load_seed, seed_names
     from livedance.model.runtime import FactRuntime
+    from livedance.osc.output import OscOutput
     from livedance.osc.sender import OscOut, parse_target
 
     rt = FactRuntime(model or cfg.model.path or default_model_path(), cfg.model.provider,
@@ -88,8 +90,8 @@ def open_window(cfg: Config, settings, monitor: str, show):  # noqa: ANN001
 
 def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str],
              duration: float | None, quiet: bool = False, window: bool | None = None) -> dict:
+    from livedance.control.osc_in import ControlServer
     from livedance.control.params import ShowControl
-    from livedance.osc.control import ControlServer
 
     want_window = cfg.render.window if window is None else window
     eng, osc = build_engine(cfg, input_spec, model, targets)
@@ -235,3 +237,49 @@ def _status_line(eng, stop: threading.Event) -> None:  # noqa: ANN001
                 + (f" | {src.message}" if src.lost else ""))
         print(("\r" + line) if tty else line, end="" if tty else "\n", file=sys.stderr,
               flush=True)
+
+
+def run_replay(cfg, path, targets: list[str], loop: bool = False,  # noqa: ANN001
+               t_from: float | None = None, t_to: float | None = None,
+               window: bool | None = None, quiet: bool = False) -> dict:
+    """`livedance replay`: open the take, send it over OSC and to the window (where a
+    display exists), stop on Ctrl-C/SIGTERM, the window closing, or the end."""
+    import signal
+
+    from livedance.osc.sender import OscOut, parse_target
+    from livedance.record.replay import replay
+    from livedance.record.session import open_session
+
+    session = open_session(path)
+    note = session.describe_damage()
+    if note and not quiet:
+        import sys
+
+        print(f"livedance replay: {note}", file=sys.stderr)
+    osc = OscOut([parse_target(t, cfg.osc.profile) for t in targets])
+    want = cfg.render.window if window is None else window
+    settings, monitor = stage_settings(cfg)
+    win = open_window(cfg, settings, monitor, None) if want else None
+    stop = threading.Event()
+    old = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT,
+                                                                   signal.SIGTERM)}
+
+    from livedance.render.window import PoseSlot
+
+    slot = PoseSlot() if win is not None else None
+    result: dict = {"frames": 0}
+    try:
+        def work() -> None:
+            result["frames"] = replay(session, osc, slot, loop, t_from, t_to, stop)
+
+        if win is None:
+            work()
+        else:
+            with_window(win, slot, stop, work, name="livedance-replay")
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        osc.close()
+    result.update(take=str(session.path), poses=len(session.poses),
+                  duration_s=session.duration, damage=note)
+    return result
