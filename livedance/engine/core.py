@@ -91,8 +91,12 @@ class MotionState:
             self.reseed()
             self.c = audio_frame  # the seed stands for "now"; the next hop tries again
             return
+        if self.cfg.frames_per_token > 1:  # tokens of several frames: smooth the seams
+            pred = smooth_frames(pred, self.history[-1])
         trans, rots = from_motion_vector(pred)
         pred = to_motion_vector(trans, rots).astype(np.float32)
+        if self.cfg.canonical:
+            pred = continue_from(pred, self.history)
         overlap = min(len(self.tentative), self.n)
         if overlap:  # crossfade: frames already forecast move gradually to the new ones
             w = (np.arange(1, overlap + 1) / (overlap + 1))[:, None].astype(np.float32)
@@ -155,24 +159,50 @@ class MotionState:
         return last, True
 
 
+def smooth_frames(pred: np.ndarray, last: np.ndarray) -> np.ndarray:
+    """A [1, 2, 1] / 4 filter along time over the forecast (the committed frame before it
+    and the forecast's end held at the edges): a model that predicts two frames per token
+    puts a small seam between its tokens, which would otherwise show as a 30 Hz tremble."""
+    x = np.concatenate([last[None], pred, pred[-1:]])
+    return (0.25 * x[:-2] + 0.5 * x[1:-1] + 0.25 * x[2:]).astype(np.float32)
+
+
 def heading(vec: np.ndarray) -> float:
     """Yaw (radians about +y) of the pelvis's facing in a motion vector."""
     return float(np.arctan2(vec[5], vec[11]))  # root rotation column 2: x and z
 
 
+def _place(x: np.ndarray, k: int, xz: np.ndarray, yaw: float) -> np.ndarray:
+    """`x` (T, 219) moved and turned about y so frame k stands at `xz` facing `yaw` (feet
+    stay on the floor: y unchanged)."""
+    turn = yaw - heading(x[k])
+    c, s = np.cos(turn), np.sin(turn)
+    rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]], np.float32)
+    out = x.copy()
+    rel = x[:, [0, 2]] - x[k, [0, 2]]
+    out[:, 0] = rot[0, 0] * rel[:, 0] + rot[0, 2] * rel[:, 1] + xz[0]
+    out[:, 2] = rot[2, 0] * rel[:, 0] + rot[2, 2] * rel[:, 1] + xz[1]
+    out[:, 3:12] = (rot @ x[:, 3:12].reshape(-1, 3, 3)).reshape(-1, 9)
+    return out
+
+
 def align_to(seed: np.ndarray, here: np.ndarray) -> np.ndarray:
     """`seed` (T, 219) moved and turned about y so its last frame stands where the motion
-    vector `here` stands and faces where it faces (feet stay on the floor: y unchanged)."""
-    yaw = heading(here) - heading(seed[-1])
-    c, s = np.cos(yaw), np.sin(yaw)
-    rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]], np.float32)
-    out = seed.copy()
-    xz = seed[:, [0, 2]] - seed[-1, [0, 2]]
-    out[:, 0] = rot[0, 0] * xz[:, 0] + rot[0, 2] * xz[:, 1] + here[0]
-    out[:, 2] = rot[2, 0] * xz[:, 0] + rot[2, 2] * xz[:, 1] + here[2]
-    root = rot @ seed[:, 3:12].reshape(-1, 3, 3)
-    out[:, 3:12] = root.reshape(-1, 9)
-    return out
+    vector `here` stands and faces where it faces."""
+    return _place(seed, -1, here[[0, 2]], heading(here))
+
+
+def continue_from(pred: np.ndarray, history: np.ndarray) -> np.ndarray:
+    """A canonical model's forecast placed so its first frame continues the committed
+    motion: where the last two frames' root velocity and turn rate lead. A translation-
+    and heading-invariant model says how the dancer moves, not where it stands; its first
+    frame lands a few cm off (7.7 cm on held-out windows where real motion moves 1.8),
+    and those offsets, repeated every step, add up to a glide across the floor."""
+    last, prev = history[-1], history[-2]
+    xz = 2.0 * last[[0, 2]] - prev[[0, 2]]
+    d = heading(last) - heading(prev)
+    d = (d + np.pi) % (2 * np.pi) - np.pi
+    return _place(pred, 0, xz, heading(last) + d)
 
 
 class Reviver:
