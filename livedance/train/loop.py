@@ -113,12 +113,14 @@ def normalization(sampler: WindowSampler, cfg: FactConfig, n: int = 4000) -> dic
     mt = torch.from_numpy(m[:, :cfg.motion_frames + cfg.n_pred])
     if cfg.canonical:  # the frame of the window's last input frame, targets included
         mt = change_frame(mt, *heading_frame(mt[:, :cfg.motion_frames]))
+    vel = torch.diff(mt, dim=1).reshape(-1, cfg.motion_dim).numpy()
     mt = mt.reshape(-1, cfg.motion_dim).numpy()
     at = a[:, 0].reshape(-1, cfg.audio_dim)
     return {"motion_mean": mt.mean(0).astype(np.float32),
             "motion_std": np.maximum(mt.std(0), 1e-3).astype(np.float32),
             "audio_mean": at.mean(0).astype(np.float32),
-            "audio_std": np.maximum(at.std(0), 1e-3).astype(np.float32)}
+            "audio_std": np.maximum(at.std(0), 1e-3).astype(np.float32),
+            "velocity_std": np.maximum(vel.std(0), 1e-4).astype(np.float32)}
 
 
 def project_rotations(x: torch.Tensor) -> torch.Tensor:
@@ -160,7 +162,11 @@ def clip_loss(io: FactIO, m: torch.Tensor, a: torch.Tensor, st: torch.Tensor | N
         last = io.targets(win[:, -1:], fr)  # the clean last input frame
         dv = torch.diff(torch.cat([last, out], 1), dim=1) - torch.diff(torch.cat([last, y], 1),
                                                                          dim=1)
-        loss = loss + velocity_weight * torch.mean(dv ** 2) * n  # per-frame diffs are small
+        # In units of the data's own frame-to-frame spread: per-frame differences are
+        # ~100x smaller than poses, so a term in pose units would weigh nothing.
+        if hasattr(io, "velocity_std"):
+            dv = dv * (io.motion_std / io.velocity_std)
+        loss = loss + velocity_weight * torch.mean(dv ** 2)
     return loss
 
 
@@ -203,6 +209,8 @@ def train(data: str | Path, cfg: FactConfig, out: str | Path, opts: TrainOptions
                             + (ck["step"] if ck else 0), max_rollout=opts.rollout,
                             stride=stride)
     norm = ck["norm"] if ck else normalization(sampler, cfg)
+    if "velocity_std" not in norm:  # a run begun before the velocity term was scaled
+        norm = dict(norm, velocity_std=normalization(sampler, cfg)["velocity_std"])
     if main:
         out.mkdir(parents=True, exist_ok=True)
         (out / "config.toml").write_text(_config_toml(cfg))
