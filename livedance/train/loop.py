@@ -164,8 +164,9 @@ def clip_loss(io: FactIO, m: torch.Tensor, a: torch.Tensor, st: torch.Tensor | N
                                                                          dim=1)
         # In units of the data's own frame-to-frame spread: per-frame differences are
         # ~100x smaller than poses, so a term in pose units would weigh nothing.
-        if hasattr(io, "velocity_std"):
-            dv = dv * (io.motion_std / io.velocity_std)
+        if hasattr(io, "velocity_std"):  # dims that barely move weigh like the median one
+            vs = torch.maximum(io.velocity_std, io.velocity_std.median())
+            dv = dv * (io.motion_std / vs)
         loss = loss + velocity_weight * torch.mean(dv ** 2)
     return loss
 
