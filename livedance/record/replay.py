@@ -49,4 +49,6 @@ def replay(session: Session, osc, slot=None, loop: bool = False,  # noqa: ANN001
             sent += 1
         if not loop:
             break
+        if len(idx) < 2:  # nothing to pace a loop by: one frame would loop at full speed
+            stop.wait(1.0 / session.fps)
     return sent

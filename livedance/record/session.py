@@ -26,6 +26,7 @@ class Session:
     controls: list[dict] = field(default_factory=list)
     features: list[tuple[int, np.ndarray]] = field(default_factory=list)
     damage: Damage | None = None
+    skipped: dict[str, int] = field(default_factory=dict)  # records left out, by kind
 
     @property
     def fps(self) -> float:
@@ -72,6 +73,24 @@ def resolve_take(path: str | Path) -> Path:
     return takes[-1]
 
 
+def _event(rec) -> tuple | None:  # noqa: ANN001
+    """(address, types, args) of a recorded event, or None if it is not one (a wrong
+    type or a missing field: the take is damaged there, the rest still replays)."""
+    if not isinstance(rec, dict):
+        return None
+    a, ty, v = rec.get("a"), rec.get("ty"), rec.get("v")
+    if not (isinstance(a, str) and isinstance(ty, str) and isinstance(v, list)
+            and len(ty) == len(v) and set(ty) <= set("ifs")):
+        return None
+    for t, x in zip(ty, v, strict=True):
+        ok = isinstance(x, str) if t == "s" else (isinstance(x, (int, float)) and
+                                                  not isinstance(x, bool) and
+                                                  np.isfinite(x))
+        if not ok:
+            return None
+    return a, ty, tuple(v)
+
+
 def open_session(path: str | Path) -> Session:
     take = resolve_take(path)
     meta: dict = {}
@@ -87,17 +106,29 @@ def open_session(path: str | Path) -> Session:
                          "(1); upgrade livedance")
     s = Session(take, meta)
     reader = StreamReader(take / "stream.ldr")
+    skipped = {"non-finite poses": 0, "malformed events": 0}
     for kind, rec in reader:
         if kind == POSE:
+            if not all(np.isfinite(a).all() for a in (rec.positions, rec.quats, rec.trans)):
+                skipped["non-finite poses"] += 1  # never sent on, never written to a BVH
+                continue
             s.poses.append(rec)
             s.events.append([])
         elif kind == EVENT:
-            ev = (rec["a"], rec["ty"], tuple(rec["v"]))
+            ev = _event(rec)
+            if ev is None:
+                skipped["malformed events"] += 1
+                continue
             (s.events[-1] if s.events else s.pre_events).append(ev)
         elif kind == CONTROL:
-            s.controls.append(rec)
+            if isinstance(rec, dict):
+                s.controls.append(rec)
         elif kind == FEATURES:
             s.features.append(rec)
+    for what, n in skipped.items():
+        if n:
+            log.warning("%s: skipped %d %s", take, n, what)
+    s.skipped = {k: v for k, v in skipped.items() if v}
     s.damage = reader.damage
     if s.damage is not None:
         log.warning("%s", s.describe_damage())

@@ -308,3 +308,51 @@ def test_a_flurry_of_record_toggles_makes_one_take_and_the_model_is_stored_once(
 
 
 MIN_TAKE_WAIT = 1.2
+
+
+def test_a_take_with_nan_poses_and_malformed_events_replays_what_is_sound(tmp_path):
+    import threading
+
+    from livedance.record.recorder import Recorder
+    from livedance.record.replay import replay
+
+    rec = Recorder(tmp_path / "rec", 48000, 60)
+    rec.start()
+    pos = np.zeros((24, 3), np.float32)
+    quat = np.tile(np.array([0, 0, 0, 1], np.float32), (24, 1))
+    for f in range(8):
+        p = pos + f * 0.01
+        if f in (3, 5):
+            p = p * np.nan
+        rec.pose(f, f / 60, 0.0, p, quat, np.zeros(3, np.float32), None)
+        rec.event("/livedance/beat", "if", (f, 120.0))
+        rec.event("/livedance/beat", "if", ("x", 120.0))  # wrong type
+        rec.event("/livedance/onset", "ff", (1.0,))  # too few values
+        time.sleep(0.05)
+    time.sleep(1.0)
+    rec.close()
+    s = open_session(tmp_path / "rec" / "take-001")
+    assert len(s.poses) == 6 and s.skipped == {"non-finite poses": 2,
+                                                "malformed events": 16}
+    assert all(np.isfinite(p.positions).all() for p in s.poses)
+    out = tmp_path / "take.bvh"
+    proc = livedance("export-motion", tmp_path / "rec" / "take-001", "--out", out)
+    assert proc.wait(60) == 0
+    assert "nan" not in out.read_text().lower()
+
+    class Counter:
+        sent = 0
+
+        def send_pose(self, *a):
+            self.sent += 1
+
+        def send_event(self, *a):
+            pass
+
+    one = open_session(tmp_path / "rec" / "take-001")
+    one.poses, one.events = one.poses[:1], one.events[:1]
+    stop = threading.Event()
+    threading.Timer(1.0, stop.set).start()
+    c = Counter()
+    replay(one, c, loop=True, stop=stop)
+    assert c.sent <= 2 * 60  # paced at the take's frame rate, not a busy loop
