@@ -213,7 +213,7 @@ class Reviver:
     second, at once. The engine re-seeds with a crossfade from the next named seed and
     counts it."""
 
-    def __init__(self, fps: float, floor: float = 0.3, bars: float = 2.0,
+    def __init__(self, fps: float, floor: float = 0.35, bars: float = 2.0,
                  ceiling: float = 4.0, height: tuple[float, float] = (0.25, 1.6)) -> None:
         self.fps, self.floor, self.bars = fps, floor, bars
         self.ceiling, self.height = ceiling, height
@@ -228,7 +228,10 @@ class Reviver:
         """After a model step that committed `frames` frames at `speed` (m/s)."""
         if self.floor <= 0:
             return
-        self.low_frames = self.low_frames + frames if speed < self.floor else 0.0
+        # Leaky: a moment above the floor takes a moment off, it does not restart the
+        # count (a dancer hovering just around the floor would otherwise never count).
+        self.low_frames = self.low_frames + frames if speed < self.floor else \
+            max(0.0, self.low_frames - 2 * frames)
         bar = 4 * 60.0 * self.fps / (bpm if bpm > 0 else 120.0)
         if self.low_frames >= self.bars * bar:
             self.due = True
