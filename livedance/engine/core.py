@@ -113,6 +113,9 @@ class MotionState:
     def _track_speed(self, k: int) -> None:
         trans, rots = from_motion_vector(self.history[-k - 1:], project=False)
         pos, _ = forward_kinematics(rots, trans)
+        # The root's drift across the floor is not dancing (and the stage leash hides it):
+        # the guard measures the body's own motion, the horizontal root path left out.
+        pos[:, :, [0, 2]] -= pos[:, :1, [0, 2]]
         v = float(np.linalg.norm(np.diff(pos, axis=0), axis=-1).mean()) * self.cfg.fps
         a = min(1.0, k / 30.0)  # about half a second of smoothing whatever the stride
         self.speed += (v - self.speed) * a
@@ -213,7 +216,7 @@ class Reviver:
     second, at once. The engine re-seeds with a crossfade from the next named seed and
     counts it."""
 
-    def __init__(self, fps: float, floor: float = 0.35, bars: float = 2.0,
+    def __init__(self, fps: float, floor: float = 0.25, bars: float = 2.0,
                  ceiling: float = 4.0, height: tuple[float, float] = (0.25, 1.6)) -> None:
         self.fps, self.floor, self.bars = fps, floor, bars
         self.ceiling, self.height = ceiling, height
