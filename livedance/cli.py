@@ -255,14 +255,16 @@ def cmd_train(args: argparse.Namespace) -> int:
     from livedance.model.config import load_model_config
     from livedance.train.loop import TrainOptions, train
 
-    cfg = load_model_config(args.config)
+    if not args.config and not args.init and not args.resume:
+        raise UsageError("train: give --config (a new model) or --init (fine-tune one)")
+    cfg = load_model_config(args.config) if args.config else None
     opts = TrainOptions(steps=args.steps, batch_size=args.batch_size, lr=args.lr,
                         seed=args.seed, device=args.device, val_every=args.val_every,
                         ckpt_every=args.val_every, resume=args.resume,
                         max_minutes=args.max_minutes, noise=args.noise,
                         rollout=args.rollout, rollout_stride=args.rollout_stride,
                         velocity_weight=args.velocity_weight,
-                        snapshot_every=args.snapshot_every)
+                        snapshot_every=args.snapshot_every, init=args.init or "")
     res = train(args.data, cfg, args.out, opts, quiet=args.quiet)
     print(f"trained {res['steps']} steps on {res['train_pairs']} pairs "
           f"({res['val_pairs']} validation); best validation loss {res['best_val']:.4f}; "
@@ -615,8 +617,11 @@ def build_parser() -> argparse.ArgumentParser:
                                    "(.flac/.ogg/.mp3) music. Multi-GPU: torchrun "
                                    "--nproc_per_node N -m livedance train ...")
     p.add_argument("--data", required=True, metavar="DIR")
-    p.add_argument("--config", required=True, metavar="PRESET|FILE",
+    p.add_argument("--config", metavar="PRESET|FILE",
                    help="model preset name (live, paper, tiny) or configs/model/X.toml")
+    p.add_argument("--init", metavar="MODEL",
+                   help="fine-tune: start from this fp32 .onnx model (its architecture and "
+                        "normalisation) or a run's .pt checkpoint, instead of --config")
     p.add_argument("--out", required=True, metavar="RUN", help="run folder")
     p.add_argument("--steps", type=int, default=20000)
     p.add_argument("--batch-size", type=int, default=32)

@@ -4,17 +4,24 @@ Two parts, both fed by onset functions of the spectral front end:
 
 - Tempo: every `TEMPO_EVERY` frames, the autocorrelation of the last 5 s of the full-band
   onset function is scored at each candidate tempo in the dance range, counting the beat
-  lag and its 2- and 4-beat multiples (4/4 metre: a 2/3-tempo or off-beat period scores
-  low at those multiples) under a broad log-tempo prior centred on 120 BPM. The reported
-  tempo is smoothed; a different tempo replaces it only after it has won consistently
-  for `RELOCK_S` seconds (a tempo change or a new track), which also resets the phase.
-- Phase: a beat clock advances by 1/period each frame. The beat-weighted onset function
-  (kick band plus half the full band, so the kick on the beat outweighs hats and bass on
-  the off-beat) is accumulated into a histogram over the clock's phase. The histogram
-  ages only as fast as new onset energy arrives, so in a breakdown with no kick it keeps
-  its shape and the grid runs on. Beats are placed at the histogram's peak, moved earlier
-  by the analysis window's delay, and fire when the clock crosses them; the next beat
-  time is predicted from the clock (the engine anticipates it).
+  lag, its 2- and 4-beat multiples (4/4 metre: a 2/3-tempo or off-beat period scores low
+  there) and its subdivision (binary, or ternary for a triplet/swing feel, at a discount:
+  a 3+3+2 syncopation must not pass for triplets of a 4/3 tempo) under a broad log-tempo
+  prior centred on 120 BPM. The estimates feed a causal Viterbi over tempo: a tempo's
+  path may drift a little per estimate (a ramp) or jump anywhere at a cost, and the
+  reported tempo changes level only once its path has trailed the best one by a margin.
+  A song whose evidence wavers between 88, 118 and 176 BPM from bar to bar so holds one
+  level; a cut to a new track, whose old tempo's evidence is gone, re-locks in seconds.
+  A re-lock resets the phase.
+- Phase: a beat clock advances by 1/period each frame. The kick-band and snare-band onset
+  functions are each accumulated into a histogram over the clock's phase; the beat-phase
+  histogram combines them, each band weighed by how clearly it accents one phase (in one
+  song the kick marks the beat while the snare plays the off-beat, in another the kick
+  pumps every half beat and the backbeat decides). The histograms age only as fast as new
+  onset energy arrives, so in a breakdown with no kick they keep their shape and the grid
+  runs on. Beats are placed at the peak, moved earlier by the analysis window's delay, and
+  fire when the clock crosses them; the next beat time is predicted from the clock (the
+  engine anticipates it).
 """
 
 from __future__ import annotations
@@ -25,8 +32,14 @@ import numpy as np
 
 TEMPO_EVERY = 10  # frames between tempo estimates
 ACF_SECONDS = 5.0
-RELOCK_S = 1.0
-RELOCK_WINDOW_S = 3.0
+JUMP_COST = 6.0  # tempo path: evidence (in best-estimate units) a change of level needs
+SWITCH_MARGIN = 3.0  # ... and by how much the current tempo's path must trail the best
+DRIFT_BINS = 4  # tempo path: bins a tempo may drift per estimate (1 BPM)
+DRIFT_COST = 0.05
+SUB_WEIGHT = 0.5
+SETTLE_S = 8.0  # after the first lock the best path's tempo is followed freely this long
+TERNARY = 0.5  # a ternary subdivision counts this much of a binary one
+BAND_WEIGHTS = np.array([0.2, 1.0])  # kick, snare: priors on the phase evidence
 PHASE_BINS = 64
 PRIOR_CENTRE_BPM = 120.0
 PRIOR_OCTAVES = 0.9  # width (std) of the log2-tempo prior
@@ -61,6 +74,7 @@ class BeatTracker:
         self.n_hist = int(ACF_SECONDS * fps)
         self._env = np.zeros(self.n_hist)  # full-band onset, newest last
         self._benv = np.zeros(self.n_hist)  # beat-weighted onset (normalised)
+        self._bands = np.zeros((2, self.n_hist))  # kick and snare bands (normalised)
         self._level_mid = 1e-6
         self._level_low = 1e-6
         self._level_full = 1e-6
@@ -70,10 +84,11 @@ class BeatTracker:
         self.bpms = np.arange(tempo_min, tempo_max + 1e-9, 0.25)
         self._prior = np.exp(-0.5 * (np.log2(self.bpms / PRIOR_CENTRE_BPM) / PRIOR_OCTAVES) ** 2)
         self.bpm = 0.0
-        self._candidate = 0.0
-        self._candidate_count = 0
+        self._path = np.zeros_like(self.bpms)  # causal Viterbi scores over tempo
+        self._first_lock = 0  # frame of the first tempo lock
         self._salience = 0.0
-        self._hist = np.zeros(PHASE_BINS)
+        self._hist = np.zeros(PHASE_BINS)  # beat-phase evidence, the bands combined
+        self._hband = np.zeros((2, PHASE_BINS))  # per band: kick, snare
         self._clock = 0.0  # beat clock (beats)
         self._theta = 0.0  # smoothed beat position within the clock's cycle
         self._rate = 0.0  # PLL correction of the clock rate (fraction of the tempo)
@@ -106,11 +121,18 @@ class BeatTracker:
         score = np.zeros_like(self.bpms)
         used = np.zeros_like(self.bpms)
         grid = np.arange(n * up)
+        # The beat lag, 2- and 4-beat multiples (4/4 metre: a 2/3-tempo or off-beat period
+        # scores low there) and the beat's subdivision, binary or ternary (a syncopated
+        # figure such as 3+3+2 sixteenths repeats at a lag whose halves land nowhere).
         for mult, weight in ((1, 1.0), (2, 0.5), (4, 0.5)):
             lag = lags * mult
             ok = lag < (n - 1) * up
             score[ok] += weight * np.interp(lag[ok], grid, acf)
             used[ok] += weight
+        sub = np.maximum(np.interp(lags / 2, grid, acf),
+                         TERNARY * np.interp(lags / 3, grid, acf))
+        score += SUB_WEIGHT * sub
+        used += SUB_WEIGHT
         # Average over the multiples that fit the window, so short windows do not
         # favour fast tempi (whose multiples all fit).
         return np.maximum(score / np.maximum(used, 1e-9), 0.0) * self._prior
@@ -120,64 +142,86 @@ class BeatTracker:
         if recent.mean() < 0.02:  # near silence or a breakdown: keep the tempo we have
             return
         scores = self._tempo_scores()
-        est, best = self._best(scores)
-        if best <= 0:
+        top = float(scores.max())
+        if top <= 0:
             return
-        self._salience = float(np.clip(best / (np.mean(scores) + 1e-9) / 4.0, 0.0, 1.0))
+        self._salience = float(np.clip(top / (np.mean(scores) + 1e-9) / 4.0, 0.0, 1.0))
+        self._path_step(scores / top)
+        k = int(np.argmax(self._path))
+        est = self._refine(self._path, k)
         if not self.bpm:
             if self._frame >= 2 * self.fps:
                 self._set_tempo(est)
+                self._first_lock = self._frame
             return
         if abs(np.log(est / self.bpm)) < 0.04:
             self.bpm += 0.15 * (est - self.bpm)
-            self._candidate_count = 0
             return
-        # A different tempo: judged on the recent past only, so a new track or a tempo
-        # change wins as soon as it has played for a short while.
-        short = self._tempo_scores(RELOCK_WINDOW_S)
-        est, best = self._best(short)
-        if abs(np.log(est / self.bpm)) < 0.04:
-            self._candidate_count = 0
-            return
-        if self._candidate and abs(np.log(est / self._candidate)) < 0.04:
-            self._candidate_count += 1
-        else:
-            self._candidate, self._candidate_count = est, 1
-        current = float(np.interp(self.bpm, self.bpms, short))
-        if (self._candidate_count * TEMPO_EVERY >= RELOCK_S * self.fps
-                and best > 1.1 * current):
-            self._set_tempo(self._candidate)
+        # The best path ends at another tempo; the current one is dropped only once its
+        # own path trails by SWITCH_MARGIN (two near-tied paths do not flip the level
+        # back and forth): a cut, a new track, or another metrical level for good.
+        near = np.abs(np.log(self.bpms / self.bpm)) < 0.04
+        early = self._frame - self._first_lock < SETTLE_S * self.fps  # a first guess
+        if early or self._path[near].max() < -SWITCH_MARGIN:
+            self._set_tempo(est)
 
-    def _best(self, scores: np.ndarray) -> tuple[float, float]:
-        """The best-scoring tempo, refined between grid points, and its score."""
-        k = int(np.argmax(scores))
+    def _path_step(self, obs: np.ndarray) -> None:
+        """One step of a causal Viterbi over tempo: each tempo's best path score is its
+        own (or a neighbour's, drifting) or any tempo's minus JUMP_COST, plus this
+        estimate's evidence. Another metrical level wins only once its evidence has
+        outweighed the jump over a sustained stretch; a genuine change does so in a few
+        estimates because the old tempo's evidence is gone."""
+        p = self._path
+        best = p.copy()
+        for d in range(1, DRIFT_BINS + 1):  # tempo drift, a ramp: cheap moves
+            pen = DRIFT_COST * d
+            best[d:] = np.maximum(best[d:], p[:-d] - pen)
+            best[:-d] = np.maximum(best[:-d], p[d:] - pen)
+        np.maximum(best, p.max() - JUMP_COST, out=best)
+        best += obs
+        best -= best.max()
+        self._path = best
+
+    def _refine(self, scores: np.ndarray, k: int) -> float:
         if 0 < k < len(scores) - 1:
             a, b, c = scores[k - 1], scores[k], scores[k + 1]
             denom = a - 2 * b + c
             off = 0.5 * (a - c) / denom if denom < 0 else 0.0
-            return float(self.bpms[k] + off * (self.bpms[1] - self.bpms[0])), float(b)
-        return float(self.bpms[k]), float(scores[k])
+            return float(self.bpms[k] + np.clip(off, -1, 1) * (self.bpms[1] - self.bpms[0]))
+        return float(self.bpms[k])
 
     def _set_tempo(self, bpm: float) -> None:
         self.bpm = float(bpm)
         self._rate = 0.0
-        self._candidate, self._candidate_count = 0.0, 0
         # Re-lock: rebuild the phase histogram from the recent onsets at the new period.
         n = min(self._frame, int(2.0 * self.fps))  # the new track only, if possible
         self._settle = int(3 * self.fps)  # follow the global peak while it settles
         ages = np.arange(n)[::-1]  # 0 = this frame
         pos = (self._clock - ages / self.period) % 1.0
-        self._hist[:] = 0.0
-        self._splat(pos, self._benv[-n:] if n else np.zeros(0))
+        self._hband[:] = 0.0
+        for b in range(2):
+            self._splat(self._hband[b], pos, self._bands[b, -n:] if n else np.zeros(0))
+        self._combine()
         self._theta = self._peak()
 
     # -- phase --
-    def _splat(self, pos: np.ndarray, val: np.ndarray) -> None:
+    @staticmethod
+    def _splat(hist: np.ndarray, pos: np.ndarray, val: np.ndarray) -> None:
         p = np.asarray(pos) * PHASE_BINS
         i0 = np.floor(p).astype(int) % PHASE_BINS
         w = p - np.floor(p)
-        np.add.at(self._hist, i0, (1 - w) * val)
-        np.add.at(self._hist, (i0 + 1) % PHASE_BINS, w * val)
+        np.add.at(hist, i0, (1 - w) * val)
+        np.add.at(hist, (i0 + 1) % PHASE_BINS, w * val)
+
+    def _combine(self) -> None:
+        """The phase histogram from the band histograms, each weighed by how clearly it
+        accents one phase: in one song the kick marks the beat and the snare lands on the
+        off-beat, in another the kick pumps every half beat and the backbeat decides."""
+        h = self._hband
+        mean = h.mean(axis=1) + 1e-12
+        peaky = h.max(axis=1) / mean - 1.0
+        w = BAND_WEIGHTS * np.maximum(peaky, 0.05) / mean
+        self._hist = w @ h
 
     def _peak(self, near: float | None = None) -> float:
         """Phase of the histogram's peak. With `near`, the peak closest to that phase is
@@ -212,6 +256,9 @@ class BeatTracker:
         self._env[-1] = onset / max(self._level_full, 1e-6) + beat_val
         self._benv[:-1] = self._benv[1:]
         self._benv[-1] = beat_val
+        self._bands[:, :-1] = self._bands[:, 1:]
+        self._bands[0, -1] = onset_low / self._level_low
+        self._bands[1, -1] = onset_mid / self._level_mid
         if self._frame % TEMPO_EVERY == 0:
             self._update_tempo()
         st = self.state
@@ -225,8 +272,13 @@ class BeatTracker:
         # mean: a memory of about HIST_BEATS typical beats, that holds through breakdowns.
         self._bv_mean += (beat_val - self._bv_mean) / (8.0 * self.fps)
         g = min(beat_val / max(self._bv_mean, 1e-6), 4.0)
-        self._hist *= max(1.0 - g / (HIST_BEATS * period), 0.0)
-        self._splat(np.array([self._clock % 1.0]), np.array([beat_val]))
+        self._hband *= max(1.0 - g / (HIST_BEATS * period), 0.0)
+        ph = self._clock % 1.0 * PHASE_BINS
+        i0 = int(ph) % PHASE_BINS
+        w = ph - int(ph)
+        self._hband[:, i0] += (1 - w) * self._bands[:, -1]
+        self._hband[:, (i0 + 1) % PHASE_BINS] += w * self._bands[:, -1]
+        self._combine()
         if self._settle > 0:
             self._settle -= 1
         target = self._peak(near=None if self._settle else self._theta)

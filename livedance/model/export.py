@@ -89,3 +89,56 @@ def export_onnx(model: FACT, norm: dict[str, np.ndarray], out: str | Path,
             tq.replace(q)
         written.append(q)
     return written
+
+
+def import_onnx(path: str | Path) -> tuple[FactConfig, dict[str, torch.Tensor], dict]:
+    """The inverse of `export_onnx` for an fp32 file: its config, the FACT state dict and
+    the normalisation, so a shipped model can be fine-tuned (`train --init`). Weight
+    matrices are found by the exporter's node scopes (/model/motion/blocks.0/attn/qkv/
+    MatMul -> motion.blocks.0.attn.qkv.weight, transposed)."""
+    import onnx
+    from onnx import numpy_helper
+
+    from livedance.errors import InputError
+    from livedance.model.runtime import read_metadata
+
+    path = Path(path)
+    try:
+        proto = onnx.load(str(path))
+    except Exception as exc:  # onnx raises DecodeError, OSError, ...
+        raise InputError(f"{path}: not a readable ONNX model ({exc})") from None
+    meta = {p.key: p.value for p in proto.metadata_props}
+    info = read_metadata(meta, str(path))
+    if info.extra.get("precision", "fp32") != "fp32":
+        raise InputError(f"{path}: an {info.extra['precision']} model; fine-tune from the "
+                         "fp32 file (without .int8)")
+    inits = {i.name: numpy_helper.to_array(i) for i in proto.graph.initializer}
+    want = FACT(info.config).state_dict()
+    got: dict[str, torch.Tensor] = {}
+    for name, arr in inits.items():  # biases, norms, positions keep their names
+        key = name.removeprefix("model.")
+        if name.startswith("model.") and key in want:
+            got[key] = torch.from_numpy(arr.copy())
+    for node in proto.graph.node:
+        if node.op_type not in ("MatMul", "Gemm", "Gather"):
+            continue
+        w = [x for x in node.input if x in inits]
+        if not w or node.op_type == "Gather" or not node.name.startswith("/model/"):
+            continue
+        parts: list[str] = []
+        for seg in node.name.strip("/").split("/")[1:-1]:
+            if parts and seg.startswith(parts[-1] + "."):  # Sequential children repeat it
+                parts[-1] = seg
+            else:
+                parts.append(seg)
+        key = ".".join(parts) + ".weight"
+        arr = inits[w[0]]
+        trans_b = any(a.name == "transB" and a.i for a in node.attribute)
+        mat = arr if node.op_type == "Gemm" and trans_b else arr.T
+        if key in want and tuple(want[key].shape) == mat.shape:
+            got[key] = torch.from_numpy(np.ascontiguousarray(mat))
+    missing = sorted(set(want) - set(got))
+    if missing:
+        raise InputError(f"{path}: cannot recover the weights {', '.join(missing[:4])}"
+                         f"{' ...' if len(missing) > 4 else ''} from the graph")
+    return info.config, got, info.norm

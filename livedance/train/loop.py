@@ -52,6 +52,7 @@ class TrainOptions:
     rollout_stride: int = 0  # frames kept per self-fed step (0 = n_pred)
     velocity_weight: float = 0.0  # weight of the frame-difference term
     snapshot_every: int = 0  # also keep the weights of every Nth step (snapshots/)
+    init: str = ""  # fine-tune from this .onnx model or .pt checkpoint (weights, norm)
 
 
 def _dist() -> tuple[int, int, int]:
@@ -183,7 +184,30 @@ def _fmt_time(s: float) -> str:
     return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
 
 
-def train(data: str | Path, cfg: FactConfig, out: str | Path, opts: TrainOptions,
+def initial_weights(path: str | Path) -> tuple[FactConfig, dict, dict]:
+    """Config, state dict and normalisation to fine-tune from: an exported fp32 .onnx
+    model or a run's checkpoint (.pt or the run folder)."""
+    p = Path(path)
+    if p.suffix == ".onnx":
+        from livedance.model.export import import_onnx
+
+        return import_onnx(p)
+    ck = load_checkpoint(p)
+    return FactConfig.from_dict(ck["config"], str(p)), ck["model"], dict(ck["norm"])
+
+
+def _with_styles(sd: dict, cfg: FactConfig, styles: list[str], hidden: int) -> dict:
+    """The initial state dict for a model with `styles`: the init model's style rows
+    where it knew the label, zeros for a new one (a new style starts as the old dance)."""
+    if not styles:
+        return {k: v for k, v in sd.items() if not k.startswith("style.")}
+    old = sd.get("style.weight")
+    rows = [old[cfg.styles.index(s)] if old is not None and s in cfg.styles
+            else torch.zeros(hidden) for s in styles]
+    return dict(sd, **{"style.weight": torch.stack(rows)})
+
+
+def train(data: str | Path, cfg: FactConfig | None, out: str | Path, opts: TrainOptions,
           quiet: bool = False) -> dict:
     rank, world, local = _dist()
     out = Path(out)
@@ -191,11 +215,17 @@ def train(data: str | Path, cfg: FactConfig, out: str | Path, opts: TrainOptions
     torch.manual_seed(opts.seed + rank)
     device = _device(opts.device, local)
     ck = None
+    init = None
     if opts.resume:
         ck = load_checkpoint(out)
         cfg = FactConfig.from_dict(ck["config"], str(out / "checkpoint.pt"))
     elif (out / "checkpoint.pt").exists():
         raise InputError(f"{out}: already holds a run; use --resume or another --out")
+    elif opts.init:
+        init = initial_weights(opts.init)
+        cfg = init[0]
+    if cfg is None:
+        raise InputError(f"{out}: no model config (give a preset, or --init a model)")
     train_pairs, val_pairs = load_pairs(data, cfg, cache=out / "cache")
     if not ck:  # the styles the data labels (none, or one alone: no style input)
         labels = sorted({p.style for p in train_pairs})
@@ -209,7 +239,7 @@ def train(data: str | Path, cfg: FactConfig, out: str | Path, opts: TrainOptions
     sampler = WindowSampler(train_pairs, cfg, seed=opts.seed * 1000 + rank
                             + (ck["step"] if ck else 0), max_rollout=opts.rollout,
                             stride=stride)
-    norm = ck["norm"] if ck else normalization(sampler, cfg)
+    norm = ck["norm"] if ck else init[2] if init else normalization(sampler, cfg)
     if "velocity_std" not in norm:  # a run begun before the velocity term was scaled
         norm = dict(norm, velocity_std=normalization(sampler, cfg)["velocity_std"])
     if main:
@@ -227,6 +257,8 @@ def train(data: str | Path, cfg: FactConfig, out: str | Path, opts: TrainOptions
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
         step, best = int(ck["step"]), float(ck.get("best_val", float("inf")))
+    elif init:
+        model.load_state_dict(_with_styles(init[1], init[0], cfg.styles, cfg.hidden))
     io = FactIO(model, norm).to(device)
     net = io
     if world > 1:

@@ -105,6 +105,43 @@ def test_training_learns_checkpoints_and_resumes(pairs_dir, tmp_path):
     assert log[-1]["step"] == 160 and "steps_per_s" in log[-1]
 
 
+def test_fine_tune_from_an_exported_model_starts_where_it_left_off(pairs_dir, tmp_path):
+    from livedance.model.export import export_onnx, import_onnx
+    from livedance.model.fact import FACT, FactIO
+    from livedance.model.runtime import FactRuntime
+    from livedance.train.loop import model_from_checkpoint
+
+    cfg = load_model_config("tiny")
+    train(pairs_dir, cfg, tmp_path / "a", opts(steps=20), quiet=True)
+    ck = load_checkpoint(tmp_path / "a")
+    fp32, int8 = export_onnx(model_from_checkpoint(ck), ck["norm"], tmp_path / "m.onnx",
+                             int8=True)
+    # The exported graph gives back the weights: same config, same predictions.
+    got_cfg, sd, norm = import_onnx(fp32)
+    assert got_cfg == model_from_checkpoint(ck).cfg
+    model = FACT(got_cfg)
+    model.load_state_dict(sd)
+    pair = load_pairs(pairs_dir, cfg)[0][0]
+    x, music = pair.motion[:cfg.motion_frames], pair.features[:cfg.audio_frames]
+    import torch
+
+    with torch.no_grad():
+        ours = FactIO(model.eval(), norm)(torch.from_numpy(x)[None],
+                                          torch.from_numpy(music)[None])[0].numpy()
+    np.testing.assert_allclose(ours, FactRuntime(fp32).predict(x, music), atol=1e-4)
+    with pytest.raises(InputError, match="int8 model"):
+        import_onnx(int8)
+    # Fine-tuning keeps the model's normalisation and learns on from its weights: the
+    # first validation is the exported model's, not a fresh one's.
+    fresh = train(pairs_dir, cfg, tmp_path / "fresh", opts(steps=10, val_every=10),
+                  quiet=True)
+    tuned = train(pairs_dir, None, tmp_path / "ft", opts(steps=10, val_every=10,
+                                                        init=str(fp32)), quiet=True)
+    ft = load_checkpoint(tmp_path / "ft")
+    np.testing.assert_array_equal(ft["norm"]["motion_std"], norm["motion_std"])
+    assert tuned["best_val"] < fresh["best_val"]
+
+
 def test_seeded_runs_repeat(pairs_dir, tmp_path):
     cfg = load_model_config("tiny")
     a = train(pairs_dir, cfg, tmp_path / "a", opts(steps=30), quiet=True)["history"]
