@@ -205,7 +205,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from livedance.features.bench import format_bench, run_bench
 
         music = Path(args.music) if args.music else _default_music_dir()
-        res = run_bench(music, quick=args.quick)
+        refs = Path(args.references) if args.references else (
+            Path(__file__).resolve().parents[1] / "tests" / "data" / "beats")
+        if args.references and not refs.is_dir():
+            raise InputError(f"--references {refs}: no such folder")
+        res = run_bench(music, quick=args.quick, refs_dir=refs if refs.is_dir() else None)
         print(json.dumps(res) if args.json else format_bench(res))
         return EXIT_OK
     if args.target == "model":
@@ -608,6 +612,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "dancer: the stride offline (default 4, as auto plays offline)")
     p.add_argument("--music", metavar="DIR", help="folder with the shared music "
                    "(default: ../shared/data/music next to the checkout)")
+    p.add_argument("--references", metavar="DIR",
+                   help="features: reference beats of the real songs (default: the "
+                        "checkout's tests/data/beats)")
     _add_config_args(p)
     p.set_defaults(func=cmd_bench)
 

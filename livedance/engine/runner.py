@@ -62,6 +62,7 @@ class Stats:
     tick_intervals_ms: deque = field(default_factory=lambda: deque(maxlen=36000))
     step_ms: deque = field(default_factory=lambda: deque(maxlen=36000))
     beats: int = 0
+    bars: int = 0  # downbeats
 
 
 Output = Callable[[Pose, "Engine"], None]
@@ -148,13 +149,24 @@ class Engine:
         if ext is not None and ext.active:  # MIDI clock / tap tempo overrides the tracker
             if ext.take_beats():
                 self.stats.beats += 1
-                self._event(("/livedance/beat", "if", (ext.beat_index, ext.bpm)))
+                pos = ext.beat_index % 4 + 1  # an external clock counts bars from its start
+                self._event(("/livedance/beat", "ifi", (ext.beat_index, ext.bpm, pos)))
+                if pos == 1:
+                    self.stats.bars += 1
+                    self._event(("/livedance/bar", "ii", (self.stats.bars, 4)))
+                if self.reviver.due and pos == 1:
+                    self._bar_line = True
         elif ex.beat.beat:
+            st = ex.beat
             self.stats.beats += 1
-            self._event(("/livedance/beat", "if", (ex.beat.beat_index, ex.beat.bpm)))
-        if self.reviver.due and (ex.beat.beat or (ext is not None and ext.active)) and \
-                self.beat_count() % 4 == 0:
-            self._bar_line = True
+            self._event(("/livedance/beat", "ifi", (st.beat_index, st.bpm, st.beat_in_bar)))
+            if st.downbeat:
+                self.stats.bars += 1
+                self._event(("/livedance/bar", "ii", (self.stats.bars, st.bar_beats)))
+            # The tracker's downbeat once it knows the bar, every 4th beat until then.
+            if self.reviver.due and (st.downbeat if st.beat_in_bar
+                                     else st.beat_index % 4 == 0):
+                self._bar_line = True
         if ex.info.onset:
             self._event(("/livedance/onset", "f", (ex.frame[0],)))
         self._event(("/livedance/audio/rms", "f", (ex.info.rms,)))
@@ -218,6 +230,14 @@ class Engine:
         if ext is not None and ext.active:
             return float(ext.phase())
         return float(self.ex.beat.phase)
+
+    def beat_in_bar(self) -> tuple[int, int]:
+        """(beat of the bar 1..n or 0 while unknown, beats per bar)."""
+        ext = self.tempo
+        if ext is not None and ext.active:
+            return int(ext.beat_index) % 4 + 1, 4
+        st = self.ex.beat
+        return int(st.beat_in_bar), int(st.bar_beats)
 
     def beat_count(self) -> int:
         ext = self.tempo

@@ -32,8 +32,8 @@ import numpy as np
 
 TEMPO_EVERY = 10  # frames between tempo estimates
 ACF_SECONDS = 5.0
-JUMP_COST = 6.0  # tempo path: evidence (in best-estimate units) a change of level needs
-SWITCH_MARGIN = 3.0  # ... and by how much the current tempo's path must trail the best
+JUMP_COST = 4.0  # tempo path: evidence (in best-estimate units) a change of level needs
+SWITCH_MARGIN = 2.0  # ... and by how much the current tempo's path must trail the best
 DRIFT_BINS = 4  # tempo path: bins a tempo may drift per estimate (1 BPM)
 DRIFT_COST = 0.05
 SUB_WEIGHT = 0.5
@@ -62,6 +62,9 @@ class BeatState:
     phase: float = 0.0  # 0 at a beat, rising to 1 at the next
     confidence: float = 0.0  # 0..1
     next_beat_time: float = 0.0  # predicted audio-clock seconds of the next beat
+    beat_in_bar: int = 0  # 1..bar_beats at the last beat (1: a downbeat); 0 while unknown
+    bar_beats: int = 4  # beats per bar (4, or 3 in 3/4)
+    downbeat: bool = False  # a downbeat falls in this frame
 
 
 class BeatTracker:
@@ -86,6 +89,7 @@ class BeatTracker:
         self.bpm = 0.0
         self._path = np.zeros_like(self.bpms)  # causal Viterbi scores over tempo
         self._first_lock = 0  # frame of the first tempo lock
+        self.relocks = 0  # tempo (re-)locks so far: the bar phase starts afresh at each
         self._salience = 0.0
         self._hist = np.zeros(PHASE_BINS)  # beat-phase evidence, the bands combined
         self._hband = np.zeros((2, PHASE_BINS))  # per band: kick, snare
@@ -192,6 +196,7 @@ class BeatTracker:
 
     def _set_tempo(self, bpm: float) -> None:
         self.bpm = float(bpm)
+        self.relocks += 1
         self._rate = 0.0
         # Re-lock: rebuild the phase histogram from the recent onsets at the new period.
         n = min(self._frame, int(2.0 * self.fps))  # the new track only, if possible

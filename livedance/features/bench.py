@@ -20,6 +20,22 @@ from livedance.features.extractor import FeatureExtractor, track_audio
 
 SR = 48000
 
+# The real-music set: reference name -> file in the music folder (../shared/data/music).
+# References (beats, bars, madmom's online tracker) are text files beside the tests,
+# made by tools/make_beat_references.py with madmom's offline RNN+DBN trackers.
+REAL_SONGS = {
+    "vibe_ace": "Kevin_MacLeod_-_Vibe_Ace.ogg",
+    "lets_go_fishin": "Karissa_Hobbs_-_Lets_Go_Fishin.ogg",
+    "hungarian_dance_5":
+        "Hungarian_Dance_number_5_-_Allegro_in_F_sharp_minor_(string_orchestra).ogg",
+    "808_kick_120": "808kick120bpm.mp3",
+}
+# Songs whose bar references are reviewed: madmom's downbeat tracker runs "Let's Go
+# Fishin'" at 176 BPM (its beat tracker and every other reference at 88), so its bars
+# are half bars of the beat reference; the 808 loop is one kick per beat, with nothing
+# that marks a bar. Neither is scored for downbeats.
+BAR_REVIEWED = ("vibe_ace", "hungarian_dance_5")
+
 
 @dataclass
 class Clip:
@@ -112,6 +128,89 @@ def _scores(ref: np.ndarray, est: np.ndarray) -> dict[str, float]:
             "AMLt": round(float(s["Any Metric Level Total"]), 4)}
 
 
+def window_tempi(beats: np.ndarray, start: float, end: float,
+                 window: float = 10.0) -> list[float]:
+    """The tempo (median beat interval) in each `window`-second window from start to end."""
+    out = []
+    beats = np.asarray(beats)
+    for t in np.arange(start, end - 1e-9, window):
+        b = beats[(beats >= t) & (beats < t + window)]
+        out.append(round(float(60.0 / np.median(np.diff(b))), 1) if len(b) > 2 else 0.0)
+    return out
+
+
+def _downbeat_f(ref: np.ndarray, est: np.ndarray) -> float:
+    import mir_eval
+
+    return round(float(mir_eval.beat.f_measure(mir_eval.beat.trim_beats(np.asarray(ref)),
+                                               mir_eval.beat.trim_beats(np.asarray(est)))), 4)
+
+
+def real_music(music_dir: Path, refs_dir: Path) -> dict:
+    """Per real song: F, CMLt, AMLt against the reference beats, downbeat F against the
+    reference bars (where reviewed), the tempo per 10 s, for this tracker, plain aubio,
+    librosa and madmom's online tracker (its beats precomputed: madmom is not a
+    dependency); and the means."""
+    from livedance.audio.filesource import read_audio
+    from livedance.features.extractor import track_audio
+
+    songs: dict = {}
+    for name, fname in REAL_SONGS.items():
+        path, ref_path = music_dir / fname, refs_dir / f"{name}.beats.txt"
+        if not path.exists() or not ref_path.exists():
+            continue
+        audio = read_audio(path, SR)
+        # The stream goes on for a moment after the file: a beat on its last frame fires.
+        audio = np.concatenate([audio, np.zeros(SR // 4, np.float32)])
+        ref = np.loadtxt(ref_path, ndmin=1)
+        bars = np.loadtxt(refs_dir / f"{name}.bars.txt", ndmin=2)
+        ref_down = bars[bars[:, 1] == 1, 0]
+        dur = len(audio) / SR
+        row: dict = {"reference_bpm": round(float(60.0 / np.median(np.diff(ref))), 1),
+                     "seconds": round(dur, 1)}
+        rep = track_audio(audio, SR)
+        est = {"livedance": np.array(rep.beats), "aubio": aubio_beats(audio)}
+        lib = librosa_beats(audio)
+        if lib is not None:
+            est["librosa"] = lib
+        online = refs_dir / f"{name}.madmom_online.txt"
+        if online.exists():
+            est["madmom_online"] = np.loadtxt(online, ndmin=1)
+        for tname, b in est.items():
+            row[tname] = {**_scores(ref, b), "tempo_per_10s": window_tempi(b, 0.0, dur)}
+        if name in BAR_REVIEWED:
+            row["livedance"]["downbeat_F"] = _downbeat_f(ref_down, rep.downbeats)
+        songs[name] = row
+    if not songs:
+        return {}
+    means = {}
+    for tname in ("livedance", "aubio", "librosa", "madmom_online"):
+        rows = [r[tname] for r in songs.values() if tname in r]
+        if rows:
+            means[tname] = {k: round(float(np.mean([r[k] for r in rows])), 4)
+                            for k in ("F", "CMLt", "AMLt")}
+    dfs = [r["livedance"]["downbeat_F"] for r in songs.values()
+           if "downbeat_F" in r["livedance"]]
+    if dfs:
+        means["livedance"]["downbeat_F"] = round(float(np.mean(dfs)), 4)
+    return {"songs": songs, "mean": means}
+
+
+def demo_downbeats(quick: bool = False) -> dict:
+    """Downbeat F of this tracker on demo tracks (bars of 4 from t = 0)."""
+    from livedance.features.extractor import track_audio
+
+    specs = [("house", 1000), ("techno", 1001), ("swung_house", 1002), ("boom_bap", 1003),
+             ("breakbeat", 1004), ("funk", 1005), ("disco", 1006), ("live_drums", 1007)]
+    if quick:
+        specs = specs[3:6]
+    out = {}
+    for genre, seed in specs:
+        audio, beats = DemoTrack(genre, seed=seed, sample_rate=SR).render(25 if quick else 60)
+        out[genre] = _downbeat_f(beats[::4], track_audio(audio, SR).downbeats)
+    return {"clips": out, "mean_F": round(float(np.mean(list(out.values()))), 4)}
+
+
 def _tempo(beats: np.ndarray) -> float:
     return round(float(60.0 / np.median(np.diff(beats))), 2) if len(beats) > 2 else 0.0
 
@@ -131,7 +230,8 @@ def feature_cost_us(seconds: float = 20.0) -> dict[str, float]:
             "p99": round(float(np.percentile(times, 99)), 1)}
 
 
-def run_bench(music_dir: Path | None = None, quick: bool = False) -> dict:
+def run_bench(music_dir: Path | None = None, quick: bool = False,
+              refs_dir: Path | None = None) -> dict:
     clips = demo_clips(quick)
     if music_dir is not None:
         clips += shared_clips(music_dir)
@@ -162,6 +262,9 @@ def run_bench(music_dir: Path | None = None, quick: bool = False) -> dict:
             "clips": per_clip,
             "tempo_only": tempo_only,
         }
+    result["downbeats_demo"] = demo_downbeats(quick)
+    if music_dir is not None and refs_dir is not None and not quick:
+        result["real_music"] = real_music(music_dir, refs_dir)
     return result
 
 
@@ -191,4 +294,28 @@ def format_bench(res: dict) -> str:
     for n in names:
         if n not in ok:
             lines.append(f"{n}: {res['tracker'][n]['error']}")
+    db = res.get("downbeats_demo")
+    if db:
+        lines += ["", "downbeat F on demo tracks: " + "  ".join(
+            f"{k} {v:.2f}" for k, v in db["clips"].items()) + f"  (mean {db['mean_F']:.3f})"]
+    real = res.get("real_music")
+    if real:
+        trackers = list(real["mean"])
+        lines += ["", "real music, against madmom's offline references: F / CMLt / AMLt "
+                  "(downbeat F)", f"{'song':20s}" + "".join(f"{n:>24s}" for n in trackers)]
+        for song, row in real["songs"].items():
+            cells = ""
+            for n in trackers:
+                s = row.get(n)
+                cells += (f"{s['F']:>10.3f} {s['CMLt']:.3f} {s['AMLt']:.3f}" if s
+                          else f"{'-':>24s}")
+            extra = row["livedance"].get("downbeat_F")
+            lines.append(f"{song:20s}{cells}" + (f"  ({extra:.2f})" if extra is not None
+                                                   else ""))
+        lines.append(f"{'mean':20s}" + "".join(
+            f"{real['mean'][n]['F']:>10.3f} {real['mean'][n]['CMLt']:.3f} "
+            f"{real['mean'][n]['AMLt']:.3f}" for n in trackers))
+        for song, row in real["songs"].items():
+            lines.append(f"{song}: livedance tempo per 10 s {row['livedance']['tempo_per_10s']}"
+                         f" (reference {row['reference_bpm']} BPM)")
     return "\n".join(lines)

@@ -9,11 +9,12 @@ in docs/features.md.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from livedance.features.bars import BarTracker
 from livedance.features.beats import BeatState, BeatTracker
 from livedance.features.spectral import N_MFCC, SpectralFrontEnd
 from livedance.features.window import RollingWindow
@@ -54,6 +55,8 @@ class FeatureExtractor:
         delay = self.front.win / 2 / sample_rate
         self.delay_s = delay
         self.tracker = BeatTracker(fps, tempo_min, tempo_max, delay_s=delay)
+        self.bars = BarTracker(fps)
+        self._relocks = 0
         self.window = RollingWindow(window_frames, FEATURE_DIM)
         self.frame = np.zeros(FEATURE_DIM, dtype=np.float32)
         self.info = FrameInfo()
@@ -98,6 +101,16 @@ class FeatureExtractor:
         self._env_prev = (env, prev)
         f[ONSET_PEAK] = 1.0 if onset else 0.0
         st = self.tracker.step(env, fe.onset_low, fe.onset_mid, info.time)
+        bars = self.bars
+        if self.tracker.relocks != self._relocks:
+            self._relocks = self.tracker.relocks
+            bars.reset()
+        bars.frame(fe.chroma_raw, fe.onset_low, fe.onset_mid, self.tracker.period)
+        st.downbeat = False
+        if st.beat:
+            st.beat_in_bar = bars.beat(st.beat_index)
+            st.bar_beats = bars.meter
+            st.downbeat = st.beat_in_bar == 1
         f[BEAT] = 1.0 if st.beat else 0.0
         self.window.push(f)
         return f
@@ -121,6 +134,8 @@ class BeatReport:
     tempo_bpm: float
     beats: list[float]
     onsets: list[float]
+    downbeats: list[float] = field(default_factory=list)
+    beats_in_bar: list[int] = field(default_factory=list)  # per beat: 1..meter, 0 unknown
 
 
 def track_audio(samples: np.ndarray, sample_rate: int = 48000, fps: int = 60,
@@ -157,11 +172,15 @@ def track_file(path: str | Path, sample_rate: int = 48000, fps: int = 60,
 
 
 def _track(ex: FeatureExtractor, hops) -> BeatReport:  # noqa: ANN001
-    beats, onsets = [], []
+    beats, onsets, downbeats, positions = [], [], [], []
     for hop in hops:
         ex.process(hop)
-        if ex.beat.beat:
-            beats.append(ex.beat.beat_time)
+        st = ex.beat
+        if st.beat:
+            beats.append(st.beat_time)
+            positions.append(st.beat_in_bar)
+            if st.downbeat:
+                downbeats.append(st.beat_time)
         if ex.info.onset:
             onsets.append(ex.info.onset_time)
-    return BeatReport(ex.beat.bpm, beats, onsets)
+    return BeatReport(ex.beat.bpm, beats, onsets, downbeats, positions)

@@ -26,7 +26,7 @@ def replay(session: Session, osc, slot=None, loop: bool = False,  # noqa: ANN001
     hi = float("inf") if t_to is None else t_to
     idx = [i for i, p in enumerate(poses) if lo <= p.wall - w0 <= hi]
     sent = 0
-    bpm = 0.0
+    bpm, bar = 0.0, 0
     while idx and not stop.is_set():
         for ev in session.pre_events if idx[0] == 0 else ():
             osc.send_event(*ev)
@@ -43,8 +43,11 @@ def replay(session: Session, osc, slot=None, loop: bool = False,  # noqa: ANN001
                 osc.send_event(*ev)
                 if ev[0] == "/livedance/beat":
                     bpm = float(ev[2][1])
+                    if len(ev[2]) > 2:  # takes before bar tracking have no beat-in-bar
+                        bar = int(ev[2][2])
             if slot is not None:
                 slot.frame = StageFrame(p.positions, beat_phase=p.phase, bpm=bpm,
+                                        beat_in_bar=bar,
                                         fps=session.fps, time=p.wall - w0)
             sent += 1
         if not loop:

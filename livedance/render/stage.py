@@ -36,6 +36,8 @@ class StageFrame:
     positions: np.ndarray  # (24, 3) metres
     beat_phase: float = 0.0  # 0..1 since the last beat
     bpm: float = 0.0
+    beat_in_bar: int = 0  # 1..bar_beats, 0 while the bar is not known (HUD)
+    bar_beats: int = 4
     fps: float = 0.0  # engine output rate (HUD)
     latency_ms: float = 0.0
     level: float = 0.0  # input RMS
@@ -359,8 +361,10 @@ class StageRenderer:
         if self._font is None:
             self._load_font()
         tex, table, aspect = self._font
-        text = (f"fps {frame.fps:5.1f}  bpm {frame.bpm:5.1f}  latency {frame.latency_ms:4.0f} ms"
-                f"  level {20 * math.log10(max(frame.level, 1e-5)):5.1f} dB")[:256]
+        bar = f"{frame.beat_in_bar}/{frame.bar_beats}" if frame.beat_in_bar else "-/-"
+        db = 20 * math.log10(max(frame.level, 1e-5))
+        text = (f"fps {frame.fps:5.1f}  bpm {frame.bpm:5.1f}  beat {bar}  latency "
+                f"{frame.latency_ms:4.0f} ms  level {db:5.1f} dB")[:256]
         cells = np.array([(i, 0, table.get(c, table[" "])) for i, c in enumerate(text)], "f4")
         self._hud_vbo.write(cells.tobytes())
         prog, vao = self._vao("hud")

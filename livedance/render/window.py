@@ -48,8 +48,10 @@ class PoseSlot:
         if iv:
             self._fps += (1000.0 / max(iv[-1], 1e-3) - self._fps) * 0.05
         ex = engine.ex
+        pos, beats = engine.beat_in_bar()
         self.frame = StageFrame(pose.positions, beat_phase=engine.beat_phase(),
-                                bpm=engine.bpm(), fps=self._fps,
+                                bpm=engine.bpm(), beat_in_bar=pos, bar_beats=beats,
+                                fps=self._fps,
                                 latency_ms=engine.latency_frames() * 1000.0 / engine.fps,
                                 level=float(ex.info.rms), time=pose.frame / engine.fps)
 
