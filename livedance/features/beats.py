@@ -299,10 +299,14 @@ class BeatTracker:
         pos = self._clock - self._theta + self.delay_frames / period
         if np.floor(pos) > np.floor(self._last_beat_pos) and pos - self._last_beat_pos > 0.6:
             frac = pos - np.floor(pos)
+            t = time_s - frac * period / self.fps
             self._last_beat_pos = pos
-            self._last_beat_time = time_s - frac * period / self.fps
-            self._beat_index += 1
-            st.beat = True
+            # After a re-lock the new grid may put a beat at or before the last one fired:
+            # beats go forward in time, at least 0.6 of a period apart.
+            if self._beat_index < 0 or t - self._last_beat_time > 0.6 * period / self.fps:
+                self._last_beat_time = t
+                self._beat_index += 1
+                st.beat = True
         frac = pos - np.floor(pos)
         h = self._hist
         peaky = (h.max() - h.mean()) / (h.max() + 1e-12)

@@ -28,6 +28,7 @@ def test_bar_phase_restarts_after_a_cut_to_a_new_track():
     a1, b1 = DemoTrack("funk", seed=44, bpm=98).render(30.3)
     a2, b2 = DemoTrack("house", seed=45, bpm=126, intro=False).render(30)
     rep = track_audio(np.concatenate([a1, a2]))
+    assert np.all(np.diff(rep.beats) > 0.2)  # the re-lock never fires a beat backwards
     late = b2[::4] + 30.3
     assert downbeat_f(late[late > 42], [d for d in rep.downbeats if d > 42], 42) >= 0.9
 
