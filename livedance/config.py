@@ -153,9 +153,20 @@ class MidiConfig:
     input: str = _f("", "MIDI input port: name substring; empty = no MIDI")
     mapping: str = _f("", "MIDI mapping file; empty = ~/.config/livedance/midi.toml if "
                           "`midi learn` wrote one, else the built-in configs/midi/default.toml")
-    clock: bool = _f(False, "follow MIDI clock for tempo and phase")
+    clock: bool = _f(False, "follow MIDI clock for tempo and phase (the same as [tempo] "
+                            "source = \"midi\")")
     api: str = _f("", "rtmidi API: empty = the platform default; UNIX_JACK, LINUX_ALSA, "
                       "MACOSX_CORE, WINDOWS_MM")
+
+
+@dataclass
+class TempoConfig:
+    source: str = _f("tracker", "beat phase and tempo for beat sync, /livedance/beat and the "
+                     "HUD: the audio tracker, an Ableton Link session (the tracker while no "
+                     "peer is there) or MIDI clock on [midi] input; the model always hears "
+                     "the audio", choices=("tracker", "link", "midi"))
+    link_publish: bool = _f(False, "with Link: lead the session's tempo from the tracker")
+    link_quantum: int = _f(4, "with Link: beats per bar of the session's phase", range=(1, 16))
 
 
 @dataclass
@@ -175,6 +186,7 @@ class Config:
     osc: OscConfig = field(default_factory=OscConfig)
     render: RenderConfig = field(default_factory=RenderConfig)
     midi: MidiConfig = field(default_factory=MidiConfig)
+    tempo: TempoConfig = field(default_factory=TempoConfig)
     record: RecordConfig = field(default_factory=RecordConfig)
 
     def validate(self, where: str = "config") -> None:
@@ -188,6 +200,12 @@ class Config:
             raise ConfigError(f"{where}: [audio] sample_rate ({self.audio.sample_rate}) must be "
                               f"a multiple of [features] fps ({f.fps}): the hop is a whole "
                               "number of samples")
+        if self.tempo.source == "midi" and not self.midi.input:
+            raise ConfigError(f'{where}: [tempo] source = "midi" needs a MIDI port: set '
+                              "[midi] input")
+        if self.tempo.source == "link" and self.midi.clock:
+            raise ConfigError(f'{where}: [tempo] source = "link" and [midi] clock = true '
+                              "both claim the tempo: choose one")
         if len(self.render.keystone) != 8:
             raise ConfigError(f"{where}: [render] keystone: expected 8 numbers (4 corners), "
                               f"got {len(self.render.keystone)}")

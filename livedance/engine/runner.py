@@ -149,11 +149,13 @@ class Engine:
         if ext is not None and ext.active:  # MIDI clock / tap tempo overrides the tracker
             if ext.take_beats():
                 self.stats.beats += 1
-                pos = ext.beat_index % 4 + 1  # an external clock counts bars from its start
+                # Link knows the session's bar; a MIDI clock or taps count bars from the start.
+                pos = int(getattr(ext, "beat_in_bar", 0)) or ext.beat_index % 4 + 1
                 self._event(("/livedance/beat", "ifi", (ext.beat_index, ext.bpm, pos)))
                 if pos == 1:
                     self.stats.bars += 1
-                    self._event(("/livedance/bar", "ii", (self.stats.bars, 4)))
+                    self._event(("/livedance/bar", "ii", (self.stats.bars,
+                                                          int(getattr(ext, "quantum", 4)))))
                 if self.reviver.due and pos == 1:
                     self._bar_line = True
         elif ex.beat.beat:
@@ -235,7 +237,8 @@ class Engine:
         """(beat of the bar 1..n or 0 while unknown, beats per bar)."""
         ext = self.tempo
         if ext is not None and ext.active:
-            return int(ext.beat_index) % 4 + 1, 4
+            q = int(getattr(ext, "quantum", 4))
+            return int(getattr(ext, "beat_in_bar", 0)) or int(ext.beat_index) % 4 + 1, q
         st = self.ex.beat
         return int(st.beat_in_bar), int(st.bar_beats)
 
@@ -270,7 +273,7 @@ class Engine:
             self.stats.held_frames += 1
         pose = pose_from_vector(vec, f, held, self.controls.energy,
                                 want_euler=self._want_euler, project=blend)
-        off = self.leash.update(pose.trans)
+        off = self.leash.update(pose.trans, pose.positions)
         if off.any():
             pose.positions += off
             pose.trans += off

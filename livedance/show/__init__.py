@@ -107,6 +107,19 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
     from livedance.control.tempo import ExternalTempo
 
     eng.tempo = show.tempo = ExternalTempo()  # tap tempo, MIDI clock
+    link = None
+    if cfg.tempo.source == "link":
+        from livedance.control.link import LinkTempo
+
+        def say(msg: str) -> None:
+            if not quiet:
+                print(f"livedance: {msg}", file=sys.stderr)
+
+        link = LinkTempo(cfg.tempo.link_quantum, cfg.tempo.link_publish,
+                         tracked_bpm=lambda: eng.ex.beat.bpm, say=say).start()
+        eng.tempo = show.tempo = link
+        say("Link enabled: beat sync follows the session when peers join"
+            + (" (and leads its tempo)" if cfg.tempo.link_publish else ""))
     # Everything that can refuse to start (recorder folder, MIDI port, window, control
     # port) is opened before the show starts, and what was opened is closed on a refusal.
     recorder = None
@@ -128,7 +141,8 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
             from livedance.control.midi import MidiInput
 
             midi = MidiInput(cfg.midi.input, load_mapping(mapping_path(cfg.midi.mapping)),
-                             show, tempo=eng.tempo, clock=cfg.midi.clock,
+                             show, tempo=eng.tempo,
+                             clock=cfg.midi.clock or cfg.tempo.source == "midi",
                              api=cfg.midi.api).start()
         win = open_window(cfg, settings, monitor, show) if want_window else None
         if win is not None:
@@ -146,7 +160,7 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
             raise InputError(f"--record: {recorder.error}")
     except BaseException:
         for closer in (ctl and ctl.stop, midi and midi.close, win and win.close,
-                       osc.close):
+                       link and link.close, osc.close):
             if closer:
                 closer()
         raise
@@ -177,6 +191,8 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
             recorder.close()
         if midi is not None:
             midi.close()
+        if link is not None:
+            link.close()
         osc.close()
         if not quiet:
             print(file=sys.stderr)
