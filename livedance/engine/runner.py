@@ -273,7 +273,7 @@ class Engine:
             self.stats.held_frames += 1
         pose = pose_from_vector(vec, f, held, self.controls.energy,
                                 want_euler=self._want_euler, project=blend)
-        off = self.leash.update(pose.trans, pose.positions)
+        off = self.leash.update(pose.trans)
         if off.any():
             pose.positions += off
             pose.trans += off
