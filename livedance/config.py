@@ -63,9 +63,8 @@ class AudioConfig:
 
 @dataclass
 class FeaturesConfig:
-    fps: int = _f(60, "feature frames per second (hop = sample_rate / fps)", range=(10, 240))
-    window_frames: int = _f(240, "rolling music window the model reads (frames)",
-                            range=(1, 4096))
+    fps: int = _f(60, "feature frames per second (hop = sample_rate / fps); the engine's "
+                      "frame clock and pose rate too", range=(10, 240))
     tempo_min_bpm: float = _f(70.0, "slowest tempo the beat tracker reports", range=(30, 300))
     tempo_max_bpm: float = _f(180.0, "fastest tempo the beat tracker reports", range=(30, 300))
 
@@ -91,10 +90,9 @@ class ModelConfig:
 
 @dataclass
 class EngineConfig:
-    fps: int = _f(60, "output tick rate (poses per second)", range=(1, 240))
     latency_offset_ms: float = _f(0.0, "signed user latency offset added to the measured one",
                                   range=(-1000, 1000))
-    energy: float = _f(1.0, "motion energy scale", range=(0, 4))
+    energy: float = _f(1.0, "motion energy scale", range=(0, 2))
     beat_sync: bool = _f(True, "play the dance at 0.8-1.25x so its kinematic beats land on "
                                 "the music's beats")
     stage_radius_m: float = _f(1.0, "stage leash: ease the dancer back when the root leaves "
@@ -275,6 +273,13 @@ def _section_types() -> dict[str, type]:
     return {f.name: hints[f.name] for f in dataclasses.fields(Config)}
 
 
+# Keys that were removed, and what replaced them: an old config gets told, not just "unknown".
+REMOVED = {("engine", "fps"): "the engine runs at [features] fps (one clock for features "
+                               "and poses)",
+           ("features", "window_frames"): "the music window is the model's own (its "
+                                          "metadata), not a setting"}
+
+
 def _apply_table(cfg: Config, data: dict[str, Any], where: str) -> None:
     sections = _section_types()
     for name, table in data.items():
@@ -287,6 +292,9 @@ def _apply_table(cfg: Config, data: dict[str, Any], where: str) -> None:
         hints = typing.get_type_hints(type(section))
         fields = {f.name: f for f in dataclasses.fields(section)}
         for key, value in table.items():
+            if (name, key) in REMOVED:
+                raise ConfigError(f"{where}: [{name}] {key} is no longer a setting: "
+                                  f"{REMOVED[name, key]}")
             if key not in fields:
                 raise ConfigError(f"{where}: [{name}] unknown key {key!r}; keys are "
                                   f"{', '.join(fields)}")

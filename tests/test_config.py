@@ -13,7 +13,7 @@ def test_default_toml_equals_builtin_defaults():
     assert load_config(REPO_CONFIGS / "default.toml") == Config()
     text = (REPO_CONFIGS / "default.toml").read_text()
     for section in ("audio", "features", "model", "engine", "output", "osc", "render", "midi",
-                    "record"):
+                    "tempo", "record"):
         assert f"[{section}]" in text
 
 
@@ -60,8 +60,8 @@ def test_overrides_apply_and_validate():
                                      "audio.device=Scarlett 2i2", "render.hud=true"])
     assert cfg.audio.sample_rate == 44100 and cfg.osc.targets == ["1.2.3.4:1"]
     assert cfg.audio.device == "Scarlett 2i2" and cfg.render.hud is True
-    with pytest.raises(ConfigError, match="command line: \\[engine\\] fps"):
-        apply_overrides(Config(), ["engine.fps=0"])
+    with pytest.raises(ConfigError, match="command line: \\[features\\] fps"):
+        apply_overrides(Config(), ["features.fps=0"])
     with pytest.raises(ConfigError, match="section.key=value"):
         apply_overrides(Config(), ["fps=60"])
 
@@ -90,3 +90,38 @@ def test_unreadable_configs_and_mappings_are_clear_errors(tmp_path):
     cc.write_text("cc = [1, 2]\n")
     with pytest.raises(ConfigError, match=r"cc.toml: 'cc' must be \[\[cc\]\] tables"):
         load_mapping(cc)
+
+
+def test_a_setting_has_one_range_wherever_it_is_set():
+    # The same number set from the config and live (OSC, MIDI) is bounded the same way.
+    from livedance.control.params import PARAMS
+
+    cfg_fields = {f.name: f for sec in dataclasses.fields(Config)
+                  for f in dataclasses.fields(getattr(Config(), sec.name))}
+    shared = [n for n, p in PARAMS.items() if p.kind in ("float", "int") and n in cfg_fields]
+    assert {"energy", "latency_offset_ms", "dimmer", "trail_length"} <= set(shared)
+    for name in shared:
+        lo, hi = cfg_fields[name].metadata["range"]
+        assert (lo, hi) == (PARAMS[name].lo, PARAMS[name].hi), name
+
+
+def test_removed_settings_say_what_replaced_them(tmp_path):
+    for body, match in (("[engine]\nfps = 60\n", r"\[engine\] fps is no longer a setting: "
+                                                  r"the engine runs at \[features\] fps"),
+                        ("[features]\nwindow_frames = 240\n", "the model's own")):
+        (tmp_path / "c.toml").write_text(body)
+        with pytest.raises(ConfigError, match=match):
+            load_config(tmp_path / "c.toml")
+
+
+def test_engine_tracker_uses_the_configured_tempo_range(tiny_model):
+    from livedance.show import build_engine
+
+    cfg = apply_overrides(Config(), ["features.tempo_min_bpm=100", "features.tempo_max_bpm=200"])
+    eng, osc = build_engine(cfg, "demo", str(tiny_model), [], realtime=False)
+    try:
+        bpms = eng.ex.tracker.bpms
+        assert bpms[0] == 100 and bpms[-1] == 200
+    finally:
+        osc.close()
+        eng.source.stop()

@@ -93,13 +93,15 @@ def _realtime_priority():  # noqa: ANN202 - a restore function or None
 class Engine:
     def __init__(self, source, runtime, seed: np.ndarray, outputs: list[Output],
                  fps: int = 60, stride: int = 0, input_latency_s: float | None = None,
-                 seeds: dict[str, np.ndarray] | None = None, stride_min: int = 1) -> None:
+                 seeds: dict[str, np.ndarray] | None = None, stride_min: int = 1,
+                 tempo_range: tuple[float, float] = (70.0, 180.0)) -> None:
         self.source = source
         self.runtime = runtime
         self.fps = fps
         cfg = runtime.config
         runtime.check_features(fps)
-        self.ex = FeatureExtractor(source.sample_rate, fps, window_frames=cfg.audio_frames)
+        self.ex = FeatureExtractor(source.sample_rate, fps, window_frames=cfg.audio_frames,
+                                   tempo_min=tempo_range[0], tempo_max=tempo_range[1])
         self.tuner = StrideTuner(fps, cfg.n_pred, lo=stride_min)
         self.motion = MotionState(runtime, seed, stride or OFFLINE_STRIDE)
         self.outputs = outputs

@@ -44,11 +44,13 @@ def build_engine(cfg: Config, input_spec: str, model: str | None, targets: list[
 
         raise InputError(f"[model] seed_motion {cfg.model.seed_motion!r}: no such seed; "
                          f"seeds: {', '.join(seeds)}")
-    source = open_source(input_spec, cfg.audio.sample_rate, realtime=realtime,
+    source = open_source(input_spec, cfg.audio.sample_rate,
+                         realtime=realtime and cfg.audio.realtime,
                          block_size=cfg.audio.block_size, channels=cfg.audio.channels or None)
     osc = OscOut([parse_target(t, cfg.osc.profile) for t in targets])
-    eng = Engine(source, rt, seed, [OscOutput(osc)], fps=cfg.engine.fps,
-                 stride=cfg.model.stride, seeds=seeds, stride_min=cfg.model.stride_min)
+    eng = Engine(source, rt, seed, [OscOutput(osc)], fps=cfg.features.fps,
+                 stride=cfg.model.stride, seeds=seeds, stride_min=cfg.model.stride_min,
+                 tempo_range=(cfg.features.tempo_min_bpm, cfg.features.tempo_max_bpm))
     eng.leash.radius = cfg.engine.stage_radius_m
     eng.sync.enabled = cfg.engine.beat_sync
     eng.tick_priority = cfg.engine.realtime_priority
