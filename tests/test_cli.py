@@ -1,29 +1,19 @@
-"""The `livedance` console script, run as a user runs it (a real subprocess)."""
+"""The `livedance` command line, run in a real subprocess as a user runs it (`python -m
+livedance`, the same entry point as the console script, whose install is checked here)."""
 
 import json
 import pickle
 import shutil
-import subprocess
-import sys
 
 import bvhio
 import numpy as np
 import pytest
+from helpers import run_cli as run
 
 from livedance import __version__
 from livedance.motion.bvh import read_bvh
 from livedance.motion.npzfile import load_npz
 from livedance.motion.skeleton import SMPL_JOINT_NAMES, SMPL_PARENTS
-
-
-def run(*args, check=True):
-    exe = shutil.which("livedance")
-    cmd = [exe] if exe else [sys.executable, "-m", "livedance"]
-    proc = subprocess.run(cmd + [str(a) for a in args], capture_output=True, text=True,
-                          timeout=300)
-    if check:
-        assert proc.returncode == 0, proc.stderr
-    return proc
 
 
 def test_console_script_is_installed():

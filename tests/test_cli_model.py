@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 import soundfile as sf
-from test_cli import run
+from helpers import run_cli as run
 
 from livedance.audio.demo import DemoTrack
 from livedance.motion.files import load_motion

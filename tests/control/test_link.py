@@ -5,17 +5,9 @@ import time
 
 import link as ableton_link
 import pytest
+from helpers import wait_until
 
 from livedance.control.link import LinkTempo
-
-
-def wait_until(cond, timeout=5.0):
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        if cond():
-            return True
-        time.sleep(0.02)
-    return False
 
 
 @pytest.fixture

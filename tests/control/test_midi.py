@@ -11,6 +11,7 @@ import time
 import mido
 import numpy as np
 import pytest
+from helpers import wait_until
 from udp_peer import UdpPeer
 
 from livedance.control.mapping import load_mapping
@@ -19,13 +20,6 @@ from livedance.errors import ConfigError
 
 def jack_backend():
     return mido.Backend("mido.backends.rtmidi/UNIX_JACK")
-
-
-def wait_until(pred, timeout=20.0, step=0.1):
-    t0 = time.monotonic()
-    while not pred():
-        assert time.monotonic() - t0 < timeout, "timed out"
-        time.sleep(step)
 
 
 @pytest.fixture
@@ -43,7 +37,8 @@ def show(jack_server, tiny_model, tmp_path):
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     state = {"out": out, "osc": osc, "proc": proc, "name": port_name, "backend": b}
     try:
-        wait_until(lambda: osc.messages(0, "/livedance/frame") or proc.poll() is not None, 60)
+        assert wait_until(lambda: osc.messages(0, "/livedance/frame")
+                          or proc.poll() is not None, 60)
         assert proc.poll() is None, proc.communicate()[1]
         time.sleep(1.0)  # the show's MIDI port connected
         yield state
@@ -69,18 +64,18 @@ def test_cc_sets_energy_and_note_freezes_seen_in_osc(show):
     out.send(mido.Message("control_change", control=1, value=0))  # energy -> 0
     time.sleep(1.0)
     t1 = time.monotonic()
-    wait_until(lambda: len(quats(osc, t1)) > 20)
+    assert wait_until(lambda: len(quats(osc, t1)) > 20, timeout=20)
     q = np.array(quats(osc, t1))
     assert np.allclose(q, [0, 0, 0, 1], atol=1e-4)  # energy 0: every joint at rest
     out.send(mido.Message("control_change", control=1, value=127))  # energy -> 2
     time.sleep(1.0)
     t2 = time.monotonic()
-    wait_until(lambda: len(quats(osc, t2)) > 20)
+    assert wait_until(lambda: len(quats(osc, t2)) > 20, timeout=20)
     assert not np.allclose(np.array(quats(osc, t2)), [0, 0, 0, 1], atol=1e-3)
     out.send(mido.Message("note_on", note=37, velocity=100))  # freeze_toggle
     time.sleep(1.0)
     t3 = time.monotonic()
-    wait_until(lambda: len(osc.messages(t3, "/livedance/p1/pelvis/pos")) > 30)
+    assert wait_until(lambda: len(osc.messages(t3, "/livedance/p1/pelvis/pos")) > 30, timeout=20)
     frozen = np.array(osc.messages(t3, "/livedance/p1/pelvis/pos"))
     assert np.ptp(frozen, axis=0).max() < 1e-6  # the pose holds
     assert t0 < t3
@@ -120,7 +115,7 @@ def test_lost_port_is_reopened_by_name(show):
     show["out"].send(mido.Message("control_change", control=1, value=0))
     time.sleep(1.0)
     t1 = time.monotonic()
-    wait_until(lambda: len(quats(osc, t1)) > 20)
+    assert wait_until(lambda: len(quats(osc, t1)) > 20, timeout=20)
     assert np.allclose(np.array(quats(osc, t1)), [0, 0, 0, 1], atol=1e-4)
 
 

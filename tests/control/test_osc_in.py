@@ -1,7 +1,7 @@
 import subprocess
-import time
 
 import pytest
+from helpers import wait_until
 
 from livedance.control.osc_in import ControlServer
 from livedance.engine.runner import Controls
@@ -11,13 +11,6 @@ from livedance.errors import LivedanceError
 def oscsend(port, *args):
     subprocess.run(["oscsend", "localhost", str(port), *map(str, args)], check=True,
                    timeout=10)
-
-
-def wait_for(pred, timeout=5.0):
-    t0 = time.monotonic()
-    while not pred():
-        assert time.monotonic() - t0 < timeout
-        time.sleep(0.02)
 
 
 def test_controls_from_liblo_oscsend():
@@ -30,7 +23,7 @@ def test_controls_from_liblo_oscsend():
         oscsend(p, "/livedance/ctl/stride", "i", 8)
         oscsend(p, "/livedance/ctl/latency_offset_ms", "f", -25)
         oscsend(p, "/livedance/ctl/seed", "s", "cmu05_05")
-        wait_for(lambda: srv.applied == 5)
+        assert wait_until(lambda: srv.applied == 5)
         assert c.freeze and c.energy == 1.5 and c.stride == 8
         assert c.latency_offset_ms == -25.0 and c.seed_name == "cmu05_05" and c.reseed
         # Malformed, out of range and unknown messages are ignored (and counted).
@@ -39,7 +32,7 @@ def test_controls_from_liblo_oscsend():
         oscsend(p, "/livedance/ctl/seed", "s", "nope")
         oscsend(p, "/livedance/ctl/explode", "i", 1)
         oscsend(p, "/elsewhere", "i", 1)
-        wait_for(lambda: srv.ignored == 5)
+        assert wait_until(lambda: srv.ignored == 5)
         assert c.stride == 8 and c.energy == 1.5 and c.seed_name == "cmu05_05"
     finally:
         srv.stop()
@@ -61,7 +54,7 @@ def test_allow_list_rejects_other_senders():
     srv = ControlServer(c, 0, allow=["10.1.2.3"]).start()
     try:
         oscsend(srv.port, "/livedance/ctl/freeze", "i", 1)
-        wait_for(lambda: srv.ignored == 1)
+        assert wait_until(lambda: srv.ignored == 1)
         assert not c.freeze
     finally:
         srv.stop()
@@ -82,7 +75,7 @@ def test_stage_controls_from_oscsend_are_validated():
         oscsend(p, "/livedance/ctl/keystone", "ffffffff", 0.1, 0, 1, 0, 1, 1, 0, 0.9)
         oscsend(p, "/livedance/ctl/next_seed")
         oscsend(p, "/livedance/ctl/trail_length", "i", 90)
-        wait_for(lambda: srv.applied == 6)
+        assert wait_until(lambda: srv.applied == 6)
         assert st.camera == "top" and st.dimmer == 0.25 and st.blackout
         assert st.keystone == pytest.approx([0.1, 0, 1, 0, 1, 1, 0, 0.9])
         assert c.seed_name == "cmu05_05" and c.reseed and st.trail_length == 90
@@ -90,7 +83,7 @@ def test_stage_controls_from_oscsend_are_validated():
         oscsend(p, "/livedance/ctl/dimmer", "f", 3.0)
         oscsend(p, "/livedance/ctl/keystone", "ffffffff", 0, 0, 1, 0, 0, 1, 1, 1)  # bow-tie
         oscsend(p, "/livedance/ctl/keystone", "fff", 0, 0, 1)
-        wait_for(lambda: srv.ignored == 4)
+        assert wait_until(lambda: srv.ignored == 4)
         assert st.camera == "top" and st.dimmer == 0.25
         assert st.keystone == pytest.approx([0.1, 0, 1, 0, 1, 1, 0, 0.9])
     finally:
@@ -106,14 +99,14 @@ def test_style_control_from_oscsend_is_validated():
     try:
         p = srv.port
         oscsend(p, "/livedance/ctl/style", "s", "salsa")
-        wait_for(lambda: srv.applied == 1)
+        assert wait_until(lambda: srv.applied == 1)
         assert c.style == "salsa"
         oscsend(p, "/livedance/ctl/style", "s", "tango")  # unknown: logged, ignored
         oscsend(p, "/livedance/ctl/style", "i", 1)
-        wait_for(lambda: srv.ignored == 2)
+        assert wait_until(lambda: srv.ignored == 2)
         assert c.style == "salsa"
         oscsend(p, "/livedance/ctl/next_style")
-        wait_for(lambda: srv.applied == 2)
+        assert wait_until(lambda: srv.applied == 2)
         assert c.style == "modern"
     finally:
         srv.stop()

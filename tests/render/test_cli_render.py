@@ -13,19 +13,11 @@ import time
 import numpy as np
 import pytest
 import soundfile as sf
+from helpers import run_cli as run
 from PIL import Image
 from x_screen import dancer_on_screen
 
 from livedance.audio.demo import DemoTrack
-
-
-def run(*args, check=True, env=None, timeout=300):
-    proc = subprocess.run([sys.executable, "-m", "livedance", *map(str, args)],
-                          capture_output=True, text=True, timeout=timeout,
-                          env=env or dict(os.environ))
-    if check and proc.returncode != 0:
-        raise AssertionError(f"livedance {args}: rc {proc.returncode}\n{proc.stderr}")
-    return proc
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,33 @@
+"""Helpers every test module may use: run the CLI, wait for something observable."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+
+
+def run_cli(*args: object, check: bool = True, env: dict | None = None,
+            timeout: float = 300) -> subprocess.CompletedProcess:
+    """`livedance ARGS...` in a subprocess (this interpreter), output captured; with
+    `check`, a non-zero exit fails the test with the command's stderr."""
+    proc = subprocess.run([sys.executable, "-m", "livedance", *map(str, args)],
+                          capture_output=True, text=True, timeout=timeout,
+                          env=env or dict(os.environ))
+    if check and proc.returncode != 0:
+        raise AssertionError(f"livedance {' '.join(map(str, args))}: exit {proc.returncode}\n"
+                             f"{proc.stderr}")
+    return proc
+
+
+def wait_until(pred: Callable[[], object], timeout: float = 5.0, step: float = 0.02) -> bool:
+    """Poll `pred` until it is true (returns True) or `timeout` seconds pass (False)."""
+    t0 = time.monotonic()
+    while True:
+        if pred():
+            return True
+        if time.monotonic() - t0 > timeout:
+            return False
+        time.sleep(step)
