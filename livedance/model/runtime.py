@@ -66,8 +66,10 @@ def read_metadata(meta: dict[str, str], where: str) -> ModelInfo:
 class FactRuntime:
     """Runs one prediction step: seed motion window + music window -> n_pred frames."""
 
-    def __init__(self, path: str | Path, provider: str = "cpu", threads: int = 0,
-                 spin: bool = True, check: bool = True) -> None:
+    def __init__(self, path: str | Path, provider: str = "cpu", threads: int = 1,
+                 spin: bool = False, check: bool = True) -> None:
+        # threads/spin default to [model]'s defaults: one thread, no spinning (the live
+        # engine's choice: the audio, tick and window threads need the other cores).
         import onnxruntime as ort
 
         self.path = Path(path)
