@@ -41,6 +41,10 @@ def write_text_atomic(path: Path, text: str) -> Path:
     return path
 
 
+# The corner-pin warp that changes nothing: bottom-left, bottom-right, top-right, top-left.
+IDENTITY_KEYSTONE = (0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0)
+
+
 def _f(default: Any, help: str, range: tuple[float, float] | None = None,
        choices: tuple[str, ...] | None = None, auto: Any = None) -> Any:
     # auto: the value the string "auto" stands for (a numeric setting that can self-tune)
@@ -142,7 +146,7 @@ class RenderConfig:
     msaa: int = _f(-1, "MSAA samples: -1 auto (4 on a GPU, 0 on a software renderer)",
                    range=(-1, 16))
     shader_dir: str = _f("", "dev mode: load shaders from this folder and hot-reload them")
-    keystone: list[float] = _f([0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0],
+    keystone: list[float] = _f(list(IDENTITY_KEYSTONE),
                                "corner-pin warp: x,y of the four corners (normalised)")
 
 

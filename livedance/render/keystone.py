@@ -5,8 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-# Corners in order bottom-left, bottom-right, top-right, top-left.
-IDENTITY = (0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0)
+from livedance.config import IDENTITY_KEYSTONE as IDENTITY  # corners BL, BR, TR, TL
 
 
 def homography(corners) -> np.ndarray:

@@ -12,7 +12,7 @@ import numpy as np
 
 from livedance.render import body
 from livedance.render.camera import CameraRig, view_proj
-from livedance.render.keystone import Keystone, warp_matrix
+from livedance.render.keystone import IDENTITY, Keystone, warp_matrix
 from livedance.render.shaders import ShaderLibrary
 from livedance.render.themes import theme
 
@@ -56,8 +56,7 @@ class StageSettings:
     dimmer: float = 1.0
     blackout: bool = False
     orbit: float = 0.0  # extra camera azimuth, radians
-    keystone: list[float] = field(default_factory=lambda: [0.0, 0.0, 1.0, 0.0, 1.0, 1.0,
-                                                           0.0, 1.0])
+    keystone: list[float] = field(default_factory=lambda: list(IDENTITY))
 
     @classmethod
     def from_config(cls, r, **override) -> StageSettings:  # noqa: ANN001 - RenderConfig

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from livedance.errors import InputError
+from livedance.render.keystone import IDENTITY
 from livedance.render.stage import StageFrame, StageRenderer, StageSettings
 
 log = logging.getLogger(__name__)
@@ -185,7 +186,7 @@ class StageWindow:
             else:
                 self.stage.keystone.selected = (self.stage.keystone.selected + 1) % 4
         elif self.keystone_edit and key == k.R:
-            s.keystone = [0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0]
+            s.keystone = list(IDENTITY)
         elif key == k.S:
             self.save()
         elif key == k.K:
