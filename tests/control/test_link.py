@@ -82,10 +82,9 @@ def test_a_show_follows_a_link_session_and_falls_back_when_it_ends(peer, tiny_mo
 
     from udp_peer import UdpPeer
 
-    set_tempo(peer, 100.0)  # the demo track plays at 124: what the show reports tells
     osc = UdpPeer()
     args = [sys.executable, "-m", "livedance", "run", "--input", "demo:house", "--model",
-            str(tiny_model), "--no-window", "--duration", "14", "--osc",
+            str(tiny_model), "--no-window", "--duration", "20", "--osc",
             f"127.0.0.1:{osc.port}", "--set", "osc.control_port=0", "--set",
             'tempo.source="link"']
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -93,7 +92,11 @@ def test_a_show_follows_a_link_session_and_falls_back_when_it_ends(peer, tiny_mo
         assert wait_until(lambda: osc.messages(0, "/livedance/frame")
                           or proc.poll() is not None, 60)
         assert proc.poll() is None, proc.communicate()[1]
-        time.sleep(5.0)
+        assert wait_until(lambda: peer.numPeers() > 0, 10)  # the show joined the session
+        # (Merging picks one of the two timelines; then any peer may set the tempo.) The
+        # demo track plays at 124: the tempo the show reports tells whom it follows.
+        set_tempo(peer, 100.0)
+        time.sleep(4.0)
         linked = osc.messages(time.monotonic() - 3.0, "/livedance/beat")
         peer.enabled = False  # the session ends: the show goes on with its own tracker
         time.sleep(6.0)
