@@ -15,6 +15,7 @@ class OscOutput:
         self.needs_euler = any(t.profile == "td" for t in osc.targets)
         self._last_status = 0.0
         self._ticks_at_status = 0
+        self._tracking: bool | None = None
 
     def event_now(self, address: str, types: str, args: tuple) -> None:
         """Called by the audio thread for beats, onsets and levels as they are found."""
@@ -23,6 +24,9 @@ class OscOutput:
     def __call__(self, pose: Pose, engine) -> None:  # noqa: ANN001 - an Engine
         seconds = pose.frame / engine.fps
         tracking = not (pose.held or engine.controls.freeze)  # VMC's tracking flag
+        if tracking != self._tracking:  # first pose and every change: receivers and takes
+            self._tracking = tracking  # learn it before the pose it applies to
+            self.osc.send_event("/livedance/tracking", "i", (int(tracking),))
         self.osc.send_pose(pose.frame, seconds, engine.beat_phase(), pose.positions, pose.quats,
                            pose.trans, pose.euler, tracking)
         while engine.events:

@@ -27,9 +27,21 @@ def replay(session: Session, osc, slot=None, loop: bool = False,  # noqa: ANN001
     idx = [i for i, p in enumerate(poses) if lo <= p.wall - w0 <= hi]
     sent = 0
     bpm, bar = 0.0, 0
+    tracking = True  # takes before the tracking event: poses were sent as tracking
+
+    def note(ev: tuple) -> None:
+        nonlocal bpm, bar, tracking
+        if ev[0] == "/livedance/beat":
+            bpm = float(ev[2][1])
+            if len(ev[2]) > 2:  # takes before bar tracking have no beat-in-bar
+                bar = int(ev[2][2])
+        elif ev[0] == "/livedance/tracking" and ev[2]:
+            tracking = bool(ev[2][0])
+
     while idx and not stop.is_set():
         for ev in session.pre_events if idx[0] == 0 else ():
             osc.send_event(*ev)
+            note(ev)
         start = time.monotonic()
         base = poses[idx[0]].wall
         for i in idx:
@@ -38,13 +50,10 @@ def replay(session: Session, osc, slot=None, loop: bool = False,  # noqa: ANN001
             if delay > 0 and stop.wait(delay):
                 break
             osc.send_pose(p.frame, p.seconds, p.phase, p.positions, p.quats, p.trans,
-                          p.euler)
+                          p.euler, tracking)
             for ev in session.events[i]:
                 osc.send_event(*ev)
-                if ev[0] == "/livedance/beat":
-                    bpm = float(ev[2][1])
-                    if len(ev[2]) > 2:  # takes before bar tracking have no beat-in-bar
-                        bar = int(ev[2][2])
+                note(ev)
             if slot is not None:
                 slot.frame = StageFrame(p.positions, beat_phase=p.phase, bpm=bpm,
                                         beat_in_bar=bar,

@@ -33,6 +33,17 @@ def frame_seconds(datagrams: list[bytes]) -> list[float]:
     return out
 
 
+def core_messages(datagrams: list[bytes]) -> list[tuple[str, list]]:
+    from pythonosc.osc_bundle import OscBundle
+    from pythonosc.osc_message import OscMessage
+
+    out = []
+    for d in datagrams:
+        msgs = list(OscBundle(d)) if OscBundle.dgram_is_bundle(d) else [OscMessage(d)]
+        out += [(m.address, list(m.params)) for m in msgs]
+    return out
+
+
 def livedance(*args, **kw):
     return subprocess.Popen([sys.executable, "-m", "livedance", *map(str, args)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
@@ -55,21 +66,27 @@ def replay_to(take, *targets_profiles):
 
 
 def test_replay_is_byte_for_byte_the_live_osc(tiny_model, tmp_path):
-    core, td = UdpPeer(), UdpPeer()
+    core, td, vmc = UdpPeer(), UdpPeer(), UdpPeer()
     proc = livedance(*show_args(tiny_model, "--duration", "3", "--record", tmp_path / "rec",
                                 "--osc", f"127.0.0.1:{core.port}/core",
-                                "--osc", f"127.0.0.1:{td.port}/td"))
+                                "--osc", f"127.0.0.1:{td.port}/td",
+                                "--osc", f"127.0.0.1:{vmc.port}/vmc"))
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err
-    live_core, live_td = core.close(0.6), td.close(0.6)
+    live_core, live_td, live_vmc = core.close(0.6), td.close(0.6), vmc.close(0.6)
     take = tmp_path / "rec" / "take-001"
     assert f"recorded {take}" in out
     meta = json.loads((take / "session.json").read_text())
     assert meta["complete"] and meta["fps"] == 60 and (take / meta["model"]["file"]).is_file()
-    (rep_core, rep_td), rout, _ = replay_to(tmp_path / "rec", "core", "td")
+    (rep_core, rep_td, rep_vmc), rout, _ = replay_to(tmp_path / "rec", "core", "td", "vmc")
     assert len(live_core) > 400 and len(live_td) > 400
     assert rep_core == live_core
     assert rep_td == live_td
+    # VMC's tracking flag too: the take records when the show held (the first frames,
+    # before the first forecast) and replays it.
+    assert rep_vmc == live_vmc
+    tracking = [m for m in core_messages(live_core) if m[0] == "/livedance/tracking"]
+    assert tracking and tracking[0][1] in ([0], [1])
     s = open_session(take)
     assert s.damage is None and len(s.poses) > 90 and len(s.features) > 90
     audio, sr = sf.read(take / "audio.wav", dtype="float32")
