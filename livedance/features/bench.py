@@ -22,7 +22,7 @@ SR = 48000
 
 # The real-music set: reference name -> file in the music folder (../shared/data/music).
 # References (beats, bars, madmom's online tracker) are text files beside the tests,
-# made by tools/make_beat_references.py with madmom's offline RNN+DBN trackers.
+# made by tests/data/beats/make_references.py with madmom's offline RNN+DBN trackers.
 REAL_SONGS = {
     "vibe_ace": "Kevin_MacLeod_-_Vibe_Ace.ogg",
     "lets_go_fishin": "Karissa_Hobbs_-_Lets_Go_Fishin.ogg",

@@ -1,5 +1,5 @@
 """The streaming tracker on real songs, against madmom's offline references
-(tests/data/beats, made by tools/make_beat_references.py)."""
+(tests/data/beats, made by tests/data/beats/make_references.py)."""
 
 from pathlib import Path
 

@@ -5,7 +5,7 @@ tracker for comparison, RNNDownBeatProcessor + DBNDownBeatTrackingProcessor for 
 separate environment: madmom's models are CC BY-NC-SA, so it is never a livedance
 dependency; only the beat times it finds are committed. Recipe: ../shared/PLATFORM.md.
 
-    /tmp/mmvenv/bin/python tools/make_beat_references.py ../shared/data/music tests/data/beats
+    /tmp/mmvenv/bin/python tests/data/beats/make_references.py ../shared/data/music tests/data/beats
 """
 
 import collections
@@ -17,10 +17,9 @@ import numpy as np
 
 for _n in ("MutableSequence", "Sequence", "Iterable", "Mapping", "MutableMapping"):
     setattr(collections, _n, getattr(collections.abc, _n))
-np.float = float  # madmom 0.16.1 predates numpy's removal of these aliases
-np.int = int
+for _n, _t in (("float", float), ("int", int)):  # madmom 0.16.1 predates their removal
+    setattr(np, _n, _t)
 
-import madmom  # noqa: E402
 import madmom.features.downbeats as _db  # noqa: E402
 
 
@@ -58,8 +57,7 @@ def mono44k(path: Path) -> np.ndarray:
 
 def main(music: Path, out: Path) -> None:
     from madmom.features.beats import DBNBeatTrackingProcessor, RNNBeatProcessor
-    from madmom.features.downbeats import (DBNDownBeatTrackingProcessor,
-                                           RNNDownBeatProcessor)
+    from madmom.features.downbeats import DBNDownBeatTrackingProcessor, RNNDownBeatProcessor
 
     out.mkdir(parents=True, exist_ok=True)
     for fname, name in SONGS.items():
