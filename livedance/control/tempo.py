@@ -106,3 +106,9 @@ class ExternalTempo:
     @property
     def beat_index(self) -> int:
         return self._beats_emitted
+
+    quantum = 4  # beats per bar: a MIDI clock or taps count bars from their start
+
+    @property
+    def beat_in_bar(self) -> int:
+        return self._beats_emitted % self.quantum + 1

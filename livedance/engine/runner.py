@@ -148,28 +148,23 @@ class Engine:
         for tap in self.audio_taps:
             tap.audio(hop, a, ex.frame)
         ext = self.tempo
-        if ext is not None and ext.active:  # MIDI clock / tap tempo overrides the tracker
+        beat = None  # (count, bpm, beat in bar, downbeat, beats per bar) of a beat now
+        if ext is not None and ext.active:  # MIDI clock, taps, Link override the tracker
             if ext.take_beats():
-                self.stats.beats += 1
-                # Link knows the session's bar; a MIDI clock or taps count bars from the start.
-                pos = int(getattr(ext, "beat_in_bar", 0)) or ext.beat_index % 4 + 1
-                self._event(("/livedance/beat", "ifi", (ext.beat_index, ext.bpm, pos)))
-                if pos == 1:
-                    self.stats.bars += 1
-                    self._event(("/livedance/bar", "ii", (self.stats.bars,
-                                                          int(getattr(ext, "quantum", 4)))))
-                if self.reviver.due and pos == 1:
-                    self._bar_line = True
+                pos = ext.beat_in_bar
+                beat = (ext.beat_index, ext.bpm, pos, pos == 1, ext.quantum)
         elif ex.beat.beat:
             st = ex.beat
+            beat = (st.beat_index, st.bpm, st.beat_in_bar, st.downbeat, st.bar_beats)
+        if beat is not None:
+            count, bpm, pos, down, per_bar = beat
             self.stats.beats += 1
-            self._event(("/livedance/beat", "ifi", (st.beat_index, st.bpm, st.beat_in_bar)))
-            if st.downbeat:
+            self._event(("/livedance/beat", "ifi", (count, bpm, pos)))
+            if down:
                 self.stats.bars += 1
-                self._event(("/livedance/bar", "ii", (self.stats.bars, st.bar_beats)))
-            # The tracker's downbeat once it knows the bar, every 4th beat until then.
-            if self.reviver.due and (st.downbeat if st.beat_in_bar
-                                     else st.beat_index % 4 == 0):
+                self._event(("/livedance/bar", "ii", (self.stats.bars, per_bar)))
+            # A bar line: the downbeat once the bar is known, every 4th beat until then.
+            if self.reviver.due and (down if pos else count % 4 == 0):
                 self._bar_line = True
         if ex.info.onset:
             self._event(("/livedance/onset", "f", (ex.frame[0],)))
@@ -239,8 +234,7 @@ class Engine:
         """(beat of the bar 1..n or 0 while unknown, beats per bar)."""
         ext = self.tempo
         if ext is not None and ext.active:
-            q = int(getattr(ext, "quantum", 4))
-            return int(getattr(ext, "beat_in_bar", 0)) or int(ext.beat_index) % 4 + 1, q
+            return int(ext.beat_in_bar), int(ext.quantum)
         st = self.ex.beat
         return int(st.beat_in_bar), int(st.bar_beats)
 

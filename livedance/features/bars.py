@@ -68,7 +68,9 @@ class BarTracker:
         self._chroma += chroma
         self._frames += 1
         if self._frames <= self._early:
-            np.maximum(self._accent, (kick, snare), out=self._accent)
+            acc = self._accent
+            acc[0] = max(acc[0], kick)
+            acc[1] = max(acc[1], snare)
         self._next_early = max(2, int(EARLY * beat_period))
 
     def beat(self, index: int) -> int:

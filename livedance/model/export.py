@@ -120,10 +120,9 @@ def import_onnx(path: str | Path) -> tuple[FactConfig, dict[str, torch.Tensor], 
         if name.startswith("model.") and key in want:
             got[key] = torch.from_numpy(arr.copy())
     for node in proto.graph.node:
-        if node.op_type not in ("MatMul", "Gemm", "Gather"):
-            continue
         w = [x for x in node.input if x in inits]
-        if not w or node.op_type == "Gather" or not node.name.startswith("/model/"):
+        if node.op_type not in ("MatMul", "Gemm") or not w or \
+                not node.name.startswith("/model/"):
             continue
         parts: list[str] = []
         for seg in node.name.strip("/").split("/")[1:-1]:
