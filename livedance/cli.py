@@ -267,7 +267,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                         ckpt_every=args.val_every, resume=args.resume,
                         max_minutes=args.max_minutes, noise=args.noise,
                         rollout=args.rollout, rollout_stride=args.rollout_stride,
-                        velocity_weight=args.velocity_weight,
+                        velocity_weight=args.velocity_weight, speed_weight=args.speed_weight,
                         snapshot_every=args.snapshot_every, init=args.init or "")
     res = train(args.data, cfg, args.out, opts, quiet=args.quiet)
     print(f"trained {res['steps']} steps on {res['train_pairs']} pairs "
@@ -470,7 +470,9 @@ def cmd_run(args: argparse.Namespace) -> int:
               file=sys.stderr)
     print(f"stopped after {res['ticks']} ticks; dropped {res['dropped_ticks']}, held "
           f"{res['held']}, {res['model_steps']} model steps"
-          + (f", {res['window_frames']} window frames" if res["window_frames"] else ""))
+          + (f", {res['window_frames']} window frames" if res["window_frames"] else "")
+          + (" (render scale {scale:g}, cap {cap_fps:g} FPS at the end)".format(
+              **res["window_budget"]) if res.get("window_budget") else ""))
     for take in res["takes"]:
         print(f"recorded {take}")
     if res["record_error"]:
@@ -648,6 +650,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="frames kept per self-fed step (0: all n_pred)")
     p.add_argument("--velocity-weight", type=float, default=1.0,
                    help="weight of the frame-difference (speed) term of the loss")
+    p.add_argument("--speed-weight", type=float, default=0.0,
+                   help="weight of the phase-free speed term: how much each dimension "
+                        "moves over the predicted window, whenever it moves (0: off)")
     p.add_argument("--snapshot-every", type=int, default=0,
                    help="also keep the weights of every Nth step in RUN/snapshots/")
     p.add_argument("-q", "--quiet", action="store_true")

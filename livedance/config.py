@@ -146,6 +146,12 @@ class RenderConfig:
     msaa: int = _f(-1, "MSAA samples: -1 auto (4 on a GPU, 0 on a software renderer)",
                    range=(-1, 16))
     shader_dir: str = _f("", "dev mode: load shaders from this folder and hot-reload them")
+    max_fps: float = _f(0.0, "window frame cap (FPS); 0 = the display's refresh rate. The "
+                             "window draws less often while the engine is short of CPU",
+                        range=(0.0, 1000.0))
+    scale: float = _f(0.0, "render scale: 0 = auto (min_scale..1 from the measured frame "
+                           "time, upscaled to the window); else fixed", range=(0.0, 1.0))
+    min_scale: float = _f(0.5, "the lowest render scale auto may pick", range=(0.125, 1.0))
     keystone: list[float] = _f(list(IDENTITY_KEYSTONE),
                                "corner-pin warp: x,y of the four corners (normalised)")
 

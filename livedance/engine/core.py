@@ -208,13 +208,43 @@ def continue_from(pred: np.ndarray, history: np.ndarray) -> np.ndarray:
     return _place(pred, 0, xz, heading(last) + d)
 
 
+class MusicLevel:
+    """How loud the music is now against how loud this piece has been: a 1-s mean of the
+    input RMS over a reference that follows the louder parts (rises in half a second,
+    falls over 30 s). About 1 in the body of a track, ~0.25 in a drumless breakdown, so
+    the guard below tells a dancer who gave up from a dancer who calmed with the music.
+    Scalar updates per hop: real-time safe."""
+
+    def __init__(self, fps: float) -> None:
+        self._fast = 1.0 - np.exp(-1.0 / fps)
+        self._rise = 1.0 - np.exp(-1.0 / (0.5 * fps))
+        self._fall = 1.0 - np.exp(-1.0 / (30.0 * fps))
+        self.now = 0.0
+        self.ref = 0.0
+
+    def update(self, rms: float) -> float:
+        if not np.isfinite(rms):
+            return self.relative
+        self.now += (rms - self.now) * self._fast
+        k = self._rise if self.now > self.ref else self._fall
+        self.ref += (self.now - self.ref) * k
+        return self.relative
+
+    @property
+    def relative(self) -> float:
+        return float(min(1.0, self.now / self.ref)) if self.ref > 1e-4 else 1.0
+
+
 class Reviver:
     """The runtime guard against a dancer who winds down or goes wild (the second line of
     defence; the model is trained against both): when the motion's speed stays under
     `floor` for `bars` bars, a re-seed is due on the next bar line; when it is implausible
     (joints faster than `ceiling` m/s, or the pelvis outside `height` m) for half a
     second, at once. The engine re-seeds with a crossfade from the next named seed and
-    counts it."""
+    counts it. The floor follows the music's level (MusicLevel): full from 0.75 of the
+    piece's loud level, none at 0.35 and below, so a breakdown may be danced calmly."""
+
+    QUIET, LOUD = 0.35, 0.75  # music level (relative) where the floor is none / full
 
     def __init__(self, fps: float, floor: float = 0.25, bars: float = 2.0,
                  ceiling: float = 4.0, height: tuple[float, float] = (0.25, 1.6)) -> None:
@@ -227,13 +257,20 @@ class Reviver:
         self.count = 0
         self.wild = 0  # how many of the re-seeds were for implausible motion
 
-    def update(self, speed: float, bpm: float, frames: int, pelvis_y: float = 1.0) -> None:
-        """After a model step that committed `frames` frames at `speed` (m/s)."""
+    def floor_at(self, level: float) -> float:
+        """The speed floor for a music level (0..1 of the piece's loud level)."""
+        w = (level - self.QUIET) / (self.LOUD - self.QUIET)
+        return self.floor * float(min(1.0, max(0.0, w)))
+
+    def update(self, speed: float, bpm: float, frames: int, pelvis_y: float = 1.0,
+               level: float = 1.0) -> None:
+        """After a model step that committed `frames` frames at `speed` (m/s), with the
+        music at `level` (MusicLevel.relative)."""
         if self.floor <= 0:
             return
         # Leaky: a moment above the floor takes a moment off, it does not restart the
         # count (a dancer hovering just around the floor would otherwise never count).
-        self.low_frames = self.low_frames + frames if speed < self.floor else \
+        self.low_frames = self.low_frames + frames if speed < self.floor_at(level) else \
             max(0.0, self.low_frames - 2 * frames)
         bar = 4 * 60.0 * self.fps / (bpm if bpm > 0 else 120.0)
         if self.low_frames >= self.bars * bar:

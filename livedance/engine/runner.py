@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from livedance.engine.core import BeatSync, MotionState, Pose, Reviver, pose_from_vector
+from livedance.engine.core import BeatSync, MotionState, MusicLevel, Pose, Reviver, pose_from_vector
 from livedance.engine.smoothing import PoseSmoother
 from livedance.engine.stride import OFFLINE_STRIDE, StrideTuner
 from livedance.features.extractor import FeatureExtractor
@@ -116,6 +116,7 @@ class Engine:
         self.leash = StageLeash(fps=fps)  # keeps the root on stage (what is shown only)
         self.sync = BeatSync(fps)  # motion clock: plays the dance onto the beat
         self.reviver = Reviver(fps)  # re-seeds a dancer who winds down, on a bar line
+        self.music_level = MusicLevel(fps)  # the music's level against the piece's (the guard)
         self._bar_line = False  # set by the audio thread on a downbeat, taken by the model
         self.mtime = -1.0  # motion time of the current audio frame
         self.motion_frame = -1
@@ -169,6 +170,7 @@ class Engine:
         if ex.info.onset:
             self._event(("/livedance/onset", "f", (ex.frame[0],)))
         self._event(("/livedance/audio/rms", "f", (ex.info.rms,)))
+        self.music_level.update(ex.info.rms)
         self.mtime = self.sync.advance(self.beat_phase(), self.bpm(), self.beat_count())
         self.motion_frame = int(np.floor(self.mtime))
         self.audio_frame = a
@@ -187,6 +189,14 @@ class Engine:
         if c:
             return c
         return OFFLINE_STRIDE if self._offline else self.tuner.stride
+
+    def strained(self) -> bool:
+        """Whether the engine is short of CPU now (the self-tuning stride's view; a fixed
+        stride says so when steps overran lately). The window's frame budget reads it."""
+        if self.controls.stride == 0 and not self._offline:
+            return self.tuner.strained()
+        return bool(self.stats.step_ms) and \
+            self.stats.step_ms[-1] > 1000.0 * self.motion.stride / self.fps
 
     def _warmup(self) -> None:
         """Time a few steps before the show: the self-tuning stride starts from them."""
@@ -312,7 +322,7 @@ class Engine:
             self.motion.step(window, frame)
             self.sync.update_beats(self.motion)
             self.reviver.update(self.motion.speed, self.bpm(), self.motion.stride,
-                                self.motion.pelvis_y)
+                                self.motion.pelvis_y, self.music_level.relative)
         except Exception as exc:  # noqa: BLE001 - a failing step degrades, never stops
             self.stats.step_errors += 1
             if self.stats.step_errors == 1 or self.stats.step_errors % 600 == 0:

@@ -27,6 +27,7 @@ class StrideTuner:
         self.margin, self.settle_s = margin, settle_s
         self.times: deque[float] = deque(maxlen=window)
         self.stride = self.lo
+        self.start = self.lo  # what the warm-up chose
         self.changes = 0
         self._down_s = 0.0  # how long a smaller stride has looked affordable
 
@@ -38,8 +39,16 @@ class StrideTuner:
     def warmup(self, step_ms: list[float]) -> int:
         """The starting stride from steps timed before the show."""
         self.times.extend(step_ms)
-        self.stride = self.affordable(float(np.median(step_ms)))
+        self.stride = self.start = self.affordable(float(np.median(step_ms)))
         return self.stride
+
+    def strained(self) -> bool:
+        """Short of CPU: the stride had to rise above the warm-up's, or the longest stride
+        no longer fits (steps slower than their time)."""
+        if self.stride > self.start:
+            return True
+        return bool(self.times) and self.stride == self.n_pred and \
+            self.times[-1] * self.fps / 1000.0 > self.stride
 
     def update(self, step_ms: float) -> int:
         """After each step: the stride to use from now on."""

@@ -21,12 +21,17 @@ GL_CLIP_DISTANCE0 = 0x3000
 SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software")
 
 
+def is_software(ctx) -> bool:  # noqa: ANN001
+    """Whether the context rasterises on the CPU (Mesa llvmpipe and kin)."""
+    name = ctx.info.get("GL_RENDERER", "").lower()
+    return any(s in name for s in SOFTWARE_RENDERERS)
+
+
 def default_samples(ctx) -> int:  # noqa: ANN001
     """4x MSAA on a GPU. On a software rasteriser (Mesa llvmpipe) 4x MSAA costs 3x the frame
     time at 1080p (measured 92 -> 29 FPS), so there the body's silhouette and the grid are
     anti-aliased in their shaders instead."""
-    name = ctx.info.get("GL_RENDERER", "").lower()
-    return 0 if any(s in name for s in SOFTWARE_RENDERERS) else 4
+    return 0 if is_software(ctx) else 4
 
 
 @dataclass
@@ -130,6 +135,7 @@ class StageRenderer:
         self._msaa = None
         self._warp_for: list[float] | None = None
         self._warp = b""
+        self._low = None  # (size, texture, depth, framebuffer) of draw_scaled
         self.resize(size)
 
     # -- resources --
@@ -171,6 +177,8 @@ class StageRenderer:
                                           (vbo, "4f/i", "in_decal")])
         elif name == "trail":
             vao = ctx.vertex_array(prog, [(self._trail_vbo, "3f 1f", "in_pos", "in_alpha")])
+        elif name == "upscale":
+            vao = ctx.vertex_array(prog, [(self._quad_vbo, "2f", "in_corner")])
         elif name == "hud":
             vao = ctx.vertex_array(prog, [(self._quad_vbo, "2f", "in_corner"),
                                           (self._hud_vbo, "2f 1f/i", "in_cell", "in_glyph")])
@@ -221,7 +229,47 @@ class StageRenderer:
         self._trail_vbo.write(verts.tobytes())
         return n * 2
 
-    def draw(self, frame: StageFrame, target, dt: float | None = None) -> None:  # noqa: ANN001
+    def draw_scaled(self, frame: StageFrame, target, size: tuple[int, int], scale: float,  # noqa: ANN001
+                    dt: float | None = None) -> None:
+        """Render `frame` at `scale` x `size` pixels and stretch it over `target` (`size`
+        pixels, e.g. the window): the frame budget's dynamic resolution. The HUD is drawn
+        at full resolution after the stretch, so its text stays sharp."""
+        size = (int(size[0]), int(size[1]))
+        if scale >= 1.0:
+            self.resize(size)
+            self.draw(frame, target, dt)
+            return
+        ctx, mgl = self.ctx, self._mgl
+        low = max(1, round(size[0] * scale)), max(1, round(size[1] * scale))
+        if self._low is None or self._low[0] != low:
+            self._release_low()
+            tex = ctx.texture(low, 4)
+            # Bilinear on a GPU; on a CPU rasteriser nearest, which costs a third less
+            # at 1080p (measured 15 -> 11 ms for the stretch).
+            f = mgl.NEAREST if is_software(ctx) else mgl.LINEAR
+            tex.filter = (f, f)
+            depth = ctx.depth_renderbuffer(low)
+            self._low = (low, tex, depth, ctx.framebuffer(color_attachments=[tex],
+                                                          depth_attachment=depth))
+        _, tex, _, fbo = self._low
+        self.resize(low)
+        self.draw(frame, fbo, dt, hud=False)
+        target.use()
+        tex.use(0)
+        prog, vao = self._vao("upscale")
+        _set(prog, "u_image", 0)
+        vao.render(mgl.TRIANGLE_STRIP)
+        if self.settings.hud and not self.settings.blackout:
+            self._draw_hud(frame, target, size)
+
+    def _release_low(self) -> None:
+        if self._low is not None:
+            for obj in self._low[1:]:
+                obj.release()
+            self._low = None
+
+    def draw(self, frame: StageFrame, target, dt: float | None = None,  # noqa: ANN001
+             hud: bool = True) -> None:
         """Render `frame` into `target` (a moderngl Framebuffer the size of the renderer)."""
         ctx, mgl, s = self.ctx, self._mgl, self.settings
         now = time.perf_counter()
@@ -327,8 +375,8 @@ class StageRenderer:
         if fbo is not target:  # resolve the MSAA buffer into the output
             ctx.copy_framebuffer(target, fbo)
             target.use()
-        if s.hud:
-            self._draw_hud(frame, target)
+        if s.hud and hud:
+            self._draw_hud(frame, target, self.size)
 
     # -- HUD --
     def _load_font(self):
@@ -356,7 +404,7 @@ class StageRenderer:
                 k += 1
         self._font = (tex, table, cw / ch)
 
-    def _draw_hud(self, frame: StageFrame, target) -> None:  # noqa: ANN001
+    def _draw_hud(self, frame: StageFrame, target, size: tuple[int, int]) -> None:  # noqa: ANN001
         if self._font is None:
             self._load_font()
         tex, table, aspect = self._font
@@ -367,10 +415,10 @@ class StageRenderer:
         cells = np.array([(i, 0, table.get(c, table[" "])) for i, c in enumerate(text)], "f4")
         self._hud_vbo.write(cells.tobytes())
         prog, vao = self._vao("hud")
-        h = max(14.0, self.size[1] / 40)
+        h = max(14.0, size[1] / 40)
         _set(prog, "u_origin", (h * 0.6, h * 0.5))
         _set(prog, "u_char", (h * aspect, h))
-        _set(prog, "u_screen", (float(self.size[0]), float(self.size[1])))
+        _set(prog, "u_screen", (float(size[0]), float(size[1])))
         _set(prog, "u_color", (0.9, 0.9, 0.9))
         tex.use(1)
         _set(prog, "u_font", 1)
@@ -380,6 +428,7 @@ class StageRenderer:
         self.ctx.disable(self._mgl.BLEND)
 
     def release(self) -> None:
+        self._release_low()
         for _, vao in self._vaos.values():
             vao.release()
         self._vaos.clear()

@@ -20,8 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from livedance.errors import InputError
+from livedance.render.budget import FrameBudget
 from livedance.render.keystone import IDENTITY
-from livedance.render.stage import StageFrame, StageRenderer, StageSettings
+from livedance.render.stage import StageFrame, StageRenderer, StageSettings, is_software
 
 log = logging.getLogger(__name__)
 
@@ -43,8 +44,12 @@ class PoseSlot:
     def __init__(self) -> None:
         self.frame: StageFrame | None = None
         self._fps = 0.0
+        self.held = 0  # the engine's held-frame count (the window's frame budget reads it)
+        self.strained = False  # the engine's own "short of CPU" (Engine.strained)
 
     def __call__(self, pose, engine) -> None:  # noqa: ANN001 - Pose, Engine
+        self.held = engine.stats.held_frames
+        self.strained = engine.strained()
         iv = engine.stats.tick_intervals_ms
         if iv:
             self._fps += (1000.0 / max(iv[-1], 1e-3) - self._fps) * 0.05
@@ -116,14 +121,41 @@ def pick_monitor(spec: str, monitors: list[Monitor]) -> Monitor:
     return hits[0]
 
 
+def _lower_priority():  # noqa: ANN202 - a restore function or None
+    """Nice 10 for the calling thread (Linux: per thread), so the engine's threads win the
+    CPU from a software-rasterising window; returns how to undo it where allowed."""
+    if not hasattr(os, "setpriority"):
+        return None
+    tid = threading.get_native_id()
+    try:
+        old = os.getpriority(os.PRIO_PROCESS, tid)
+        os.setpriority(os.PRIO_PROCESS, tid, max(old, 10))
+    except OSError as exc:
+        log.debug("window thread stays at its priority: %s", exc)
+        return None
+
+    def restore() -> None:
+        try:
+            os.setpriority(os.PRIO_PROCESS, tid, old)
+        except OSError:  # raising priority back needs CAP_SYS_NICE: the thread stays nice
+            pass
+    return restore
+
+
 class StageWindow:
     def __init__(self, settings: StageSettings, size=(1280, 720), monitor: str = "",  # noqa: ANN001
                  fullscreen: bool = False, shader_dir: str | None = None,
                  samples: int | None = None, show=None, title: str = "livedance",  # noqa: ANN001
-                 save_state_to=None) -> None:  # noqa: ANN001
+                 save_state_to=None, max_fps: float = 0.0, scale: float = 0.0,  # noqa: ANN001
+                 min_scale: float = 0.5) -> None:
         import glfw
         from moderngl_window.context.glfw import Window
 
+        # A software rasteriser (Mesa llvmpipe) starts a thread per core by default and
+        # takes the cores the model needs: leave two (model; audio and tick) to the engine.
+        # With none left it rasterises on the window's own thread, which run() lowers in
+        # priority. Read when the GL context is made; ignored by GPU drivers.
+        os.environ.setdefault("LP_NUM_THREADS", str(max(0, (os.cpu_count() or 2) - 2)))
         self.settings = settings
         self.show = show
         self.monitor_spec = monitor
@@ -146,6 +178,12 @@ class StageWindow:
         self.dev = shader_dir is not None
         self.keystone_edit = False
         self.frames = 0
+        renderer = self.ctx.info.get("GL_RENDERER", "")
+        self.software = is_software(self.ctx)
+        self.budget = FrameBudget(max_fps=max_fps or self.monitor.refresh or 60,
+                                  scale=scale or 1.0, auto=not scale, min_scale=min_scale)
+        log.info("window: %s, frame cap %.0f FPS, render scale %s", renderer,
+                 self.budget.max_fps, "auto" if not scale else f"{scale:g}")
         self.win.key_event_func = self._on_key
         self.win.resize_func = lambda w, h: None
 
@@ -239,12 +277,19 @@ class StageWindow:
     def run(self, slot: PoseSlot, stop: threading.Event, duration: float | None = None,
             max_fps: float | None = None) -> int:
         """Draw until the window closes, `stop` is set or `duration` passes; returns the
-        number of frames drawn. Paced to the monitor's refresh rate when the display has
-        no vsync (Xvfb), so it never spins a core for nothing."""
-        period = 1.0 / (max_fps or self.monitor.refresh or 60)
+        number of frames drawn. Paced by the frame budget (render/budget.py): at most the
+        display rate (or `max_fps`), less while the engine is short of CPU, at a render
+        scale that keeps a frame within its share of the period; until the first pose
+        arrives (the engine's warm-up times its model steps) it draws the rest pose at
+        10 FPS. On a software rasteriser this thread runs at low priority (nice 10)."""
+        budget = self.budget
+        if max_fps:
+            budget.max_fps = budget.cap = float(max_fps)
+        restore = _lower_priority() if self.software else None
         t0 = time.perf_counter()
         next_t = t0
-        last_reload = t0
+        last_reload = last_check = t0
+        last_held = slot.held
         rest = StageFrame(rest_pose())
         try:
             while not self.win.is_closing and not stop.is_set():
@@ -260,18 +305,24 @@ class StageWindow:
                     except ValueError as exc:
                         log.warning("keystone: %s", exc)
                         self.settings.keystone = list(self.stage.keystone.corners)
-                self.stage.resize(self.win.buffer_size)
+                if now - last_check >= 0.5:  # the engine's pressure, twice a second
+                    budget.engine(slot.strained or slot.held > last_held, now - last_check)
+                    last_held, last_check = slot.held, now
                 frame = slot.frame if slot.frame is not None else rest
-                self.stage.draw(frame, self.ctx.screen)
+                self.stage.draw_scaled(frame, self.ctx.screen, self.win.buffer_size,
+                                       budget.scale)
                 self.win.swap_buffers()
+                budget.frame_done((time.perf_counter() - now) * 1000)
                 self.frames += 1
-                next_t += period
+                next_t += budget.period if slot.frame is not None else 0.1
                 delay = next_t - time.perf_counter()
                 if delay > 0:
                     time.sleep(delay)
                 else:
                     next_t = time.perf_counter()  # fell behind: drop, do not catch up
         finally:
+            if restore is not None:
+                restore()
             if self.keystone_edit or self.settings.keystone != [0.0, 0.0, 1.0, 0.0, 1.0,
                                                                  1.0, 0.0, 1.0]:
                 try:

@@ -87,7 +87,8 @@ def open_window(cfg: Config, settings, monitor: str, show):  # noqa: ANN001
     r = cfg.render
     return StageWindow(settings, size=(r.width, r.height), monitor=monitor,
                        fullscreen=r.fullscreen, shader_dir=r.shader_dir or None,
-                       samples=None if r.msaa < 0 else r.msaa, show=show)
+                       samples=None if r.msaa < 0 else r.msaa, show=show,
+                       max_fps=r.max_fps, scale=r.scale, min_scale=r.min_scale)
 
 
 def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str],
@@ -207,6 +208,10 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
                            f"{src.position / src.sample_rate:.1f} s" if ended else None,
             "model_steps": eng.motion.steps, "tick_ms_p99": float(np.percentile(iv, 99)),
             "window_frames": win.frames if win is not None else 0,
+            "window_budget": {"scale": win.budget.scale, "cap_fps": win.budget.cap,
+                              "scale_changes": win.budget.scale_changes,
+                              "cap_changes": win.budget.cap_changes}
+            if win is not None else None,
             "takes": [str(t) for t in recorder.takes] if recorder else [],
             "record_error": recorder.error if recorder else None}
 

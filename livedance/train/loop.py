@@ -7,7 +7,11 @@ regressor calms down): the input window is noised, and a batch may first roll th
 out for up to `rollout` steps of `rollout_stride` frames on its own (projected) output,
 without gradients, before the trained step predicts the real continuation from a window
 that ends in the model's own frames (scheduled sampling). A velocity term keeps the
-predicted speed, which plain L2 on poses lets drift toward the mean.
+predicted speed, which plain L2 on poses lets drift toward the mean; a speed term
+matches how much each dimension moves over the predicted window (the mean absolute
+frame difference), which does not care when in the window it moves: where the timing of
+a move is uncertain, L2 (on poses or differences) is least when the model averages the
+possible moves into a still one, and this term is not.
 
 A run folder holds: config.toml (the model preset), norm.npz (normalisation),
 checkpoint.pt (latest), best.pt (lowest validation loss), log.jsonl (one line per
@@ -51,6 +55,7 @@ class TrainOptions:
     rollout: int = 0  # most self-fed steps before the trained one (0 = plain teacher forcing)
     rollout_stride: int = 0  # frames kept per self-fed step (0 = n_pred)
     velocity_weight: float = 0.0  # weight of the frame-difference term
+    speed_weight: float = 0.0  # weight of the phase-free speed term (module docstring)
     snapshot_every: int = 0  # also keep the weights of every Nth step (snapshots/)
     init: str = ""  # fine-tune from this .onnx model or .pt checkpoint (weights, norm)
 
@@ -138,7 +143,7 @@ def project_rotations(x: torch.Tensor) -> torch.Tensor:
 
 def clip_loss(io: FactIO, m: torch.Tensor, a: torch.Tensor, st: torch.Tensor | None,
               rollout: int, stride: int, noise: float, velocity_weight: float,
-              gen: torch.Generator | None = None) -> torch.Tensor:
+              gen: torch.Generator | None = None, speed_weight: float = 0.0) -> torch.Tensor:
     """The loss on one batch of clips (see the module docstring)."""
     cfg = io.model.cfg
     mf, n = cfg.motion_frames, cfg.n_pred
@@ -159,16 +164,20 @@ def clip_loss(io: FactIO, m: torch.Tensor, a: torch.Tensor, st: torch.Tensor | N
     start = mf + rollout * stride
     y = io.targets(m[:, start:start + n], fr)
     loss = torch.mean((out - y) ** 2)
-    if velocity_weight:
+    if velocity_weight or speed_weight:
         last = io.targets(win[:, -1:], fr)  # the clean last input frame
-        dv = torch.diff(torch.cat([last, out], 1), dim=1) - torch.diff(torch.cat([last, y], 1),
-                                                                         dim=1)
+        v_out = torch.diff(torch.cat([last, out], 1), dim=1)
+        v_y = torch.diff(torch.cat([last, y], 1), dim=1)
         # In units of the data's own frame-to-frame spread: per-frame differences are
         # ~100x smaller than poses, so a term in pose units would weigh nothing.
         if hasattr(io, "velocity_std"):  # dims that barely move weigh like the median one
             vs = torch.maximum(io.velocity_std, io.velocity_std.median())
-            dv = dv * (io.motion_std / vs)
-        loss = loss + velocity_weight * torch.mean(dv ** 2)
+            v_out, v_y = v_out * (io.motion_std / vs), v_y * (io.motion_std / vs)
+        if velocity_weight:
+            loss = loss + velocity_weight * torch.mean((v_out - v_y) ** 2)
+        if speed_weight:
+            sp = v_out.abs().mean(1) - v_y.abs().mean(1)  # per clip and dimension
+            loss = loss + speed_weight * torch.mean(sp ** 2)
     return loss
 
 
@@ -276,7 +285,7 @@ def train(data: str | Path, cfg: FactConfig | None, out: str | Path, opts: Train
         m, a, st = (torch.from_numpy(x).to(device) for x in sampler.batch(opts.batch_size, r))
         net.train()
         loss = clip_loss(net.module if world > 1 else net, m, a, st if cfg.styles else None,
-                         r, stride, opts.noise, opts.velocity_weight, gen)
+                         r, stride, opts.noise, opts.velocity_weight, gen, opts.speed_weight)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)

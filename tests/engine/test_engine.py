@@ -308,6 +308,40 @@ def test_a_dancer_gone_wild_is_reseeded_at_once():
     assert not r.fire(bar_line=True)
 
 
+def test_a_calm_dancer_in_a_breakdown_is_not_reseeded_but_a_calm_dancer_in_the_drop_is():
+    """The guard's floor follows the music's level: on the demo house track's drumless
+    breakdown (RMS ~0.23 of the body) a slow dance is the music's, not a dancer who gave
+    up; after the drop the same slow dance is re-seeded on a bar line."""
+    from livedance.audio.demo import DemoTrack
+    from livedance.engine.core import MusicLevel, Reviver
+    from livedance.features.extractor import FeatureExtractor
+
+    tr = DemoTrack("house", seed=1300, bpm=120.0)
+    bar = 2.0
+    audio, _ = tr.render(42 * bar)
+    hop = tr.sample_rate // 60
+    ex = FeatureExtractor(tr.sample_rate, 60)
+    lvl = MusicLevel(60.0)
+    r = Reviver(60.0)
+    fired = []
+    for i in range(len(audio) // hop):
+        ex.process(audio[i * hop:(i + 1) * hop])
+        lvl.update(ex.info.rms)
+        t = i / 60
+        if i % 4 == 0:  # a model step every 4 frames, the dancer at a calm 0.1 m/s
+            r.update(0.1, 120.0, 4, level=lvl.relative)
+            if r.fire(bar_line=i % 240 == 0):
+                fired.append(t / bar)
+    in_breakdown = [b for b in fired if 26 <= b < 32]
+    after_drop = [b for b in fired if 34 <= b < 42]
+    assert not in_breakdown, fired
+    assert after_drop, fired
+    assert Reviver(60.0).floor_at(0.2) == 0.0 and Reviver(60.0).floor_at(1.0) == 0.25
+    assert MusicLevel(60.0).relative == 1.0  # silence before anything: no verdict
+    lvl.update(float("nan"))  # a bad sample does not poison it
+    assert np.isfinite(lvl.relative)
+
+
 def test_stride_tuner_picks_the_smallest_affordable_stride_with_hysteresis():
     from livedance.engine.stride import StrideTuner
 
@@ -325,6 +359,10 @@ def test_stride_tuner_picks_the_smallest_affordable_stride_with_hysteresis():
     for _ in range(200):
         t.update(6.0)
     assert t.stride == 1 and t.changes >= 4
+    assert not t.strained()  # back at the warm-up's stride
+    for _ in range(5):
+        t.update(30.0)
+    assert t.strained()  # the stride had to rise above the warm-up's: short of CPU
     assert StrideTuner(60.0, 20, lo=3).warmup([1.0]) == 3  # never below lo
     assert StrideTuner(60.0, 10).warmup([900.0]) == 10  # never above n_pred
 

@@ -67,6 +67,12 @@ def test_bench_render_json():
     assert "llvmpipe" in res["renderer"] or res["renderer"]
     assert set(res["offscreen_fps"]) == {"1280x720", "1920x1080"}
     assert all(v > 0 for v in res["offscreen_fps"].values())
+    for key, fps in res["offscreen_fps"].items():
+        s60, auto = res["scale_for_60fps"][key], res["auto_scale"][key]
+        assert 0.25 <= s60["scale"] <= 1.0 and 0.5 <= auto["scale"] <= 1.0
+        # A smaller picture is drawn faster: the scale search found more FPS, or needed none.
+        assert s60["fps"] >= fps * 0.9 or s60["scale"] == 1.0
+        assert s60["reaches_60"] == (s60["fps"] >= 60)
 
 
 def test_real_window_under_xvfb_shows_the_dancer(tiny_model, x_display, tmp_path):

@@ -167,3 +167,32 @@ def test_error_in_an_included_file_names_it_and_edits_to_it_reload(tmp_path, pos
         assert off.render(StageFrame(pose), 1 / 30).max() > 60
     finally:
         off.release()
+
+
+def test_a_lower_render_scale_draws_the_same_picture_upscaled_and_the_hud_sharp(pose):
+    """The frame budget's dynamic resolution: drawn at half size and stretched over the
+    window, the figure covers the same pixels as at full size; the HUD is drawn after the
+    stretch, at full resolution."""
+    off = OffscreenStage((W, H), StageSettings(beat_accents=False))
+    try:
+        full = settle(off, pose, 60).max(axis=2) > 60
+        for _ in range(5):
+            off.stage.draw_scaled(StageFrame(pose), off.fbo, (W, H), 0.5, 1 / 30)
+        half = off.read().max(axis=2) > 60
+        assert off.stage.size == (W // 2, H // 2)  # it did draw at half size
+        assert full.sum() > 200
+        iou = (full & half).sum() / (full | half).sum()
+        assert iou > 0.6, iou
+        off.stage.settings.hud = True
+        hud = {}
+        for scale in (1.0, 0.5):
+            off.stage.draw_scaled(StageFrame(pose, bpm=123.0, fps=60.0), off.fbo, (W, H),
+                                  scale)
+            hud[scale] = off.read()[0:24, 0:300].max(axis=2) > 60
+        assert hud[1.0].sum() > 50
+        # The same text pixels at either scale: not smeared by the stretch.
+        assert (hud[1.0] & hud[0.5]).sum() / (hud[1.0] | hud[0.5]).sum() > 0.9
+        off.stage.draw_scaled(StageFrame(pose), off.fbo, (W, H), 1.0)
+        assert off.stage.size == (W, H)
+    finally:
+        off.release()
