@@ -495,7 +495,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
 def cmd_export_motion(args: argparse.Namespace) -> int:
     from livedance.record.export import export_motion
 
-    print(export_motion(args.source, args.out))
+    print(export_motion(args.source, args.out, args.skeleton))
     return EXIT_OK
 
 
@@ -790,6 +790,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("source", metavar="DIR|NPZ", help="a recorded take (or --record folder) "
                    "or a motion file (npz, bvh, pkl)")
     p.add_argument("--out", required=True, metavar="OUT.bvh|OUT.npz|OUT.csv")
+    p.add_argument("--skeleton", default="smpl", choices=("smpl", "mixamo", "vrm"),
+                   help="BVH joint names and hierarchy: SMPL's, Mixamo's (mixamorig:Hips "
+                        "...) or VRM's humanoid bones (Hips, Spine, Chest ...); all three "
+                        "rest in a T-pose, so Blender's BVH import drives such a rig by "
+                        "name")
     p.set_defaults(func=cmd_export_motion)
 
     p = sub.add_parser("config", help="print the effective configuration as TOML")

@@ -29,6 +29,7 @@ import struct
 
 import numpy as np
 
+from livedance.motion.rigs import VRM_BONES
 from livedance.motion.skeleton import SMPL_JOINT_NAMES
 
 MAX_DATAGRAM = 1472
@@ -38,16 +39,7 @@ PROFILES = ("core", "td", "packed", "vmc")
 # SMPL joint -> Unity HumanBodyBones name (VMC). SMPL's hand joints (the fingers' base)
 # have no single HumanBodyBones bone and are not sent. Both rest poses are T-poses with
 # world-aligned joint frames (VRM's normalized bones), so local rotations carry over.
-VMC_BONES = {
-    "pelvis": "Hips", "left_hip": "LeftUpperLeg", "right_hip": "RightUpperLeg",
-    "spine1": "Spine", "left_knee": "LeftLowerLeg", "right_knee": "RightLowerLeg",
-    "spine2": "Chest", "left_ankle": "LeftFoot", "right_ankle": "RightFoot",
-    "spine3": "UpperChest", "left_foot": "LeftToes", "right_foot": "RightToes",
-    "neck": "Neck", "left_collar": "LeftShoulder", "right_collar": "RightShoulder",
-    "head": "Head", "left_shoulder": "LeftUpperArm", "right_shoulder": "RightUpperArm",
-    "left_elbow": "LeftLowerArm", "right_elbow": "RightLowerArm", "left_wrist": "LeftHand",
-    "right_wrist": "RightHand",
-}
+VMC_BONES = VRM_BONES  # SMPL joint -> HumanBodyBones (motion/rigs.py)
 # Right-handed (x left of a dancer facing +z) to Unity's left-handed frame: mirror x.
 VMC_POS_SIGN = np.array([-1.0, 1.0, 1.0], np.float32)
 VMC_QUAT_SIGN = np.array([1.0, -1.0, -1.0, 1.0], np.float32)

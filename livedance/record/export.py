@@ -34,17 +34,29 @@ def write_csv(positions: np.ndarray, fps: float, out: Path) -> None:
     np.savetxt(out, data, delimiter=",", header=",".join(cols), comments="", fmt=fmt)
 
 
-def export_motion(src: str | Path, out: str | Path) -> str:
+def export_motion(src: str | Path, out: str | Path, skeleton: str = "smpl") -> str:
+    """Write `src` (a take, a recording folder's newest take, or a motion file) to `out`;
+    BVH on `skeleton` (smpl, mixamo, vrm: motion/rigs.py)."""
+    from livedance.motion.bvh import write_bvh
     from livedance.motion.files import save_motion
+    from livedance.motion.rigs import RIGS, rig_bvh
 
     out = Path(out)
     ext = out.suffix.lower()
     if ext not in FORMATS:
         raise InputError(f"--out {out}: expected one of {', '.join(FORMATS)}")
+    if skeleton not in RIGS:
+        raise InputError(f"--skeleton {skeleton!r}: expected one of {', '.join(RIGS)}")
+    if skeleton != "smpl" and ext != ".bvh":
+        raise InputError(f"--skeleton {skeleton}: only BVH carries another rig's joints "
+                         f"(--out {out} is {ext})")
     motion, positions, label, damage = load_any(src)
     if ext == ".csv":
         write_csv(positions if positions is not None else motion.joints(), motion.fps, out)
+    elif skeleton != "smpl":
+        write_bvh(rig_bvh(motion.rotations, motion.trans, motion.fps, skeleton), out)
     else:
         save_motion(motion, out)
-    msg = f"{label} -> {out}: {len(motion)} frames at {motion.fps:g} fps"
+    msg = f"{label} -> {out}: {len(motion)} frames at {motion.fps:g} fps" + \
+        (f", {skeleton} skeleton" if skeleton != "smpl" else "")
     return msg + (f" (note: {damage})" if damage else "")

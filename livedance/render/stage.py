@@ -230,10 +230,13 @@ class StageRenderer:
         return n * 2
 
     def draw_scaled(self, frame: StageFrame, target, size: tuple[int, int], scale: float,  # noqa: ANN001
-                    dt: float | None = None) -> None:
+                    dt: float | None = None, finish=None) -> None:  # noqa: ANN001
         """Render `frame` at `scale` x `size` pixels and stretch it over `target` (`size`
         pixels, e.g. the window): the frame budget's dynamic resolution. The HUD is drawn
-        at full resolution after the stretch, so its text stays sharp."""
+        at full resolution after the stretch, so its text stays sharp. `finish` (a
+        glFinish that releases the interpreter lock, as a ctypes call does) completes the
+        small picture before the stretch samples it: otherwise the stretch's draw call
+        waits for the rasteriser while holding the lock, and the engine's threads wait."""
         size = (int(size[0]), int(size[1]))
         if scale >= 1.0:
             self.resize(size)
@@ -254,6 +257,8 @@ class StageRenderer:
         _, tex, _, fbo = self._low
         self.resize(low)
         self.draw(frame, fbo, dt, hud=False)
+        if finish is not None:
+            finish()
         target.use()
         tex.use(0)
         prog, vao = self._vao("upscale")

@@ -121,6 +121,18 @@ def pick_monitor(spec: str, monitors: list[Monitor]) -> Monitor:
     return hits[0]
 
 
+def _gl_finish(glfw):  # noqa: ANN001, ANN202 - a callable or None
+    """glFinish as a ctypes call (which releases the interpreter lock while the GPU, or a
+    CPU rasteriser, works), from the current context; None if it cannot be had."""
+    import ctypes
+
+    try:
+        addr = glfw.get_proc_address("glFinish")
+    except Exception:  # noqa: BLE001 - optional: without it the lock is held a while
+        return None
+    return ctypes.CFUNCTYPE(None)(addr) if addr else None
+
+
 def _lower_priority():  # noqa: ANN202 - a restore function or None
     """Nice 10 for the calling thread (Linux: per thread), so the engine's threads win the
     CPU from a software-rasterising window; returns how to undo it where allowed."""
@@ -180,6 +192,7 @@ class StageWindow:
         self.frames = 0
         renderer = self.ctx.info.get("GL_RENDERER", "")
         self.software = is_software(self.ctx)
+        self._finish = _gl_finish(glfw)
         self.budget = FrameBudget(max_fps=max_fps or self.monitor.refresh or 60,
                                   scale=scale or 1.0, auto=not scale, min_scale=min_scale)
         log.info("window: %s, frame cap %.0f FPS, render scale %s", renderer,
@@ -310,7 +323,7 @@ class StageWindow:
                     last_held, last_check = slot.held, now
                 frame = slot.frame if slot.frame is not None else rest
                 self.stage.draw_scaled(frame, self.ctx.screen, self.win.buffer_size,
-                                       budget.scale)
+                                       budget.scale, finish=self._finish)
                 self.win.swap_buffers()
                 budget.frame_done((time.perf_counter() - now) * 1000)
                 self.frames += 1
