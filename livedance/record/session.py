@@ -30,7 +30,7 @@ class Session:
 
     @property
     def fps(self) -> float:
-        return float(self.meta.get("fps", 60))
+        return float(self.meta["fps"])
 
     @property
     def duration(self) -> float:
@@ -91,6 +91,42 @@ def _event(rec) -> tuple | None:  # noqa: ANN001
     return a, ty, tuple(v)
 
 
+def _number(x) -> bool:  # noqa: ANN001
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and bool(np.isfinite(x))
+
+
+def _check_meta(meta, mp: Path) -> dict:  # noqa: ANN001
+    """session.json as read: a newer format is refused; a wrong-typed field is named,
+    ignored, and its default used, so the poses still replay."""
+    if not isinstance(meta, dict):
+        log.warning("%s: not a JSON object; ignoring it (assuming 60 fps)", mp)
+        return {"fps": 60.0}
+    fmt = meta.get("format", 1)
+    if not isinstance(fmt, int) or isinstance(fmt, bool):
+        raise InputError(f"{mp}: format {fmt!r} is not a format number")
+    if fmt > 1:
+        raise InputError(f"{mp}: format {fmt} is newer than this livedance reads (1); "
+                         "upgrade livedance")
+    out = dict(meta)
+    fps = meta.get("fps", 60.0)
+    if not (_number(fps) and 1 <= fps <= 1000):
+        if "fps" in meta:
+            log.warning("%s: fps %r is not a frame rate; assuming 60", mp, fps)
+        fps = 60.0
+    out["fps"] = float(fps)
+    if not isinstance(meta.get("complete", False), bool):
+        log.warning("%s: complete %r is not true/false; treating the take as unclosed", mp,
+                    meta["complete"])
+        out["complete"] = False
+    return out
+
+
+def _control_ok(rec) -> bool:  # noqa: ANN001
+    """A control record as the recorder writes it: time, kind and name (value: any JSON)."""
+    return isinstance(rec, dict) and _number(rec.get("t")) and \
+        isinstance(rec.get("kind"), str) and isinstance(rec.get("name"), str)
+
+
 def open_session(path: str | Path) -> Session:
     take = resolve_take(path)
     meta: dict = {}
@@ -101,12 +137,10 @@ def open_session(path: str | Path) -> Session:
         log.warning("%s: missing; assuming 60 fps", mp)
     except (OSError, json.JSONDecodeError) as exc:
         log.warning("%s: unreadable (%s); assuming 60 fps", mp, exc)
-    if meta.get("format", 1) > 1:
-        raise InputError(f"{mp}: format {meta['format']} is newer than this livedance reads "
-                         "(1); upgrade livedance")
+    meta = _check_meta(meta, mp)
     s = Session(take, meta)
     reader = StreamReader(take / "stream.ldr")
-    skipped = {"non-finite poses": 0, "malformed events": 0}
+    skipped = {"non-finite poses": 0, "malformed events": 0, "malformed control records": 0}
     for kind, rec in reader:
         if kind == POSE:
             if not all(np.isfinite(a).all() for a in (rec.positions, rec.quats, rec.trans)):
@@ -121,8 +155,10 @@ def open_session(path: str | Path) -> Session:
                 continue
             (s.events[-1] if s.events else s.pre_events).append(ev)
         elif kind == CONTROL:
-            if isinstance(rec, dict):
+            if _control_ok(rec):
                 s.controls.append(rec)
+            else:
+                skipped["malformed control records"] += 1
         elif kind == FEATURES:
             s.features.append(rec)
     for what, n in skipped.items():

@@ -15,6 +15,7 @@ import sys
 import time
 
 import numpy as np
+import pytest
 import soundfile as sf
 from udp_peer import UdpPeer
 from x_screen import dancer_on_screen
@@ -373,3 +374,41 @@ def test_a_take_with_nan_poses_and_malformed_events_replays_what_is_sound(tmp_pa
     c = Counter()
     replay(one, c, loop=True, stop=stop)
     assert c.sent <= 2 * 60  # paced at the take's frame rate, not a busy loop
+
+
+def test_a_session_json_with_wrong_types_is_named_and_the_take_still_reads(tmp_path):
+    """session.json fields of the wrong type: a format that is not a number is refused
+    with the file named; a bad fps or complete flag is named and its default used; control
+    records without a time, kind or name are skipped and counted."""
+    from livedance.errors import InputError
+    from livedance.record.recorder import Recorder
+
+    rec = Recorder(tmp_path / "rec", 48000, 60)
+    rec.start()
+    quat = np.tile(np.array([0, 0, 0, 1], np.float32), (24, 1))
+    for f in range(4):
+        rec.pose(f, f / 60, 0.0, np.zeros((24, 3), np.float32), quat,
+                 np.zeros(3, np.float32), None)
+        rec.control("osc", "energy", 1.5)
+        rec.control("osc", 7, 1.5)  # a name that is not a string
+        time.sleep(0.05)
+    time.sleep(1.0)
+    rec.close()
+    take = tmp_path / "rec" / "take-001"
+    meta_path = take / "session.json"
+    meta = json.loads(meta_path.read_text())
+    s = open_session(take)
+    assert len(s.controls) == 4 and s.skipped == {"malformed control records": 4}
+    for bad, check in (({"fps": "sixty"}, lambda s: s.fps == 60.0),
+                       ({"fps": -5}, lambda s: s.fps == 60.0),
+                       ({"complete": "yes"}, lambda s: s.meta["complete"] is False)):
+        meta_path.write_text(json.dumps(dict(meta, **bad)))
+        s = open_session(take)
+        assert check(s) and len(s.poses) == 4
+    meta_path.write_text(json.dumps(dict(meta, format="abc")))
+    with pytest.raises(InputError, match="session.json: format 'abc' is not a format"):
+        open_session(take)
+    meta_path.write_text("[1, 2]")
+    assert open_session(take).fps == 60.0
+    proc = livedance("export-motion", take, "--out", tmp_path / "t.csv")
+    assert proc.wait(60) == 0
