@@ -169,7 +169,7 @@ class StageWindow:
         # priority. Read when the GL context is made; ignored by GPU drivers.
         os.environ.setdefault("LP_NUM_THREADS", str(max(0, (os.cpu_count() or 2) - 2)))
         self.settings = settings
-        self.show = show
+        self.show = show  # ShowControl over `settings`: keys change the show through it
         self.monitor_spec = monitor
         self.save_state_to = save_state_to
         monitors = list_monitors()
@@ -214,71 +214,65 @@ class StageWindow:
         self.fullscreen = on
 
     # -- keys --
+    # One table: a key is a parameter change or an action of the show (ShowControl, like
+    # OSC and MIDI: validated, and logged in a recording). Window-only keys (fullscreen,
+    # keystone editing, save, close) are handled in _on_key.
+    KEYS = {
+        "NUMBER_1": ("camera", "front"), "NUMBER_2": ("camera", "three_quarter"),
+        "NUMBER_3": ("camera", "orbit"), "NUMBER_4": ("camera", "top"),
+        "C": ("next_camera", None), "T": ("next_theme", None),
+        "B": ("beat_accents", lambda s: not s.beat_accents),
+        "H": ("hud", lambda s: not s.hud),
+        "L": ("trail_length", lambda s: 0 if s.trail_length else 60),
+        "SPACE": ("blackout_toggle", None),
+        "EQUAL": ("dimmer", lambda s: round(min(1.0, s.dimmer + 0.1), 3)),
+        "NUMPAD_ADD": ("dimmer", lambda s: round(min(1.0, s.dimmer + 0.1), 3)),
+        "MINUS": ("dimmer", lambda s: round(max(0.0, s.dimmer - 0.1), 3)),
+        "NUMPAD_SUBTRACT": ("dimmer", lambda s: round(max(0.0, s.dimmer - 0.1), 3)),
+    }
+
     def _on_key(self, key, action, modifiers) -> None:  # noqa: ANN001
         k = self.win.keys
         if action != k.ACTION_PRESS:
             return
-        s, show = self.settings, self.show
+        show = self.show
         fine = 0.001 if modifiers.shift else 0.01
-        presets = {k.NUMBER_1: "front", k.NUMBER_2: "three_quarter", k.NUMBER_3: "orbit",
-                   k.NUMBER_4: "top"}
         if key in (k.ESCAPE, k.Q):
             self.win.close()
         elif self.keystone_edit and key in (k.LEFT, k.RIGHT, k.UP, k.DOWN):
             dx = {k.LEFT: -fine, k.RIGHT: fine}.get(key, 0.0)
             dy = {k.DOWN: -fine, k.UP: fine}.get(key, 0.0)
-            ks = self.stage.keystone
-            ks.selected = show.keystone_corner if show else ks.selected
-            if ks.nudge(dx, dy):
-                s.keystone = list(ks.corners)
+            corners = list(self.settings.keystone)
+            i = show.keystone_corner
+            corners[2 * i] += dx
+            corners[2 * i + 1] += dy
+            self._do(lambda: show.set_keystone(corners))
         elif self.keystone_edit and key == k.TAB:
-            if show:
-                show.action("keystone_corner")
-            else:
-                self.stage.keystone.selected = (self.stage.keystone.selected + 1) % 4
+            show.action("keystone_corner")
         elif self.keystone_edit and key == k.R:
-            s.keystone = list(IDENTITY)
+            self._do(lambda: show.set_keystone(list(IDENTITY)))
         elif key == k.S:
             self.save()
         elif key == k.K:
             self.keystone_edit = not self.keystone_edit
             log.info("keystone edit %s", "on" if self.keystone_edit else "off")
-        elif key in presets:
-            s.camera = presets[key]
-        elif key == k.C:
-            self._act("next_camera")
-        elif key == k.T:
-            self._act("next_theme")
-        elif key == k.B:
-            s.beat_accents = not s.beat_accents
-        elif key == k.H:
-            s.hud = not s.hud
-        elif key == k.L:
-            s.trail_length = 0 if s.trail_length else 60
-        elif key == k.SPACE:
-            s.blackout = not s.blackout
-        elif key in (k.EQUAL, k.NUMPAD_ADD):
-            s.dimmer = min(1.0, s.dimmer + 0.1)
-        elif key in (k.MINUS, k.NUMPAD_SUBTRACT):
-            s.dimmer = max(0.0, s.dimmer - 0.1)
         elif key == k.F:
             self.set_fullscreen(not self.fullscreen)
+        else:
+            for name, (what, value) in self.KEYS.items():
+                if getattr(k, name, None) == key:
+                    if value is None:
+                        self._do(lambda w=what: show.action(w))
+                    else:
+                        v = value(self.settings) if callable(value) else value
+                        self._do(lambda w=what, v=v: show.set(w, v))
+                    break
 
-    def _act(self, name: str) -> None:
-        if self.show is not None:  # validated and logged like OSC and MIDI
-            self.show.action(name)
-            return
-        # No show (a bare window): only the stage's own choices cycle.
-        from livedance.render.camera import PRESETS
-        from livedance.render.themes import THEMES
-
-        s = self.settings
-        if name in ("next_camera", "next_theme"):
-            attr, options = ("camera", list(PRESETS)) if name == "next_camera" else \
-                ("theme", list(THEMES))
-            cur = getattr(s, attr)
-            setattr(s, attr, options[(options.index(cur) + 1) % len(options)]
-                    if cur in options else options[0])
+    def _do(self, change) -> None:  # noqa: ANN001
+        try:
+            change()
+        except ValueError as exc:  # e.g. a keystone corner pushed past its range
+            log.warning("key ignored: %s", exc)
 
     def save(self) -> None:
         from livedance.render.state import save_state

@@ -282,7 +282,14 @@ def run_replay(cfg, path, targets: list[str], loop: bool = False,  # noqa: ANN00
     osc = OscOut([parse_target(t, cfg.osc.profile) for t in targets])
     want = cfg.render.window if window is None else window
     settings, monitor = stage_settings(cfg)
-    win = open_window(cfg, settings, monitor, None) if want else None
+    if want:
+        from livedance.control.params import ShowControl
+        from livedance.engine.runner import Controls
+
+        # The window's keys change the stage through ShowControl, as in a live show.
+        win = open_window(cfg, settings, monitor, ShowControl(Controls(), settings))
+    else:
+        win = None
     stop = threading.Event()
     old = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT,
                                                                    signal.SIGTERM)}

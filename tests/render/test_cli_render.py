@@ -132,12 +132,14 @@ def test_sigterm_with_the_window_open_stops_cleanly(tiny_model, x_display, tmp_p
 
 
 def test_keys_edit_and_save_the_keystone_and_escape_closes(tiny_model, x_display, tmp_path):
-    """Real key presses (xdotool through the X server) into the real window."""
+    """Real key presses (xdotool through the X server) into the real window; they go
+    through the show's control (validated, and in the recording's control log)."""
     assert shutil.which("xdotool"), "xdotool is not installed (apt install xdotool; .ci/run)"
     env = dict(os.environ, DISPLAY=x_display, XDG_CONFIG_HOME=str(tmp_path))
     proc = subprocess.Popen([sys.executable, "-m", "livedance", "demo", "--model",
                              str(tiny_model), "--duration", "60", "-q", "--set",
-                             "osc.control_port=0", "--osc", "127.0.0.1:9482"],
+                             "osc.control_port=0", "--osc", "127.0.0.1:9482",
+                             "--record", str(tmp_path / "rec")],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
         deadline = time.monotonic() + 60
@@ -155,7 +157,7 @@ def test_keys_edit_and_save_the_keystone_and_escape_closes(tiny_model, x_display
             subprocess.run(["xdotool", "windowfocus", "--sync", wid, "key", "--delay", "80",
                             *names], env=env, check=True, capture_output=True)
 
-        key("k", "Right", "Right", "Right", "Up", "s")
+        key("h", "2", "k", "Right", "Right", "Right", "Up", "s")
         saved = tmp_path / "livedance" / "stage.toml"
         deadline = time.monotonic() + 10
         while not saved.exists() and time.monotonic() < deadline:
@@ -172,3 +174,9 @@ def test_keys_edit_and_save_the_keystone_and_escape_closes(tiny_model, x_display
     ks = load_state(tmp_path / "livedance" / "stage.toml")["keystone"]
     assert ks[0] == pytest.approx(0.03, abs=1e-6) and ks[1] == pytest.approx(0.01, abs=1e-6)
     assert ks[2:] == pytest.approx([1.0, 0.0, 1.0, 1.0, 0.0, 1.0])
+    from livedance.record.session import open_session
+
+    logged = [(c["kind"], c["name"], c["value"]) for c in
+              open_session(tmp_path / "rec" / "take-001").controls]
+    assert ("param", "hud", True) in logged and ("param", "camera", "three_quarter") in logged
+    assert sum(name == "keystone" for _, name, _ in logged) == 4  # three rights and an up
