@@ -130,3 +130,14 @@ def x_display() -> str:
     yield display
     proc.terminate()
     proc.wait(10)
+
+
+LIVE_FIXTURES = {"jack_server", "start_jackd", "x_display"}
+
+
+def pytest_collection_modifyitems(config, items) -> None:  # noqa: ANN001
+    """`live`: tests that need a real service (a JACK server, an X server), the ones
+    .ci/services.sh starts; `pytest -m "not live"` runs the rest alone, quickly."""
+    for item in items:
+        if LIVE_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.live)
