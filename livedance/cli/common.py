@@ -1,0 +1,51 @@
+"""What the `livedance` command groups share: the config flags and how a command's config
+is made (--config, then --set, then its own flags), the offscreen look flags, and where
+the shared music lies next to a checkout."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from pathlib import Path
+
+
+def add_config_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", metavar="FILE",
+                   help="TOML config file (the built-in defaults are configs/default.toml)")
+    p.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append", default=[],
+                   dest="overrides", help="override one config value (repeatable)")
+
+
+def add_look_args(p: argparse.ArgumentParser) -> None:
+    """Offscreen renders (snapshot, render --video): camera, theme, image size."""
+    p.add_argument("--camera", choices=("front", "three_quarter", "orbit", "top"))
+    p.add_argument("--theme", help="colour theme (neon, white, fire, ice, mono)")
+    p.add_argument("--size", default="1280x720", metavar="WxH", help="image size")
+
+
+def load_cli_config(args: argparse.Namespace, flag_overrides: Sequence[str] = ()):
+    """Config from --config, then --set, then the subcommand's own flags (last wins)."""
+    from livedance.config import apply_overrides, load_config
+    from livedance.errors import ConfigError
+    from livedance.render.keystone import check_corners
+
+    cfg = load_config(args.config)
+    cfg = apply_overrides(cfg, list(args.overrides) + list(flag_overrides))
+    try:  # the geometry too, not only the types: a bad keystone must fail here, not later
+        check_corners(cfg.render.keystone)
+    except ValueError as exc:
+        raise ConfigError(f"{args.config or 'command line'}: [render] keystone: {exc}") \
+            from None
+    return cfg
+
+
+def rate_override(args: argparse.Namespace) -> list[str]:
+    rate = getattr(args, "sample_rate", None)
+    return [f"audio.sample_rate={rate}"] if rate else []
+
+
+def default_music_dir() -> Path | None:
+    here = Path(__file__).resolve().parents[3] / "shared" / "data" / "music"
+    return here if here.is_dir() else None
+
+
