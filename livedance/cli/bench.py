@@ -130,6 +130,7 @@ def register(sub) -> None:  # noqa: ANN001 - argparse's subparsers action
                    "beside --motion)")
     t.add_argument("--sheet", metavar="PNG", help="write a contact sheet of one take")
     t.add_argument("--stride", type=int, default=None,
-                   help="the stride offline (default 4, as auto plays offline)")
+                   help="the stride the takes are played at (default: the one the live "
+                        "engine's warm-up picks on this machine, as a show would start)")
     _music(t)
     t.set_defaults(func=bench_dancer)

@@ -48,7 +48,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"stopped after {res['ticks']} ticks; dropped {res['dropped_ticks']}, held "
           f"{res['held']}, {res['model_steps']} model steps"
           + (f", {res['window_frames']} window frames" if res["window_frames"] else "")
-          + (" (render scale {scale:g}, cap {cap_fps:g} FPS at the end)".format(
+          + (" (at the end: render scale {scale:g}, cap {cap_fps:g} FPS, {frame_ms:g} ms a "
+             "frame)".format(
               **res["window_budget"]) if res.get("window_budget") else ""))
     for take in res["takes"]:
         print(f"recorded {take}")

@@ -68,6 +68,24 @@ class Stats:
 Output = Callable[[Pose, "Engine"], None]
 
 
+def time_steps(runtime, history: np.ndarray, n: int = 5) -> list[float]:  # noqa: ANN001
+    """Milliseconds of `n` model steps on this machine now (after one untimed warm-up)."""
+    cfg = runtime.config
+    music = np.zeros((cfg.audio_frames, cfg.audio_dim), np.float32)
+    times = []
+    for _ in range(n + 1):
+        t0 = time.perf_counter()
+        runtime.predict(history, music)
+        times.append((time.perf_counter() - t0) * 1000)
+    return times[1:]
+
+
+def live_stride(runtime, history: np.ndarray, fps: float = 60.0, lo: int = 2) -> int:  # noqa: ANN001
+    """The stride the self-tuning engine starts a show with on this machine (its warm-up):
+    what offline runs that mean to play as live (bench dancer) use."""
+    return StrideTuner(fps, runtime.config.n_pred, lo=lo).warmup(time_steps(runtime, history))
+
+
 def _realtime_priority():  # noqa: ANN202 - a restore function or None
     """Put the calling thread in SCHED_FIFO (Linux; needs CAP_SYS_NICE or an rtprio
     limit, as audio users usually have); returns how to undo it, or None if not allowed."""
@@ -191,24 +209,19 @@ class Engine:
         return OFFLINE_STRIDE if self._offline else self.tuner.stride
 
     def strained(self) -> bool:
-        """Whether the engine is short of CPU now (the self-tuning stride's view; a fixed
-        stride says so when steps overran lately). The window's frame budget reads it."""
-        if self.controls.stride == 0 and not self._offline:
-            return self.tuner.strained()
+        """Whether the engine is short of CPU now, on its own reckoning: the last step
+        overran its stride's time, or even the longest stride no longer fits. The
+        window's frame budget reads it (with the held-frame and overrun counts)."""
+        if self.controls.stride == 0 and not self._offline and self.tuner.strained():
+            return True
         return bool(self.stats.step_ms) and \
             self.stats.step_ms[-1] > 1000.0 * self.motion.stride / self.fps
 
     def _warmup(self) -> None:
         """Time a few steps before the show: the self-tuning stride starts from them."""
-        cfg = self.runtime.config
-        music = np.zeros((cfg.audio_frames, cfg.audio_dim), np.float32)
-        times = []
-        for _ in range(6):
-            t0 = time.perf_counter()
-            self.runtime.predict(self.motion.history, music)
-            times.append((time.perf_counter() - t0) * 1000)
-        self.motion.stride = self.tuner.warmup(times[1:])
-        log.info("model step %.1f ms here: stride %d", float(np.median(times[1:])),
+        times = time_steps(self.runtime, self.motion.history)
+        self.motion.stride = self.tuner.warmup(times)
+        log.info("model step %.1f ms here: stride %d", float(np.median(times)),
                  self.tuner.stride)
 
     def _apply_controls(self) -> None:

@@ -43,10 +43,8 @@ class StrideTuner:
         return self.stride
 
     def strained(self) -> bool:
-        """Short of CPU: the stride had to rise above the warm-up's, or the longest stride
-        no longer fits (steps slower than their time)."""
-        if self.stride > self.start:
-            return True
+        """Short of CPU: even the longest stride no longer fits (steps slower than the
+        frames they make)."""
         return bool(self.times) and self.stride == self.n_pred and \
             self.times[-1] * self.fps / 1000.0 > self.stride
 

@@ -93,7 +93,6 @@ def dancer_report(model: str | Path, motion_dir: Path, music_dir: Path | None,
     import tempfile
 
     from livedance.audio.demo import DemoTrack
-    from livedance.engine.stride import OFFLINE_STRIDE
     from livedance.features.extractor import track_audio
     from livedance.model.defaults import load_seed, seed_names
     from livedance.model.runtime import FactRuntime
@@ -101,7 +100,11 @@ def dancer_report(model: str | Path, motion_dir: Path, music_dir: Path | None,
 
     rt = FactRuntime(model)
     cfg = rt.config
-    stride = live_stride or OFFLINE_STRIDE
+    if not live_stride:  # as the show would start on this machine (its warm-up)
+        from livedance.engine.runner import live_stride as stride_here
+
+        live_stride = stride_here(rt, load_seed()[-cfg.motion_frames:])
+    stride = live_stride
     seconds = 20.0 if quick else 60.0
     dirs = [motion_dir] + ([salsa_dir] if salsa_dir is not None and salsa_dir.is_dir() else [])
     clips = _real_dance(dirs)

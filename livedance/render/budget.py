@@ -8,7 +8,8 @@ Two knobs, both with hysteresis:
   the frame period and back up when a larger scale would fit with room to spare (judged
   by what frames cost at that scale when it was last used, else by the pixel count);
 - frame cap: at most `max_fps`; one step down (60, 30, 20, 15) while the engine is
-  pressed (its stride had to rise, or a tick had to hold a pose) or while frames overrun
+  pressed (a model step overran its stride's time, a tick had to hold a pose, or even
+  the longest stride no longer fits) or while frames overrun
   their share even at the lowest scale; one step up after `recover_s` calm seconds if
   frames would fit at the higher rate.
 """

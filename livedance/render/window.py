@@ -44,11 +44,14 @@ class PoseSlot:
     def __init__(self) -> None:
         self.frame: StageFrame | None = None
         self._fps = 0.0
-        self.held = 0  # the engine's held-frame count (the window's frame budget reads it)
-        self.strained = False  # the engine's own "short of CPU" (Engine.strained)
+        # What the window's frame budget reads: the engine's held-frame and overrun counts
+        # and its own "short of CPU" (Engine.strained).
+        self.held = self.overruns = 0
+        self.strained = False
 
     def __call__(self, pose, engine) -> None:  # noqa: ANN001 - Pose, Engine
         self.held = engine.stats.held_frames
+        self.overruns = engine.stats.model_overruns
         self.strained = engine.strained()
         iv = engine.stats.tick_intervals_ms
         if iv:
@@ -296,7 +299,7 @@ class StageWindow:
         t0 = time.perf_counter()
         next_t = t0
         last_reload = last_check = t0
-        last_held = slot.held
+        last = (slot.held, slot.overruns)
         rest = StageFrame(rest_pose())
         try:
             while not self.win.is_closing and not stop.is_set():
@@ -313,8 +316,9 @@ class StageWindow:
                         log.warning("keystone: %s", exc)
                         self.settings.keystone = list(self.stage.keystone.corners)
                 if now - last_check >= 0.5:  # the engine's pressure, twice a second
-                    budget.engine(slot.strained or slot.held > last_held, now - last_check)
-                    last_held, last_check = slot.held, now
+                    counts = (slot.held, slot.overruns)
+                    budget.engine(slot.strained or counts != last, now - last_check)
+                    last, last_check = counts, now
                 frame = slot.frame if slot.frame is not None else rest
                 self.stage.draw_scaled(frame, self.ctx.screen, self.win.buffer_size,
                                        budget.scale, finish=self._finish)

@@ -209,6 +209,7 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
             "model_steps": eng.motion.steps, "tick_ms_p99": float(np.percentile(iv, 99)),
             "window_frames": win.frames if win is not None else 0,
             "window_budget": {"scale": win.budget.scale, "cap_fps": win.budget.cap,
+                              "frame_ms": round(win.budget.frame_ms, 1),
                               "scale_changes": win.budget.scale_changes,
                               "cap_changes": win.budget.cap_changes}
             if win is not None else None,

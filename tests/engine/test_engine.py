@@ -359,10 +359,12 @@ def test_stride_tuner_picks_the_smallest_affordable_stride_with_hysteresis():
     for _ in range(200):
         t.update(6.0)
     assert t.stride == 1 and t.changes >= 4
-    assert not t.strained()  # back at the warm-up's stride
-    for _ in range(5):
-        t.update(30.0)
-    assert t.strained()  # the stride had to rise above the warm-up's: short of CPU
+    assert not t.strained()
+    slow = StrideTuner(60.0, 10, lo=1)
+    slow.warmup([100.0])
+    assert slow.stride == 10 and not slow.strained()  # 100 ms for 10 frames: it fits
+    slow.update(400.0)
+    assert slow.strained()  # the longest stride no longer fits: short of CPU
     assert StrideTuner(60.0, 20, lo=3).warmup([1.0]) == 3  # never below lo
     assert StrideTuner(60.0, 10).warmup([900.0]) == 10  # never above n_pred
 
