@@ -1,4 +1,5 @@
-"""Shared fixtures: the ../shared data folder and a clean HOME for every test run."""
+"""Shared fixtures: the committed real data (tests/data/shared), services, a tiny model and
+a clean HOME for every test run."""
 
 from __future__ import annotations
 
@@ -14,14 +15,17 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def _shared_dir() -> Path:
+    """tests/data/shared (committed: a fresh clone tests on its own), or the folder
+    LIVEDANCE_SHARED names (a shared/ with a data/ inside)."""
     env = os.environ.get("LIVEDANCE_SHARED")
-    return Path(env) if env else REPO.parent / "shared"
+    return Path(env) if env else REPO / "tests" / "data" / "shared"
 
 
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
-    """../shared/data. Its absence is an error, not a skip: CI always lays it out."""
-    data = _shared_dir() / "data"
+    """The real motion and music the tests read. Its absence is an error, not a skip."""
+    d = _shared_dir()
+    data = d / "data" if (d / "data").is_dir() else d
     assert (data / "motion" / "cmu_subject05").is_dir(), (
         f"shared data not found at {data}; set LIVEDANCE_SHARED to the shared/ folder")
     return data

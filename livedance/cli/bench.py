@@ -7,7 +7,7 @@ import argparse
 import json
 from pathlib import Path
 
-from livedance.cli.common import add_config_args, default_music_dir, load_cli_config
+from livedance.cli.common import add_config_args, default_data_dir, load_cli_config
 from livedance.errors import EXIT_OK, InputError
 
 
@@ -19,7 +19,8 @@ def _print(args: argparse.Namespace, res: dict, fmt) -> int:  # noqa: ANN001
 def bench_features(args: argparse.Namespace) -> int:
     from livedance.features.bench import format_bench, run_bench
 
-    music = Path(args.music) if args.music else default_music_dir()
+    data = default_data_dir()
+    music = Path(args.music) if args.music else (data / "music" if data else None)
     refs = Path(args.references) if args.references else (
         Path(__file__).resolve().parents[2] / "tests" / "data" / "beats")
     if args.references and not refs.is_dir():
@@ -55,12 +56,12 @@ def bench_dancer(args: argparse.Namespace) -> int:
     from livedance.eval.report import dancer_report, format_report
     from livedance.model.defaults import default_model_path
 
-    shared = default_music_dir()
+    data = default_data_dir()
     motion = Path(args.motion) if args.motion else (
-        shared.parents[1] / "data" / "motion" / "cmu_subject05" if shared else None)
+        data / "motion" / "cmu_subject05" if data else None)
     if motion is None or not motion.is_dir():
         raise InputError("give --motion DIR (the CMU subject 05 BVH folder)")
-    music = Path(args.music) if args.music else shared
+    music = Path(args.music) if args.music else (data / "music" if data else None)
     salsa = Path(args.salsa) if args.salsa else (
         motion.parent / "cmu_salsa" if (motion.parent / "cmu_salsa").is_dir() else None)
     res = dancer_report(args.model or default_model_path(), motion, music,
@@ -76,8 +77,8 @@ def _common(p: argparse.ArgumentParser, quick: bool = True) -> None:
 
 
 def _music(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--music", metavar="DIR", help="folder with the shared music "
-                   "(default: ../shared/data/music next to the checkout)")
+    p.add_argument("--music", metavar="DIR", help="folder with the real music (default: "
+                   "../shared/data/music beside the checkout, else its tests/data/shared)")
 
 
 def register(sub) -> None:  # noqa: ANN001 - argparse's subparsers action

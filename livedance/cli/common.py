@@ -1,6 +1,6 @@
 """What the `livedance` command groups share: the config flags and how a command's config
 is made (--config, then --set, then its own flags), the offscreen look flags, and where
-the shared music lies next to a checkout."""
+a checkout keeps real motion and music for the benchmarks."""
 
 from __future__ import annotations
 
@@ -44,8 +44,15 @@ def rate_override(args: argparse.Namespace) -> list[str]:
     return [f"audio.sample_rate={rate}"] if rate else []
 
 
-def default_music_dir() -> Path | None:
-    here = Path(__file__).resolve().parents[3] / "shared" / "data" / "music"
-    return here if here.is_dir() else None
+def default_data_dir() -> Path | None:
+    """Real motion and music for the benchmarks when no folder is given: ../shared/data
+    beside a checkout (the full set the published figures use), else the checkout's
+    committed test copy (tests/data/shared: the same music and subject 05, 6 s of salsa);
+    None for an installed package (then the command asks for the folder)."""
+    checkout = Path(__file__).resolve().parents[2]
+    for d in (checkout.parent / "shared" / "data", checkout / "tests" / "data" / "shared"):
+        if (d / "music").is_dir() and (d / "motion").is_dir():
+            return d
+    return None
 
 
