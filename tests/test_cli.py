@@ -146,3 +146,22 @@ def test_bad_values_are_clear_errors_not_tracebacks(tmp_path, cmu_bvh_files):
         proc = run(*args, check=False)
         assert proc.returncode == code and why in proc.stderr, (args, proc.stderr[-500:])
         assert "Traceback" not in proc.stderr
+
+
+def test_info_without_a_file_is_a_command_line_error():
+    proc = run("info", check=False)
+    assert proc.returncode == 2 and "give FILE" in proc.stderr
+
+
+def test_render_video_says_ffmpeg_is_missing_before_it_works(tmp_path):
+    """With no ffmpeg on PATH an MP4 is refused at once (not after the dance is made)."""
+    import os
+    import time
+
+    env = dict(os.environ, PATH=str(tmp_path))  # nothing to run there, ffmpeg included
+    t0 = time.monotonic()
+    proc = run("render", tmp_path / "none.wav", "--video", tmp_path / "out.mp4", env=env,
+               check=False)
+    assert proc.returncode == 3 and "needs ffmpeg" in proc.stderr and "out.mp4" in proc.stderr
+    assert time.monotonic() - t0 < 30
+    assert not (tmp_path / "out.mp4").exists()

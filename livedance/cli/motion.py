@@ -10,6 +10,7 @@ from pathlib import Path
 from livedance.errors import (
     EXIT_OK,
     LivedanceError,
+    UsageError,
 )
 
 
@@ -52,7 +53,7 @@ def cmd_info(args: argparse.Namespace) -> int:
             print(name + (" (default)" if name == DEFAULT_SEED else ""))
         return EXIT_OK
     if not args.files:
-        raise LivedanceError("give FILE... (or --seeds)")
+        raise UsageError("give FILE... (or --seeds)")
     for n, path in enumerate(args.files):
         info = describe_file(path)
         if args.json:

@@ -80,6 +80,13 @@ def cmd_render(args: argparse.Namespace) -> int:
         raise LivedanceError("give --out MOTION and/or --video OUT")
     if args.duration is not None and not args.duration > 0:
         raise UsageError(f"--duration {args.duration}: expected a positive number of seconds")
+    if args.video and str(args.video).lower().endswith(".mp4"):
+        import shutil
+
+        if shutil.which("ffmpeg") is None:  # say so now, not after the dance is generated
+            raise InputError(f"--video {args.video}: writing MP4 needs ffmpeg, which is not "
+                             "installed (Debian: apt install ffmpeg); or give a folder for "
+                             "PNG frames")
     conf = load_cli_config(args)
     model = args.model or conf.model.path or default_model_path()
     cfg = FactRuntime(model).config

@@ -284,7 +284,7 @@ class Engine:
 
     def pose_now(self) -> Pose:
         lat = self.latency_frames()
-        f = self.audio_frame + lat
+        f = max(self.audio_frame + lat, 0)  # ticks before the first hop: frame 0, never -1
         if self.controls.freeze and self._frozen is not None:
             return self._frozen
         vec, held, blend = self.motion.vector_at_time(self.mtime + lat * self.sync.rate)
