@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import typing
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,7 +21,7 @@ from typing import Any
 try:
     import tomllib
 except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
+    import tomli as tomllib  # type: ignore[no-redef]
 
 from livedance.errors import ConfigError
 
@@ -219,7 +220,7 @@ class Config:
                               f"got {len(self.render.keystone)}")
 
 
-def _describe(tp: Any, meta: dict) -> str:
+def _describe(tp: Any, meta: Mapping[str, Any]) -> str:
     names = {int: "an integer", float: "a number", bool: "true or false", str: "a string"}
     origin = typing.get_origin(tp)
     if origin is list:
@@ -252,7 +253,7 @@ def _check_scalar(value: Any, tp: type) -> Any:
     raise TypeError
 
 
-def _convert(value: Any, tp: Any, meta: dict, where: str) -> Any:
+def _convert(value: Any, tp: Any, meta: Mapping[str, Any], where: str) -> Any:
     if meta.get("auto") is not None and value == "auto":
         return meta["auto"]
     origin = typing.get_origin(tp)

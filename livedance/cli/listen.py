@@ -91,16 +91,15 @@ def cmd_beats(args: argparse.Namespace) -> int:
     cfg = load_cli_config(args, rate_override(args))
     rep = track_file(args.file, cfg.audio.sample_rate, cfg.features.fps,
                      cfg.features.tempo_min_bpm, cfg.features.tempo_max_bpm)
-    out = {"tempo_bpm": round(rep.tempo_bpm, 2), "beats": [round(b, 4) for b in rep.beats],
-           "onsets": [round(o, 4) for o in rep.onsets]}
+    beats, onsets = [round(b, 4) for b in rep.beats], [round(o, 4) for o in rep.onsets]
+    out = {"tempo_bpm": round(rep.tempo_bpm, 2), "beats": beats, "onsets": onsets}
     if args.out:
         Path(args.out).write_text(json.dumps(out))
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"tempo {out['tempo_bpm']} BPM, {len(out['beats'])} beats, "
-              f"{len(out['onsets'])} onsets")
-        print("beats:", " ".join(f"{b:.3f}" for b in out["beats"]))
+        print(f"tempo {out['tempo_bpm']} BPM, {len(beats)} beats, {len(onsets)} onsets")
+        print("beats:", " ".join(f"{b:.3f}" for b in beats))
     return EXIT_OK
 
 

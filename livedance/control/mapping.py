@@ -146,7 +146,7 @@ def save_mapping(m: Mapping, path: str | Path) -> Path:
         out += ["[[cc]]", f"cc = {b.cc}", f'param = "{b.param}"', f"min = {b.lo!r}",
                 f"max = {b.hi!r}"] + ([f"channel = {b.channel}"] if b.channel is not None
                                       else []) + [""]
-    for b in m.note:
-        out += ["[[note]]", f"note = {b.note}", f'action = "{b.action}"'] + \
-            ([f"channel = {b.channel}"] if b.channel is not None else []) + [""]
+    for n in m.note:
+        out += ["[[note]]", f"note = {n.note}", f'action = "{n.action}"'] + \
+            ([f"channel = {n.channel}"] if n.channel is not None else []) + [""]
     return write_text_atomic(path, "\n".join(out))

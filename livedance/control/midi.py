@@ -136,9 +136,9 @@ class MidiInput:
                 if b is not None:
                     self.show.set(b.param, b.value(msg.value))
             elif t == "note_on" and msg.velocity > 0:
-                b = self.mapping.find_note(msg.channel, msg.note)
-                if b is not None:
-                    self.show.action(b.action)
+                n = self.mapping.find_note(msg.channel, msg.note)
+                if n is not None:
+                    self.show.action(n.action)
             elif self.clock and self.tempo is not None:
                 if t == "clock":
                     self.tempo.clock(msg_time)

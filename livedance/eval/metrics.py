@@ -22,6 +22,8 @@ defects fixed.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from livedance.motion.kinematic import beat_align, motion_beats
@@ -145,9 +147,10 @@ def evaluate(generated: list[np.ndarray], real: list[np.ndarray], fps: float = 6
     gr = np.array([geometric_features(j, fps) for j in real])
     kr_n, kg_n = _normalize(kr, kg)
     gr_n, gg_n = _normalize(gr, gg)
-    out = {"FID_k": frechet_distance(kr_n, kg_n), "FID_g": frechet_distance(gr_n, gg_n),
-           "Dist_k": mean_pairwise_distance(kg_n), "Dist_g": mean_pairwise_distance(gg_n),
-           "n_generated": len(generated), "n_real": len(real)}
+    out: dict[str, Any] = {
+        "FID_k": frechet_distance(kr_n, kg_n), "FID_g": frechet_distance(gr_n, gg_n),
+        "Dist_k": mean_pairwise_distance(kg_n), "Dist_g": mean_pairwise_distance(gg_n),
+        "n_generated": len(generated), "n_real": len(real)}
     if music_beats is not None:
         m2m, mu2m = [], []
         for j, mb in zip(generated, music_beats, strict=True):

@@ -235,7 +235,8 @@ def bvh_from_rotations(
     scale = UNIT_SCALE[unit]
     f, j = rotations.shape[:2]
     euler = matrix_to_euler(rotations, "ZYX", degrees=True)  # (F, J, 3)
-    channels = [("Xposition", "Yposition", "Zposition", "Zrotation", "Yrotation", "Xrotation")]
+    channels: list[tuple[str, ...]] = [
+        ("Xposition", "Yposition", "Zposition", "Zrotation", "Yrotation", "Xrotation")]
     channels += [("Zrotation", "Yrotation", "Xrotation")] * (j - 1)
     ends = {}
     for k in range(j):

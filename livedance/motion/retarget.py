@@ -23,7 +23,7 @@ import json
 try:
     import tomllib
 except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
+    import tomli as tomllib  # type: ignore[no-redef]
 from collections.abc import Mapping
 from pathlib import Path
 

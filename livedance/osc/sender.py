@@ -94,8 +94,11 @@ class OscOut:
     def _send(self, t: Target, data: bytes | bytearray) -> None:
         if t.addr is None:
             return
+        sock = self.sock6 if len(t.addr) == 4 else self.sock
+        if sock is None:  # an IPv6 target where IPv6 could not open: already skipped
+            return
         try:
-            (self.sock6 if len(t.addr) == 4 else self.sock).sendto(data, t.addr)
+            sock.sendto(data, t.addr)
             self.sent += 1
         except OSError as exc:  # unreachable, buffer full: report, never stop the show
             t.errors += 1

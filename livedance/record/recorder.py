@@ -165,10 +165,12 @@ class Recorder:
 
     # -- writer thread --
     def _write_meta(self) -> None:
+        assert self.take is not None  # only while a take is open
         write_text_atomic(self.take / "session.json", json.dumps(self._meta, indent=1))
 
     def _writer(self) -> None:
         take = self.take
+        assert take is not None  # the writer runs for an open take
         wav = stream = None
         try:
             stream = open(take / "stream.ldr", "wb")  # noqa: SIM115

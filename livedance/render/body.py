@@ -68,12 +68,12 @@ def capsule_mesh(ring: int = 16, cap_rings: int = 5) -> tuple[np.ndarray, np.nda
         rows.append((np.sin(th), -np.cos(th), -np.cos(th)))
     for th in np.linspace(np.pi / 2, np.pi, cap_rings + 1):
         rows.append((np.sin(th), -np.cos(th), 1.0 - np.cos(th)))
-    verts = []
+    corners = []
     for s, nz, z in rows:
         for ph in phi:
             nx, ny = s * np.cos(ph), s * np.sin(ph)
-            verts.append((nx, ny, z, nx, ny, nz))
-    verts = np.array(verts, np.float32)
+            corners.append((nx, ny, z, nx, ny, nz))
+    verts = np.array(corners, np.float32)
     idx = []
     for r in range(len(rows) - 1):
         for k in range(ring):

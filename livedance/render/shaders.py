@@ -9,6 +9,7 @@ import logging
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 log = logging.getLogger(__name__)
 SHADER_DIR = Path(__file__).parent / "shaders"
@@ -24,7 +25,7 @@ class ShaderError(Exception):
 class _Entry:
     path: Path
     mtimes: dict  # every file the program is built from -> its mtime
-    program: object  # moderngl.Program
+    program: Any  # moderngl.Program
 
 
 def expand_includes(text: str, path: Path, stage: str = "") -> tuple[str, list[Path]]:
@@ -112,8 +113,8 @@ def compile_program(ctx, path: Path):  # noqa: ANN001 - moderngl.Context
     return prog, files
 
 
-def _mtimes(files: list[Path]) -> dict:
-    out = {}
+def _mtimes(files: list[Path]) -> dict[Path, float | None]:
+    out: dict[Path, float | None] = {}
     for f in files:
         try:
             out[f] = f.stat().st_mtime

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
+from typing import Any
 
 import tomllib
 
@@ -15,7 +16,7 @@ from livedance.render.keystone import check_corners
 try:
     import tomllib
 except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
+    import tomli as tomllib  # type: ignore[no-redef]
 
 log = logging.getLogger(__name__)
 
@@ -32,7 +33,7 @@ def load_state(path: Path | None = None) -> dict:
         return {}
     try:
         data = tomllib.loads(path.read_text())
-        out = {}
+        out: dict[str, Any] = {}
         if "keystone" in data:
             out["keystone"] = list(check_corners(data["keystone"]))
         if "monitor" in data:

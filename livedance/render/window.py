@@ -16,6 +16,7 @@ import os
 import threading
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -86,7 +87,7 @@ class Monitor:
     width: int
     height: int
     refresh: int
-    handle: object
+    handle: Any  # glfw's monitor pointer
 
 
 def list_monitors() -> list[Monitor]:
@@ -97,10 +98,9 @@ def list_monitors() -> list[Monitor]:
     out = []
     for i, m in enumerate(glfw.get_monitors() or []):
         mode = glfw.get_video_mode(m)
-        out.append(Monitor(i, glfw.get_monitor_name(m).decode(errors="replace")
-                           if isinstance(glfw.get_monitor_name(m), bytes)
-                           else str(glfw.get_monitor_name(m)), mode.size.width,
-                           mode.size.height, mode.refresh_rate, m))
+        raw: Any = glfw.get_monitor_name(m)  # bytes in some glfw versions, str in others
+        name = raw.decode(errors="replace") if isinstance(raw, bytes) else str(raw)
+        out.append(Monitor(i, name, mode.size.width, mode.size.height, mode.refresh_rate, m))
     return out
 
 
