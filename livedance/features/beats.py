@@ -38,6 +38,7 @@ DRIFT_BINS = 4  # tempo path: bins a tempo may drift per estimate (1 BPM)
 DRIFT_COST = 0.05
 SUB_WEIGHT = 0.5
 SETTLE_S = 8.0  # after the first lock the best path's tempo is followed freely this long
+SETTLE_JUMP = 0.25  # ... and the tempo path's jump cost is this fraction of JUMP_COST
 TERNARY = 0.5  # a ternary subdivision counts this much of a binary one
 BAND_WEIGHTS = np.array([0.2, 1.0])  # kick, snare: priors on the phase evidence
 PHASE_BINS = 64
@@ -150,7 +151,10 @@ class BeatTracker:
         if top <= 0:
             return
         self._salience = float(np.clip(top / (np.mean(scores) + 1e-9) / 4.0, 0.0, 1.0))
-        self._path_step(scores / top)
+        settling = not self.bpm or self._frame - self._first_lock < SETTLE_S * self.fps
+        # While the first guess settles there is no level worth protecting: the path
+        # follows the evidence closely, and holds what it has found once settled.
+        self._path_step(scores / top, JUMP_COST * (SETTLE_JUMP if settling else 1.0))
         k = int(np.argmax(self._path))
         est = self._refine(self._path, k)
         if not self.bpm:
@@ -169,7 +173,7 @@ class BeatTracker:
         if early or self._path[near].max() < -SWITCH_MARGIN:
             self._set_tempo(est)
 
-    def _path_step(self, obs: np.ndarray) -> None:
+    def _path_step(self, obs: np.ndarray, jump: float = JUMP_COST) -> None:
         """One step of a causal Viterbi over tempo: each tempo's best path score is its
         own (or a neighbour's, drifting) or any tempo's minus JUMP_COST, plus this
         estimate's evidence. Another metrical level wins only once its evidence has
@@ -181,7 +185,7 @@ class BeatTracker:
             pen = DRIFT_COST * d
             best[d:] = np.maximum(best[d:], p[:-d] - pen)
             best[:-d] = np.maximum(best[:-d], p[d:] - pen)
-        np.maximum(best, p.max() - JUMP_COST, out=best)
+        np.maximum(best, p.max() - jump, out=best)
         best += obs
         best -= best.max()
         self._path = best

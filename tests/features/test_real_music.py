@@ -21,8 +21,9 @@ def test_lets_go_fishin_holds_one_metrical_level(shared_data):
     assert mir_eval.beat.f_measure(mir_eval.beat.trim_beats(ref),
                                    mir_eval.beat.trim_beats(beats)) >= 0.85
     song = 60.0 / np.median(np.diff(ref))
-    tempi = window_tempi(beats, 20.0, 120.0)  # the last bars slow down (ref: 78-87 BPM)
-    assert len(tempi) == 10
+    # One level after the first 10 s (the last bars slow down: ref 78-87 BPM there).
+    tempi = window_tempi(beats, 10.0, 120.0)
+    assert len(tempi) == 11
     assert all(abs(t / song - 1) < 0.04 for t in tempi), tempi
 
 
