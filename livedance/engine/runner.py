@@ -80,7 +80,7 @@ def time_steps(runtime, history: np.ndarray, n: int = 5) -> list[float]:  # noqa
     return times[1:]
 
 
-def live_stride(runtime, history: np.ndarray, fps: float = 60.0, lo: int = 2) -> int:  # noqa: ANN001
+def live_stride(runtime, history: np.ndarray, lo: int, fps: float = 60.0) -> int:  # noqa: ANN001
     """The stride the self-tuning engine starts a show with on this machine (its warm-up):
     what offline runs that mean to play as live (bench dancer) use."""
     return StrideTuner(fps, runtime.config.n_pred, lo=lo).warmup(time_steps(runtime, history))
@@ -209,13 +209,10 @@ class Engine:
         return OFFLINE_STRIDE if self._offline else self.tuner.stride
 
     def strained(self) -> bool:
-        """Whether the engine is short of CPU now, on its own reckoning: the last step
-        overran its stride's time, or even the longest stride no longer fits. The
-        window's frame budget reads it (with the held-frame and overrun counts)."""
-        if self.controls.stride == 0 and not self._offline and self.tuner.strained():
-            return True
-        return bool(self.stats.step_ms) and \
-            self.stats.step_ms[-1] > 1000.0 * self.motion.stride / self.fps
+        """Whether the self-tuning stride has run out of room (even the longest stride no
+        longer fits). The window's frame budget reads it beside the held-frame and
+        overrun counts (an overrun is a step longer than its stride's time)."""
+        return self.controls.stride == 0 and not self._offline and self.tuner.strained()
 
     def _warmup(self) -> None:
         """Time a few steps before the show: the self-tuning stride starts from them."""

@@ -101,9 +101,11 @@ def dancer_report(model: str | Path, motion_dir: Path, music_dir: Path | None,
     rt = FactRuntime(model)
     cfg = rt.config
     if not live_stride:  # as the show would start on this machine (its warm-up)
+        from livedance.config import ModelConfig
         from livedance.engine.runner import live_stride as stride_here
 
-        live_stride = stride_here(rt, load_seed()[-cfg.motion_frames:])
+        live_stride = stride_here(rt, load_seed()[-cfg.motion_frames:],
+                                  lo=ModelConfig().stride_min)
     stride = live_stride
     seconds = 20.0 if quick else 60.0
     dirs = [motion_dir] + ([salsa_dir] if salsa_dir is not None and salsa_dir.is_dir() else [])

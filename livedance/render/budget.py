@@ -89,9 +89,14 @@ class FrameBudget:
     def _ladder(self) -> list[float]:
         return [self.max_fps, *[c for c in CAPS if c < self.max_fps]]
 
-    def _cap_step(self, down: int) -> None:
+    def _cap_index(self) -> int:
         ladder = self._ladder()
-        i = min(range(len(ladder)), key=lambda k: abs(ladder[k] - self.cap))
+        return min(range(len(ladder)), key=lambda k: abs(ladder[k] - self.cap))
+
+    def _cap_step(self, down: int) -> None:
+        """One step along the ladder: +1 a lower cap, -1 a higher one."""
+        ladder = self._ladder()
+        i = self._cap_index()
         j = min(len(ladder) - 1, max(0, i + down))
         if j != i:
             self.cap = ladder[j]
@@ -112,14 +117,8 @@ class FrameBudget:
             self._cap_step(+1)
             return
         self._calm_s += dt
-        ladder = self._ladder()
-        if self._calm_s >= self.recover_s and self.cap < ladder[0]:
-            higher = ladder[max(0, ladder.index(self.cap) - 1)] if self.cap in ladder \
-                else ladder[0]
-            if self.frame_ms < 0.8 * self.share * 1000.0 / higher:
+        i = self._cap_index()
+        if self._calm_s >= self.recover_s and i > 0:
+            if self.frame_ms < 0.8 * self.share * 1000.0 / self._ladder()[i - 1]:
                 self._cap_step(-1)
             self._calm_s = 0.0
-
-    def size(self, window: tuple[int, int]) -> tuple[int, int]:
-        """The render size for a window size at the current scale."""
-        return max(1, round(window[0] * self.scale)), max(1, round(window[1] * self.scale))

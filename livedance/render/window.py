@@ -46,7 +46,7 @@ class PoseSlot:
         self.frame: StageFrame | None = None
         self._fps = 0.0
         # What the window's frame budget reads: the engine's held-frame and overrun counts
-        # and its own "short of CPU" (Engine.strained).
+        # and whether the self-tuning stride has run out of room (Engine.strained).
         self.held = self.overruns = 0
         self.strained = False
 
@@ -122,6 +122,11 @@ def pick_monitor(spec: str, monitors: list[Monitor]) -> Monitor:
         raise InputError(f"[render] monitor {spec!r}: no monitor name contains it; "
                          f"monitors: {listing}")
     return hits[0]
+
+
+def _dim(settings: StageSettings, step: float) -> float:
+    """The master dimmer one key step up or down, within 0..1."""
+    return round(min(1.0, max(0.0, settings.dimmer + step)), 3)
 
 
 def _gl_finish(glfw):  # noqa: ANN001, ANN202 - a callable or None
@@ -228,10 +233,10 @@ class StageWindow:
         "H": ("hud", lambda s: not s.hud),
         "L": ("trail_length", lambda s: 0 if s.trail_length else 60),
         "SPACE": ("blackout_toggle", None),
-        "EQUAL": ("dimmer", lambda s: round(min(1.0, s.dimmer + 0.1), 3)),
-        "NUMPAD_ADD": ("dimmer", lambda s: round(min(1.0, s.dimmer + 0.1), 3)),
-        "MINUS": ("dimmer", lambda s: round(max(0.0, s.dimmer - 0.1), 3)),
-        "NUMPAD_SUBTRACT": ("dimmer", lambda s: round(max(0.0, s.dimmer - 0.1), 3)),
+        "EQUAL": ("dimmer", lambda s: _dim(s, 0.1)),
+        "NUMPAD_ADD": ("dimmer", lambda s: _dim(s, 0.1)),
+        "MINUS": ("dimmer", lambda s: _dim(s, -0.1)),
+        "NUMPAD_SUBTRACT": ("dimmer", lambda s: _dim(s, -0.1)),
     }
 
     def _on_key(self, key, action, modifiers) -> None:  # noqa: ANN001
