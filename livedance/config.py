@@ -98,8 +98,11 @@ class EngineConfig:
     latency_offset_ms: float = _f(0.0, "signed user latency offset added to the measured one",
                                   range=(-1000, 1000))
     energy: float = _f(1.0, "motion energy scale", range=(0, 2))
-    beat_sync: bool = _f(True, "play the dance at 0.8-1.25x so its kinematic beats land on "
+    beat_sync: bool = _f(True, "play the dance at 0.75-1.35x so its kinematic beats land on "
                                 "the music's beats")
+    groove: float = _f(0.4, "beat accent: the dance slows into each beat and hurries between "
+                            "(rate x 1 -/+ groove), every other beat above 145 BPM; 0 = the "
+                            "model's own timing", range=(0.0, 0.8))
     stage_radius_m: float = _f(1.0, "stage leash: ease the dancer back when the root leaves "
                                      "this circle (m); 0 = off", range=(0.0, 100.0))
     realtime_priority: bool = _f(True, "run the output tick at a real-time priority "

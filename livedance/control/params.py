@@ -2,7 +2,7 @@
 source (OSC control in, MIDI, the window's keys). A value is checked (type, range, choice)
 before it touches the engine or the stage; a bad one raises ValueError saying why.
 
-Parameters (continuous or chosen): energy, latency_offset_ms, stride, freeze, seed, style,
+Parameters (continuous or chosen): energy, groove, latency_offset_ms, stride, freeze, seed, style,
 camera, orbit, theme, dimmer, blackout, hud, trail_length, beat_accents, keystone (8 floats)
 and keystone_x/keystone_y (the selected corner). Actions: reseed, freeze_toggle, next_seed,
 prev_seed, next_style, prev_style, blackout_toggle, record_toggle, record_start,
@@ -33,6 +33,7 @@ class Param:
 
 PARAMS: dict[str, Param] = {p.name: p for p in (
     Param("energy", "float", 0.0, 2.0, "motion energy (rotation scale from rest)"),
+    Param("groove", "float", 0.0, 0.8, "beat accent depth (0 = the model's own timing)"),
     Param("latency_offset_ms", "float", -1000.0, 1000.0, "signed user latency offset"),
     Param("stride", "int", 0, 20, "predicted frames kept per model step (0 = self-tuning)"),
     Param("freeze", "bool", doc="hold the current pose"),
@@ -113,8 +114,8 @@ class ShowControl:
     def set(self, name: str, value: Any) -> Any:
         v = self.check(name, value)
         c, s = self.controls, self.stage
-        if name in ("energy", "latency_offset_ms", "stride", "freeze", "style", "smoothing",
-                    "smoothing_min_cutoff", "smoothing_beta"):
+        if name in ("energy", "groove", "latency_offset_ms", "stride", "freeze", "style",
+                    "smoothing", "smoothing_min_cutoff", "smoothing_beta"):
             setattr(c, name, v)
         elif name == "seed":
             c.seed_name, c.reseed = v, True

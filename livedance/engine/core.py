@@ -327,14 +327,29 @@ class BeatSync:
     log rate) for `switch_beats` music beats. So 80-180 BPM are all danced in time, and a
     tempo change moves the level or the rate within a bar or two.
 
+    Groove: on top of that rate, the motion clock slows into each beat and hurries between
+    (rate x (1 - groove cos(2 pi phase)), which averages to 1 over a beat), so the shown
+    motion's speed dips on the beat, as a dancer hits the beat: a kinematic beat lands on
+    it whatever the model's own timing. Above HALF_TIME_BPM the accent falls on every
+    other beat (half-time, the way drum & bass is danced). groove 0 leaves the model's
+    timing to the loop above alone.
+
     `advance` runs on the audio thread, `update_beats` after each model step; they share
     only `kbeats` and `k_period`, replaced whole (no locks)."""
 
+    HALF_TIME_BPM = (135.0, 145.0)  # accent every other beat above 145, every beat below 135
+    ACCENT_SLEW = 0.12  # the accent factor's largest change a frame (a phase jump eases in)
+
     def __init__(self, fps: float = 60.0, lo: float = 0.75, hi: float = 1.35,
-                 enabled: bool = True, ease: float = 0.25) -> None:
+                 enabled: bool = True, ease: float = 0.25, groove: float = 0.4) -> None:
         self.fps, self.lo, self.hi, self.enabled, self.ease = fps, lo, hi, enabled, ease
+        self.groove = groove
         self.m = -1.0  # motion time of the current audio frame
-        self.rate = 1.0
+        self.rate = 1.0  # the loop's rate (the dance's tempo against the music's)
+        self.accent = 1.0  # the groove's factor on it this frame
+        self.half_time = False
+        self._acc_phase = 0.0  # accent phase (0..1) of the current frame
+        self._acc_step = 0.0  # accent phase per frame
         self.kbeats = np.empty(0)
         self.k_period = 0.0  # the dance's own kinematic beat period (motion frames), 0: unknown
         self.level = 1.0
@@ -406,12 +421,13 @@ class BeatSync:
         beat that plays is compared with the beat grid (late: its phase after a grid
         line; early: before one); the rate gets a proportional kick and an integral that
         learns the tempo ratio between the dance and the music."""
-        if not (self.enabled and bpm > 0):
+        on = self.enabled and bpm > 0
+        if not on:
             self._i *= 0.99  # no tempo: relax back to 1x
             target = 1.0 + self._i
         else:
             self._choose_level(bpm)
-            m0, m1 = self.m, self.m + self.rate
+            m0, m1 = self.m, self.m + self.rate * self.accent
             crossed = self.kbeats[(self.kbeats > m0) & (self.kbeats <= m1)]
             if crossed.size:
                 ph = self.grid_phase(phase, beat)
@@ -422,5 +438,32 @@ class BeatSync:
             target = 1.0 + self._i + self._p
         target = float(np.clip(target, self.lo, self.hi))
         self.rate += (target - self.rate) * self.ease
-        self.m += self.rate
+        if on and self.groove > 0:
+            want = self._groove(phase, bpm, beat)
+        else:
+            want, self._acc_step = 1.0, 0.0
+        self.accent += float(np.clip(want - self.accent, -self.ACCENT_SLEW, self.ACCENT_SLEW))
+        self.m += self.rate * self.accent
         return self.m
+
+    def _groove(self, phase: float, bpm: float, beat: int) -> float:
+        """The accent factor wanted this frame: lowest on the accented beat."""
+        lo, hi = self.HALF_TIME_BPM
+        self.half_time = bpm > hi or (self.half_time and bpm >= lo)
+        per = 2.0 if self.half_time else 1.0  # beats per accent
+        self._acc_phase = ((max(beat, 0) % 2) + phase) / 2.0 if self.half_time else phase
+        self._acc_step = bpm / (60.0 * self.fps * per)
+        return 1.0 - self.groove * float(np.cos(2.0 * np.pi * self._acc_phase))
+
+    def ahead(self, frames: int) -> float:
+        """The motion time `frames` audio frames from now at the rates to come (latency
+        compensation: the pose for the sound the audience hears then): the loop's rate
+        held, the groove's accent followed along its phase."""
+        if frames <= 0 or self._acc_step == 0.0:
+            return self.m + frames * self.rate * self.accent
+        d = 2.0 * np.pi * self._acc_step
+        th = 2.0 * np.pi * self._acc_phase
+        # sum over i = 1..n of cos(th + i d), in closed form
+        s = np.sin(frames * d / 2) / np.sin(d / 2) * np.cos(th + (frames + 1) * d / 2) \
+            if abs(d) > 1e-9 else frames * np.cos(th)
+        return self.m + self.rate * float(frames - self.groove * s)

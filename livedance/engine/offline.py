@@ -44,8 +44,9 @@ def play(engine: Engine, frames: int | None = None) -> Take:
 def dance(runtime, audio: np.ndarray, seed: np.ndarray, sample_rate: int = 48000,  # noqa: ANN001
           seeds: dict[str, np.ndarray] | None = None, fps: int = 60, stride: int = 0,
           beat_sync: bool = True, frames: int | None = None, style: str = "",
-          stage_radius_m: float = 1.0) -> Take:
-    """The engine's dance to `audio` (mono samples), offline."""
+          stage_radius_m: float = 1.0, groove: float | None = None) -> Take:
+    """The engine's dance to `audio` (mono samples), offline; `groove` None: the
+    controls' default."""
     from livedance.audio.source import ArraySource
 
     eng = Engine(ArraySource(audio, sample_rate), runtime, seed, [], fps=fps, stride=stride,
@@ -53,4 +54,6 @@ def dance(runtime, audio: np.ndarray, seed: np.ndarray, sample_rate: int = 48000
     eng.sync.enabled = beat_sync
     eng.leash.radius = stage_radius_m
     eng.controls.style = style
+    if groove is not None:
+        eng.controls.groove = groove
     return play(eng, frames)

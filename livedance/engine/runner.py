@@ -49,6 +49,7 @@ class Controls:
     smoothing: bool = False  # One Euro on the pose stream (engine/smoothing.py)
     smoothing_min_cutoff: float = 1.0
     smoothing_beta: float = 0.05
+    groove: float = 0.4  # beat accent depth (engine/core.py BeatSync)
 
 
 @dataclass
@@ -223,6 +224,7 @@ class Engine:
 
     def _apply_controls(self) -> None:
         c = self.controls
+        self.sync.groove = c.groove
         self.motion.stride = self.stride_now()
         if c.style and c.style != self.runtime.style:
             try:
@@ -284,7 +286,7 @@ class Engine:
         f = max(self.audio_frame + lat, 0)  # ticks before the first hop: frame 0, never -1
         if self.controls.freeze and self._frozen is not None:
             return self._frozen
-        vec, held, blend = self.motion.vector_at_time(self.mtime + lat * self.sync.rate)
+        vec, held, blend = self.motion.vector_at_time(self.sync.ahead(lat))
         if held:
             self.stats.held_frames += 1
         pose = pose_from_vector(vec, f, held, self.controls.energy,

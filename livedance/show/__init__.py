@@ -57,6 +57,7 @@ def build_engine(cfg: Config, input_spec: str, model: str | None, targets: list[
     eng.tick_spin_s = cfg.engine.tick_spin_ms / 1000.0
     eng.controls.latency_offset_ms = cfg.engine.latency_offset_ms
     eng.controls.energy = cfg.engine.energy
+    eng.controls.groove = cfg.engine.groove
     eng.controls.style = rt.style or ""
     eng.controls.smoothing = cfg.output.smoothing == "one_euro"
     eng.controls.smoothing_min_cutoff = cfg.output.min_cutoff
