@@ -9,7 +9,7 @@ from collections import defaultdict
 from pathlib import Path
 
 PKG = Path(__file__).resolve().parents[1] / "livedance"
-RANK = {"errors": 0, "config": 1, "audio": 2, "features": 3, "motion": 3, "model": 4,
+RANK = {"errors": 0, "resource": 0, "config": 1, "audio": 2, "features": 3, "motion": 3, "model": 4,
         "engine": 5, "osc": 6, "render": 6, "record": 6, "control": 6, "info": 7,
         "show": 7,
         "train": 8, "eval": 9, "cli": 10, "__main__": 11}

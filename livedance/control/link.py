@@ -24,6 +24,7 @@ import time
 from collections.abc import Callable
 
 from livedance.errors import InputError
+from livedance.resource import Closing
 
 log = logging.getLogger(__name__)
 POLL_S = 0.01
@@ -39,7 +40,7 @@ def _link_module():  # noqa: ANN202
     return link
 
 
-class LinkTempo:
+class LinkTempo(Closing):
     def __init__(self, quantum: int = 4, publish: bool = False,
                  tracked_bpm: Callable[[], float] | None = None,
                  start_bpm: float = 120.0, say: Callable[[str], None] | None = None) -> None:

@@ -25,7 +25,7 @@ def mapping_path(configured: str = "") -> Path:
     return user if user.is_file() else DEFAULT_MAPPING
 
 
-CC_PARAMS = ("energy", "latency_offset_ms", "stride", "orbit", "dimmer", "trail_length",
+CC_PARAMS = ("energy", "groove", "latency_offset_ms", "stride", "orbit", "dimmer", "trail_length",
              "keystone_x", "keystone_y")
 
 

@@ -18,6 +18,7 @@ from typing import Any
 
 from livedance.control.mapping import Mapping
 from livedance.errors import InputError
+from livedance.resource import Closing
 
 log = logging.getLogger(__name__)
 
@@ -71,7 +72,7 @@ def find_port(spec: str, ports: list[str]) -> str:
     return hits[0]
 
 
-class MidiInput:
+class MidiInput(Closing):
     """Opens the port whose name contains `spec`, maps its messages onto `show`
     (ShowControl) and, with `clock`, feeds MIDI clock into `tempo` (ExternalTempo)."""
 

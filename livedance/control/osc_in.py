@@ -12,6 +12,7 @@ stage; anything else is logged and ignored.
 | /livedance/ctl/stride | i 0..20 | predicted frames kept per model step (0 = self-tuning) |
 | /livedance/ctl/latency_offset_ms | f -1000..1000 | user latency offset |
 | /livedance/ctl/energy | f 0..2 | motion energy (rotation scale from rest) |
+| /livedance/ctl/groove | f 0..0.8 | beat accent depth (0 = the model's own timing) |
 | /livedance/ctl/camera | s front/three_quarter/orbit/top | camera preset |
 | /livedance/ctl/orbit | f -3.14..3.14 | extra camera azimuth (radians) |
 | /livedance/ctl/theme | s name | colour theme |
@@ -38,6 +39,7 @@ from typing import Any
 from livedance.control.params import ACTIONS, PARAMS, ShowControl
 from livedance.errors import ConfigError, LivedanceError
 from livedance.osc.parse import OscParseError, parse_datagram
+from livedance.resource import Closing
 
 log = logging.getLogger(__name__)
 
@@ -66,7 +68,7 @@ def check_bind_host(host: str) -> str:
     return host
 
 
-class ControlServer:
+class ControlServer(Closing):
     """The control port: one thread reading datagrams from its own socket. The sender is
     checked against the allow-list before a byte is parsed, each sender is rate-limited,
     datagrams are decoded by the bounded decoder (`livedance.osc.parse`: sizes, element

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from livedance.config import EngineConfig, OutputConfig
 from livedance.engine.core import BeatSync, MotionState, MusicLevel, Pose, Reviver, pose_from_vector
 from livedance.engine.smoothing import PoseSmoother
 from livedance.engine.stride import OFFLINE_STRIDE, StrideTuner
@@ -40,16 +41,16 @@ class Controls:
     """What OSC/MIDI control can change while the show runs (values range-checked)."""
 
     freeze: bool = False
-    energy: float = 1.0
-    latency_offset_ms: float = 0.0
+    energy: float = EngineConfig.energy  # the defaults are the config's: one source
+    latency_offset_ms: float = EngineConfig.latency_offset_ms
     stride: int = 0  # frames kept per model step; 0 = self-tuning (engine/stride.py)
     reseed: bool = False
     seed_name: str = ""
     style: str = ""  # dance style of a styled model ("" = as loaded)
     smoothing: bool = False  # One Euro on the pose stream (engine/smoothing.py)
-    smoothing_min_cutoff: float = 1.0
-    smoothing_beta: float = 0.05
-    groove: float = 0.4  # beat accent depth (engine/core.py BeatSync)
+    smoothing_min_cutoff: float = OutputConfig.min_cutoff
+    smoothing_beta: float = OutputConfig.beta
+    groove: float = EngineConfig.groove  # beat accent depth (engine/core.py BeatSync)
 
 
 @dataclass

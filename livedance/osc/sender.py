@@ -17,6 +17,7 @@ import numpy as np
 
 from livedance.errors import ConfigError
 from livedance.osc.encode import PROFILES, PoseEncoder, message
+from livedance.resource import Closing
 
 log = logging.getLogger(__name__)
 
@@ -60,7 +61,7 @@ def parse_target(spec: str, default_profile: str = "core") -> Target:
     return Target(host, port_n, profile)
 
 
-class OscOut:
+class OscOut(Closing):
     def __init__(self, targets: list[Target]) -> None:
         self.targets = targets
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

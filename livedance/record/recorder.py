@@ -41,6 +41,7 @@ from livedance.record.stream import (
     pose_record,
 )
 from livedance.record.wavfile import GrowingWav
+from livedance.resource import Closing
 
 log = logging.getLogger(__name__)
 FLUSH_S = 0.25
@@ -60,7 +61,7 @@ def next_take(root: Path) -> Path:
     return root / f"take-{n:03d}"
 
 
-class Recorder:
+class Recorder(Closing):
     """start() opens a new take, stop() closes it; the tap methods are called from the
     engine's threads and only append to queues."""
 

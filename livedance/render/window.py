@@ -24,6 +24,7 @@ from livedance.errors import InputError
 from livedance.render.budget import FrameBudget
 from livedance.render.keystone import IDENTITY
 from livedance.render.stage import StageFrame, StageRenderer, StageSettings, is_software
+from livedance.resource import Closing
 
 log = logging.getLogger(__name__)
 
@@ -162,7 +163,7 @@ def _lower_priority():  # noqa: ANN202 - a restore function or None
     return restore
 
 
-class StageWindow:
+class StageWindow(Closing):
     def __init__(self, settings: StageSettings, size=(1280, 720), monitor: str = "",  # noqa: ANN001
                  fullscreen: bool = False, shader_dir: str | None = None,
                  samples: int | None = None, show=None, title: str = "livedance",  # noqa: ANN001
@@ -176,6 +177,7 @@ class StageWindow:
         # With none left it rasterises on the window's own thread, which run() lowers in
         # priority. Read when the GL context is made; ignored by GPU drivers.
         os.environ.setdefault("LP_NUM_THREADS", str(max(0, (os.cpu_count() or 2) - 2)))
+        self._closed = False
         self.settings = settings
         self.show = show  # ShowControl over `settings`: keys change the show through it
         self.monitor_spec = monitor
@@ -348,5 +350,8 @@ class StageWindow:
         return self.frames
 
     def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
         self.stage.release()
         self.win.destroy()

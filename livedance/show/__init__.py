@@ -9,6 +9,8 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable, Iterator
+from contextlib import ExitStack, contextmanager
 
 import numpy as np
 
@@ -96,110 +98,80 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
              duration: float | None, quiet: bool = False, window: bool | None = None) -> dict:
     from livedance.control.osc_in import ControlServer
     from livedance.control.params import ShowControl
+    from livedance.control.tempo import ExternalTempo
 
     want_window = cfg.render.window if window is None else window
     eng, osc = build_engine(cfg, input_spec, model, targets)
-    if eng.runtime.provider_note and not quiet:
-        print(f"livedance: {eng.runtime.provider_note}", file=sys.stderr)
-    if eng.controls.smoothing and not quiet:
-        print(f"livedance: One Euro smoothing adds up to {eng.smoothing_lag_ms():.0f} ms of "
-              f"lag on slow motion (min_cutoff {cfg.output.min_cutoff:g} Hz, beta "
-              f"{cfg.output.beta:g})", file=sys.stderr)
-    settings, monitor = stage_settings(cfg)
-    show = ShowControl(eng.controls, settings, seeds=list(eng.seeds),
-                       max_stride=eng.runtime.config.n_pred, styles=eng.runtime.styles)
-    from livedance.control.tempo import ExternalTempo
+    recorder = win = None
+    # Every resource joins one stack the moment it opens: anything that refuses to start
+    # (recorder folder, MIDI port, window, control port) closes what was opened before it,
+    # and the end of the show closes them all, in reverse order.
+    with ExitStack() as stack:
+        stack.enter_context(osc)
+        if eng.runtime.provider_note and not quiet:
+            print(f"livedance: {eng.runtime.provider_note}", file=sys.stderr)
+        if eng.controls.smoothing and not quiet:
+            print(f"livedance: One Euro smoothing adds up to {eng.smoothing_lag_ms():.0f} ms "
+                  f"of lag on slow motion (min_cutoff {cfg.output.min_cutoff:g} Hz, beta "
+                  f"{cfg.output.beta:g})", file=sys.stderr)
+        settings, monitor = stage_settings(cfg)
+        show = ShowControl(eng.controls, settings, seeds=list(eng.seeds),
+                           max_stride=eng.runtime.config.n_pred, styles=eng.runtime.styles)
+        eng.tempo = show.tempo = ExternalTempo()  # tap tempo, MIDI clock
+        if cfg.tempo.source == "link":
+            from livedance.control.link import LinkTempo
 
-    eng.tempo = show.tempo = ExternalTempo()  # tap tempo, MIDI clock
-    link = None
-    if cfg.tempo.source == "link":
-        from livedance.control.link import LinkTempo
+            def say(msg: str) -> None:
+                if not quiet:
+                    print(f"livedance: {msg}", file=sys.stderr)
 
-        def say(msg: str) -> None:
-            if not quiet:
-                print(f"livedance: {msg}", file=sys.stderr)
+            link = stack.enter_context(LinkTempo(cfg.tempo.link_quantum,
+                                                 cfg.tempo.link_publish,
+                                                 tracked_bpm=lambda: eng.ex.beat.bpm,
+                                                 say=say).start())
+            eng.tempo = show.tempo = link
+            say("Link enabled: beat sync follows the session when peers join"
+                + (" (and leads its tempo)" if cfg.tempo.link_publish else ""))
+        if cfg.record.dir:
+            from livedance.config import to_toml
+            from livedance.record.recorder import Recorder
 
-        link = LinkTempo(cfg.tempo.link_quantum, cfg.tempo.link_publish,
-                         tracked_bpm=lambda: eng.ex.beat.bpm, say=say).start()
-        eng.tempo = show.tempo = link
-        say("Link enabled: beat sync follows the session when peers join"
-            + (" (and leads its tempo)" if cfg.tempo.link_publish else ""))
-    # Everything that can refuse to start (recorder folder, MIDI port, window, control
-    # port) is opened before the show starts, and what was opened is closed on a refusal.
-    recorder = None
-    if cfg.record.dir:
-        from livedance.config import to_toml
-        from livedance.record.recorder import Recorder
-
-        recorder = Recorder(cfg.record.dir, eng.source.sample_rate, eng.fps,
-                            config_toml=to_toml(cfg), model_path=eng.runtime.path,
-                            record_audio=cfg.record.audio)
-        osc.taps.append(recorder)
-        eng.audio_taps.append(recorder)
-        show.recorder = recorder
-        show.on_event = recorder.control
-    midi = win = slot = ctl = None
-    try:
+            recorder = stack.enter_context(Recorder(
+                cfg.record.dir, eng.source.sample_rate, eng.fps, config_toml=to_toml(cfg),
+                model_path=eng.runtime.path, record_audio=cfg.record.audio))
+            osc.taps.append(recorder)
+            eng.audio_taps.append(recorder)
+            show.recorder = recorder
+            show.on_event = recorder.control
         if cfg.midi.input:
             from livedance.control.mapping import load_mapping, mapping_path
             from livedance.control.midi import MidiInput
 
-            midi = MidiInput(cfg.midi.input, load_mapping(mapping_path(cfg.midi.mapping)),
-                             show, tempo=eng.tempo,
-                             clock=cfg.midi.clock or cfg.tempo.source == "midi",
-                             api=cfg.midi.api).start()
-        win = open_window(cfg, settings, monitor, show) if want_window else None
-        if win is not None:
+            stack.enter_context(MidiInput(
+                cfg.midi.input, load_mapping(mapping_path(cfg.midi.mapping)), show,
+                tempo=eng.tempo, clock=cfg.midi.clock or cfg.tempo.source == "midi",
+                api=cfg.midi.api).start())
+        slot = None
+        if want_window and (win := open_window(cfg, settings, monitor, show)) is not None:
             from livedance.render.window import PoseSlot
 
+            stack.enter_context(win)
             slot = PoseSlot()
             eng.outputs.append(slot)
         if cfg.osc.control_port:
-            ctl = ControlServer(eng.controls, cfg.osc.control_port,
-                                host=cfg.osc.control_host, allow=cfg.osc.control_allow,
-                                show=show).start()
+            stack.enter_context(ControlServer(eng.controls, cfg.osc.control_port,
+                                              host=cfg.osc.control_host,
+                                              allow=cfg.osc.control_allow, show=show).start())
         if recorder is not None and cfg.record.autostart and recorder.start() is None:
             from livedance.errors import InputError
 
             raise InputError(f"--record: {recorder.error}")
-    except BaseException:
-        for closer in (ctl and ctl.stop, midi and midi.close, win and win.close,
-                       link and link.close, osc.close):
-            if closer:
-                closer()
-        raise
-    stop = threading.Event()
-
-    def on_signal(signum, frame) -> None:  # noqa: ANN001
-        stop.set()
-        eng.stop()
-
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    status = None
-    if not quiet:
-        status = threading.Thread(target=_status_line, args=(eng, stop), daemon=True)
-        status.start()
-    try:
-        if win is None:
-            eng.run(duration)
-        else:
-            with_window(win, slot, stop, lambda: eng.run(duration), on_close=eng.stop,
-                        name="livedance-engine")
-    finally:
-        stop.set()
-        for s, h in old.items():
-            signal.signal(s, h)
-        if ctl:
-            ctl.stop()
-        if recorder is not None:
-            recorder.close()
-        if midi is not None:
-            midi.close()
-        if link is not None:
-            link.close()
-        osc.close()
+        stop = threading.Event()
         if not quiet:
-            print(file=sys.stderr)
+            stack.callback(print, file=sys.stderr)  # the status line's last line ends
+            threading.Thread(target=_status_line, args=(eng, stop), daemon=True).start()
+        perform(stack, win, slot, stop, lambda: eng.run(duration), on_stop=eng.stop,
+                name="livedance-engine")
     st = eng.stats
     iv = np.array(st.tick_intervals_ms) if st.tick_intervals_ms else np.zeros(1)
     src = eng.source
@@ -218,10 +190,43 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
             "record_error": recorder.error if recorder else None}
 
 
+@contextmanager
+def _signals(on_signal: Callable[[], None]) -> Iterator[None]:
+    """SIGINT and SIGTERM call `on_signal` inside the block; the old handlers come back."""
+    old = {s: signal.signal(s, lambda *_: on_signal()) for s in (signal.SIGINT,
+                                                                  signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def perform(stack: ExitStack, win, slot, stop: threading.Event,  # noqa: ANN001
+            work: Callable[[], None], on_stop: Callable[[], None] | None = None,
+            name: str = "livedance-worker") -> None:
+    """The one show loop, for a live show and a replay alike: `work` runs (on a thread
+    while the window draws `slot` on this one, or here when headless) until it ends,
+    Ctrl-C/SIGTERM or the window closing stop it; `stop` is set at the end either way."""
+
+    def halt() -> None:
+        stop.set()
+        if on_stop is not None:
+            on_stop()
+
+    stack.callback(stop.set)
+    stack.enter_context(_signals(halt))
+    if win is None:
+        work()
+    else:
+        with_window(win, slot, stop, work, on_close=on_stop, name=name)
+
+
 def with_window(win, slot, stop: threading.Event, work, on_close=None,  # noqa: ANN001
                 name: str = "livedance-worker") -> None:
     """Run `work` on a thread while the window draws `slot` on this one (GL lives on the
-    main thread); either ending ends both. An exception in `work` is raised here."""
+    main thread); either ending ends both. An exception in `work` is raised here. The
+    window is the caller's to close."""
     failed: list[BaseException] = []
 
     def main() -> None:
@@ -241,7 +246,6 @@ def with_window(win, slot, stop: threading.Event, work, on_close=None,  # noqa: 
         if on_close is not None:
             on_close()
         t.join(timeout=10)
-        win.close()
     if failed:
         raise failed[0]
 
@@ -268,9 +272,10 @@ def run_replay(cfg, path, targets: list[str], loop: bool = False,  # noqa: ANN00
                t_from: float | None = None, t_to: float | None = None,
                window: bool | None = None, quiet: bool = False) -> dict:
     """`livedance replay`: open the take, send it over OSC and to the window (where a
-    display exists), stop on Ctrl-C/SIGTERM, the window closing, or the end."""
-    import signal
-
+    display exists), stop on Ctrl-C/SIGTERM, the window closing, or the end: the live
+    show's harness (`perform`) with a recorded take for the engine."""
+    from livedance.control.params import ShowControl
+    from livedance.engine.runner import Controls
     from livedance.osc.sender import OscOut, parse_target
     from livedance.record.replay import replay
     from livedance.record.session import open_session
@@ -278,40 +283,26 @@ def run_replay(cfg, path, targets: list[str], loop: bool = False,  # noqa: ANN00
     session = open_session(path)
     note = session.describe_damage()
     if note and not quiet:
-        import sys
-
         print(f"livedance replay: {note}", file=sys.stderr)
-    osc = OscOut([parse_target(t, cfg.osc.profile) for t in targets])
-    want = cfg.render.window if window is None else window
-    settings, monitor = stage_settings(cfg)
-    if want:
-        from livedance.control.params import ShowControl
-        from livedance.engine.runner import Controls
-
-        # The window's keys change the stage through ShowControl, as in a live show.
-        win = open_window(cfg, settings, monitor, ShowControl(Controls(), settings))
-    else:
-        win = None
-    stop = threading.Event()
-    old = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT,
-                                                                   signal.SIGTERM)}
-
-    from livedance.render.window import PoseSlot
-
-    slot = PoseSlot() if win is not None else None
     result: dict = {"frames": 0}
-    try:
+    with ExitStack() as stack:
+        osc = stack.enter_context(OscOut([parse_target(t, cfg.osc.profile) for t in targets]))
+        want = cfg.render.window if window is None else window
+        settings, monitor = stage_settings(cfg)
+        slot = win = None
+        # The window's keys change the stage through ShowControl, as in a live show.
+        if want and (win := open_window(cfg, settings, monitor,
+                                        ShowControl(Controls(), settings))) is not None:
+            from livedance.render.window import PoseSlot
+
+            stack.enter_context(win)
+            slot = PoseSlot()
+        stop = threading.Event()
+
         def work() -> None:
             result["frames"] = replay(session, osc, slot, loop, t_from, t_to, stop)
 
-        if win is None:
-            work()
-        else:
-            with_window(win, slot, stop, work, name="livedance-replay")
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
-        osc.close()
+        perform(stack, win, slot, stop, work, name="livedance-replay")
     result.update(take=str(session.path), poses=len(session.poses),
                   duration_s=session.duration, damage=note)
     return result

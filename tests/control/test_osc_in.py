@@ -23,8 +23,9 @@ def test_controls_from_liblo_oscsend():
         oscsend(p, "/livedance/ctl/stride", "i", 8)
         oscsend(p, "/livedance/ctl/latency_offset_ms", "f", -25)
         oscsend(p, "/livedance/ctl/seed", "s", "cmu05_05")
-        assert wait_until(lambda: srv.applied == 5)
-        assert c.freeze and c.energy == 1.5 and c.stride == 8
+        oscsend(p, "/livedance/ctl/groove", "f", 0.25)
+        assert wait_until(lambda: srv.applied == 6)
+        assert c.freeze and c.energy == 1.5 and c.stride == 8 and c.groove == 0.25
         assert c.latency_offset_ms == -25.0 and c.seed_name == "cmu05_05" and c.reseed
         # Malformed, out of range and unknown messages are ignored (and counted).
         oscsend(p, "/livedance/ctl/stride", "i", 99)
@@ -32,8 +33,10 @@ def test_controls_from_liblo_oscsend():
         oscsend(p, "/livedance/ctl/seed", "s", "nope")
         oscsend(p, "/livedance/ctl/explode", "i", 1)
         oscsend(p, "/elsewhere", "i", 1)
-        assert wait_until(lambda: srv.ignored == 5)
+        oscsend(p, "/livedance/ctl/groove", "f", 2.0)
+        assert wait_until(lambda: srv.ignored == 6)
         assert c.stride == 8 and c.energy == 1.5 and c.seed_name == "cmu05_05"
+        assert c.groove == 0.25
     finally:
         srv.stop()
 

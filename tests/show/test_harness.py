@@ -1,0 +1,65 @@
+"""The one show harness: every resource a show opens is closed on a refusal and at the end,
+in one ExitStack, for a live show and a replay alike."""
+
+import os
+import signal
+import socket
+import threading
+
+import pytest
+
+from livedance.config import Config, apply_overrides
+from livedance.errors import LivedanceError
+from livedance.show import perform, run_show
+
+
+def _ours() -> list[str]:
+    return [t.name for t in threading.enumerate() if t.name.startswith("livedance-")
+            and t.is_alive()]
+
+
+def test_a_refused_show_closes_what_it_opened(tiny_model, tmp_path):
+    """The control port is taken: the show is refused after its recorder and OSC output
+    opened, and both are closed again (no take running, no thread left)."""
+    busy = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    busy.bind(("127.0.0.1", 0))
+    port = busy.getsockname()[1]
+    cfg = apply_overrides(Config(), [f"osc.control_port={port}",
+                                     f"record.dir={tmp_path / 'takes'}"])
+    before = signal.getsignal(signal.SIGINT)
+    try:
+        with pytest.raises(LivedanceError, match="already in use"):
+            run_show(cfg, "demo", str(tiny_model), ["127.0.0.1:9"], 1.0, quiet=True,
+                     window=False)
+    finally:
+        busy.close()
+    assert not _ours()
+    assert signal.getsignal(signal.SIGINT) is before
+    assert not list((tmp_path / "takes").glob("take-*/poses*"))  # nothing was recorded
+
+
+def test_a_show_ends_with_every_resource_closed(tiny_model, tmp_path):
+    cfg = apply_overrides(Config(), ["osc.control_port=0", f"record.dir={tmp_path}"])
+    before = signal.getsignal(signal.SIGTERM)
+    r = run_show(cfg, "demo", str(tiny_model), ["127.0.0.1:9"], 1.5, quiet=True,
+                 window=False)
+    assert r["ticks"] > 30 and len(r["takes"]) == 1 and r["record_error"] is None
+    assert not _ours()
+    assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_sigterm_stops_the_work_and_the_handlers_come_back():
+    from contextlib import ExitStack
+
+    stop, stopped = threading.Event(), []
+    before = signal.getsignal(signal.SIGTERM)
+
+    def work() -> None:
+        os.kill(os.getpid(), signal.SIGTERM)
+        assert stop.wait(5)
+
+    with ExitStack() as stack:
+        perform(stack, None, None, stop, work, on_stop=lambda: stopped.append(1))
+        assert signal.getsignal(signal.SIGTERM) is not before  # ours, inside the show
+    assert stopped == [1] and stop.is_set()
+    assert signal.getsignal(signal.SIGTERM) is before
