@@ -50,20 +50,7 @@ def build_engine(cfg: Config, input_spec: str, model: str | None, targets: list[
                          realtime=realtime and cfg.audio.realtime,
                          block_size=cfg.audio.block_size, channels=cfg.audio.channels or None)
     osc = OscOut([parse_target(t, cfg.osc.profile) for t in targets])
-    eng = Engine(source, rt, seed, [OscOutput(osc)], fps=cfg.features.fps,
-                 stride=cfg.model.stride, seeds=seeds, stride_min=cfg.model.stride_min,
-                 tempo_range=(cfg.features.tempo_min_bpm, cfg.features.tempo_max_bpm))
-    eng.leash.radius = cfg.engine.stage_radius_m
-    eng.sync.enabled = cfg.engine.beat_sync
-    eng.tick_priority = cfg.engine.realtime_priority
-    eng.tick_spin_s = cfg.engine.tick_spin_ms / 1000.0
-    eng.controls.latency_offset_ms = cfg.engine.latency_offset_ms
-    eng.controls.energy = cfg.engine.energy
-    eng.controls.groove = cfg.engine.groove
-    eng.controls.style = rt.style or ""
-    eng.controls.smoothing = cfg.output.smoothing == "one_euro"
-    eng.controls.smoothing_min_cutoff = cfg.output.min_cutoff
-    eng.controls.smoothing_beta = cfg.output.beta
+    eng = Engine.from_config(cfg, source, rt, seed, [OscOutput(osc)], seeds=seeds)
     return eng, osc
 
 

@@ -63,3 +63,48 @@ def test_sigterm_stops_the_work_and_the_handlers_come_back():
         assert signal.getsignal(signal.SIGTERM) is not before  # ours, inside the show
     assert stopped == [1] and stop.is_set()
     assert signal.getsignal(signal.SIGTERM) is before
+
+
+class _Reads:
+    """A config section that notes which keys are read."""
+
+    def __init__(self, name, section, log):
+        object.__setattr__(self, "_name", name)
+        object.__setattr__(self, "_section", section)
+        object.__setattr__(self, "_log", log)
+
+    def __getattr__(self, key):
+        self._log.add(f"{self._name}.{key}")
+        return getattr(self._section, key)
+
+
+# Keys a headless show on given input, model and targets does not read, and why: the CLI
+# turns [audio] source/device/file, [model] path and [osc] targets into those arguments;
+# the rest belong to a part this show does not open.
+NOT_IN_THIS_SHOW = {
+    "audio.source", "audio.device", "audio.file", "model.path", "osc.targets",
+    "osc.control_host", "osc.control_allow",  # the control port is off here
+    "midi.api", "midi.clock", "midi.mapping",  # no [midi] input
+    "record.audio", "record.autostart",  # no [record] dir
+    "tempo.link_publish", "tempo.link_quantum",  # [tempo] source is the tracker
+    "render.window", "render.fullscreen", "render.width", "render.height", "render.msaa",
+    "render.shader_dir", "render.max_fps", "render.scale", "render.min_scale",  # headless
+}
+
+
+def test_every_setting_is_read_by_the_show_it_configures(tiny_model):
+    """A setting nothing reads is a setting that silently does nothing (as [features]
+    tempo_* once did for `run`): the show reads every key but those of parts it did not
+    open."""
+    import dataclasses
+
+    log: set[str] = set()
+    cfg = Config()
+    cfg.osc.control_port = 0
+    proxy = type("Cfg", (), {})()
+    for f in dataclasses.fields(Config):
+        setattr(proxy, f.name, _Reads(f.name, getattr(cfg, f.name), log))
+    run_show(proxy, "demo", str(tiny_model), ["127.0.0.1:9"], 0.5, quiet=True, window=False)
+    every = {f"{s.name}.{k.name}" for s in dataclasses.fields(Config)
+             for k in dataclasses.fields(getattr(cfg, s.name))}
+    assert every - log == NOT_IN_THIS_SHOW
