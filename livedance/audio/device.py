@@ -18,6 +18,7 @@ import threading
 import time
 from dataclasses import dataclass
 from multiprocessing import shared_memory
+from typing import Any
 
 import numpy as np
 
@@ -43,7 +44,7 @@ class InputDevice:
     default: bool = False
 
 
-def _ask_child(target, args: tuple, timeout: float) -> tuple[str, object]:
+def _ask_child(target, args: tuple, timeout: float) -> tuple[str, Any]:
     from livedance.audio import capture
 
     parent, child = _CTX.Pipe()
@@ -69,7 +70,7 @@ def list_input_devices(timeout: float = 10.0) -> list[InputDevice]:
         raise DeviceError(f"cannot list audio devices: {payload}; install PortAudio "
                           "(Debian/Ubuntu: apt install libportaudio2) or use a file or the "
                           "demo source")
-    return [InputDevice(**d) for d in payload]  # type: ignore[union-attr]
+    return [InputDevice(**d) for d in payload]
 
 
 def device_list_text(devices: list[InputDevice]) -> str:

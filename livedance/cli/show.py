@@ -6,6 +6,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
+
+import numpy as np
 
 from livedance.cli.common import (
     add_config_args,
@@ -126,11 +129,11 @@ def cmd_render(args: argparse.Namespace) -> int:
         beats = track_audio(read_audio(args.music, 48000), 48000, cfg.fps).beats
         print(write_video(motion.joints().astype("float32"), cfg.fps, args.video,
                           parse_size(args.size), _render_settings(args),
-                          music=args.music, beats=beats))
+                          music=args.music, beats=np.asarray(beats)))
     return EXIT_OK
 
 
-def _render_paper_loop(args: argparse.Namespace, model: str, seed):  # noqa: ANN001, ANN202
+def _render_paper_loop(args: argparse.Namespace, model: str | Path, seed):  # noqa: ANN001, ANN202
     """The paper's autoregressive loop (research): stride 1 unless --stride, no beat sync,
     no leash, the chosen alignment."""
     from livedance.features.extractor import extract_features

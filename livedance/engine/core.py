@@ -350,7 +350,7 @@ class BeatSync:
         self.half_time = False
         self._acc_phase = 0.0  # accent phase (0..1) of the current frame
         self._acc_step = 0.0  # accent phase per frame
-        self.kbeats = np.empty(0)
+        self.kbeats: np.ndarray = np.empty(0)
         self.k_period = 0.0  # the dance's own kinematic beat period (motion frames), 0: unknown
         self.level = 1.0
         self.level_changes = 0
@@ -393,7 +393,7 @@ class BeatSync:
         if self.k_period <= 0:
             return
         need = {lv: self._need(lv, bpm) for lv in LEVELS}
-        best = min(need, key=need.get)
+        best = min(need, key=lambda lv: need[lv])
         if best == self.level or need[best] > need[self.level] - self.switch_margin:
             self._better = 0.0
             return

@@ -115,8 +115,8 @@ def dancer_report(model: str | Path, motion_dir: Path, music_dir: Path | None,
     music = []
     for k, (genre, bpm) in enumerate([("house", 124), ("boom_bap", 92), ("funk", 104),
                                       ("disco", 118)][: 2 if quick else 4]):
-        audio, beats = DemoTrack(genre, seed=1000 + 50 + k, bpm=bpm).render(seconds + 2)
-        music.append((f"demo-{genre}", audio, beats))
+        audio, bt = DemoTrack(genre, seed=1000 + 50 + k, bpm=bpm).render(seconds + 2)
+        music.append((f"demo-{genre}", audio, bt))
     vibe = music_dir / "Kevin_MacLeod_-_Vibe_Ace.ogg" if music_dir else None
     if vibe is not None and vibe.exists() and not quick:
         from livedance.audio.filesource import read_audio
@@ -126,7 +126,7 @@ def dancer_report(model: str | Path, motion_dir: Path, music_dir: Path | None,
     frames = int(seconds * FPS)
     seeds = {n: load_seed(n) for n in seed_names()}
     seed = load_seed()[-cfg.motion_frames:]
-    beats = [b[b < seconds] for _, _, b in music]
+    beats: list[np.ndarray] = [b[b < seconds] for _, _, b in music]
     rows: dict[str, dict] = {}
     # Real dance on unrelated music (the paper's "random" row) and warped pairs (ceiling).
     rnd, rnd_beats, warped, warped_beats = [], [], [], []

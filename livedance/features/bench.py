@@ -10,6 +10,7 @@ with mir_eval's default of ignoring the first 5 s.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -139,7 +140,7 @@ def window_tempi(beats: np.ndarray, start: float, end: float,
     return out
 
 
-def _downbeat_f(ref: np.ndarray, est: np.ndarray) -> float:
+def _downbeat_f(ref: np.ndarray, est: np.ndarray | list[float]) -> float:
     import mir_eval
 
     return round(float(mir_eval.beat.f_measure(mir_eval.beat.trim_beats(np.asarray(ref)),
@@ -235,7 +236,7 @@ def run_bench(music_dir: Path | None = None, quick: bool = False,
     clips = demo_clips(quick)
     if music_dir is not None:
         clips += shared_clips(music_dir)
-    trackers = {
+    trackers: dict[str, Callable[[np.ndarray], np.ndarray | None]] = {
         "livedance": lambda a: np.array(track_audio(a, SR).beats),
         "aubio": aubio_beats,
         "librosa": librosa_beats,

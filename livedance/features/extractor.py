@@ -117,11 +117,11 @@ class FeatureExtractor:
 
 
 def extract_features(path: str | Path, sample_rate: int = 48000, fps: int = 60,
-                     **tracker_args: float) -> np.ndarray:
+                     tempo_min: float = 70.0, tempo_max: float = 180.0) -> np.ndarray:
     """Offline: the (T, 35) features of a whole file, by the streaming code."""
     from livedance.audio.filesource import FileSource
 
-    ex = FeatureExtractor(sample_rate, fps, **tracker_args)
+    ex = FeatureExtractor(sample_rate, fps, tempo_min=tempo_min, tempo_max=tempo_max)
     frames = []
     with FileSource(path, sample_rate) as src:
         while (hop := src.read(ex.hop)) is not None:

@@ -155,6 +155,12 @@ class FactIO(nn.Module):
     (if the config asks), normalisation, FACT, and back. Training computes its loss in the
     normalised canonical space (`inputs`, `targets`); the exported graph is this module."""
 
+    # buffers (register_buffer below), declared for the type checker
+    motion_mean: torch.Tensor
+    motion_std: torch.Tensor
+    audio_mean: torch.Tensor
+    audio_std: torch.Tensor
+
     def __init__(self, model: FACT, norm: dict) -> None:
         super().__init__()
         self.model = model

@@ -211,10 +211,10 @@ def read_bvh(path: str | Path) -> BvhMotion:
         motion = np.array(" ".join(rows).split(), dtype=np.float64).reshape(n_frames, n_chan)
     except ValueError:
         raise InputError(f"{path}: MOTION holds values that are not numbers") from None
-    bad = ~np.isfinite(motion)
-    if bad.any():
+    nonfinite = ~np.isfinite(motion)
+    if nonfinite.any():
         raise InputError(f"{path}: MOTION holds NaN/inf (first at frame "
-                         f"{int(np.argwhere(bad)[0][0])})")
+                         f"{int(np.argwhere(nonfinite)[0][0])})")
     try:
         skeleton = Skeleton(tuple(names), tuple(parents), np.array(offsets))
     except ValueError as exc:

@@ -24,7 +24,7 @@ try:
     import tomllib
 except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib  # type: ignore[no-redef]
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -129,7 +129,7 @@ def _validate(joint_map: Mapping[str, str], source: Skeleton, where: str) -> lis
     return idx
 
 
-def _filled(idx: list[int | None]) -> list[int]:
+def _filled(idx: Sequence[int | None]) -> list[int]:
     """Every SMPL joint's source index, an unmapped joint taking its parent's (its source
     position is then its parent's: a bone of zero length)."""
     out: list[int] = []
@@ -189,7 +189,7 @@ def rest_corrections(source: Skeleton, idx: list[int | None]) -> np.ndarray:
 _LEG_BONES = ((4, 1), (7, 4), (5, 2), (8, 5))
 
 
-def skeleton_size(skeleton: Skeleton, idx: list[int | None] | None = None) -> float:
+def skeleton_size(skeleton: Skeleton, idx: Sequence[int | None] | None = None) -> float:
     """Leg length (hip-knee-ankle, both legs) between the (mapped) joints at rest."""
     rest = skeleton.rest_positions()
     if idx is not None:

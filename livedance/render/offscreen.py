@@ -113,6 +113,7 @@ def write_video(joints: np.ndarray, fps: float, out: str | Path, size, settings:
         cmd += ["-c:v", "libx264", "-pix_fmt", "yuv420p", "-preset", "veryfast", str(out)]
         with tempfile.TemporaryFile() as err:
             proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=err)
+            assert proc.stdin is not None  # stdin=PIPE
             n = 0
             try:
                 for _, img in render_motion_frames(joints, fps, size, settings, beats):
@@ -150,6 +151,7 @@ def contact_sheet(joints: np.ndarray, fps: float, frames: list[int], settings: S
             img = None
             for k in range(max(f - 30, 0), f + 1):
                 img = off.render(StageFrame(joints[k], time=k / fps), dt)
+            assert img is not None  # the range above holds frame f at least
             tile_img = Image.fromarray(img)
             if labels:
                 ImageDraw.Draw(tile_img).text((8, 8), labels[n], fill=(255, 255, 255))

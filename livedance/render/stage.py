@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -125,8 +126,8 @@ class StageRenderer:
         self._trail_n = 0
         self._trail_vbo = ctx.buffer(reserve=n_tr * self._trail_cap * 2 * 4 * 4, dynamic=True)
         self._hud_vbo = ctx.buffer(reserve=256 * 3 * 4, dynamic=True)
-        self._font = None
-        self._vaos: dict[str, object] = {}
+        self._font: tuple[Any, dict[str, int], float] | None = None
+        self._vaos: dict[str, tuple[Any, Any]] = {}  # name: (program, vertex array)
         self._last_t: float | None = None
         self._accent = 0.0
         self._last_phase = 1.0
@@ -135,7 +136,8 @@ class StageRenderer:
         self._msaa = None
         self._warp_for: list[float] | None = None
         self._warp = b""
-        self._low = None  # (size, texture, depth, framebuffer) of draw_scaled
+        # (size, texture, depth, framebuffer) of draw_scaled
+        self._low: tuple[tuple[int, int], Any, Any, Any] | None = None
         self.resize(size)
 
     # -- resources --
@@ -254,6 +256,7 @@ class StageRenderer:
             depth = ctx.depth_renderbuffer(low)
             self._low = (low, tex, depth, ctx.framebuffer(color_attachments=[tex],
                                                           depth_attachment=depth))
+        assert self._low is not None
         _, tex, _, fbo = self._low
         self.resize(low)
         self.draw(frame, fbo, dt, hud=False)
@@ -325,11 +328,11 @@ class StageRenderer:
         _stage_uniforms(prog, vp_bytes, warp, dimmer)
         _set(prog, "u_rim", col["rim"])
         sj = p[body.SHADOW_JOINTS]
-        h = np.maximum(sj[:, 1], 0.0)
+        height = np.maximum(sj[:, 1], 0.0)
         dec = self._decals
         dec[:, 0], dec[:, 1] = sj[:, 0], sj[:, 2]
-        dec[:, 2] = body.SHADOW_RADII * (1.0 + 2.0 * h)
-        dec[:, 3] = 0.85 / (1.0 + 4.0 * h)
+        dec[:, 2] = body.SHADOW_RADII * (1.0 + 2.0 * height)
+        dec[:, 3] = 0.85 / (1.0 + 4.0 * height)
         self._decal_vbo.write(dec.tobytes())
         ctx.blend_func = mgl.ZERO, mgl.ONE_MINUS_SRC_ALPHA
         _set(prog, "u_mode", 0)
@@ -412,6 +415,7 @@ class StageRenderer:
     def _draw_hud(self, frame: StageFrame, target, size: tuple[int, int]) -> None:  # noqa: ANN001
         if self._font is None:
             self._load_font()
+        assert self._font is not None
         tex, table, aspect = self._font
         bar = f"{frame.beat_in_bar}/{frame.bar_beats}" if frame.beat_in_bar else "-/-"
         db = 20 * math.log10(max(frame.level, 1e-5))

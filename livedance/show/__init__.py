@@ -11,6 +11,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
+from pathlib import Path
 
 import numpy as np
 
@@ -19,7 +20,7 @@ from livedance.config import Config
 log = logging.getLogger(__name__)
 
 
-def build_engine(cfg: Config, input_spec: str, model: str | None, targets: list[str],
+def build_engine(cfg: Config, input_spec: str, model: str | Path | None, targets: list[str],
                  realtime: bool = True, seed: np.ndarray | None = None):
     from livedance.audio.select import open_source
     from livedance.engine.runner import Engine

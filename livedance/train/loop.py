@@ -25,6 +25,7 @@ import math
 import os
 import sys
 import time
+import typing
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -120,10 +121,10 @@ def normalization(sampler: WindowSampler, cfg: FactConfig, n: int = 4000) -> dic
     if cfg.canonical:  # the frame of the window's last input frame, targets included
         mt = change_frame(mt, *heading_frame(mt[:, :cfg.motion_frames]))
     vel = torch.diff(mt, dim=1).reshape(-1, cfg.motion_dim).numpy()
-    mt = mt.reshape(-1, cfg.motion_dim).numpy()
+    flat = mt.reshape(-1, cfg.motion_dim).numpy()
     at = a[:, 0].reshape(-1, cfg.audio_dim)
-    return {"motion_mean": mt.mean(0).astype(np.float32),
-            "motion_std": np.maximum(mt.std(0), 1e-3).astype(np.float32),
+    return {"motion_mean": flat.mean(0).astype(np.float32),
+            "motion_std": np.maximum(flat.std(0), 1e-3).astype(np.float32),
             "audio_mean": at.mean(0).astype(np.float32),
             "audio_std": np.maximum(at.std(0), 1e-3).astype(np.float32),
             "velocity_std": np.maximum(vel.std(0), 1e-4).astype(np.float32)}
@@ -171,7 +172,8 @@ def clip_loss(io: FactIO, m: torch.Tensor, a: torch.Tensor, st: torch.Tensor | N
         # In units of the data's own frame-to-frame spread: per-frame differences are
         # ~100x smaller than poses, so a term in pose units would weigh nothing.
         if hasattr(io, "velocity_std"):  # dims that barely move weigh like the median one
-            vs = torch.maximum(io.velocity_std, io.velocity_std.median())
+            v_std = typing.cast(torch.Tensor, io.velocity_std)  # a buffer, where the norm has it
+            vs = torch.maximum(v_std, v_std.median())
             v_out, v_y = v_out * (io.motion_std / vs), v_y * (io.motion_std / vs)
         if velocity_weight:
             loss = loss + velocity_weight * torch.mean((v_out - v_y) ** 2)
@@ -269,7 +271,7 @@ def train(data: str | Path, cfg: FactConfig | None, out: str | Path, opts: Train
     elif init:
         model.load_state_dict(_with_styles(init[1], init[0], cfg.styles, cfg.hidden))
     io = FactIO(model, norm).to(device)
-    net = io
+    net: torch.nn.Module = io
     if world > 1:
         net = torch.nn.parallel.DistributedDataParallel(
             io, device_ids=[local] if device.type == "cuda" else None)
@@ -284,7 +286,7 @@ def train(data: str | Path, cfg: FactConfig | None, out: str | Path, opts: Train
         r = int(rng.integers(0, opts.rollout + 1))
         m, a, st = (torch.from_numpy(x).to(device) for x in sampler.batch(opts.batch_size, r))
         net.train()
-        loss = clip_loss(net.module if world > 1 else net, m, a, st if cfg.styles else None,
+        loss = clip_loss(io, m, a, st if cfg.styles else None,
                          r, stride, opts.noise, opts.velocity_weight, gen, opts.speed_weight)
         opt.zero_grad(set_to_none=True)
         loss.backward()

@@ -113,11 +113,11 @@ def match_beats(motion_t: np.ndarray, music_t: np.ndarray) -> list[tuple[int, in
                     if s > score[i2, j2]:
                         score[i2, j2] = s
                         back[i2, j2] = (i, j)
-    i, j = np.unravel_index(int(np.argmax(score)), score.shape)
-    chain = [(int(i), int(j))]
+    i, j = (int(k) for k in np.unravel_index(int(np.argmax(score)), score.shape))
+    chain = [(i, j)]
     while back[i, j, 0] >= 0:
-        i, j = back[i, j]
-        chain.append((int(i), int(j)))
+        i, j = (int(k) for k in back[i, j])
+        chain.append((i, j))
     return chain[::-1] if len(chain) >= 2 else []
 
 
@@ -203,7 +203,9 @@ def build_pairs(motions: dict[str, SmplMotion], train_music: list[MusicTrack],
             cache[track.name] = loudness_db(track.audio)
         return cache[track.name]
 
-    val_names, report = [], {"pairs": 0, "warped_beat_align": [], "random_beat_align": []}
+    val_names: list[str] = []
+    pairs = 0
+    report: dict[str, list[float]] = {"warped_beat_align": [], "random_beat_align": []}
     for mname, motion in sorted(motions.items()):
         is_val = mname in val_motions
         pool = val_music if is_val else train_music
@@ -238,12 +240,12 @@ def build_pairs(motions: dict[str, SmplMotion], train_music: list[MusicTrack],
                 np.savez_compressed(out / f"{name}.npz", **arrays,
                                     music_offset_s=np.float32(lead))
                 sf.write(out / f"{name}.wav", track.audio[s0:s1], 48000, subtype="PCM_16")
-                report["pairs"] += 1
+                pairs += 1
                 if is_val:
                     val_names.append(name)
     (out / "splits").mkdir(exist_ok=True)
     (out / "splits" / "val.txt").write_text("\n".join(val_names) + "\n")
-    summary = {"pairs": report["pairs"], "val_pairs": len(val_names),
+    summary = {"pairs": pairs, "val_pairs": len(val_names),
                "warped_beat_align": float(np.mean(report["warped_beat_align"])),
                "random_beat_align": float(np.mean(report["random_beat_align"]))}
     (out / "pairing.json").write_text(json.dumps(summary, indent=1))
