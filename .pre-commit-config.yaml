@@ -7,6 +7,11 @@ repos:
         entry: python -m ruff check --force-exclude
         language: system
         types: [python]
+      - id: ruff-format
+        name: ruff format (check only; `ruff format livedance tests` fixes it)
+        entry: python -m ruff format --check --force-exclude
+        language: system
+        types: [python]
       - id: quick-tests
         name: quick tests (no JACK or X server needed)
         entry: python -m pytest -q -x -m "not live" tests/test_config.py tests/test_layers.py

@@ -46,8 +46,13 @@ def write_text_atomic(path: Path, text: str) -> Path:
 IDENTITY_KEYSTONE = (0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0)
 
 
-def _f(default: Any, help: str, range: tuple[float, float] | None = None,
-       choices: tuple[str, ...] | None = None, auto: Any = None) -> Any:
+def _f(
+    default: Any,
+    help: str,
+    range: tuple[float, float] | None = None,
+    choices: tuple[str, ...] | None = None,
+    auto: Any = None,
+) -> Any:
     # auto: the value the string "auto" stands for (a numeric setting that can self-tune)
     meta = {"help": help, "range": range, "choices": choices, "auto": auto}
     if isinstance(default, list):
@@ -59,7 +64,7 @@ def _f(default: Any, help: str, range: tuple[float, float] | None = None,
 class AudioConfig:
     source: str = _f("demo", "where audio comes from", choices=("device", "file", "demo"))
     device: str = _f("", "input device: name substring or index; empty = system default")
-    file: str = _f("", "audio file for source = \"file\"")
+    file: str = _f("", 'audio file for source = "file"')
     sample_rate: int = _f(48000, "engine sample rate (Hz)", range=(16000, 192000))
     block_size: int = _f(256, "audio callback block size (frames)", range=(16, 8192))
     channels: list[int] = _f([], "input channels to mix to mono (1-based); empty = all")
@@ -68,8 +73,12 @@ class AudioConfig:
 
 @dataclass
 class FeaturesConfig:
-    fps: int = _f(60, "feature frames per second (hop = sample_rate / fps); the engine's "
-                      "frame clock and pose rate too", range=(10, 240))
+    fps: int = _f(
+        60,
+        "feature frames per second (hop = sample_rate / fps); the engine's "
+        "frame clock and pose rate too",
+        range=(10, 240),
+    )
     tempo_min_bpm: float = _f(70.0, "slowest tempo the beat tracker reports", range=(30, 300))
     tempo_max_bpm: float = _f(180.0, "fastest tempo the beat tracker reports", range=(30, 300))
 
@@ -77,59 +86,93 @@ class FeaturesConfig:
 @dataclass
 class ModelConfig:
     path: str = _f("", "ONNX model file; empty = the model shipped with livedance")
-    provider: str = _f("auto", "onnxruntime execution provider; auto = a GPU where the "
-                                "installed onnxruntime has one, else the CPU",
-                       choices=("auto", "cpu", "cuda", "coreml", "directml"))
-    stride: int = _f(0, "predicted frames kept per model step (1 = the paper's loop); 0 or "
-                        "\"auto\" = self-tuning: the smallest this machine affords",
-                     range=(0, 20), auto=0)
+    provider: str = _f(
+        "auto",
+        "onnxruntime execution provider; auto = a GPU where the "
+        "installed onnxruntime has one, else the CPU",
+        choices=("auto", "cpu", "cuda", "coreml", "directml"),
+    )
+    stride: int = _f(
+        0,
+        "predicted frames kept per model step (1 = the paper's loop); 0 or "
+        '"auto" = self-tuning: the smallest this machine affords',
+        range=(0, 20),
+        auto=0,
+    )
     stride_min: int = _f(2, "smallest stride the self-tuning picks", range=(1, 20))
     seed_motion: str = _f("", "named seed motion; empty = the default one")
-    style: str = _f("", "dance style of a styled model (livedance info MODEL lists them); "
-                        "empty = its first")
-    threads: int = _f(1, "onnxruntime intra-op threads for the live engine (0 = all cores)",
-                      range=(0, 256))
-    spin: bool = _f(False, "let onnxruntime's threads spin between steps (faster steps, "
-                           "a core burnt)")
+    style: str = _f(
+        "", "dance style of a styled model (livedance info MODEL lists them); empty = its first"
+    )
+    threads: int = _f(
+        1, "onnxruntime intra-op threads for the live engine (0 = all cores)", range=(0, 256)
+    )
+    spin: bool = _f(
+        False, "let onnxruntime's threads spin between steps (faster steps, a core burnt)"
+    )
 
 
 @dataclass
 class EngineConfig:
-    latency_offset_ms: float = _f(0.0, "signed user latency offset added to the measured one",
-                                  range=(-1000, 1000))
+    latency_offset_ms: float = _f(
+        0.0, "signed user latency offset added to the measured one", range=(-1000, 1000)
+    )
     energy: float = _f(1.0, "motion energy scale", range=(0, 2))
-    beat_sync: bool = _f(True, "play the dance at 0.75-1.35x so its kinematic beats land on "
-                                "the music's beats")
-    groove: float = _f(0.4, "beat accent: the dance slows into each beat and hurries between "
-                            "(rate x 1 -/+ groove), every other beat above 145 BPM; 0 = the "
-                            "model's own timing", range=(0.0, 0.8))
-    stage_radius_m: float = _f(1.0, "stage leash: ease the dancer back when the root leaves "
-                                     "this circle (m); 0 = off", range=(0.0, 100.0))
-    realtime_priority: bool = _f(True, "run the output tick at a real-time priority "
-                                       "(SCHED_FIFO) where the system allows it")
-    tick_spin_ms: float = _f(1.5, "wait out the last part of each tick period awake (ms)",
-                             range=(0.0, 10.0))
+    beat_sync: bool = _f(
+        True, "play the dance at 0.75-1.35x so its kinematic beats land on the music's beats"
+    )
+    groove: float = _f(
+        0.4,
+        "beat accent: the dance slows into each beat and hurries between "
+        "(rate x 1 -/+ groove), every other beat above 145 BPM; 0 = the "
+        "model's own timing",
+        range=(0.0, 0.8),
+    )
+    stage_radius_m: float = _f(
+        1.0,
+        "stage leash: ease the dancer back when the root leaves this circle (m); 0 = off",
+        range=(0.0, 100.0),
+    )
+    realtime_priority: bool = _f(
+        True, "run the output tick at a real-time priority (SCHED_FIFO) where the system allows it"
+    )
+    tick_spin_ms: float = _f(
+        1.5, "wait out the last part of each tick period awake (ms)", range=(0.0, 10.0)
+    )
 
 
 @dataclass
 class OutputConfig:
-    smoothing: str = _f("none", "pose smoothing before every output (OSC, window, "
-                                "recording): none or one_euro", choices=("none", "one_euro"))
-    min_cutoff: float = _f(1.0, "One Euro: cutoff (Hz) on slow motion; lower = smoother, "
-                                "more lag", range=(0.01, 60.0))
-    beta: float = _f(0.05, "One Euro: how fast the cutoff rises with speed (less lag on "
-                           "fast moves)", range=(0.0, 100.0))
+    smoothing: str = _f(
+        "none",
+        "pose smoothing before every output (OSC, window, recording): none or one_euro",
+        choices=("none", "one_euro"),
+    )
+    min_cutoff: float = _f(
+        1.0, "One Euro: cutoff (Hz) on slow motion; lower = smoother, more lag", range=(0.01, 60.0)
+    )
+    beta: float = _f(
+        0.05,
+        "One Euro: how fast the cutoff rises with speed (less lag on fast moves)",
+        range=(0.0, 100.0),
+    )
 
 
 @dataclass
 class OscConfig:
     targets: list[str] = _f(["127.0.0.1:9000"], "OSC targets as host:port[:profile]")
-    profile: str = _f("core", "default profile for targets that name none",
-                      choices=("core", "td", "packed", "vmc"))
-    control_port: int = _f(9001, "UDP port for /livedance/ctl/... messages; 0 = off",
-                           range=(0, 65535))
-    control_host: str = _f("127.0.0.1", "address the control port listens on (0.0.0.0 = "
-                           "all interfaces: an explicit choice)")
+    profile: str = _f(
+        "core",
+        "default profile for targets that name none",
+        choices=("core", "td", "packed", "vmc"),
+    )
+    control_port: int = _f(
+        9001, "UDP port for /livedance/ctl/... messages; 0 = off", range=(0, 65535)
+    )
+    control_host: str = _f(
+        "127.0.0.1",
+        "address the control port listens on (0.0.0.0 = all interfaces: an explicit choice)",
+    )
     control_allow: list[str] = _f([], "sender addresses allowed to control; empty = any")
 
 
@@ -141,42 +184,60 @@ class RenderConfig:
     width: int = _f(1280, "window width (pixels)", range=(64, 16384))
     height: int = _f(720, "window height (pixels)", range=(64, 16384))
     theme: str = _f("neon", "colour theme", choices=("neon", "white", "fire", "ice", "mono"))
-    camera: str = _f("front", "camera preset",
-                     choices=("front", "three_quarter", "orbit", "top"))
+    camera: str = _f("front", "camera preset", choices=("front", "three_quarter", "orbit", "top"))
     beat_accents: bool = _f(True, "flash/pulse on beats")
     trail_length: int = _f(0, "motion trail length (frames); 0 = off", range=(0, 600))
     hud: bool = _f(False, "show fps / bpm / latency / level")
     dimmer: float = _f(1.0, "master dimmer", range=(0.0, 1.0))
-    msaa: int = _f(-1, "MSAA samples: -1 auto (4 on a GPU, 0 on a software renderer)",
-                   range=(-1, 16))
+    msaa: int = _f(
+        -1, "MSAA samples: -1 auto (4 on a GPU, 0 on a software renderer)", range=(-1, 16)
+    )
     shader_dir: str = _f("", "dev mode: load shaders from this folder and hot-reload them")
-    max_fps: float = _f(0.0, "window frame cap (FPS); 0 = the display's refresh rate. The "
-                             "window draws less often while the engine is short of CPU",
-                        range=(0.0, 1000.0))
-    scale: float = _f(0.0, "render scale: 0 = auto (min_scale..1 from the measured frame "
-                           "time, upscaled to the window); else fixed", range=(0.0, 1.0))
+    max_fps: float = _f(
+        0.0,
+        "window frame cap (FPS); 0 = the display's refresh rate. The "
+        "window draws less often while the engine is short of CPU",
+        range=(0.0, 1000.0),
+    )
+    scale: float = _f(
+        0.0,
+        "render scale: 0 = auto (min_scale..1 from the measured frame "
+        "time, upscaled to the window); else fixed",
+        range=(0.0, 1.0),
+    )
     min_scale: float = _f(0.5, "the lowest render scale auto may pick", range=(0.125, 1.0))
-    keystone: list[float] = _f(list(IDENTITY_KEYSTONE),
-                               "corner-pin warp: x,y of the four corners (normalised)")
+    keystone: list[float] = _f(
+        list(IDENTITY_KEYSTONE), "corner-pin warp: x,y of the four corners (normalised)"
+    )
 
 
 @dataclass
 class MidiConfig:
     input: str = _f("", "MIDI input port: name substring; empty = no MIDI")
-    mapping: str = _f("", "MIDI mapping file; empty = ~/.config/livedance/midi.toml if "
-                          "`midi learn` wrote one, else the built-in configs/midi/default.toml")
-    clock: bool = _f(False, "follow MIDI clock for tempo and phase (the same as [tempo] "
-                            "source = \"midi\")")
-    api: str = _f("", "rtmidi API: empty = the platform default; UNIX_JACK, LINUX_ALSA, "
-                      "MACOSX_CORE, WINDOWS_MM")
+    mapping: str = _f(
+        "",
+        "MIDI mapping file; empty = ~/.config/livedance/midi.toml if "
+        "`midi learn` wrote one, else the built-in configs/midi/default.toml",
+    )
+    clock: bool = _f(
+        False, 'follow MIDI clock for tempo and phase (the same as [tempo] source = "midi")'
+    )
+    api: str = _f(
+        "",
+        "rtmidi API: empty = the platform default; UNIX_JACK, LINUX_ALSA, MACOSX_CORE, WINDOWS_MM",
+    )
 
 
 @dataclass
 class TempoConfig:
-    source: str = _f("tracker", "beat phase and tempo for beat sync, /livedance/beat and the "
-                     "HUD: the audio tracker, an Ableton Link session (the tracker while no "
-                     "peer is there) or MIDI clock on [midi] input; the model always hears "
-                     "the audio", choices=("tracker", "link", "midi"))
+    source: str = _f(
+        "tracker",
+        "beat phase and tempo for beat sync, /livedance/beat and the "
+        "HUD: the audio tracker, an Ableton Link session (the tracker while no "
+        "peer is there) or MIDI clock on [midi] input; the model always hears "
+        "the audio",
+        choices=("tracker", "link", "midi"),
+    )
     link_publish: bool = _f(False, "with Link: lead the session's tempo from the tracker")
     link_quantum: int = _f(4, "with Link: beats per bar of the session's phase", range=(1, 16))
 
@@ -205,22 +266,31 @@ class Config:
         """Checks that span keys (each value alone was checked on load)."""
         f = self.features
         if f.tempo_min_bpm * 2 > f.tempo_max_bpm:
-            raise ConfigError(f"{where}: [features] tempo_min_bpm ({f.tempo_min_bpm}) must be "
-                              f"at most half of tempo_max_bpm ({f.tempo_max_bpm}) so that "
-                              "half/double-time folding always finds a tempo in range")
+            raise ConfigError(
+                f"{where}: [features] tempo_min_bpm ({f.tempo_min_bpm}) must be "
+                f"at most half of tempo_max_bpm ({f.tempo_max_bpm}) so that "
+                "half/double-time folding always finds a tempo in range"
+            )
         if self.audio.sample_rate % f.fps:
-            raise ConfigError(f"{where}: [audio] sample_rate ({self.audio.sample_rate}) must be "
-                              f"a multiple of [features] fps ({f.fps}): the hop is a whole "
-                              "number of samples")
+            raise ConfigError(
+                f"{where}: [audio] sample_rate ({self.audio.sample_rate}) must be "
+                f"a multiple of [features] fps ({f.fps}): the hop is a whole "
+                "number of samples"
+            )
         if self.tempo.source == "midi" and not self.midi.input:
-            raise ConfigError(f'{where}: [tempo] source = "midi" needs a MIDI port: set '
-                              "[midi] input")
+            raise ConfigError(
+                f'{where}: [tempo] source = "midi" needs a MIDI port: set [midi] input'
+            )
         if self.tempo.source == "link" and self.midi.clock:
-            raise ConfigError(f'{where}: [tempo] source = "link" and [midi] clock = true '
-                              "both claim the tempo: choose one")
+            raise ConfigError(
+                f'{where}: [tempo] source = "link" and [midi] clock = true '
+                "both claim the tempo: choose one"
+            )
         if len(self.render.keystone) != 8:
-            raise ConfigError(f"{where}: [render] keystone: expected 8 numbers (4 corners), "
-                              f"got {len(self.render.keystone)}")
+            raise ConfigError(
+                f"{where}: [render] keystone: expected 8 numbers (4 corners), "
+                f"got {len(self.render.keystone)}"
+            )
 
 
 def _describe(tp: Any, meta: Mapping[str, Any]) -> str:
@@ -288,18 +358,20 @@ def _section_types() -> dict[str, type]:
 
 
 # Keys that were removed, and what replaced them: an old config gets told, not just "unknown".
-REMOVED = {("engine", "fps"): "the engine runs at [features] fps (one clock for features "
-                               "and poses)",
-           ("features", "window_frames"): "the music window is the model's own (its "
-                                          "metadata), not a setting"}
+REMOVED = {
+    ("engine", "fps"): "the engine runs at [features] fps (one clock for features and poses)",
+    ("features", "window_frames"): "the music window is the model's own (its "
+    "metadata), not a setting",
+}
 
 
 def _apply_table(cfg: Config, data: dict[str, Any], where: str) -> None:
     sections = _section_types()
     for name, table in data.items():
         if name not in sections:
-            raise ConfigError(f"{where}: unknown section [{name}]; sections are "
-                              f"{', '.join(sections)}")
+            raise ConfigError(
+                f"{where}: unknown section [{name}]; sections are {', '.join(sections)}"
+            )
         if not isinstance(table, dict):
             raise ConfigError(f"{where}: [{name}] must be a table, got {table!r}")
         section = getattr(cfg, name)
@@ -307,13 +379,18 @@ def _apply_table(cfg: Config, data: dict[str, Any], where: str) -> None:
         fields = {f.name: f for f in dataclasses.fields(section)}
         for key, value in table.items():
             if (name, key) in REMOVED:
-                raise ConfigError(f"{where}: [{name}] {key} is no longer a setting: "
-                                  f"{REMOVED[name, key]}")
+                raise ConfigError(
+                    f"{where}: [{name}] {key} is no longer a setting: {REMOVED[name, key]}"
+                )
             if key not in fields:
-                raise ConfigError(f"{where}: [{name}] unknown key {key!r}; keys are "
-                                  f"{', '.join(fields)}")
-            setattr(section, key,
-                    _convert(value, hints[key], fields[key].metadata, f"{where}: [{name}] {key}"))
+                raise ConfigError(
+                    f"{where}: [{name}] unknown key {key!r}; keys are {', '.join(fields)}"
+                )
+            setattr(
+                section,
+                key,
+                _convert(value, hints[key], fields[key].metadata, f"{where}: [{name}] {key}"),
+            )
 
 
 def read_toml(path: Path, what: str = "config file") -> tuple[str, dict[str, Any]]:

@@ -25,15 +25,19 @@ def describe_file(path: str | Path) -> dict[str, Any]:
         return _describe_audio(path)
     if ext == ".onnx":
         return _describe_onnx(path)
-    raise InputError(f"{path}: unknown file type {ext or '(none)'}; livedance reads motion "
-                     f"(.bvh .pkl .npz), audio ({' '.join(AUDIO_EXTS)}) and models (.onnx)")
+    raise InputError(
+        f"{path}: unknown file type {ext or '(none)'}; livedance reads motion "
+        f"(.bvh .pkl .npz), audio ({' '.join(AUDIO_EXTS)}) and models (.onnx)"
+    )
 
 
 def _motion_stats(joints: np.ndarray) -> dict[str, Any]:
     pelvis = joints[:, 0]
     return {
-        "pelvis_height_m": [round(float(pelvis[:, 1].min()), 3),
-                            round(float(pelvis[:, 1].max()), 3)],
+        "pelvis_height_m": [
+            round(float(pelvis[:, 1].min()), 3),
+            round(float(pelvis[:, 1].max()), 3),
+        ],
         "root_travel_m": round(float(np.linalg.norm(pelvis[-1] - pelvis[0])), 3),
         "lowest_joint_y_m": round(float(joints[..., 1].min()), 3),
     }
@@ -43,10 +47,16 @@ def _describe_smpl(path: Path) -> dict[str, Any]:
     from livedance.motion.files import load_motion
 
     m = load_motion(path)
-    return {"file": str(path), "kind": "motion",
-            "format": "AIST++ pkl" if path.suffix.lower() == ".pkl" else "livedance npz",
-            "skeleton": "SMPL 24 joints", "frames": len(m), "fps": m.fps,
-            "duration_s": round(m.duration, 3), **_motion_stats(m.joints())}
+    return {
+        "file": str(path),
+        "kind": "motion",
+        "format": "AIST++ pkl" if path.suffix.lower() == ".pkl" else "livedance npz",
+        "skeleton": "SMPL 24 joints",
+        "frames": len(m),
+        "fps": m.fps,
+        "duration_s": round(m.duration, 3),
+        **_motion_stats(m.joints()),
+    }
 
 
 def _describe_bvh(path: Path) -> dict[str, Any]:
@@ -57,12 +67,19 @@ def _describe_bvh(path: Path) -> dict[str, Any]:
     found = detect_map(b.skeleton)
     name = next((k for k, v in BUILTIN_MAPS.items() if v is found), None)
     pos, _ = b.forward_kinematics()
-    return {"file": str(path), "kind": "motion", "format": "BVH", "joints": b.skeleton.num_joints,
-            "joint_names": list(b.skeleton.names),
-            "channels": int(sum(len(c) for c in b.channels)), "frames": b.num_frames,
-            "fps": round(b.fps, 4), "duration_s": round(b.num_frames * b.frame_time, 3),
-            "retarget_map": name or "none (give --map to convert)",
-            "height_units": round(float(np.ptp(b.skeleton.rest_positions()[:, 1])), 3)}
+    return {
+        "file": str(path),
+        "kind": "motion",
+        "format": "BVH",
+        "joints": b.skeleton.num_joints,
+        "joint_names": list(b.skeleton.names),
+        "channels": int(sum(len(c) for c in b.channels)),
+        "frames": b.num_frames,
+        "fps": round(b.fps, 4),
+        "duration_s": round(b.num_frames * b.frame_time, 3),
+        "retarget_map": name or "none (give --map to convert)",
+        "height_units": round(float(np.ptp(b.skeleton.rest_positions()[:, 1])), 3),
+    }
 
 
 def _describe_audio(path: Path) -> dict[str, Any]:
@@ -72,9 +89,15 @@ def _describe_audio(path: Path) -> dict[str, Any]:
         info = sf.info(str(path))
     except (RuntimeError, sf.LibsndfileError) as exc:
         raise InputError(f"{path}: not a readable audio file ({exc})") from None
-    return {"file": str(path), "kind": "audio", "format": f"{info.format} {info.subtype}",
-            "sample_rate": info.samplerate, "channels": info.channels,
-            "frames": info.frames, "duration_s": round(info.duration, 3)}
+    return {
+        "file": str(path),
+        "kind": "audio",
+        "format": f"{info.format} {info.subtype}",
+        "sample_rate": info.samplerate,
+        "channels": info.channels,
+        "frames": info.frames,
+        "duration_s": round(info.duration, 3),
+    }
 
 
 def _describe_onnx(path: Path) -> dict[str, Any]:
@@ -85,25 +108,38 @@ def _describe_onnx(path: Path) -> dict[str, Any]:
     except Exception as exc:  # onnxruntime raises its own untyped errors
         raise InputError(f"{path}: not a loadable ONNX model ({exc})") from None
     meta = sess.get_modelmeta()
-    out = {"file": str(path), "kind": "model", "producer": meta.producer_name,
-           "inputs": {i.name: i.shape for i in sess.get_inputs()},
-           "outputs": {o.name: o.shape for o in sess.get_outputs()}}
+    out = {
+        "file": str(path),
+        "kind": "model",
+        "producer": meta.producer_name,
+        "inputs": {i.name: i.shape for i in sess.get_inputs()},
+        "outputs": {o.name: o.shape for o in sess.get_outputs()},
+    }
     custom = dict(meta.custom_metadata_map)
     if "livedance_format" in custom:
         from livedance.model.runtime import read_metadata
 
         info = read_metadata(custom, str(path))
         cfg = info.config
-        out.update({"format_version": info.format_version, "preset": cfg.name,
-                    "alignment": cfg.alignment, "fps": cfg.fps,
-                    "size": f"hidden {cfg.hidden}, heads {cfg.heads}, layers "
-                            f"{cfg.audio_layers}/{cfg.motion_layers}/{cfg.cross_layers}",
-                    "windows": f"motion {cfg.motion_frames}, audio {cfg.audio_frames}, "
-                               f"predicts {cfg.n_pred}"
-                               + (f" ({cfg.frames_per_token} frames per token)"
-                                  if cfg.frames_per_token > 1 else ""),
-                    "styles": ", ".join(cfg.styles) or "none",
-                    **{k: v for k, v in info.extra.items()}})
+        out.update(
+            {
+                "format_version": info.format_version,
+                "preset": cfg.name,
+                "alignment": cfg.alignment,
+                "fps": cfg.fps,
+                "size": f"hidden {cfg.hidden}, heads {cfg.heads}, layers "
+                f"{cfg.audio_layers}/{cfg.motion_layers}/{cfg.cross_layers}",
+                "windows": f"motion {cfg.motion_frames}, audio {cfg.audio_frames}, "
+                f"predicts {cfg.n_pred}"
+                + (
+                    f" ({cfg.frames_per_token} frames per token)"
+                    if cfg.frames_per_token > 1
+                    else ""
+                ),
+                "styles": ", ".join(cfg.styles) or "none",
+                **{k: v for k, v in info.extra.items()},
+            }
+        )
     else:
         out["metadata"] = "none (not a livedance model)"
     return out

@@ -27,7 +27,8 @@ def shared_data() -> Path:
     d = _shared_dir()
     data = d / "data" if (d / "data").is_dir() else d
     assert (data / "motion" / "cmu_subject05").is_dir(), (
-        f"shared data not found at {data}; set LIVEDANCE_SHARED to the shared/ folder")
+        f"shared data not found at {data}; set LIVEDANCE_SHARED to the shared/ folder"
+    )
     return data
 
 
@@ -47,8 +48,9 @@ def _isolated_home(tmp_path_factory: pytest.TempPathFactory) -> None:
 def _jack_up(server: str) -> bool:
     env = dict(os.environ, JACK_DEFAULT_SERVER=server)
     try:
-        out = subprocess.run(["jack_wait", "-c"], env=env, capture_output=True, text=True,
-                             timeout=5).stdout
+        out = subprocess.run(
+            ["jack_wait", "-c"], env=env, capture_output=True, text=True, timeout=5
+        ).stdout
         return out.strip() == "running"  # it exits 0 and prints "not running" otherwise
     except (OSError, subprocess.TimeoutExpired):
         return False
@@ -91,9 +93,11 @@ def _start_service(cmd: list[str], is_up, what: str) -> subprocess.Popen:
 
 
 def start_jackd(server: str) -> subprocess.Popen:
-    return _start_service(["jackd", "-n", server, "--no-realtime", "-d", "dummy", "-r",
-                           "48000", "-p", "256"], lambda: _jack_up(server),
-                          f"jackd -n {server}")
+    return _start_service(
+        ["jackd", "-n", server, "--no-realtime", "-d", "dummy", "-r", "48000", "-p", "256"],
+        lambda: _jack_up(server),
+        f"jackd -n {server}",
+    )
 
 
 @pytest.fixture(scope="session")
@@ -107,14 +111,19 @@ def tiny_model(tmp_path_factory) -> Path:
 
     torch.manual_seed(0)
     cfg = load_model_config("tiny")
-    return export_onnx(FACT(cfg).eval(), identity_norm(cfg),
-                       tmp_path_factory.mktemp("tiny") / "tiny.onnx")[0]
+    return export_onnx(
+        FACT(cfg).eval(), identity_norm(cfg), tmp_path_factory.mktemp("tiny") / "tiny.onnx"
+    )[0]
 
 
 def _x_up(display: str) -> bool:
     try:
-        return subprocess.run(["xdpyinfo"], env=dict(os.environ, DISPLAY=display),
-                              capture_output=True, timeout=5).returncode == 0
+        return (
+            subprocess.run(
+                ["xdpyinfo"], env=dict(os.environ, DISPLAY=display), capture_output=True, timeout=5
+            ).returncode
+            == 0
+        )
     except (OSError, subprocess.TimeoutExpired):
         return False
 
@@ -129,8 +138,11 @@ def x_display() -> str:
         yield display
         return
     display = ":97"
-    proc = _start_service(["Xvfb", display, "-screen", "0", "1920x1080x24", "-nolisten",
-                           "tcp"], lambda: _x_up(display), f"Xvfb {display}")
+    proc = _start_service(
+        ["Xvfb", display, "-screen", "0", "1920x1080x24", "-nolisten", "tcp"],
+        lambda: _x_up(display),
+        f"Xvfb {display}",
+    )
     yield display
     proc.terminate()
     proc.wait(10)

@@ -9,16 +9,22 @@ import time
 from collections.abc import Callable
 
 
-def run_cli(*args: object, check: bool = True, env: dict | None = None,
-            timeout: float = 300) -> subprocess.CompletedProcess:
+def run_cli(
+    *args: object, check: bool = True, env: dict | None = None, timeout: float = 300
+) -> subprocess.CompletedProcess:
     """`livedance ARGS...` in a subprocess (this interpreter), output captured; with
     `check`, a non-zero exit fails the test with the command's stderr."""
-    proc = subprocess.run([sys.executable, "-m", "livedance", *map(str, args)],
-                          capture_output=True, text=True, timeout=timeout,
-                          env=env or dict(os.environ))
+    proc = subprocess.run(
+        [sys.executable, "-m", "livedance", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env or dict(os.environ),
+    )
     if check and proc.returncode != 0:
-        raise AssertionError(f"livedance {' '.join(map(str, args))}: exit {proc.returncode}\n"
-                             f"{proc.stderr}")
+        raise AssertionError(
+            f"livedance {' '.join(map(str, args))}: exit {proc.returncode}\n{proc.stderr}"
+        )
     return proc
 
 

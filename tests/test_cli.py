@@ -71,8 +71,12 @@ def test_convert_every_cmu_bvh_to_npz_and_back(tmp_path, cmu_bvh_files):
 
 def test_convert_pkl_to_bvh_and_fps(tmp_path):
     rng = np.random.default_rng(1)
-    data = {"smpl_loss": 0.0, "smpl_poses": rng.normal(scale=0.2, size=(60, 72)),
-            "smpl_scaling": np.array([2.0]), "smpl_trans": rng.normal(size=(60, 3))}
+    data = {
+        "smpl_loss": 0.0,
+        "smpl_poses": rng.normal(scale=0.2, size=(60, 72)),
+        "smpl_scaling": np.array([2.0]),
+        "smpl_trans": rng.normal(size=(60, 3)),
+    }
     (tmp_path / "a.pkl").write_bytes(pickle.dumps(data))
     run("convert", tmp_path / "a.pkl", "--out", tmp_path / "a.npz", "--fps", "30")
     m = load_npz(tmp_path / "a.npz")
@@ -93,11 +97,14 @@ def test_info_on_motion_and_audio(tmp_path, cmu_bvh_files, shared_data):
     assert "sample_rate" in text and "44100" in text
 
 
-@pytest.mark.parametrize("content,name,code,match", [
-    ("HIERARCHY\nROOT Hips\n{\n", "cut.bvh", 3, "cut.bvh: no MOTION section (file truncated?)"),
-    (b"\x80\x04garbage", "bad.pkl", 3, "bad.pkl: not a readable AIST++"),
-    ("x", "motion.txt", 3, "unsupported motion file type .txt"),
-])
+@pytest.mark.parametrize(
+    "content,name,code,match",
+    [
+        ("HIERARCHY\nROOT Hips\n{\n", "cut.bvh", 3, "cut.bvh: no MOTION section (file truncated?)"),
+        (b"\x80\x04garbage", "bad.pkl", 3, "bad.pkl: not a readable AIST++"),
+        ("x", "motion.txt", 3, "unsupported motion file type .txt"),
+    ],
+)
 def test_bad_input_is_one_clear_line(tmp_path, content, name, code, match):
     f = tmp_path / name
     f.write_bytes(content if isinstance(content, bytes) else content.encode())
@@ -117,8 +124,10 @@ def test_config_command_and_bad_config(tmp_path):
 
 def test_output_in_a_missing_folder_is_a_clear_error(tmp_path, cmu_bvh_files):
     missing = tmp_path / "no" / "such"
-    for args in (["convert", cmu_bvh_files[1], "--out", missing / "x.npz"],
-                 ["export-motion", cmu_bvh_files[1], "--out", missing / "x.csv"]):
+    for args in (
+        ["convert", cmu_bvh_files[1], "--out", missing / "x.npz"],
+        ["export-motion", cmu_bvh_files[1], "--out", missing / "x.csv"],
+    ):
         proc = run(*args, check=False)
         assert proc.returncode == 3, proc.stderr
         assert str(missing) in proc.stderr and "Traceback" not in proc.stderr
@@ -130,17 +139,39 @@ def test_bad_values_are_clear_errors_not_tracebacks(tmp_path, cmu_bvh_files):
     strings = tmp_path / "strings.npz"
     np.savez(strings, smpl_poses=np.array(["a"] * 72), smpl_trans=np.zeros((1, 3)), fps=60)
     cases = [
-        (["run", "--input", "demo:bogus", "--no-window", "-q", "--duration", "1", "--set",
-          "osc.control_port=0"], 2, "unknown demo genre 'bogus'"),
-        (["snapshot", cmu_bvh_files[1], "--out", tmp_path / "a.png", "--theme", "bogus"], 2,
-         "theme 'bogus'"),
+        (
+            [
+                "run",
+                "--input",
+                "demo:bogus",
+                "--no-window",
+                "-q",
+                "--duration",
+                "1",
+                "--set",
+                "osc.control_port=0",
+            ],
+            2,
+            "unknown demo genre 'bogus'",
+        ),
+        (
+            ["snapshot", cmu_bvh_files[1], "--out", tmp_path / "a.png", "--theme", "bogus"],
+            2,
+            "theme 'bogus'",
+        ),
         (["info", strings], 3, "strings.npz: smpl_poses holds"),
         (["config", "--set", "render.keystone=[0,0,0,0,0,0,0,0]"], 4, "keystone"),
         (["config", "--set", "render.keystone=[nan,0,1,0,1,1,0,1]"], 4, "finite"),
-        (["run", "--no-window", "-q", "--duration", "1", "--set",
-          "osc.control_host=999.1.1.1"], 4, "'999.1.1.1' is not an IP address"),
-        (["run", "--no-window", "-q", "--duration", "1", "--set", "osc.control_host="], 4,
-         "control_host: empty"),
+        (
+            ["run", "--no-window", "-q", "--duration", "1", "--set", "osc.control_host=999.1.1.1"],
+            4,
+            "'999.1.1.1' is not an IP address",
+        ),
+        (
+            ["run", "--no-window", "-q", "--duration", "1", "--set", "osc.control_host="],
+            4,
+            "control_host: empty",
+        ),
     ]
     for args, code, why in cases:
         proc = run(*args, check=False)
@@ -160,8 +191,9 @@ def test_render_video_says_ffmpeg_is_missing_before_it_works(tmp_path):
 
     env = dict(os.environ, PATH=str(tmp_path))  # nothing to run there, ffmpeg included
     t0 = time.monotonic()
-    proc = run("render", tmp_path / "none.wav", "--video", tmp_path / "out.mp4", env=env,
-               check=False)
+    proc = run(
+        "render", tmp_path / "none.wav", "--video", tmp_path / "out.mp4", env=env, check=False
+    )
     assert proc.returncode == 3 and "needs ffmpeg" in proc.stderr and "out.mp4" in proc.stderr
     assert time.monotonic() - t0 < 30
     assert not (tmp_path / "out.mp4").exists()

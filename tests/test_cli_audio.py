@@ -73,17 +73,41 @@ def test_a_show_whose_file_ends_says_so_and_bad_files_are_refused(tmp_path, tiny
 
     short = tmp_path / "short.wav"
     sf.write(short, DemoTrack("house", seed=1).render(1.5)[0], 48000)
-    proc = run("run", "--input", f"file:{short}", "--model", tiny_model, "--no-window",
-               "-q", "--duration", "20", "--set", "osc.control_port=0", check=False)
-    assert proc.returncode == 0 and "the input ended" in proc.stderr and "short.wav" in \
-        proc.stderr
+    proc = run(
+        "run",
+        "--input",
+        f"file:{short}",
+        "--model",
+        tiny_model,
+        "--no-window",
+        "-q",
+        "--duration",
+        "20",
+        "--set",
+        "osc.control_port=0",
+        check=False,
+    )
+    assert proc.returncode == 0 and "the input ended" in proc.stderr and "short.wav" in proc.stderr
     empty = tmp_path / "empty.wav"
     sf.write(empty, np.zeros(0, np.float32), 48000)
     slow = tmp_path / "onehertz.wav"
     sf.write(slow, np.zeros(10, np.float32), 1)
     for f, why in ((empty, "holds no audio"), (slow, "bad header (1 Hz")):
-        for args in (["beats", f], ["run", "--input", f"file:{f}", "--model", tiny_model,
-                                    "--no-window", "-q", "--set", "osc.control_port=0"]):
+        for args in (
+            ["beats", f],
+            [
+                "run",
+                "--input",
+                f"file:{f}",
+                "--model",
+                tiny_model,
+                "--no-window",
+                "-q",
+                "--set",
+                "osc.control_port=0",
+            ],
+        ):
             proc = run(*args, check=False)
-            assert proc.returncode == 3 and why in proc.stderr and f.name in proc.stderr, \
+            assert proc.returncode == 3 and why in proc.stderr and f.name in proc.stderr, (
                 proc.stderr
+            )

@@ -20,10 +20,25 @@ def trained(tmp_path_factory, cmu_bvh_files):
     for i, f in enumerate(cmu_bvh_files[2:4]):
         m = load_motion(f).slice(0, 200)
         save_npz(m, data / f"{f.stem}.npz")
-        sf.write(data / f"{f.stem}.wav",
-                 DemoTrack("disco", seed=i, bpm=120).render(m.duration)[0], 48000)
-    run("train", "--data", data, "--config", "tiny", "--out", d / "run", "--steps", "30",
-        "--val-every", "10", "--batch-size", "4", "-q")
+        sf.write(
+            data / f"{f.stem}.wav", DemoTrack("disco", seed=i, bpm=120).render(m.duration)[0], 48000
+        )
+    run(
+        "train",
+        "--data",
+        data,
+        "--config",
+        "tiny",
+        "--out",
+        d / "run",
+        "--steps",
+        "30",
+        "--val-every",
+        "10",
+        "--batch-size",
+        "4",
+        "-q",
+    )
     out = run("export", d / "run", "--out", d / "model.onnx", "--int8").stdout
     assert "model.int8.onnx" in out
     return d
@@ -40,9 +55,21 @@ def test_render_paper_loop_music_to_motion(trained, tmp_path, fmt, stride, align
     music = tmp_path / "m.wav"
     sf.write(music, DemoTrack("house", seed=9).render(3.0)[0], 48000)
     out = tmp_path / f"dance.{fmt}"
-    proc = run("render", music, "--model", trained / "model.onnx", "--out", out, "--stride",
-               str(stride), "--alignment", alignment, "--paper-loop", "--seed-motion",
-               trained / "pairs" / next(p.name for p in (trained / "pairs").glob("*.npz")))
+    proc = run(
+        "render",
+        music,
+        "--model",
+        trained / "model.onnx",
+        "--out",
+        out,
+        "--stride",
+        str(stride),
+        "--alignment",
+        alignment,
+        "--paper-loop",
+        "--seed-motion",
+        trained / "pairs" / next(p.name for p in (trained / "pairs").glob("*.npz")),
+    )
     assert "paper loop" in proc.stdout
     motion = load_motion(out)
     assert len(motion) == pytest.approx(180, abs=1) and np.isfinite(motion.joints()).all()
@@ -61,26 +88,51 @@ def test_render_plays_what_the_live_engine_plays(trained, tmp_path):
     proc = run("render", music, "--model", trained / "model.onnx", "--out", out)
     assert "as played live: stride 4, beat sync on" in proc.stdout
     rendered = load_npz(out).joints()
-    eng, osc = build_engine(Config(), f"file:{music}", str(trained / "model.onnx"), [],
-                            realtime=False)
+    eng, osc = build_engine(
+        Config(), f"file:{music}", str(trained / "model.onnx"), [], realtime=False
+    )
     osc.close()
     live = play(eng).positions
     assert rendered.shape == live.shape == (360, 24, 3)
     assert np.abs(rendered - live).max() < 1e-3
     # Not the paper loop: that is a different dance.
-    run("render", music, "--model", trained / "model.onnx", "--out", tmp_path / "p.npz",
-        "--paper-loop")
+    run(
+        "render",
+        music,
+        "--model",
+        trained / "model.onnx",
+        "--out",
+        tmp_path / "p.npz",
+        "--paper-loop",
+    )
     assert np.abs(load_npz(tmp_path / "p.npz").joints() - live).max() > 0.01
 
 
 def test_render_errors(trained, tmp_path):
     short = tmp_path / "short.wav"
     sf.write(short, np.zeros(4800, np.float32), 48000)
-    proc = run("render", short, "--model", trained / "model.onnx", "--out", tmp_path / "x.npz",
-               "--paper-loop", check=False)
+    proc = run(
+        "render",
+        short,
+        "--model",
+        trained / "model.onnx",
+        "--out",
+        tmp_path / "x.npz",
+        "--paper-loop",
+        check=False,
+    )
     assert proc.returncode == 3 and "shorter than one model window" in proc.stderr
-    proc = run("render", short, "--model", trained / "model.onnx", "--out", tmp_path / "x.npz",
-               "--duration", "-1", check=False)
+    proc = run(
+        "render",
+        short,
+        "--model",
+        trained / "model.onnx",
+        "--out",
+        tmp_path / "x.npz",
+        "--duration",
+        "-1",
+        check=False,
+    )
     assert proc.returncode == 2 and "--duration -1" in proc.stderr
     bad = tmp_path / "bad.onnx"
     bad.write_bytes(b"nope")
@@ -97,8 +149,9 @@ def test_eval_cli(trained, tmp_path):
     for p in real.glob("*.npz"):
         m = load_npz(p)
         save_npz(m.slice(0, 150), gen / p.name)
-    res = json.loads(run("eval", "--generated", gen, "--real", real, "--music", real,
-                         "--json").stdout)
+    res = json.loads(
+        run("eval", "--generated", gen, "--real", real, "--music", real, "--json").stdout
+    )
     assert {"FID_k", "FID_g", "Dist_k", "Dist_g", "BeatAlign"} <= set(res)
     assert 0 <= res["BeatAlign"]["motion_to_music"] <= 1
 
@@ -114,11 +167,20 @@ def test_bench_model_json():
 
 
 def test_bench_engine_json(jack_server, tiny_model):
-    res = json.loads(run("bench", "engine", "--model", tiny_model, "--seconds", "4",
-                         "--json").stdout)
+    res = json.loads(
+        run("bench", "engine", "--model", tiny_model, "--seconds", "4", "--json").stdout
+    )
     r = res["realtime"]
-    assert {"fps", "tick_ms", "jitter_ms_p99", "dropped_ticks", "model_step_ms",
-            "cpu_percent", "rss_mb", "audio_to_osc_ms"} <= set(r)
+    assert {
+        "fps",
+        "tick_ms",
+        "jitter_ms_p99",
+        "dropped_ticks",
+        "model_step_ms",
+        "cpu_percent",
+        "rss_mb",
+        "audio_to_osc_ms",
+    } <= set(r)
     # Figures are the benchmark's business; the test checks the run happened end to end:
     # ticks were emitted and clicks played into the real input came out as OSC onsets.
     assert r["fps"] > 0 and r["tick_ms"]["p50"] > 0
@@ -127,12 +189,45 @@ def test_bench_engine_json(jack_server, tiny_model):
 
 
 def test_demo_and_run_commands(tiny_model):
-    proc = run("demo", "--model", tiny_model, "--duration", "2", "--osc", "127.0.0.1:9477",
-               "-q", "--set", "osc.control_port=0")
+    proc = run(
+        "demo",
+        "--model",
+        tiny_model,
+        "--duration",
+        "2",
+        "--osc",
+        "127.0.0.1:9477",
+        "-q",
+        "--set",
+        "osc.control_port=0",
+    )
     assert "stopped after" in proc.stdout
-    proc = run("run", "--input", "demo:funk", "--model", tiny_model, "--duration", "1.5",
-               "--osc", "127.0.0.1:9478/td", "-q", "--set", "osc.control_port=0")
+    proc = run(
+        "run",
+        "--input",
+        "demo:funk",
+        "--model",
+        tiny_model,
+        "--duration",
+        "1.5",
+        "--osc",
+        "127.0.0.1:9478/td",
+        "-q",
+        "--set",
+        "osc.control_port=0",
+    )
     assert "dropped" in proc.stdout
-    proc = run("run", "--input", "Nonexistent Interface", "--model", tiny_model,
-               "--duration", "1", "-q", "--set", "osc.control_port=0", check=False)
+    proc = run(
+        "run",
+        "--input",
+        "Nonexistent Interface",
+        "--model",
+        tiny_model,
+        "--duration",
+        "1",
+        "-q",
+        "--set",
+        "osc.control_port=0",
+        check=False,
+    )
     assert proc.returncode == 1 and "no input device matches" in proc.stderr

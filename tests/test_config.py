@@ -12,8 +12,18 @@ REPO_CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 def test_default_toml_equals_builtin_defaults():
     assert load_config(REPO_CONFIGS / "default.toml") == Config()
     text = (REPO_CONFIGS / "default.toml").read_text()
-    for section in ("audio", "features", "model", "engine", "output", "osc", "render", "midi",
-                    "tempo", "record"):
+    for section in (
+        "audio",
+        "features",
+        "model",
+        "engine",
+        "output",
+        "osc",
+        "render",
+        "midi",
+        "tempo",
+        "record",
+    ):
         assert f"[{section}]" in text
 
 
@@ -25,20 +35,26 @@ def test_to_toml_round_trips(tmp_path):
     assert load_config(tmp_path / "c.toml") == cfg
 
 
-@pytest.mark.parametrize("body,match", [
-    ("[audio]\nsample_rte = 48000\n", r"\[audio\] unknown key 'sample_rte'; keys are source"),
-    ("[audoi]\n", r"unknown section \[audoi\]"),
-    ("[audio]\nsample_rate = \"fast\"\n", r"\[audio\] sample_rate: expected an integer from "
-                                          r"16000 to 192000, got 'fast'"),
-    ("[audio]\nsample_rate = 1000\n", r"sample_rate: expected an integer from 16000"),
-    ("[engine]\nlatency_offset_ms = true\n", "expected a number"),
-    ("[model]\nprovider = \"tpu\"\n", r"expected one of \"auto\", \"cpu\""),
-    ("[audio]\nchannels = [1, \"x\"]\n", "expected a list of integers"),
-    ("[features]\ntempo_min_bpm = 100\n", "at most half of tempo_max_bpm"),
-    ("[audio]\nsample_rate = 44000\n", "multiple of"),
-    ("[render]\nkeystone = [0.0]\n", "expected 8 numbers"),
-    ("[audio\n", "not valid TOML"),
-])
+@pytest.mark.parametrize(
+    "body,match",
+    [
+        ("[audio]\nsample_rte = 48000\n", r"\[audio\] unknown key 'sample_rte'; keys are source"),
+        ("[audoi]\n", r"unknown section \[audoi\]"),
+        (
+            '[audio]\nsample_rate = "fast"\n',
+            r"\[audio\] sample_rate: expected an integer from "
+            r"16000 to 192000, got 'fast'",
+        ),
+        ("[audio]\nsample_rate = 1000\n", r"sample_rate: expected an integer from 16000"),
+        ("[engine]\nlatency_offset_ms = true\n", "expected a number"),
+        ('[model]\nprovider = "tpu"\n', r"expected one of \"auto\", \"cpu\""),
+        ('[audio]\nchannels = [1, "x"]\n', "expected a list of integers"),
+        ("[features]\ntempo_min_bpm = 100\n", "at most half of tempo_max_bpm"),
+        ("[audio]\nsample_rate = 44000\n", "multiple of"),
+        ("[render]\nkeystone = [0.0]\n", "expected 8 numbers"),
+        ("[audio\n", "not valid TOML"),
+    ],
+)
 def test_bad_config_names_file_key_and_expectation(tmp_path, body, match):
     f = tmp_path / "bad.toml"
     f.write_text(body)
@@ -56,8 +72,15 @@ def test_int_accepted_for_float_and_missing_file(tmp_path):
 
 
 def test_overrides_apply_and_validate():
-    cfg = apply_overrides(Config(), ["audio.sample_rate=44100", "osc.targets=['1.2.3.4:1']",
-                                     "audio.device=Scarlett 2i2", "render.hud=true"])
+    cfg = apply_overrides(
+        Config(),
+        [
+            "audio.sample_rate=44100",
+            "osc.targets=['1.2.3.4:1']",
+            "audio.device=Scarlett 2i2",
+            "render.hud=true",
+        ],
+    )
     assert cfg.audio.sample_rate == 44100 and cfg.osc.targets == ["1.2.3.4:1"]
     assert cfg.audio.device == "Scarlett 2i2" and cfg.render.hud is True
     with pytest.raises(ConfigError, match="command line: \\[features\\] fps"):
@@ -96,8 +119,11 @@ def test_a_setting_has_one_range_wherever_it_is_set():
     # The same number set from the config and live (OSC, MIDI) is bounded the same way.
     from livedance.control.params import PARAMS
 
-    cfg_fields = {f.name: f for sec in dataclasses.fields(Config)
-                  for f in dataclasses.fields(getattr(Config(), sec.name))}
+    cfg_fields = {
+        f.name: f
+        for sec in dataclasses.fields(Config)
+        for f in dataclasses.fields(getattr(Config(), sec.name))
+    }
     shared = [n for n, p in PARAMS.items() if p.kind in ("float", "int") and n in cfg_fields]
     assert {"energy", "latency_offset_ms", "dimmer", "trail_length"} <= set(shared)
     for name in shared:
@@ -106,9 +132,14 @@ def test_a_setting_has_one_range_wherever_it_is_set():
 
 
 def test_removed_settings_say_what_replaced_them(tmp_path):
-    for body, match in (("[engine]\nfps = 60\n", r"\[engine\] fps is no longer a setting: "
-                                                  r"the engine runs at \[features\] fps"),
-                        ("[features]\nwindow_frames = 240\n", "the model's own")):
+    for body, match in (
+        (
+            "[engine]\nfps = 60\n",
+            r"\[engine\] fps is no longer a setting: "
+            r"the engine runs at \[features\] fps",
+        ),
+        ("[features]\nwindow_frames = 240\n", "the model's own"),
+    ):
         (tmp_path / "c.toml").write_text(body)
         with pytest.raises(ConfigError, match=match):
             load_config(tmp_path / "c.toml")

@@ -9,10 +9,26 @@ from collections import defaultdict
 from pathlib import Path
 
 PKG = Path(__file__).resolve().parents[1] / "livedance"
-RANK = {"errors": 0, "resource": 0, "config": 1, "audio": 2, "features": 3, "motion": 3, "model": 4,
-        "engine": 5, "osc": 6, "render": 6, "record": 6, "control": 6, "info": 7,
-        "show": 7,
-        "train": 8, "eval": 9, "cli": 10, "__main__": 11}
+RANK = {
+    "errors": 0,
+    "resource": 0,
+    "config": 1,
+    "audio": 2,
+    "features": 3,
+    "motion": 3,
+    "model": 4,
+    "engine": 5,
+    "osc": 6,
+    "render": 6,
+    "record": 6,
+    "control": 6,
+    "info": 7,
+    "show": 7,
+    "train": 8,
+    "eval": 9,
+    "cli": 10,
+    "__main__": 11,
+}
 
 
 def _imports():
@@ -20,8 +36,11 @@ def _imports():
         mod = ".".join(f.relative_to(PKG.parent).with_suffix("").parts)
         mod = mod.removesuffix(".__init__")
         for node in ast.walk(ast.parse(f.read_text())):
-            if isinstance(node, ast.ImportFrom) and node.module and \
-                    node.module.startswith("livedance."):
+            if (
+                isinstance(node, ast.ImportFrom)
+                and node.module
+                and node.module.startswith("livedance.")
+            ):
                 yield mod, node.module
             elif isinstance(node, ast.Import):
                 for a in node.names:

@@ -6,8 +6,12 @@ import numpy as np
 from PIL import ImageGrab
 
 
-def dancer_on_screen(display: str, proc=None, timeout: float = 60.0,  # noqa: ANN001
-                     every: float = 0.5) -> np.ndarray | None:
+def dancer_on_screen(
+    display: str,
+    proc=None,
+    timeout: float = 60.0,  # noqa: ANN001
+    every: float = 0.5,
+) -> np.ndarray | None:
     """The first screenshot in which a figure is lit (> 0.2 % of pixels bright), or None
     if none came within `timeout` (or `proc` ended first)."""
     deadline = time.monotonic() + timeout

@@ -23,10 +23,18 @@ import numpy as np
 def _devices(sd: Any) -> list[dict]:
     apis = sd.query_hostapis()
     default_in = sd.default.device[0]
-    return [{"index": i, "name": d["name"], "hostapi": apis[d["hostapi"]]["name"],
-             "channels": d["max_input_channels"], "default_rate": d["default_samplerate"],
-             "default": i == default_in}
-            for i, d in enumerate(sd.query_devices()) if d["max_input_channels"] > 0]
+    return [
+        {
+            "index": i,
+            "name": d["name"],
+            "hostapi": apis[d["hostapi"]]["name"],
+            "channels": d["max_input_channels"],
+            "default_rate": d["default_samplerate"],
+            "default": i == default_in,
+        }
+        for i, d in enumerate(sd.query_devices())
+        if d["max_input_channels"] > 0
+    ]
 
 
 def list_main(conn: Connection) -> None:
@@ -40,8 +48,15 @@ def list_main(conn: Connection) -> None:
     os._exit(0)  # skip PortAudio's exit handler: it may hang with a dead audio server
 
 
-def capture_main(conn: Connection, shm_name: str, capacity: int, channels: int,
-                 device_index: int, sample_rate: int, block_size: int) -> None:
+def capture_main(
+    conn: Connection,
+    shm_name: str,
+    capacity: int,
+    channels: int,
+    device_index: int,
+    sample_rate: int,
+    block_size: int,
+) -> None:
     from multiprocessing import shared_memory
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when we stop
@@ -64,15 +79,25 @@ def capture_main(conn: Connection, shm_name: str, capacity: int, channels: int,
         ring.write(indata)
 
     try:
-        stream = sd.InputStream(device=device_index, channels=channels,
-                                samplerate=sample_rate, blocksize=block_size,
-                                dtype="float32", latency="low", callback=callback)
+        stream = sd.InputStream(
+            device=device_index,
+            channels=channels,
+            samplerate=sample_rate,
+            blocksize=block_size,
+            dtype="float32",
+            latency="low",
+            callback=callback,
+        )
         stream.start()
     except Exception as exc:  # noqa: BLE001 - PortAudio errors come in several types
         conn.send(("error", str(exc)))
         os._exit(1)
-    conn.send(("opened", {"latency": float(stream.latency),
-                          "name": sd.query_devices(device_index)["name"]}))
+    conn.send(
+        (
+            "opened",
+            {"latency": float(stream.latency), "name": sd.query_devices(device_index)["name"]},
+        )
+    )
     # Wait for the parent to ask us to stop (or to go away); then leave at once.
     try:
         conn.recv()

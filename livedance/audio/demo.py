@@ -42,24 +42,92 @@ class Genre:
     clap: bool = False  # a clap instead of a snare
 
 
-GENRES: dict[str, Genre] = {g.name: g for g in (
-    Genre("house", (120, 128), "x...x...x...x...", "....x.......x...", "4.4.4.4.4.4.4.4.",
-          "..7...7...7...7.", "..8...8...8...8.", clap=True),
-    Genre("swung_house", (118, 124), "x...x...x...x...", "....x.......x...",
-          "3.53.53.53.53.5.", "..9...9...9...9.", "..9..7..9..7..9.", swing=0.33, clap=True),
-    Genre("techno", (126, 138), "x...x...x...x...", "....x.......x...", "5555555555555555",
-          "..6...6...6...6.", ".67..67..67..67."),
-    Genre("boom_bap", (84, 96), "x......x..x.....", "....x.......x...", "6.4.6.4.6.4.6.4.",
-          "................", "x......7..8.....", "x.......5.......", swing=0.3),
-    Genre("breakbeat", (128, 140), "x.x.......xx....", "....x..5.5..x..5", "6666666666666666",
-          "................", "x.x.......x.....", swing=0.1),
-    Genre("funk", (96, 112), "x.....x...x.....", "....x..4.4..x.4.", "5354535453545354",
-          "................", "x..6..x...8...6.", "....7.......7...", swing=0.15),
-    Genre("disco", (110, 124), "x...x...x...x...", "....x.......x...", "5.5.5.5.5.5.5.5.",
-          "..8...8...8...8.", "x.8.x.8.x.8.x.8."),
-    Genre("live_drums", (92, 120), "x.......x.x.....", "....x.......x..3", "6464646464646464",
-          "..............6.", "x.......x.x.....", humanize_ms=9.0),
-)}
+GENRES: dict[str, Genre] = {
+    g.name: g
+    for g in (
+        Genre(
+            "house",
+            (120, 128),
+            "x...x...x...x...",
+            "....x.......x...",
+            "4.4.4.4.4.4.4.4.",
+            "..7...7...7...7.",
+            "..8...8...8...8.",
+            clap=True,
+        ),
+        Genre(
+            "swung_house",
+            (118, 124),
+            "x...x...x...x...",
+            "....x.......x...",
+            "3.53.53.53.53.5.",
+            "..9...9...9...9.",
+            "..9..7..9..7..9.",
+            swing=0.33,
+            clap=True,
+        ),
+        Genre(
+            "techno",
+            (126, 138),
+            "x...x...x...x...",
+            "....x.......x...",
+            "5555555555555555",
+            "..6...6...6...6.",
+            ".67..67..67..67.",
+        ),
+        Genre(
+            "boom_bap",
+            (84, 96),
+            "x......x..x.....",
+            "....x.......x...",
+            "6.4.6.4.6.4.6.4.",
+            "................",
+            "x......7..8.....",
+            "x.......5.......",
+            swing=0.3,
+        ),
+        Genre(
+            "breakbeat",
+            (128, 140),
+            "x.x.......xx....",
+            "....x..5.5..x..5",
+            "6666666666666666",
+            "................",
+            "x.x.......x.....",
+            swing=0.1,
+        ),
+        Genre(
+            "funk",
+            (96, 112),
+            "x.....x...x.....",
+            "....x..4.4..x.4.",
+            "5354535453545354",
+            "................",
+            "x..6..x...8...6.",
+            "....7.......7...",
+            swing=0.15,
+        ),
+        Genre(
+            "disco",
+            (110, 124),
+            "x...x...x...x...",
+            "....x.......x...",
+            "5.5.5.5.5.5.5.5.",
+            "..8...8...8...8.",
+            "x.8.x.8.x.8.x.8.",
+        ),
+        Genre(
+            "live_drums",
+            (92, 120),
+            "x.......x.x.....",
+            "....x.......x..3",
+            "6464646464646464",
+            "..............6.",
+            "x.......x.x.....",
+            humanize_ms=9.0,
+        ),
+    )
+}
 
 # Minor-key progressions as semitone offsets of chord roots from the key root.
 _PROGRESSIONS = ((0, 8, 3, 10), (0, 5, 8, 7), (0, 3, 8, 10), (0, 10, 8, 7))
@@ -80,9 +148,17 @@ class DemoTrack:
     range); `bpm_end` ramps linearly to it over `ramp_bars`; `breakdowns` adds drumless
     8-bar sections; `sample_rate` is the output rate."""
 
-    def __init__(self, genre: str = "house", seed: int = 0, bpm: float | None = None,
-                 bpm_end: float | None = None, ramp_bars: int = 32, breakdowns: bool = True,
-                 sample_rate: int = 48000, intro: bool = True) -> None:
+    def __init__(
+        self,
+        genre: str = "house",
+        seed: int = 0,
+        bpm: float | None = None,
+        bpm_end: float | None = None,
+        ramp_bars: int = 32,
+        breakdowns: bool = True,
+        sample_rate: int = 48000,
+        intro: bool = True,
+    ) -> None:
         if genre not in GENRES:
             raise ValueError(f"unknown demo genre {genre!r}; genres: {', '.join(GENRES)}")
         self.genre = GENRES[genre]
@@ -159,8 +235,11 @@ class DemoTrack:
             if drums and section != "intro" and kick[i]:
                 add(_kick(sr, rng), t, 0.9 * kick[i] * vj)
             if drums and snare[i] and (section != "intro" or i in (4, 12)):
-                add(_clap(sr, rng) if g.clap and not fill else _snare(sr, rng), t,
-                    0.55 * snare[i] * vj)
+                add(
+                    _clap(sr, rng) if g.clap and not fill else _snare(sr, rng),
+                    t,
+                    0.55 * snare[i] * vj,
+                )
             if drums and hat[i]:
                 add(_hat(sr, rng, 0.035), t, 0.22 * hat[i] * vj)
             if drums and ohat[i]:
@@ -171,8 +250,11 @@ class DemoTrack:
                 add(_chord(sr, chord_root + 24, step * 2, bright=True), t, 0.12 * stab[i])
         if bar % 2 == 0 or section == "breakdown":  # sustained pad, one per bar or two
             pad_len = bar_len * (1 if section == "breakdown" else 2)
-            add(_chord(sr, chord_root + 24, pad_len, bright=False), 0.0,
-                0.14 if section == "breakdown" else 0.07)
+            add(
+                _chord(sr, chord_root + 24, pad_len, bright=False),
+                0.0,
+                0.14 if section == "breakdown" else 0.07,
+            )
         if self._crash_next and bar % 8 == 0:  # a crash on the downbeat after a fill
             add(_hat(sr, rng, 1.2), 0.0, 0.2)
         self._crash_next = fill
@@ -253,16 +335,20 @@ def _bass(sr: int, note: int, dur: float) -> np.ndarray:
     t = np.arange(int(dur * sr)) / sr
     f = _midi_hz(note)
     amp = np.minimum(t / 0.005, 1.0) * np.exp(-t / (dur * 0.6))
-    return (np.sin(2 * np.pi * f * t) + 0.35 * np.sin(4 * np.pi * f * t)
-            + 0.15 * np.sin(6 * np.pi * f * t)) * amp
+    return (
+        np.sin(2 * np.pi * f * t)
+        + 0.35 * np.sin(4 * np.pi * f * t)
+        + 0.15 * np.sin(6 * np.pi * f * t)
+    ) * amp
 
 
 def _chord(sr: int, root: int, dur: float, bright: bool) -> np.ndarray:
     t = np.arange(int(dur * sr)) / sr
     notes = (root, root + 3, root + 7, root + 10)
     attack = 0.004 if bright else 0.08
-    amp = np.minimum(t / attack, 1.0) * (np.exp(-t / (dur * 0.5)) if bright else
-                                         np.minimum(1.0, (dur - t) / 0.1).clip(0))
+    amp = np.minimum(t / attack, 1.0) * (
+        np.exp(-t / (dur * 0.5)) if bright else np.minimum(1.0, (dur - t) / 0.1).clip(0)
+    )
     sig = np.zeros_like(t)
     for k, nt in enumerate(notes):
         f = _midi_hz(nt)
@@ -273,9 +359,15 @@ def _chord(sr: int, root: int, dur: float, bright: bool) -> np.ndarray:
 class DemoSource(AudioSource):
     """An endless demo track as an audio source (real time by default)."""
 
-    def __init__(self, genre: str = "house", seed: int = 0, sample_rate: int = 48000,
-                 realtime: bool = True, bpm: float | None = None,
-                 seconds: float | None = None) -> None:
+    def __init__(
+        self,
+        genre: str = "house",
+        seed: int = 0,
+        sample_rate: int = 48000,
+        realtime: bool = True,
+        bpm: float | None = None,
+        seconds: float | None = None,
+    ) -> None:
         super().__init__(sample_rate, name=f"demo:{genre}")
         self.track = DemoTrack(genre, seed, bpm=bpm, sample_rate=sample_rate)
         self.realtime = realtime

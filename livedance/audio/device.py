@@ -67,21 +67,25 @@ def _ask_child(target, args: tuple, timeout: float) -> tuple[str, Any]:
 def list_input_devices(timeout: float = 10.0) -> list[InputDevice]:
     kind, payload = _ask_child("list_main", (), timeout)
     if kind != "devices":
-        raise DeviceError(f"cannot list audio devices: {payload}; install PortAudio "
-                          "(Debian/Ubuntu: apt install libportaudio2) or use a file or the "
-                          "demo source")
+        raise DeviceError(
+            f"cannot list audio devices: {payload}; install PortAudio "
+            "(Debian/Ubuntu: apt install libportaudio2) or use a file or the "
+            "demo source"
+        )
     return [InputDevice(**d) for d in payload]
 
 
 def device_list_text(devices: list[InputDevice]) -> str:
     if not devices:
         return "no audio input devices are present"
-    return "input devices: " + "; ".join(f"[{d.index}] {d.name} ({d.hostapi}, {d.channels} ch)"
-                                         for d in devices)
+    return "input devices: " + "; ".join(
+        f"[{d.index}] {d.name} ({d.hostapi}, {d.channels} ch)" for d in devices
+    )
 
 
-def find_input_device(spec: str | int | None,
-                      devices: list[InputDevice] | None = None) -> InputDevice:
+def find_input_device(
+    spec: str | int | None, devices: list[InputDevice] | None = None
+) -> InputDevice:
     """The input device named by `spec`: an index, a case-insensitive name substring, or
     None/"" for the system default."""
     devices = list_input_devices() if devices is None else devices
@@ -109,8 +113,9 @@ def find_input_device(spec: str | int | None,
 class _Capture:
     """One capture process and its shared-memory ring."""
 
-    def __init__(self, dev: InputDevice, channels: int, sample_rate: int, block_size: int,
-                 capacity: int) -> None:
+    def __init__(
+        self, dev: InputDevice, channels: int, sample_rate: int, block_size: int, capacity: int
+    ) -> None:
         from livedance.audio import capture
 
         self.shm = shared_memory.SharedMemory(create=True, size=16 + capacity * channels * 4)
@@ -120,10 +125,12 @@ class _Capture:
         self.counter = counter
         self.ring = RingBuffer(capacity, channels, buffer=buf, counter=counter[:1])
         self.conn, child = _CTX.Pipe()
-        self.proc = _CTX.Process(target=capture.capture_main, daemon=True,
-                                 args=(child, self.shm.name, capacity, channels, dev.index,
-                                       sample_rate, block_size),
-                                 name="livedance-capture")
+        self.proc = _CTX.Process(
+            target=capture.capture_main,
+            daemon=True,
+            args=(child, self.shm.name, capacity, channels, dev.index, sample_rate, block_size),
+            name="livedance-capture",
+        )
         self.proc.start()
         child.close()
 
@@ -163,10 +170,17 @@ class _Capture:
 
 
 class DeviceSource(AudioSource):
-    def __init__(self, device: str | int | None = None, sample_rate: int = 48000,
-                 block_size: int = 256, channels: list[int] | None = None,
-                 buffer_seconds: float = 2.0, loss_timeout: float = 0.5,
-                 reopen_interval: float = 1.0, open_timeout: float = 10.0) -> None:
+    def __init__(
+        self,
+        device: str | int | None = None,
+        sample_rate: int = 48000,
+        block_size: int = 256,
+        channels: list[int] | None = None,
+        buffer_seconds: float = 2.0,
+        loss_timeout: float = 0.5,
+        reopen_interval: float = 1.0,
+        open_timeout: float = 10.0,
+    ) -> None:
         label = "default" if device in (None, "") else device
         super().__init__(sample_rate, name=f"device:{label}")
         self.spec = device
@@ -197,15 +211,19 @@ class DeviceSource(AudioSource):
         dev = find_input_device(self.spec)
         n_ch = max(self.channels) if self.channels else dev.channels
         if n_ch > dev.channels:
-            raise DeviceError(f"device {dev.name!r} has {dev.channels} input channels; "
-                              f"channel {n_ch} was asked for")
+            raise DeviceError(
+                f"device {dev.name!r} has {dev.channels} input channels; "
+                f"channel {n_ch} was asked for"
+            )
         cap = _Capture(dev, n_ch, self.sample_rate, self.block_size, self.capacity)
         try:
             info = cap.wait_opened(self.open_timeout)
         except DeviceError as exc:
             cap.close()
-            raise DeviceError(f"cannot open input device {dev.name!r} at {self.sample_rate} Hz: "
-                              f"{exc} (its default rate is {dev.default_rate:g} Hz)") from None
+            raise DeviceError(
+                f"cannot open input device {dev.name!r} at {self.sample_rate} Hz: "
+                f"{exc} (its default rate is {dev.default_rate:g} Hz)"
+            ) from None
         self.device = dev
         # What PortAudio reports (JACK's dummy driver says 0) plus one block of buffering.
         self.latency_s = float(info["latency"]) + self.block_size / self.sample_rate
@@ -237,8 +255,7 @@ class DeviceSource(AudioSource):
     def _mark_lost(self, why: str) -> None:
         st = self._status
         st.lost = True
-        st.message = (f"input {st.name} lost ({why}); delivering silence and reopening "
-                      "it by name")
+        st.message = f"input {st.name} lost ({why}); delivering silence and reopening it by name"
         log.warning(st.message)
         if self._cap is not None:
             self._cap.close(timeout=0.2)
@@ -246,8 +263,9 @@ class DeviceSource(AudioSource):
         self._lost_pacer = Pacer(self.sample_rate)
         self._lost_at_pos = self.position
         if self._reopener is None or not self._reopener.is_alive():
-            self._reopener = threading.Thread(target=self._reopen_loop, daemon=True,
-                                              name="livedance-audio-reopen")
+            self._reopener = threading.Thread(
+                target=self._reopen_loop, daemon=True, name="livedance-audio-reopen"
+            )
             self._reopener.start()
 
     def _reopen_loop(self) -> None:

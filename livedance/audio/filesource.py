@@ -27,12 +27,16 @@ def open_sound_file(path: str | Path):
     try:
         f = sf.SoundFile(str(path))
     except (sf.LibsndfileError, RuntimeError, TypeError) as exc:
-        raise InputError(f"{path}: not a readable audio file (formats: "
-                         f"{', '.join(sorted(sf.available_formats()))}): {exc}") from None
+        raise InputError(
+            f"{path}: not a readable audio file (formats: "
+            f"{', '.join(sorted(sf.available_formats()))}): {exc}"
+        ) from None
     if f.samplerate < 4000 or f.samplerate > 768000 or f.channels <= 0:
         f.close()
-        raise InputError(f"{path}: bad header ({f.samplerate} Hz, {f.channels} channels; "
-                         "expected 4 kHz-768 kHz and at least one channel)")
+        raise InputError(
+            f"{path}: bad header ({f.samplerate} Hz, {f.channels} channels; "
+            "expected 4 kHz-768 kHz and at least one channel)"
+        )
     if f.frames == 0:
         f.close()
         raise InputError(f"{path}: holds no audio (0 frames)")
@@ -40,8 +44,14 @@ def open_sound_file(path: str | Path):
 
 
 class FileSource(AudioSource):
-    def __init__(self, path: str | Path, sample_rate: int = 48000, realtime: bool = False,
-                 channels: list[int] | None = None, loop: bool = False) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        sample_rate: int = 48000,
+        realtime: bool = False,
+        channels: list[int] | None = None,
+        loop: bool = False,
+    ) -> None:
         super().__init__(sample_rate, name=f"file:{path}")
         self.path = Path(path)
         self.realtime = realtime
@@ -52,8 +62,10 @@ class FileSource(AudioSource):
         if channels:
             bad = [c for c in channels if not 1 <= c <= self.file_channels]
             if bad:
-                raise InputError(f"{self.path}: channel {bad[0]} does not exist "
-                                 f"(the file has {self.file_channels})")
+                raise InputError(
+                    f"{self.path}: channel {bad[0]} does not exist "
+                    f"(the file has {self.file_channels})"
+                )
         self._select = [c - 1 for c in channels] if channels else None
         self._resampler = self._new_resampler()
         self._pending = np.zeros(0, dtype=np.float32)
@@ -66,8 +78,9 @@ class FileSource(AudioSource):
             return None
         import soxr
 
-        return soxr.ResampleStream(self.file_rate, self.sample_rate, 1, dtype="float32",
-                                   quality="VHQ")
+        return soxr.ResampleStream(
+            self.file_rate, self.sample_rate, 1, dtype="float32", quality="VHQ"
+        )
 
     @property
     def duration(self) -> float:

@@ -15,12 +15,18 @@ class RingBuffer:
     """`buffer` (capacity, channels) float32 and `counter` (1,) int64 may be given to place
     the ring in shared memory: producer and consumer then live in different processes."""
 
-    def __init__(self, capacity: int, channels: int = 1, buffer: np.ndarray | None = None,
-                 counter: np.ndarray | None = None) -> None:
+    def __init__(
+        self,
+        capacity: int,
+        channels: int = 1,
+        buffer: np.ndarray | None = None,
+        counter: np.ndarray | None = None,
+    ) -> None:
         self.capacity = int(capacity)
         self.channels = int(channels)
-        self._buf = (np.zeros((self.capacity, self.channels), dtype=np.float32)
-                     if buffer is None else buffer)
+        self._buf = (
+            np.zeros((self.capacity, self.channels), dtype=np.float32) if buffer is None else buffer
+        )
         # Total frames ever written; only the producer writes it (one aligned 8-byte store).
         self._count = np.zeros(1, dtype=np.int64) if counter is None else counter
         self._read = 0  # total frames ever consumed (only the consumer writes this)
@@ -38,7 +44,7 @@ class RingBuffer:
             n = self.capacity
         start = (self._written + skip) % self.capacity
         first = min(n, self.capacity - start)
-        self._buf[start:start + first] = block[:first]
+        self._buf[start : start + first] = block[:first]
         if first < n:
             self._buf[: n - first] = block[first:]
         self._count[0] += total  # publish after the copy; the clock counts every frame
@@ -69,7 +75,7 @@ class RingBuffer:
             return False
         start = self._read % self.capacity
         first = min(n, self.capacity - start)
-        out[:first] = self._buf[start:start + first]
+        out[:first] = self._buf[start : start + first]
         if first < n:
             out[first:] = self._buf[: n - first]
         # If the producer lapped us during the copy, part of `out` is newer audio; the

@@ -8,8 +8,13 @@ from pathlib import Path
 from livedance.audio.source import AudioSource
 
 
-def open_source(spec: str, sample_rate: int = 48000, realtime: bool = True,
-                block_size: int = 256, channels: list[int] | None = None) -> AudioSource:
+def open_source(
+    spec: str,
+    sample_rate: int = 48000,
+    realtime: bool = True,
+    block_size: int = 256,
+    channels: list[int] | None = None,
+) -> AudioSource:
     spec = spec.strip()
     if spec == "demo" or spec.startswith("demo:"):
         from livedance.audio.demo import DemoSource

@@ -99,5 +99,5 @@ class ArraySource(AudioSource):
         i = self.position
         if i + len(out) > len(self.audio):
             return False
-        out[:] = self.audio[i:i + len(out)]
+        out[:] = self.audio[i : i + len(out)]
         return True

@@ -24,8 +24,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="livedance",
         description="Real-time music-to-dance engine: listens to music, dances a 3D "
-                    "skeleton to it, streams poses over OSC.",
-        epilog="Exit codes: 0 ok, 1 failure, 2 bad command line, 3 bad input, 4 bad config.")
+        "skeleton to it, streams poses over OSC.",
+        epilog="Exit codes: 0 ok, 1 failure, 2 bad command line, 3 bad input, 4 bad config.",
+    )
     parser.add_argument("--version", action="version", version=f"livedance {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for group in GROUPS:
@@ -50,8 +51,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_FAILURE
         if exc.filename is None:
             raise
-        print(f"livedance {args.command}: error: {exc.filename}: {exc.strerror or exc}",
-              file=sys.stderr)
+        print(
+            f"livedance {args.command}: error: {exc.filename}: {exc.strerror or exc}",
+            file=sys.stderr,
+        )
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         return 130

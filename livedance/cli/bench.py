@@ -21,12 +21,18 @@ def bench_features(args: argparse.Namespace) -> int:
 
     data = default_data_dir()
     music = Path(args.music) if args.music else (data / "music" if data else None)
-    refs = Path(args.references) if args.references else (
-        Path(__file__).resolve().parents[2] / "tests" / "data" / "beats")
+    refs = (
+        Path(args.references)
+        if args.references
+        else (Path(__file__).resolve().parents[2] / "tests" / "data" / "beats")
+    )
     if args.references and not refs.is_dir():
         raise InputError(f"--references {refs}: no such folder")
-    return _print(args, run_bench(music, quick=args.quick,
-                                  refs_dir=refs if refs.is_dir() else None), format_bench)
+    return _print(
+        args,
+        run_bench(music, quick=args.quick, refs_dir=refs if refs.is_dir() else None),
+        format_bench,
+    )
 
 
 def bench_model(args: argparse.Namespace) -> int:
@@ -41,8 +47,14 @@ def bench_engine(args: argparse.Namespace) -> int:
 
     cfg = load_cli_config(args)
     stride = cfg.model.stride if args.stride is None else args.stride
-    res = run_bench(Path(args.model) if args.model else default_model_path(), args.seconds,
-                    stride, cfg.model.threads, cfg.model.spin, cfg.model.stride_min)
+    res = run_bench(
+        Path(args.model) if args.model else default_model_path(),
+        args.seconds,
+        stride,
+        cfg.model.threads,
+        cfg.model.spin,
+        cfg.model.stride_min,
+    )
     return _print(args, res, format_bench)
 
 
@@ -57,16 +69,26 @@ def bench_dancer(args: argparse.Namespace) -> int:
     from livedance.model.defaults import default_model_path
 
     data = default_data_dir()
-    motion = Path(args.motion) if args.motion else (
-        data / "motion" / "cmu_subject05" if data else None)
+    motion = (
+        Path(args.motion) if args.motion else (data / "motion" / "cmu_subject05" if data else None)
+    )
     if motion is None or not motion.is_dir():
         raise InputError("give --motion DIR (the CMU subject 05 BVH folder)")
     music = Path(args.music) if args.music else (data / "music" if data else None)
-    salsa = Path(args.salsa) if args.salsa else (
-        motion.parent / "cmu_salsa" if (motion.parent / "cmu_salsa").is_dir() else None)
-    res = dancer_report(args.model or default_model_path(), motion, music,
-                        live_stride=args.stride or 0, quick=args.quick, salsa_dir=salsa,
-                        sheet=Path(args.sheet) if args.sheet else None)
+    salsa = (
+        Path(args.salsa)
+        if args.salsa
+        else (motion.parent / "cmu_salsa" if (motion.parent / "cmu_salsa").is_dir() else None)
+    )
+    res = dancer_report(
+        args.model or default_model_path(),
+        motion,
+        music,
+        live_stride=args.stride or 0,
+        quick=args.quick,
+        salsa_dir=salsa,
+        sheet=Path(args.sheet) if args.sheet else None,
+    )
     return _print(args, res, format_report)
 
 
@@ -77,61 +99,98 @@ def _common(p: argparse.ArgumentParser, quick: bool = True) -> None:
 
 
 def _music(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--music", metavar="DIR", help="folder with the real music (default: "
-                   "../shared/data/music beside the checkout, else its tests/data/shared)")
+    p.add_argument(
+        "--music",
+        metavar="DIR",
+        help="folder with the real music (default: "
+        "../shared/data/music beside the checkout, else its tests/data/shared)",
+    )
 
 
 def register(sub) -> None:  # noqa: ANN001 - argparse's subparsers action
-    p = sub.add_parser("bench", help="benchmarks that print figures",
-                       description="Benchmarks that print figures; `livedance bench TARGET "
-                                   "--help` for each.")
+    p = sub.add_parser(
+        "bench",
+        help="benchmarks that print figures",
+        description="Benchmarks that print figures; `livedance bench TARGET --help` for each.",
+    )
     targets = p.add_subparsers(dest="target", metavar="TARGET", required=True)
 
-    t = targets.add_parser("features", help="per-frame extraction cost and beat-tracker "
-                           "accuracy (synthetic and real music) against plain aubio, "
-                           "librosa and madmom's online tracker")
+    t = targets.add_parser(
+        "features",
+        help="per-frame extraction cost and beat-tracker "
+        "accuracy (synthetic and real music) against plain aubio, "
+        "librosa and madmom's online tracker",
+    )
     _common(t)
     _music(t)
-    t.add_argument("--references", metavar="DIR",
-                   help="reference beats of the real songs (default: the checkout's "
-                        "tests/data/beats)")
+    t.add_argument(
+        "--references",
+        metavar="DIR",
+        help="reference beats of the real songs (default: the checkout's tests/data/beats)",
+    )
     t.set_defaults(func=bench_features)
 
-    t = targets.add_parser("model", help="FACT step latency per preset (onnxruntime "
-                           "fp32/int8, torch eager), sustainable fps per stride, weight sizes")
+    t = targets.add_parser(
+        "model",
+        help="FACT step latency per preset (onnxruntime "
+        "fp32/int8, torch eager), sustainable fps per stride, weight sizes",
+    )
     _common(t)
-    t.add_argument("--preset", action="append", metavar="NAME",
-                   help="model presets to time (repeatable; default live and paper)")
+    t.add_argument(
+        "--preset",
+        action="append",
+        metavar="NAME",
+        help="model presets to time (repeatable; default live and paper)",
+    )
     t.set_defaults(func=bench_model)
 
-    t = targets.add_parser("engine", help="offline fps and a real-time run through the JACK "
-                           "input: tick timing, drops, held frames, stride, model steps, CPU, "
-                           "memory, audio-in to OSC-out latency of clicks")
+    t = targets.add_parser(
+        "engine",
+        help="offline fps and a real-time run through the JACK "
+        "input: tick timing, drops, held frames, stride, model steps, CPU, "
+        "memory, audio-in to OSC-out latency of clicks",
+    )
     _common(t, quick=False)
-    t.add_argument("--seconds", type=float, default=30.0,
-                   help="length of the real-time run (default 30)")
+    t.add_argument(
+        "--seconds", type=float, default=30.0, help="length of the real-time run (default 30)"
+    )
     t.add_argument("--model", metavar="MODEL.onnx", help="default: the shipped model")
-    t.add_argument("--stride", type=int, default=None,
-                   help="the live stride (default [model] stride: self-tuning)")
+    t.add_argument(
+        "--stride",
+        type=int,
+        default=None,
+        help="the live stride (default [model] stride: self-tuning)",
+    )
     add_config_args(t)
     t.set_defaults(func=bench_engine)
 
-    t = targets.add_parser("render", help="offscreen frames per second of the stage at 720p "
-                           "and 1080p, and the render scale for 60 FPS")
+    t = targets.add_parser(
+        "render",
+        help="offscreen frames per second of the stage at 720p "
+        "and 1080p, and the render scale for 60 FPS",
+    )
     _common(t)
     t.set_defaults(func=bench_render)
 
-    t = targets.add_parser("dancer", help="the quality report of a dancer model as played "
-                           "live on held-out music and motion, with baselines, long-run "
-                           "behaviour, tempo and energy following, foot skating")
+    t = targets.add_parser(
+        "dancer",
+        help="the quality report of a dancer model as played "
+        "live on held-out music and motion, with baselines, long-run "
+        "behaviour, tempo and energy following, foot skating",
+    )
     _common(t)
     t.add_argument("--model", metavar="MODEL.onnx", help="default: the shipped one")
     t.add_argument("--motion", metavar="DIR", help="CMU subject 05 BVH folder")
-    t.add_argument("--salsa", metavar="DIR", help="CMU salsa BVH folder (default: cmu_salsa "
-                   "beside --motion)")
+    t.add_argument(
+        "--salsa", metavar="DIR", help="CMU salsa BVH folder (default: cmu_salsa beside --motion)"
+    )
     t.add_argument("--sheet", metavar="PNG", help="write a contact sheet of one take")
-    t.add_argument("--stride", type=int, default=None,
-                   help="the stride the takes are played at (default: the one the live "
-                        "engine's warm-up picks on this machine, as a show would start)")
+    t.add_argument(
+        "--stride",
+        type=int,
+        default=None,
+        help="the stride the takes are played at (default: the one the live "
+        "engine's warm-up picks on this machine, as a show would start)",
+    )
     _music(t)
     t.set_defaults(func=bench_dancer)

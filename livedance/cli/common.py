@@ -10,10 +10,19 @@ from pathlib import Path
 
 
 def add_config_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--config", metavar="FILE",
-                   help="TOML config file (the built-in defaults are configs/default.toml)")
-    p.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append", default=[],
-                   dest="overrides", help="override one config value (repeatable)")
+    p.add_argument(
+        "--config",
+        metavar="FILE",
+        help="TOML config file (the built-in defaults are configs/default.toml)",
+    )
+    p.add_argument(
+        "--set",
+        metavar="SECTION.KEY=VALUE",
+        action="append",
+        default=[],
+        dest="overrides",
+        help="override one config value (repeatable)",
+    )
 
 
 def add_look_args(p: argparse.ArgumentParser) -> None:
@@ -34,8 +43,7 @@ def load_cli_config(args: argparse.Namespace, flag_overrides: Sequence[str] = ()
     try:  # the geometry too, not only the types: a bad keystone must fail here, not later
         check_corners(cfg.render.keystone)
     except ValueError as exc:
-        raise ConfigError(f"{args.config or 'command line'}: [render] keystone: {exc}") \
-            from None
+        raise ConfigError(f"{args.config or 'command line'}: [render] keystone: {exc}") from None
     return cfg
 
 
@@ -54,5 +62,3 @@ def default_data_dir() -> Path | None:
         if (d / "music").is_dir() and (d / "motion").is_dir():
             return d
     return None
-
-

@@ -36,8 +36,7 @@ def cmd_devices(args: argparse.Namespace) -> int:
     print("audio inputs:" if devices else "audio inputs: none found")
     for d in devices:
         mark = " (default)" if d.default else ""
-        print(f"  [{d.index}] {d.name}{mark}: {d.hostapi}, {d.channels} ch, "
-              f"{d.default_rate:g} Hz")
+        print(f"  [{d.index}] {d.name}{mark}: {d.hostapi}, {d.channels} ch, {d.default_rate:g} Hz")
     note = f" ({midi_note})" if midi_note else ""
     print("MIDI inputs:" if midi else f"MIDI inputs: none found{note}")
     for i, name in enumerate(midi):
@@ -62,8 +61,11 @@ def cmd_midi(args: argparse.Namespace) -> int:
     src = Path(args.mapping) if args.mapping else mapping_path(cfg.midi.mapping)
     mapping = load_mapping(src) if src.is_file() else load_mapping(DEFAULT_MAPPING)
     # The built-in mapping is package data: learned bindings go to the user's file.
-    dest = Path(args.mapping) if args.mapping else (
-        src if src != DEFAULT_MAPPING else user_mapping_path())
+    dest = (
+        Path(args.mapping)
+        if args.mapping
+        else (src if src != DEFAULT_MAPPING else user_mapping_path())
+    )
     mapping, what = learn(port, args.target, mapping, api=cfg.midi.api, timeout=args.timeout)
     save_mapping(mapping, dest)
     print(f"bound {what}; saved to {dest}")
@@ -76,12 +78,18 @@ def cmd_features(args: argparse.Namespace) -> int:
     from livedance.features.extractor import extract_features
 
     cfg = load_cli_config(args, rate_override(args))
-    feats = extract_features(args.file, cfg.audio.sample_rate, cfg.features.fps,
-                             tempo_min=cfg.features.tempo_min_bpm,
-                             tempo_max=cfg.features.tempo_max_bpm)
+    feats = extract_features(
+        args.file,
+        cfg.audio.sample_rate,
+        cfg.features.fps,
+        tempo_min=cfg.features.tempo_min_bpm,
+        tempo_max=cfg.features.tempo_max_bpm,
+    )
     np.save(args.out, feats)
-    print(f"{args.file} -> {args.out}: {feats.shape[0]} frames x {feats.shape[1]} features "
-          f"at {cfg.features.fps} fps")
+    print(
+        f"{args.file} -> {args.out}: {feats.shape[0]} frames x {feats.shape[1]} features "
+        f"at {cfg.features.fps} fps"
+    )
     return EXIT_OK
 
 
@@ -89,8 +97,13 @@ def cmd_beats(args: argparse.Namespace) -> int:
     from livedance.features.extractor import track_file
 
     cfg = load_cli_config(args, rate_override(args))
-    rep = track_file(args.file, cfg.audio.sample_rate, cfg.features.fps,
-                     cfg.features.tempo_min_bpm, cfg.features.tempo_max_bpm)
+    rep = track_file(
+        args.file,
+        cfg.audio.sample_rate,
+        cfg.features.fps,
+        cfg.features.tempo_min_bpm,
+        cfg.features.tempo_max_bpm,
+    )
     beats, onsets = [round(b, 4) for b in rep.beats], [round(o, 4) for o in rep.onsets]
     out = {"tempo_bpm": round(rep.tempo_bpm, 2), "beats": beats, "onsets": onsets}
     if args.out:
@@ -109,38 +122,53 @@ def register(sub) -> None:  # noqa: ANN001 - argparse's subparsers action
     add_config_args(p)
     p.set_defaults(func=cmd_devices)
 
-    p = sub.add_parser("midi", help="MIDI: learn a binding",
-                       description="midi learn TARGET: pick a parameter (energy, "
-                                   "latency_offset_ms, stride, orbit, dimmer, trail_length, "
-                                   "keystone_x, keystone_y) or an action (reseed, "
-                                   "freeze_toggle, next_seed, ...), move a control: it is "
-                                   "bound and saved.")
+    p = sub.add_parser(
+        "midi",
+        help="MIDI: learn a binding",
+        description="midi learn TARGET: pick a parameter (energy, "
+        "latency_offset_ms, stride, orbit, dimmer, trail_length, "
+        "keystone_x, keystone_y) or an action (reseed, "
+        "freeze_toggle, next_seed, ...), move a control: it is "
+        "bound and saved.",
+    )
     p.add_argument("mode", choices=("learn",))
     p.add_argument("target", metavar="PARAM|ACTION")
-    p.add_argument("--port", metavar="NAME", help="MIDI input (name substring); default "
-                   "[midi] input")
-    p.add_argument("--mapping", metavar="FILE", help="mapping file to update (default: the "
-                   "one in use; the built-in one is copied to ~/.config/livedance/midi.toml)")
+    p.add_argument(
+        "--port", metavar="NAME", help="MIDI input (name substring); default [midi] input"
+    )
+    p.add_argument(
+        "--mapping",
+        metavar="FILE",
+        help="mapping file to update (default: the "
+        "one in use; the built-in one is copied to ~/.config/livedance/midi.toml)",
+    )
     p.add_argument("--timeout", type=float, default=30.0, metavar="S")
     add_config_args(p)
     p.set_defaults(func=cmd_midi)
 
-    p = sub.add_parser("features", help="compute the 35-dim music features of a file",
-                       description="Runs the streaming feature extractor over a file "
-                                   "(exactly the live computation) and saves (T, 35) "
-                                   "float32 frames at the feature rate as .npy.")
+    p = sub.add_parser(
+        "features",
+        help="compute the 35-dim music features of a file",
+        description="Runs the streaming feature extractor over a file "
+        "(exactly the live computation) and saves (T, 35) "
+        "float32 frames at the feature rate as .npy.",
+    )
     p.add_argument("file", metavar="FILE", help="audio file (wav, flac, ogg, mp3)")
     p.add_argument("--out", required=True, metavar="F.npy")
     p.add_argument("--sample-rate", type=int, help="engine sample rate (default from config)")
     add_config_args(p)
     p.set_defaults(func=cmd_features)
 
-    p = sub.add_parser("beats", help="track beats and tempo in a file as if live",
-                       description="Runs the causal beat tracker over a file frame by frame "
-                                   "and reports tempo, beat and onset times (seconds).")
+    p = sub.add_parser(
+        "beats",
+        help="track beats and tempo in a file as if live",
+        description="Runs the causal beat tracker over a file frame by frame "
+        "and reports tempo, beat and onset times (seconds).",
+    )
     p.add_argument("file", metavar="FILE")
-    p.add_argument("--json", action="store_true",
-                   help='print {"tempo_bpm": .., "beats": [..], "onsets": [..]}')
+    p.add_argument(
+        "--json", action="store_true", help='print {"tempo_bpm": .., "beats": [..], "onsets": [..]}'
+    )
     p.add_argument("--out", metavar="FILE.json", help="also write the JSON to a file")
     p.add_argument("--sample-rate", type=int, help="engine sample rate (default from config)")
     add_config_args(p)

@@ -21,17 +21,30 @@ def cmd_train(args: argparse.Namespace) -> int:
     if not args.config and not args.init and not args.resume:
         raise UsageError("train: give --config (a new model) or --init (fine-tune one)")
     cfg = load_model_config(args.config) if args.config else None
-    opts = TrainOptions(steps=args.steps, batch_size=args.batch_size, lr=args.lr,
-                        seed=args.seed, device=args.device, val_every=args.val_every,
-                        ckpt_every=args.val_every, resume=args.resume,
-                        max_minutes=args.max_minutes, noise=args.noise,
-                        rollout=args.rollout, rollout_stride=args.rollout_stride,
-                        velocity_weight=args.velocity_weight, speed_weight=args.speed_weight,
-                        snapshot_every=args.snapshot_every, init=args.init or "")
+    opts = TrainOptions(
+        steps=args.steps,
+        batch_size=args.batch_size,
+        lr=args.lr,
+        seed=args.seed,
+        device=args.device,
+        val_every=args.val_every,
+        ckpt_every=args.val_every,
+        resume=args.resume,
+        max_minutes=args.max_minutes,
+        noise=args.noise,
+        rollout=args.rollout,
+        rollout_stride=args.rollout_stride,
+        velocity_weight=args.velocity_weight,
+        speed_weight=args.speed_weight,
+        snapshot_every=args.snapshot_every,
+        init=args.init or "",
+    )
     res = train(args.data, cfg, args.out, opts, quiet=args.quiet)
-    print(f"trained {res['steps']} steps on {res['train_pairs']} pairs "
-          f"({res['val_pairs']} validation); best validation loss {res['best_val']:.4f}; "
-          f"run in {args.out}")
+    print(
+        f"trained {res['steps']} steps on {res['train_pairs']} pairs "
+        f"({res['val_pairs']} validation); best validation loss {res['best_val']:.4f}; "
+        f"run in {args.out}"
+    )
     return EXIT_OK
 
 
@@ -39,8 +52,9 @@ def cmd_pairs(args: argparse.Namespace) -> int:
     from livedance.motion.files import load_motion
     from livedance.train.pairing import build_pairs, demo_tracks, file_track
 
-    motion_files = sorted(p for p in Path(args.motion).iterdir()
-                          if p.suffix.lower() in (".bvh", ".npz", ".pkl"))
+    motion_files = sorted(
+        p for p in Path(args.motion).iterdir() if p.suffix.lower() in (".bvh", ".npz", ".pkl")
+    )
     skip = set(args.exclude or [])
     motions = {p.stem: load_motion(p, fps=60) for p in motion_files if p.stem not in skip}
     if not motions:
@@ -50,12 +64,21 @@ def cmd_pairs(args: argparse.Namespace) -> int:
     val_music = demo_tracks(list(range(1000, 1000 + args.demo_val)), args.demo_seconds)
     train_music += [file_track(Path(f)) for f in args.music or []]
     val_music += [file_track(Path(f)) for f in args.val_music or []]
-    res = build_pairs(motions, train_music, val_music, val_motions, Path(args.out),
-                      per_motion=args.per_motion, mirror=not args.no_mirror,
-                      calm=args.calm)
-    print(f"{res['pairs']} pairs ({res['val_pairs']} validation) in {args.out}; BeatAlign "
-          f"warped {res['warped_beat_align']:.3f} vs random pairing "
-          f"{res['random_beat_align']:.3f}")
+    res = build_pairs(
+        motions,
+        train_music,
+        val_music,
+        val_motions,
+        Path(args.out),
+        per_motion=args.per_motion,
+        mirror=not args.no_mirror,
+        calm=args.calm,
+    )
+    print(
+        f"{res['pairs']} pairs ({res['val_pairs']} validation) in {args.out}; BeatAlign "
+        f"warped {res['warped_beat_align']:.3f} vs random pairing "
+        f"{res['random_beat_align']:.3f}"
+    )
     return EXIT_OK
 
 
@@ -64,13 +87,19 @@ def cmd_export(args: argparse.Namespace) -> int:
     from livedance.train.loop import load_checkpoint, model_from_checkpoint
 
     run = Path(args.run)
-    src = run / "best.pt" if run.is_dir() and (run / "best.pt").exists() and not args.last \
-        else run
+    src = run / "best.pt" if run.is_dir() and (run / "best.pt").exists() and not args.last else run
     ck = load_checkpoint(src)
     model = model_from_checkpoint(ck)
-    paths = export_onnx(model, ck["norm"], args.out, int8=args.int8,
-                        extra={"steps": int(ck.get("step", 0)),
-                               "val_loss": float(ck.get("best_val", float("nan")))})
+    paths = export_onnx(
+        model,
+        ck["norm"],
+        args.out,
+        int8=args.int8,
+        extra={
+            "steps": int(ck.get("step", 0)),
+            "val_loss": float(ck.get("best_val", float("nan"))),
+        },
+    )
     for p in paths:
         print(f"wrote {p} ({p.stat().st_size / 2**20:.1f} MB)")
     return EXIT_OK
@@ -88,56 +117,99 @@ def cmd_eval(args: argparse.Namespace) -> int:
         print(f"  {k:8s} {res[k]:.3f}")
     if "BeatAlign" in res:
         b = res["BeatAlign"]
-        print(f"  BeatAlign motion->music {b['motion_to_music']:.3f}, "
-              f"music->motion {b['music_to_motion']:.3f}")
+        print(
+            f"  BeatAlign motion->music {b['motion_to_music']:.3f}, "
+            f"music->motion {b['music_to_motion']:.3f}"
+        )
     return EXIT_OK
 
 
 def register(sub) -> None:  # noqa: ANN001 - argparse's subparsers action
-    p = sub.add_parser("train", help="train a FACT model on paired dance and music",
-                       description="Trains FACT on an AIST++ folder (motions/*.pkl, wav/, "
-                                   "splits/) or a folder of NAME.npz motion with NAME.wav "
-                                   "(.flac/.ogg/.mp3) music. Multi-GPU: torchrun "
-                                   "--nproc_per_node N -m livedance train ...")
+    p = sub.add_parser(
+        "train",
+        help="train a FACT model on paired dance and music",
+        description="Trains FACT on an AIST++ folder (motions/*.pkl, wav/, "
+        "splits/) or a folder of NAME.npz motion with NAME.wav "
+        "(.flac/.ogg/.mp3) music. Multi-GPU: torchrun "
+        "--nproc_per_node N -m livedance train ...",
+    )
     p.add_argument("--data", required=True, metavar="DIR")
-    p.add_argument("--config", metavar="PRESET|FILE",
-                   help="model preset name (live, paper, tiny) or configs/model/X.toml")
-    p.add_argument("--init", metavar="MODEL",
-                   help="fine-tune: start from this fp32 .onnx model (its architecture and "
-                        "normalisation) or a run's .pt checkpoint, instead of --config")
+    p.add_argument(
+        "--config",
+        metavar="PRESET|FILE",
+        help="model preset name (live, paper, tiny) or configs/model/X.toml",
+    )
+    p.add_argument(
+        "--init",
+        metavar="MODEL",
+        help="fine-tune: start from this fp32 .onnx model (its architecture and "
+        "normalisation) or a run's .pt checkpoint, instead of --config",
+    )
     p.add_argument("--out", required=True, metavar="RUN", help="run folder")
     p.add_argument("--steps", type=int, default=20000)
     p.add_argument("--batch-size", type=int, default=32)
     p.add_argument("--lr", type=float, default=3e-4)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
-    p.add_argument("--val-every", type=int, default=500,
-                   help="validate and checkpoint every N steps")
-    p.add_argument("--max-minutes", type=float, default=0.0,
-                   help="stop with a checkpoint after this long (0 = no limit)")
+    p.add_argument(
+        "--val-every", type=int, default=500, help="validate and checkpoint every N steps"
+    )
+    p.add_argument(
+        "--max-minutes",
+        type=float,
+        default=0.0,
+        help="stop with a checkpoint after this long (0 = no limit)",
+    )
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
-    p.add_argument("--noise", type=float, default=0.1,
-                   help="input-window noise (normalised std, drawn per clip from U(0, N))")
-    p.add_argument("--rollout", type=int, default=2,
-                   help="up to N self-fed model steps before each trained one (0: off)")
-    p.add_argument("--rollout-stride", type=int, default=0,
-                   help="frames kept per self-fed step (0: all n_pred)")
-    p.add_argument("--velocity-weight", type=float, default=1.0,
-                   help="weight of the frame-difference (speed) term of the loss")
-    p.add_argument("--speed-weight", type=float, default=0.0,
-                   help="weight of the phase-free speed term: how much each dimension "
-                        "moves over the predicted window, whenever it moves (0: off)")
-    p.add_argument("--snapshot-every", type=int, default=0,
-                   help="also keep the weights of every Nth step in RUN/snapshots/")
+    p.add_argument(
+        "--noise",
+        type=float,
+        default=0.1,
+        help="input-window noise (normalised std, drawn per clip from U(0, N))",
+    )
+    p.add_argument(
+        "--rollout",
+        type=int,
+        default=2,
+        help="up to N self-fed model steps before each trained one (0: off)",
+    )
+    p.add_argument(
+        "--rollout-stride",
+        type=int,
+        default=0,
+        help="frames kept per self-fed step (0: all n_pred)",
+    )
+    p.add_argument(
+        "--velocity-weight",
+        type=float,
+        default=1.0,
+        help="weight of the frame-difference (speed) term of the loss",
+    )
+    p.add_argument(
+        "--speed-weight",
+        type=float,
+        default=0.0,
+        help="weight of the phase-free speed term: how much each dimension "
+        "moves over the predicted window, whenever it moves (0: off)",
+    )
+    p.add_argument(
+        "--snapshot-every",
+        type=int,
+        default=0,
+        help="also keep the weights of every Nth step in RUN/snapshots/",
+    )
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_train)
 
-    p = sub.add_parser("pairs", help="make paired training data by warping dance to music",
-                       description="Time-warps each motion clip so its kinematic beats land "
-                                   "on music beats (rate 0.8-1.25x), pairs it with demo and "
-                                   "given music, mirrors it, and writes a folder for "
-                                   "`livedance train`. Validation motions get validation "
-                                   "music only (whole clips and tracks held out).")
+    p = sub.add_parser(
+        "pairs",
+        help="make paired training data by warping dance to music",
+        description="Time-warps each motion clip so its kinematic beats land "
+        "on music beats (rate 0.8-1.25x), pairs it with demo and "
+        "given music, mirrors it, and writes a folder for "
+        "`livedance train`. Validation motions get validation "
+        "music only (whole clips and tracks held out).",
+    )
     p.add_argument("--motion", required=True, metavar="DIR", help="BVH/npz/pkl motion clips")
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--music", nargs="*", metavar="FILE", help="training music files")
@@ -149,27 +221,42 @@ def register(sub) -> None:  # noqa: ANN001 - argparse's subparsers action
     p.add_argument("--demo-seconds", type=float, default=40.0)
     p.add_argument("--per-motion", type=int, default=8, help="music pairings per clip")
     p.add_argument("--no-mirror", action="store_true")
-    p.add_argument("--calm", type=float, default=0.35, metavar="A",
-                   help="follow the music's energy: upper-body movement left where the music "
-                        "is quietest (0-1; 1 = off)")
+    p.add_argument(
+        "--calm",
+        type=float,
+        default=0.35,
+        metavar="A",
+        help="follow the music's energy: upper-body movement left where the music "
+        "is quietest (0-1; 1 = off)",
+    )
     p.set_defaults(func=cmd_pairs)
 
     p = sub.add_parser("export", help="export a trained run to ONNX for the live engine")
     p.add_argument("run", metavar="RUN", help="run folder (uses best.pt) or a .pt checkpoint")
     p.add_argument("--out", required=True, metavar="MODEL.onnx")
-    p.add_argument("--int8", action="store_true",
-                   help="also write MODEL.int8.onnx (dynamic int8 quantisation)")
-    p.add_argument("--last", action="store_true",
-                   help="export checkpoint.pt (the last step) instead of best.pt")
+    p.add_argument(
+        "--int8", action="store_true", help="also write MODEL.int8.onnx (dynamic int8 quantisation)"
+    )
+    p.add_argument(
+        "--last",
+        action="store_true",
+        help="export checkpoint.pt (the last step) instead of best.pt",
+    )
     p.set_defaults(func=cmd_export)
 
-    p = sub.add_parser("eval", help="the paper's dance metrics over folders of motion",
-                       description="FID_k, FID_g, Dist_k, Dist_g and BeatAlign (both "
-                                   "directions), with the reference code's defects fixed "
-                                   "(see livedance/eval/metrics.py).")
+    p = sub.add_parser(
+        "eval",
+        help="the paper's dance metrics over folders of motion",
+        description="FID_k, FID_g, Dist_k, Dist_g and BeatAlign (both "
+        "directions), with the reference code's defects fixed "
+        "(see livedance/eval/metrics.py).",
+    )
     p.add_argument("--generated", required=True, metavar="DIR")
     p.add_argument("--real", required=True, metavar="DIR")
-    p.add_argument("--music", metavar="DIR", help="music (or NAME.beats.json) named like "
-                   "the generated files, for BeatAlign")
+    p.add_argument(
+        "--music",
+        metavar="DIR",
+        help="music (or NAME.beats.json) named like the generated files, for BeatAlign",
+    )
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_eval)

@@ -38,8 +38,9 @@ def cmd_convert(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(f"{src} -> {dst}: {len(motion)} frames at {motion.fps:g} fps")
             if motion.inferred:
-                print(f"  inferred from their parents (no source joint): "
-                      f"{', '.join(motion.inferred)}")
+                print(
+                    f"  inferred from their parents (no source joint): {', '.join(motion.inferred)}"
+                )
     return EXIT_OK
 
 
@@ -71,25 +72,44 @@ def cmd_export_motion(args: argparse.Namespace) -> int:
 
 
 def register(sub) -> None:  # noqa: ANN001 - argparse's subparsers action
-    p = sub.add_parser("convert", help="convert motion between AIST++ pkl, npz and BVH",
-                       description="Convert motion files. BVH input is retargeted onto the "
-                                   "SMPL skeleton (CMU and SMPL skeletons are recognised; "
-                                   "others need --map).")
+    p = sub.add_parser(
+        "convert",
+        help="convert motion between AIST++ pkl, npz and BVH",
+        description="Convert motion files. BVH input is retargeted onto the "
+        "SMPL skeleton (CMU and SMPL skeletons are recognised; "
+        "others need --map).",
+    )
     p.add_argument("inputs", nargs="+", metavar="IN", help="input .pkl, .npz or .bvh file(s)")
-    p.add_argument("--out", required=True, metavar="OUT",
-                   help="output .npz/.bvh/.pkl file, or a folder when converting several")
-    p.add_argument("--format", choices=("npz", "bvh", "pkl"), default="npz",
-                   help="output type when --out is a folder (default npz)")
+    p.add_argument(
+        "--out",
+        required=True,
+        metavar="OUT",
+        help="output .npz/.bvh/.pkl file, or a folder when converting several",
+    )
+    p.add_argument(
+        "--format",
+        choices=("npz", "bvh", "pkl"),
+        default="npz",
+        help="output type when --out is a folder (default npz)",
+    )
     p.add_argument("--fps", type=float, default=60.0, help="output frame rate (default 60)")
-    p.add_argument("--map", metavar="NAME|FILE",
-                   help="BVH joint map: 'cmu', 'smpl' or a JSON/TOML file of "
-                        "smpl_joint = source_joint")
-    p.add_argument("--unit", choices=("cm", "m", "mm"), default="cm",
-                   help="length unit of written BVH (default cm: Maya/MotionBuilder; "
-                        "import in Blender with scale 0.01)")
-    p.add_argument("--no-ik", action="store_true",
-                   help="retarget by rotations only, without solving limbs to the source's "
-                        "wrists and ankles")
+    p.add_argument(
+        "--map",
+        metavar="NAME|FILE",
+        help="BVH joint map: 'cmu', 'smpl' or a JSON/TOML file of smpl_joint = source_joint",
+    )
+    p.add_argument(
+        "--unit",
+        choices=("cm", "m", "mm"),
+        default="cm",
+        help="length unit of written BVH (default cm: Maya/MotionBuilder; "
+        "import in Blender with scale 0.01)",
+    )
+    p.add_argument(
+        "--no-ik",
+        action="store_true",
+        help="retarget by rotations only, without solving limbs to the source's wrists and ankles",
+    )
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_convert)
 
@@ -99,17 +119,26 @@ def register(sub) -> None:  # noqa: ANN001 - argparse's subparsers action
     p.add_argument("--json", action="store_true", help="one JSON object per file")
     p.set_defaults(func=cmd_info)
 
-    p = sub.add_parser("export-motion", help="export a take or motion file to BVH, npz or "
-                                             "CSV",
-                       description="BVH (Blender, MotionBuilder), AIST++-style npz "
-                                   "(smpl_poses, smpl_trans), CSV of joint positions "
-                                   "(TouchDesigner tables).")
-    p.add_argument("source", metavar="DIR|NPZ", help="a recorded take (or --record folder) "
-                   "or a motion file (npz, bvh, pkl)")
+    p = sub.add_parser(
+        "export-motion",
+        help="export a take or motion file to BVH, npz or CSV",
+        description="BVH (Blender, MotionBuilder), AIST++-style npz "
+        "(smpl_poses, smpl_trans), CSV of joint positions "
+        "(TouchDesigner tables).",
+    )
+    p.add_argument(
+        "source",
+        metavar="DIR|NPZ",
+        help="a recorded take (or --record folder) or a motion file (npz, bvh, pkl)",
+    )
     p.add_argument("--out", required=True, metavar="OUT.bvh|OUT.npz|OUT.csv")
-    p.add_argument("--skeleton", default="smpl", choices=("smpl", "mixamo", "vrm"),
-                   help="BVH joint names and hierarchy: SMPL's, Mixamo's (mixamorig:Hips "
-                        "...) or VRM's humanoid bones (Hips, Spine, Chest ...); all three "
-                        "rest in a T-pose, so Blender's BVH import drives such a rig by "
-                        "name")
+    p.add_argument(
+        "--skeleton",
+        default="smpl",
+        choices=("smpl", "mixamo", "vrm"),
+        help="BVH joint names and hierarchy: SMPL's, Mixamo's (mixamorig:Hips "
+        "...) or VRM's humanoid bones (Hips, Spine, Chest ...); all three "
+        "rest in a T-pose, so Blender's BVH import drives such a rig by "
+        "name",
+    )
     p.set_defaults(func=cmd_export_motion)

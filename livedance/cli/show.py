@@ -38,22 +38,29 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.record:
         flags.append(f"record.dir={json.dumps(args.record)}")
     cfg = load_cli_config(args, flags)
-    spec = args.input or ("demo" if cfg.audio.source == "demo" else
-                          f"file:{cfg.audio.file}" if cfg.audio.source == "file"
-                          else cfg.audio.device)
+    spec = args.input or (
+        "demo"
+        if cfg.audio.source == "demo"
+        else f"file:{cfg.audio.file}"
+        if cfg.audio.source == "file"
+        else cfg.audio.device
+    )
     targets = args.osc or cfg.osc.targets
     window = False if (args.no_window or args.headless) else None
-    res = run_show(cfg, spec, args.model, targets, args.duration, quiet=args.quiet,
-                   window=window)
+    res = run_show(cfg, spec, args.model, targets, args.duration, quiet=args.quiet, window=window)
     if res.get("input_ended"):
-        print(f"livedance {args.command}: the input ended: {res['input_ended']}",
-              file=sys.stderr)
-    print(f"stopped after {res['ticks']} ticks; dropped {res['dropped_ticks']}, held "
-          f"{res['held']}, {res['model_steps']} model steps"
-          + (f", {res['window_frames']} window frames" if res["window_frames"] else "")
-          + (" (at the end: render scale {scale:g}, cap {cap_fps:g} FPS, {frame_ms:g} ms a "
-             "frame)".format(
-              **res["window_budget"]) if res.get("window_budget") else ""))
+        print(f"livedance {args.command}: the input ended: {res['input_ended']}", file=sys.stderr)
+    print(
+        f"stopped after {res['ticks']} ticks; dropped {res['dropped_ticks']}, held "
+        f"{res['held']}, {res['model_steps']} model steps"
+        + (f", {res['window_frames']} window frames" if res["window_frames"] else "")
+        + (
+            " (at the end: render scale {scale:g}, cap {cap_fps:g} FPS, {frame_ms:g} ms a "
+            "frame)".format(**res["window_budget"])
+            if res.get("window_budget")
+            else ""
+        )
+    )
     for take in res["takes"]:
         print(f"recorded {take}")
     if res["record_error"]:
@@ -66,10 +73,20 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
     cfg = load_cli_config(args)
     window = False if args.no_window else None
-    res = run_replay(cfg, args.session, args.osc or cfg.osc.targets, loop=args.loop,
-                     t_from=args.t_from, t_to=args.t_to, window=window, quiet=args.quiet)
-    print(f"replayed {res['frames']} of {res['poses']} frames from {res['take']} "
-          f"({res['duration_s']:.1f} s recorded)")
+    res = run_replay(
+        cfg,
+        args.session,
+        args.osc or cfg.osc.targets,
+        loop=args.loop,
+        t_from=args.t_from,
+        t_to=args.t_to,
+        window=window,
+        quiet=args.quiet,
+    )
+    print(
+        f"replayed {res['frames']} of {res['poses']} frames from {res['take']} "
+        f"({res['duration_s']:.1f} s recorded)"
+    )
     return EXIT_OK
 
 
@@ -87,9 +104,11 @@ def cmd_render(args: argparse.Namespace) -> int:
         import shutil
 
         if shutil.which("ffmpeg") is None:  # say so now, not after the dance is generated
-            raise InputError(f"--video {args.video}: writing MP4 needs ffmpeg, which is not "
-                             "installed (Debian: apt install ffmpeg); or give a folder for "
-                             "PNG frames")
+            raise InputError(
+                f"--video {args.video}: writing MP4 needs ffmpeg, which is not "
+                "installed (Debian: apt install ffmpeg); or give a folder for "
+                "PNG frames"
+            )
     conf = load_cli_config(args)
     model = args.model or conf.model.path or default_model_path()
     cfg = FactRuntime(model).config
@@ -107,29 +126,40 @@ def cmd_render(args: argparse.Namespace) -> int:
 
         if args.stride:
             conf.model.stride = args.stride
-        eng, osc = build_engine(conf, f"file:{args.music}", model, [], realtime=False,
-                                seed=seed)
+        eng, osc = build_engine(conf, f"file:{args.music}", model, [], realtime=False, seed=seed)
         osc.close()
         take = play(eng, None if args.duration is None else int(args.duration * cfg.fps))
         if not len(take.positions):
             raise InputError(f"{args.music}: holds no audio to dance to")
         motion = take.motion()
-        how = (f"as played live: stride {take.stride}, beat sync "
-               f"{'on' if conf.engine.beat_sync else 'off'}, stage leash "
-               f"{conf.engine.stage_radius_m:g} m, {take.revivals} re-seeds")
+        how = (
+            f"as played live: stride {take.stride}, beat sync "
+            f"{'on' if conf.engine.beat_sync else 'off'}, stage leash "
+            f"{conf.engine.stage_radius_m:g} m, {take.revivals} re-seeds"
+        )
     if args.out:
         save_motion(motion, args.out)
-        print(f"{args.music} -> {args.out}: {len(motion)} frames ({motion.duration:.1f} s) "
-              f"at {cfg.fps} fps, {how}")
+        print(
+            f"{args.music} -> {args.out}: {len(motion)} frames ({motion.duration:.1f} s) "
+            f"at {cfg.fps} fps, {how}"
+        )
     if args.video:
         from livedance.audio.filesource import read_audio
         from livedance.features.extractor import track_audio
         from livedance.render.offscreen import parse_size, write_video
 
         beats = track_audio(read_audio(args.music, 48000), 48000, cfg.fps).beats
-        print(write_video(motion.joints().astype("float32"), cfg.fps, args.video,
-                          parse_size(args.size), _render_settings(args),
-                          music=args.music, beats=np.asarray(beats)))
+        print(
+            write_video(
+                motion.joints().astype("float32"),
+                cfg.fps,
+                args.video,
+                parse_size(args.size),
+                _render_settings(args),
+                music=args.music,
+                beats=np.asarray(beats),
+            )
+        )
     return EXIT_OK
 
 
@@ -145,14 +175,16 @@ def _render_paper_loop(args: argparse.Namespace, model: str | Path, seed):  # no
     cfg = rt.config
     feats = extract_features(args.music, 48000, cfg.fps)
     if len(feats) < cfg.audio_frames:
-        raise InputError(f"{args.music}: {len(feats) / cfg.fps:.1f} s of music is shorter "
-                         f"than one model window ({cfg.audio_frames / cfg.fps:.1f} s)")
-    frames = len(feats) if args.duration is None else min(len(feats),
-                                                           int(args.duration * cfg.fps))
+        raise InputError(
+            f"{args.music}: {len(feats) / cfg.fps:.1f} s of music is shorter "
+            f"than one model window ({cfg.audio_frames / cfg.fps:.1f} s)"
+        )
+    frames = len(feats) if args.duration is None else min(len(feats), int(args.duration * cfg.fps))
     stride = args.stride or 1
     vec = generate(rt, feats, seed, frames, stride=stride, alignment=args.alignment)
     return SmplMotion.from_vector(vec, fps=cfg.fps), (
-        f"paper loop: stride {stride}, alignment {args.alignment or cfg.alignment}")
+        f"paper loop: stride {stride}, alignment {args.alignment or cfg.alignment}"
+    )
 
 
 def _render_settings(args: argparse.Namespace):
@@ -161,8 +193,9 @@ def _render_settings(args: argparse.Namespace):
 
     r = load_cli_config(args).render
     try:
-        settings = StageSettings.from_config(r, theme=args.theme or r.theme,
-                                             camera=args.camera or r.camera, hud=False)
+        settings = StageSettings.from_config(
+            r, theme=args.theme or r.theme, camera=args.camera or r.camera, hud=False
+        )
         theme(settings.theme)
     except ValueError as exc:
         raise UsageError(f"--theme: {exc}") from None
@@ -178,14 +211,15 @@ def cmd_snapshot(args: argparse.Namespace) -> int:
     joints = load_motion(args.motion).joints().astype("float32")
     n = len(joints)
     if not -n <= args.frame < n:
-        raise InputError(f"{args.motion}: --frame {args.frame} is out of range (the motion "
-                         f"has {n} frames, 0..{n - 1})")
+        raise InputError(
+            f"{args.motion}: --frame {args.frame} is out of range (the motion "
+            f"has {n} frames, 0..{n - 1})"
+        )
     f = args.frame % n
     # Settle the camera on this pose, as the live camera would after a moment.
-    for _, img in render_motion_frames(joints[f:f + 1], 60.0, size, settings):
+    for _, img in render_motion_frames(joints[f : f + 1], 60.0, size, settings):
         save_png(img, args.out)
-    print(f"{args.motion} frame {f} -> {args.out} ({size[0]}x{size[1]}, camera "
-          f"{settings.camera})")
+    print(f"{args.motion} frame {f} -> {args.out} ({size[0]}x{size[1]}, camera {settings.camera})")
     return EXIT_OK
 
 
@@ -197,81 +231,140 @@ def cmd_config(args: argparse.Namespace) -> int:
 
 
 def register(sub) -> None:  # noqa: ANN001 - argparse's subparsers action
-    for name, helptext in (("run", "run the live engine: audio in, poses out over OSC"),
-                           ("demo", "the main job on embedded defaults: demo music, the "
-                                    "shipped model, OSC to 127.0.0.1:9000")):
-        p = sub.add_parser(name, help=helptext,
-                           description=helptext + ". Ctrl-C or SIGTERM stops cleanly.")
-        p.add_argument("--input", metavar="NAME|file:PATH|demo[:GENRE]",
-                       default="demo" if name == "demo" else None,
-                       help="audio device name/index, a file, or the demo generator")
+    for name, helptext in (
+        ("run", "run the live engine: audio in, poses out over OSC"),
+        (
+            "demo",
+            "the main job on embedded defaults: demo music, the "
+            "shipped model, OSC to 127.0.0.1:9000",
+        ),
+    ):
+        p = sub.add_parser(
+            name, help=helptext, description=helptext + ". Ctrl-C or SIGTERM stops cleanly."
+        )
+        p.add_argument(
+            "--input",
+            metavar="NAME|file:PATH|demo[:GENRE]",
+            default="demo" if name == "demo" else None,
+            help="audio device name/index, a file, or the demo generator",
+        )
         p.add_argument("--model", metavar="MODEL.onnx", help="default: the shipped model")
-        p.add_argument("--osc", action="append", metavar="HOST:PORT[/PROFILE]",
-                       help="OSC target (repeatable; profiles core, td, packed, vmc)")
+        p.add_argument(
+            "--osc",
+            action="append",
+            metavar="HOST:PORT[/PROFILE]",
+            help="OSC target (repeatable; profiles core, td, packed, vmc)",
+        )
         p.add_argument("--stride", type=int, help="predicted frames kept per model step")
         p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
-        p.add_argument("--no-window", action="store_true",
-                       help="no projection window (it opens by default where a display "
-                            "exists)")
+        p.add_argument(
+            "--no-window",
+            action="store_true",
+            help="no projection window (it opens by default where a display exists)",
+        )
         p.add_argument("--headless", action="store_true", help="the same as --no-window")
-        p.add_argument("--fullscreen", action="store_true",
-                       help="fullscreen on the chosen monitor ([render] monitor)")
+        p.add_argument(
+            "--fullscreen",
+            action="store_true",
+            help="fullscreen on the chosen monitor ([render] monitor)",
+        )
         p.add_argument("--monitor", metavar="INDEX|NAME", help="monitor for the window")
-        p.add_argument("--dev-shaders", metavar="DIR", help="load shaders from DIR and "
-                       "hot-reload them when they change")
-        p.add_argument("--record", metavar="DIR", help="rehearsal recording: takes go to "
-                       "DIR/take-NNN (audio, features, poses, events, controls, config, "
-                       "model); replay with `livedance replay`")
+        p.add_argument(
+            "--dev-shaders",
+            metavar="DIR",
+            help="load shaders from DIR and hot-reload them when they change",
+        )
+        p.add_argument(
+            "--record",
+            metavar="DIR",
+            help="rehearsal recording: takes go to "
+            "DIR/take-NNN (audio, features, poses, events, controls, config, "
+            "model); replay with `livedance replay`",
+        )
         p.add_argument("-q", "--quiet", action="store_true", help="no status line")
         add_config_args(p)
         p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("replay", help="replay a recorded take over OSC and to the window",
-                       description="Sends the recorded pose stream and events at their "
-                                   "recorded timing, byte for byte the OSC of the live run. "
-                                   "A damaged take replays up to the damage.")
-    p.add_argument("session", metavar="DIR", help="a take folder, or a --record folder (its "
-                   "newest take)")
-    p.add_argument("--osc", action="append", metavar="HOST:PORT[/PROFILE]",
-                   help="OSC target (repeatable); default [osc] targets")
+    p = sub.add_parser(
+        "replay",
+        help="replay a recorded take over OSC and to the window",
+        description="Sends the recorded pose stream and events at their "
+        "recorded timing, byte for byte the OSC of the live run. "
+        "A damaged take replays up to the damage.",
+    )
+    p.add_argument(
+        "session", metavar="DIR", help="a take folder, or a --record folder (its newest take)"
+    )
+    p.add_argument(
+        "--osc",
+        action="append",
+        metavar="HOST:PORT[/PROFILE]",
+        help="OSC target (repeatable); default [osc] targets",
+    )
     p.add_argument("--loop", action="store_true", help="start again at the end")
-    p.add_argument("--from", dest="t_from", type=float, metavar="S",
-                   help="start S seconds into the take")
+    p.add_argument(
+        "--from", dest="t_from", type=float, metavar="S", help="start S seconds into the take"
+    )
     p.add_argument("--to", dest="t_to", type=float, metavar="S", help="stop at S seconds")
     p.add_argument("--no-window", action="store_true", help="OSC only")
     p.add_argument("-q", "--quiet", action="store_true")
     add_config_args(p)
     p.set_defaults(func=cmd_replay)
 
-    p = sub.add_parser("render", help="generate dance for a music file offline",
-                       description="Runs the live engine over the music as fast as possible "
-                                   "(stride, beat sync, crossfades, stage leash: what the "
-                                   "show plays). --paper-loop runs the paper's autoregressive "
-                                   "loop instead (keep the first predicted frame of each step; "
-                                   "--stride K keeps K).")
+    p = sub.add_parser(
+        "render",
+        help="generate dance for a music file offline",
+        description="Runs the live engine over the music as fast as possible "
+        "(stride, beat sync, crossfades, stage leash: what the "
+        "show plays). --paper-loop runs the paper's autoregressive "
+        "loop instead (keep the first predicted frame of each step; "
+        "--stride K keeps K).",
+    )
     p.add_argument("music", metavar="MUSIC_FILE")
     p.add_argument("--out", metavar="OUT.npz|OUT.bvh", help="write the motion")
-    p.add_argument("--video", metavar="OUT.mp4|DIR", help="render the dance: MP4 with the "
-                   "music (needs ffmpeg) or a folder of PNG frames")
+    p.add_argument(
+        "--video",
+        metavar="OUT.mp4|DIR",
+        help="render the dance: MP4 with the music (needs ffmpeg) or a folder of PNG frames",
+    )
     add_look_args(p)
     add_config_args(p)
     p.add_argument("--model", metavar="MODEL.onnx", help="default: the shipped model")
-    p.add_argument("--seed", metavar="NAME", help="named seed motion shipped with livedance "
-                   "(see `livedance info --seeds`), or 'standing'; default cmu05_02")
-    p.add_argument("--seed-motion", metavar="FILE", help="motion file whose last frames "
-                   "seed the generation (overrides --seed)")
+    p.add_argument(
+        "--seed",
+        metavar="NAME",
+        help="named seed motion shipped with livedance "
+        "(see `livedance info --seeds`), or 'standing'; default cmu05_02",
+    )
+    p.add_argument(
+        "--seed-motion",
+        metavar="FILE",
+        help="motion file whose last frames seed the generation (overrides --seed)",
+    )
     p.add_argument("--duration", type=float, metavar="S", help="seconds (default: the music)")
-    p.add_argument("--paper-loop", action="store_true",
-                   help="the paper's stride-1 loop without beat sync or leash (research)")
-    p.add_argument("--alignment", choices=("paper", "causal"),
-                   help="music window alignment of --paper-loop (default: the model's)")
-    p.add_argument("--stride", type=int, default=0,
-                   help="predicted frames kept per step (default: as live; 1 with "
-                        "--paper-loop)")
+    p.add_argument(
+        "--paper-loop",
+        action="store_true",
+        help="the paper's stride-1 loop without beat sync or leash (research)",
+    )
+    p.add_argument(
+        "--alignment",
+        choices=("paper", "causal"),
+        help="music window alignment of --paper-loop (default: the model's)",
+    )
+    p.add_argument(
+        "--stride",
+        type=int,
+        default=0,
+        help="predicted frames kept per step (default: as live; 1 with --paper-loop)",
+    )
     p.set_defaults(func=cmd_render)
 
-    p = sub.add_parser("snapshot", help="render one frame of a motion to a PNG (offscreen)",
-                       description="Offscreen through EGL: no display needed.")
+    p = sub.add_parser(
+        "snapshot",
+        help="render one frame of a motion to a PNG (offscreen)",
+        description="Offscreen through EGL: no display needed.",
+    )
     p.add_argument("motion", metavar="MOTION", help="npz, BVH or AIST++ pkl")
     p.add_argument("--frame", type=int, default=0, help="frame index (negative: from the end)")
     p.add_argument("--out", required=True, metavar="OUT.png")

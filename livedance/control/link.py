@@ -35,15 +35,21 @@ def _link_module():  # noqa: ANN202
     try:
         import link
     except ImportError:
-        raise InputError('[tempo] source = "link" needs LinkPython-extern: '
-                         "pip install 'livedance[link]'") from None
+        raise InputError(
+            "[tempo] source = \"link\" needs LinkPython-extern: pip install 'livedance[link]'"
+        ) from None
     return link
 
 
 class LinkTempo(Closing):
-    def __init__(self, quantum: int = 4, publish: bool = False,
-                 tracked_bpm: Callable[[], float] | None = None,
-                 start_bpm: float = 120.0, say: Callable[[str], None] | None = None) -> None:
+    def __init__(
+        self,
+        quantum: int = 4,
+        publish: bool = False,
+        tracked_bpm: Callable[[], float] | None = None,
+        start_bpm: float = 120.0,
+        say: Callable[[str], None] | None = None,
+    ) -> None:
         self.quantum = int(quantum)
         self.publish = publish
         self.tracked_bpm = tracked_bpm  # the audio tracker's tempo, for `publish`
@@ -59,8 +65,7 @@ class LinkTempo(Closing):
 
     def start(self) -> LinkTempo:
         self._link.enabled = True
-        self._thread = threading.Thread(target=self._poll, name="livedance-link",
-                                        daemon=True)
+        self._thread = threading.Thread(target=self._poll, name="livedance-link", daemon=True)
         self._thread.start()
         return self
 

@@ -12,6 +12,8 @@ from livedance.control.params import ACTIONS, PARAMS
 from livedance.errors import ConfigError
 
 DEFAULT_MAPPING = Path(__file__).parent / "midi_maps" / "default.toml"
+
+
 def user_mapping_path() -> Path:
     return user_config_dir() / "midi.toml"
 
@@ -25,8 +27,17 @@ def mapping_path(configured: str = "") -> Path:
     return user if user.is_file() else DEFAULT_MAPPING
 
 
-CC_PARAMS = ("energy", "groove", "latency_offset_ms", "stride", "orbit", "dimmer", "trail_length",
-             "keystone_x", "keystone_y")
+CC_PARAMS = (
+    "energy",
+    "groove",
+    "latency_offset_ms",
+    "stride",
+    "orbit",
+    "dimmer",
+    "trail_length",
+    "keystone_x",
+    "keystone_y",
+)
 
 
 @dataclass
@@ -90,14 +101,16 @@ def load_mapping(path: str | Path | None = None) -> Mapping:
     text, data = read_toml(path, "MIDI mapping")
     unknown = set(data) - {"cc", "note"}
     if unknown:
-        raise ConfigError(f"{path}: unknown table(s) {', '.join(sorted(unknown))}; expected "
-                          "[[cc]] and [[note]]")
+        raise ConfigError(
+            f"{path}: unknown table(s) {', '.join(sorted(unknown))}; expected [[cc]] and [[note]]"
+        )
     m = Mapping(path=path)
     for table, lines in (("cc", _entry_lines(text, "cc")), ("note", _entry_lines(text, "note"))):
         entries = data.get(table, [])
         if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
-            raise ConfigError(f"{path}: '{table}' must be [[{table}]] tables (got "
-                              f"{str(entries)[:40]})")
+            raise ConfigError(
+                f"{path}: '{table}' must be [[{table}]] tables (got {str(entries)[:40]})"
+            )
         for k, e in enumerate(entries):
             start = lines[k] if k < len(lines) else 1
 
@@ -105,12 +118,17 @@ def load_mapping(path: str | Path | None = None) -> Mapping:
                 line = _key_line(text, _start, key) if key else _start
                 return ConfigError(f"{path}:{line}: [[{_table}]] entry {_k + 1}: {why}")
 
-            allowed = {"cc", "param", "min", "max", "channel"} if table == "cc" else \
-                {"note", "action", "channel"}
+            allowed = (
+                {"cc", "param", "min", "max", "channel"}
+                if table == "cc"
+                else {"note", "action", "channel"}
+            )
             extra = set(e) - allowed
             if extra:
-                raise bad(sorted(extra)[0], f"unknown key {sorted(extra)[0]!r}; keys: "
-                          f"{', '.join(sorted(allowed))}")
+                raise bad(
+                    sorted(extra)[0],
+                    f"unknown key {sorted(extra)[0]!r}; keys: {', '.join(sorted(allowed))}",
+                )
             num = e.get(table)
             if not isinstance(num, int) or isinstance(num, bool) or not 0 <= num <= 127:
                 raise bad(table, f"{table} must be an integer 0-127, got {num!r}")
@@ -120,21 +138,27 @@ def load_mapping(path: str | Path | None = None) -> Mapping:
             if table == "cc":
                 name = e.get("param")
                 if name not in CC_PARAMS:
-                    raise bad("param", f"param {name!r} is not a continuous parameter; "
-                              f"parameters: {', '.join(CC_PARAMS)}")
+                    raise bad(
+                        "param",
+                        f"param {name!r} is not a continuous parameter; "
+                        f"parameters: {', '.join(CC_PARAMS)}",
+                    )
                 p = PARAMS[name]
                 lo, hi = e.get("min", p.lo), e.get("max", p.hi)
                 for key, v in (("min", lo), ("max", hi)):
-                    if isinstance(v, bool) or not isinstance(v, (int, float)) or \
-                            not p.lo <= v <= p.hi:
-                        raise bad(key, f"{key} {v!r} is outside {name}'s range "
-                                  f"{p.lo:g}..{p.hi:g}")
+                    if (
+                        isinstance(v, bool)
+                        or not isinstance(v, (int, float))
+                        or not p.lo <= v <= p.hi
+                    ):
+                        raise bad(key, f"{key} {v!r} is outside {name}'s range {p.lo:g}..{p.hi:g}")
                 m.cc.append(CcBinding(num, name, float(lo), float(hi), ch))
             else:
                 name = e.get("action")
                 if name not in ACTIONS:
-                    raise bad("action", f"action {name!r} is unknown; actions: "
-                              f"{', '.join(ACTIONS)}")
+                    raise bad(
+                        "action", f"action {name!r} is unknown; actions: {', '.join(ACTIONS)}"
+                    )
                 m.note.append(NoteBinding(num, name, ch))
     return m
 
@@ -143,10 +167,15 @@ def save_mapping(m: Mapping, path: str | Path) -> Path:
     path = Path(path)
     out = ["# livedance MIDI mapping (written by `livedance midi learn`)", ""]
     for b in m.cc:
-        out += ["[[cc]]", f"cc = {b.cc}", f'param = "{b.param}"', f"min = {b.lo!r}",
-                f"max = {b.hi!r}"] + ([f"channel = {b.channel}"] if b.channel is not None
-                                      else []) + [""]
+        out += (
+            ["[[cc]]", f"cc = {b.cc}", f'param = "{b.param}"', f"min = {b.lo!r}", f"max = {b.hi!r}"]
+            + ([f"channel = {b.channel}"] if b.channel is not None else [])
+            + [""]
+        )
     for n in m.note:
-        out += ["[[note]]", f"note = {n.note}", f'action = "{n.action}"'] + \
-            ([f"channel = {n.channel}"] if n.channel is not None else []) + [""]
+        out += (
+            ["[[note]]", f"note = {n.note}", f'action = "{n.action}"']
+            + ([f"channel = {n.channel}"] if n.channel is not None else [])
+            + [""]
+        )
     return write_text_atomic(path, "\n".join(out))

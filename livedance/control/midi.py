@@ -29,8 +29,9 @@ def rtmidi_api(api: str = "") -> int:
     try:
         import rtmidi
     except ImportError:
-        raise InputError("MIDI needs the python-rtmidi package (pip install python-rtmidi)"
-                         ) from None
+        raise InputError(
+            "MIDI needs the python-rtmidi package (pip install python-rtmidi)"
+        ) from None
     if not api and sys.platform.startswith("linux") and not os.path.exists("/dev/snd/seq"):
         api = "UNIX_JACK"
     if not api:
@@ -76,8 +77,16 @@ class MidiInput(Closing):
     """Opens the port whose name contains `spec`, maps its messages onto `show`
     (ShowControl) and, with `clock`, feeds MIDI clock into `tempo` (ExternalTempo)."""
 
-    def __init__(self, spec: str, mapping: Mapping, show: Any, tempo: Any = None,
-                 clock: bool = False, api: str = "", poll_s: float = 1.0) -> None:
+    def __init__(
+        self,
+        spec: str,
+        mapping: Mapping,
+        show: Any,
+        tempo: Any = None,
+        clock: bool = False,
+        api: str = "",
+        poll_s: float = 1.0,
+    ) -> None:
         self.spec, self.mapping, self.show, self.tempo = spec, mapping, show, tempo
         self.clock = clock
         self.api = api
@@ -91,8 +100,7 @@ class MidiInput(Closing):
         self.ignored = 0
         self._stop = threading.Event()
         self._open(self.port_name)
-        self._thread = threading.Thread(target=self._supervise, name="livedance-midi",
-                                        daemon=True)
+        self._thread = threading.Thread(target=self._supervise, name="livedance-midi", daemon=True)
 
     def start(self) -> MidiInput:
         self._thread.start()
@@ -181,8 +189,10 @@ class MidiInput(Closing):
             names = list_ports(self.api)
             if not self.lost and self.port_name not in names:
                 self.lost = True
-                log.warning("MIDI input %s lost; the show goes on, reopening when it is "
-                            "back", self.port_name)
+                log.warning(
+                    "MIDI input %s lost; the show goes on, reopening when it is back",
+                    self.port_name,
+                )
                 self._close_port()
             elif self.lost:
                 hits = [n for n in names if self.spec.lower() in n.lower()]
@@ -211,16 +221,19 @@ class MidiInput(Closing):
         self._close_port()
 
 
-def learn(spec: str, target: str, mapping: Mapping, api: str = "",
-          timeout: float = 30.0, out=print) -> tuple[Mapping, str]:  # noqa: ANN001
+def learn(
+    spec: str, target: str, mapping: Mapping, api: str = "", timeout: float = 30.0, out=print
+) -> tuple[Mapping, str]:  # noqa: ANN001
     """Wait for the first CC (target is a parameter) or note-on (an action) on the port
     and bind it; returns the updated mapping and a description."""
     from livedance.control.mapping import CC_PARAMS, CcBinding, NoteBinding
     from livedance.control.params import ACTIONS, PARAMS
 
     if target not in CC_PARAMS and target not in ACTIONS:
-        raise InputError(f"midi learn {target!r}: not a parameter ({', '.join(CC_PARAMS)}) "
-                         f"or an action ({', '.join(ACTIONS)})")
+        raise InputError(
+            f"midi learn {target!r}: not a parameter ({', '.join(CC_PARAMS)}) "
+            f"or an action ({', '.join(ACTIONS)})"
+        )
     import mido
 
     want_cc = target in CC_PARAMS
@@ -233,8 +246,9 @@ def learn(spec: str, target: str, mapping: Mapping, api: str = "",
             msg = mido.Message.from_bytes(ev[0])
         except ValueError:
             return
-        if (want_cc and msg.type == "control_change") or \
-                (not want_cc and msg.type == "note_on" and msg.velocity > 0):
+        if (want_cc and msg.type == "control_change") or (
+            not want_cc and msg.type == "note_on" and msg.velocity > 0
+        ):
             got.append(msg)
             event.set()
 
@@ -242,8 +256,10 @@ def learn(spec: str, target: str, mapping: Mapping, api: str = "",
     port.open_port(list(port.get_ports()).index(name))
     port.set_callback(on)
     try:
-        out(f"listening on {name}: move the control for {target} "
-            f"({'a knob or fader' if want_cc else 'a pad or key'}) ...")
+        out(
+            f"listening on {name}: move the control for {target} "
+            f"({'a knob or fader' if want_cc else 'a pad or key'}) ..."
+        )
         if not event.wait(timeout):
             raise InputError(f"midi learn: nothing received from {name} in {timeout:g} s")
     finally:

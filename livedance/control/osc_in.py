@@ -52,19 +52,26 @@ def check_bind_host(host: str) -> str:
     if host.startswith("[") and host.endswith("]"):
         host = host[1:-1]
     if not host:
-        raise ConfigError("[osc] control_host: empty; give 127.0.0.1 (this machine only) or, "
-                          "as an explicit choice, 0.0.0.0 (every interface) or one address")
+        raise ConfigError(
+            "[osc] control_host: empty; give 127.0.0.1 (this machine only) or, "
+            "as an explicit choice, 0.0.0.0 (every interface) or one address"
+        )
     if host == "localhost":
         return "127.0.0.1"
     try:
         ip = ipaddress.ip_address(host)
     except ValueError:
-        raise ConfigError(f"[osc] control_host: {host!r} is not an IP address (e.g. "
-                          "127.0.0.1, 0.0.0.0, ::1)") from None
+        raise ConfigError(
+            f"[osc] control_host: {host!r} is not an IP address (e.g. 127.0.0.1, 0.0.0.0, ::1)"
+        ) from None
     if not ip.is_loopback:
         where = "every interface" if ip.is_unspecified else f"the interface with {host}"
-        log.warning("OSC control listens on %s (%s): anyone who can reach this machine can "
-                    "steer the show; use [osc] control_allow to limit senders", host, where)
+        log.warning(
+            "OSC control listens on %s (%s): anyone who can reach this machine can "
+            "steer the show; use [osc] control_allow to limit senders",
+            host,
+            where,
+        )
     return host
 
 
@@ -79,9 +86,16 @@ class ControlServer(Closing):
     RATE = 200.0  # messages per second a sender may send, on average
     BURST = 400.0
 
-    def __init__(self, controls: Any, port: int, host: str = "127.0.0.1",
-                 allow: list[str] | None = None, seeds: list[str] | None = None,
-                 max_stride: int = 20, show: ShowControl | None = None) -> None:
+    def __init__(
+        self,
+        controls: Any,
+        port: int,
+        host: str = "127.0.0.1",
+        allow: list[str] | None = None,
+        seeds: list[str] | None = None,
+        max_stride: int = 20,
+        show: ShowControl | None = None,
+    ) -> None:
         self.controls = controls
         self.show = show or ShowControl(controls, None, seeds, max_stride)
         self.allow = set(allow or [])
@@ -100,14 +114,18 @@ class ControlServer(Closing):
         except OSError as exc:
             self.sock.close()
             if exc.errno == errno.EADDRINUSE:
-                raise LivedanceError(f"OSC control port {host}:{port} is already in use; "
-                                     "choose another with --set osc.control_port=N") from None
-            raise LivedanceError(f"cannot listen for OSC control on {host}:{port}: "
-                                 f"{exc.strerror or exc}") from None
+                raise LivedanceError(
+                    f"OSC control port {host}:{port} is already in use; "
+                    "choose another with --set osc.control_port=N"
+                ) from None
+            raise LivedanceError(
+                f"cannot listen for OSC control on {host}:{port}: {exc.strerror or exc}"
+            ) from None
         self.sock.settimeout(0.2)
         self.port = self.sock.getsockname()[1]
-        self.thread = threading.Thread(target=self._serve, daemon=True,
-                                       name="livedance-osc-control")
+        self.thread = threading.Thread(
+            target=self._serve, daemon=True, name="livedance-osc-control"
+        )
 
     def start(self) -> ControlServer:
         self.thread.start()
@@ -174,29 +192,35 @@ class ControlServer(Closing):
         now = time.monotonic()
         if now - self._last_log >= 1.0:
             self._last_log = now
-            log.warning("OSC control: dropped a datagram from %s (%s); %d dropped so far",
-                        client[0], why, self.rejected, exc_info=exc_info)
+            log.warning(
+                "OSC control: dropped a datagram from %s (%s); %d dropped so far",
+                client[0],
+                why,
+                self.rejected,
+                exc_info=exc_info,
+            )
 
     def _reject(self, addr: str, why: str) -> None:
         self.ignored += 1
         now = time.monotonic()
         if now - self._last_log >= 1.0:  # a flood of bad controls must not flood the log
             self._last_log = now
-            log.warning("ignored OSC control %s: %s (%d ignored so far)", addr[:80], why,
-                        self.ignored)
+            log.warning(
+                "ignored OSC control %s: %s (%d ignored so far)", addr[:80], why, self.ignored
+            )
 
     def _handle(self, client: tuple, addr: str, *args: Any) -> None:
         name = addr.rsplit("/", 1)[-1]
         try:
             if name == "keystone":
-                if len(args) != 8 or not all(isinstance(a, (int, float)) and
-                                             not isinstance(a, bool) for a in args):
+                if len(args) != 8 or not all(
+                    isinstance(a, (int, float)) and not isinstance(a, bool) for a in args
+                ):
                     raise ValueError(f"keystone: expected 8 numbers, got {args!r}")
                 self.show.set_keystone(args)
             elif name in ACTIONS or name == "reseed":
                 if len(args) > 1 or (args and args[0] not in (0, 1)):
-                    raise ValueError(f"{name}: an action takes no argument (or 1), got "
-                                     f"{args!r}")
+                    raise ValueError(f"{name}: an action takes no argument (or 1), got {args!r}")
                 if not args or args[0] == 1:
                     self.show.action(name)
             elif name in PARAMS:

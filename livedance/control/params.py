@@ -31,32 +31,48 @@ class Param:
     doc: str = ""
 
 
-PARAMS: dict[str, Param] = {p.name: p for p in (
-    Param("energy", "float", 0.0, 2.0, "motion energy (rotation scale from rest)"),
-    Param("groove", "float", 0.0, 0.8, "beat accent depth (0 = the model's own timing)"),
-    Param("latency_offset_ms", "float", -1000.0, 1000.0, "signed user latency offset"),
-    Param("stride", "int", 0, 20, "predicted frames kept per model step (0 = self-tuning)"),
-    Param("freeze", "bool", doc="hold the current pose"),
-    Param("seed", "choice", doc="named seed motion (switching reseeds)"),
-    Param("style", "choice", doc="dance style of a styled model (switching crossfades)"),
-    Param("camera", "choice", doc="camera preset"),
-    Param("orbit", "float", -math.pi, math.pi, "extra camera azimuth (radians)"),
-    Param("theme", "choice", doc="colour theme"),
-    Param("dimmer", "float", 0.0, 1.0, "master dimmer"),
-    Param("blackout", "bool", doc="black output"),
-    Param("hud", "bool", doc="heads-up display"),
-    Param("trail_length", "int", 0, 600, "motion trail length in frames (0 = off)"),
-    Param("beat_accents", "bool", doc="flash and ring on beats"),
-    Param("keystone_x", "float", -1.0, 2.0, "x of the selected keystone corner"),
-    Param("smoothing", "bool", doc="One Euro pose smoothing on/off"),
-    Param("smoothing_min_cutoff", "float", 0.01, 60.0, "One Euro cutoff on slow motion (Hz)"),
-    Param("smoothing_beta", "float", 0.0, 100.0, "One Euro speed coefficient"),
-    Param("keystone_y", "float", -1.0, 2.0, "y of the selected keystone corner"),
-)}
-ACTIONS = ("reseed", "freeze_toggle", "next_seed", "prev_seed", "next_style", "prev_style",
-           "blackout_toggle",
-           "record_toggle", "record_start", "record_stop", "tap_tempo", "tempo_auto",
-           "next_camera", "next_theme", "keystone_corner")
+PARAMS: dict[str, Param] = {
+    p.name: p
+    for p in (
+        Param("energy", "float", 0.0, 2.0, "motion energy (rotation scale from rest)"),
+        Param("groove", "float", 0.0, 0.8, "beat accent depth (0 = the model's own timing)"),
+        Param("latency_offset_ms", "float", -1000.0, 1000.0, "signed user latency offset"),
+        Param("stride", "int", 0, 20, "predicted frames kept per model step (0 = self-tuning)"),
+        Param("freeze", "bool", doc="hold the current pose"),
+        Param("seed", "choice", doc="named seed motion (switching reseeds)"),
+        Param("style", "choice", doc="dance style of a styled model (switching crossfades)"),
+        Param("camera", "choice", doc="camera preset"),
+        Param("orbit", "float", -math.pi, math.pi, "extra camera azimuth (radians)"),
+        Param("theme", "choice", doc="colour theme"),
+        Param("dimmer", "float", 0.0, 1.0, "master dimmer"),
+        Param("blackout", "bool", doc="black output"),
+        Param("hud", "bool", doc="heads-up display"),
+        Param("trail_length", "int", 0, 600, "motion trail length in frames (0 = off)"),
+        Param("beat_accents", "bool", doc="flash and ring on beats"),
+        Param("keystone_x", "float", -1.0, 2.0, "x of the selected keystone corner"),
+        Param("smoothing", "bool", doc="One Euro pose smoothing on/off"),
+        Param("smoothing_min_cutoff", "float", 0.01, 60.0, "One Euro cutoff on slow motion (Hz)"),
+        Param("smoothing_beta", "float", 0.0, 100.0, "One Euro speed coefficient"),
+        Param("keystone_y", "float", -1.0, 2.0, "y of the selected keystone corner"),
+    )
+}
+ACTIONS = (
+    "reseed",
+    "freeze_toggle",
+    "next_seed",
+    "prev_seed",
+    "next_style",
+    "prev_style",
+    "blackout_toggle",
+    "record_toggle",
+    "record_start",
+    "record_stop",
+    "tap_tempo",
+    "tempo_auto",
+    "next_camera",
+    "next_theme",
+    "keystone_corner",
+)
 
 
 class ShowControl:
@@ -65,8 +81,14 @@ class ShowControl:
     recorder logs them); `recorder` (start/stop/active) and `tempo` (tap(), a tap-tempo
     sink) are plugged in by the app when they exist."""
 
-    def __init__(self, controls: Any, stage: Any = None, seeds: list[str] | None = None,
-                 max_stride: int = 20, styles: list[str] | None = None) -> None:
+    def __init__(
+        self,
+        controls: Any,
+        stage: Any = None,
+        seeds: list[str] | None = None,
+        max_stride: int = 20,
+        styles: list[str] | None = None,
+    ) -> None:
         from livedance.render.camera import PRESETS
         from livedance.render.themes import THEMES
 
@@ -84,8 +106,12 @@ class ShowControl:
         self._taps: list[float] = []
 
     def _choices(self, name: str) -> list[str]:
-        return {"seed": self.seeds, "style": self.styles, "camera": self.cameras,
-                "theme": self.themes}[name]
+        return {
+            "seed": self.seeds,
+            "style": self.styles,
+            "camera": self.cameras,
+            "theme": self.themes,
+        }[name]
 
     def check(self, name: str, value: Any) -> Any:
         """The value converted and checked, or ValueError naming the parameter."""
@@ -94,11 +120,15 @@ class ShowControl:
             raise ValueError(f"unknown parameter {name!r}")
         if p.kind == "choice":
             if not isinstance(value, str) or value not in self._choices(name):
-                raise ValueError(f"{name}: {value!r} is not one of "
-                                 f"{', '.join(self._choices(name))}")
+                raise ValueError(
+                    f"{name}: {value!r} is not one of {', '.join(self._choices(name))}"
+                )
             return value
-        if isinstance(value, (str, bytes)) or not isinstance(value, (int, float)) or \
-                not math.isfinite(float(value)):
+        if (
+            isinstance(value, (str, bytes))
+            or not isinstance(value, (int, float))
+            or not math.isfinite(float(value))
+        ):
             raise ValueError(f"{name}: expected a number, got {value!r}")
         hi = self.max_stride if name == "stride" else p.hi
         if p.kind == "bool":
@@ -114,8 +144,17 @@ class ShowControl:
     def set(self, name: str, value: Any) -> Any:
         v = self.check(name, value)
         c, s = self.controls, self.stage
-        if name in ("energy", "groove", "latency_offset_ms", "stride", "freeze", "style",
-                    "smoothing", "smoothing_min_cutoff", "smoothing_beta"):
+        if name in (
+            "energy",
+            "groove",
+            "latency_offset_ms",
+            "stride",
+            "freeze",
+            "style",
+            "smoothing",
+            "smoothing_min_cutoff",
+            "smoothing_beta",
+        ):
             setattr(c, name, v)
         elif name == "seed":
             c.seed_name, c.reseed = v, True
@@ -154,18 +193,23 @@ class ShowControl:
         elif name in ("next_style", "prev_style"):
             if self.styles:
                 i = self.styles.index(c.style) if c.style in self.styles else 0
-                c.style = self.styles[(i + (1 if name == "next_style" else -1)) %
-                                      len(self.styles)]
+                c.style = self.styles[(i + (1 if name == "next_style" else -1)) % len(self.styles)]
         elif name == "blackout_toggle":
             if s is not None:
                 s.blackout = not s.blackout
         elif name in ("next_camera", "next_theme"):
             if s is not None:
-                attr, options = ("camera", self.cameras) if name == "next_camera" else \
-                    ("theme", self.themes)
+                attr, options = (
+                    ("camera", self.cameras) if name == "next_camera" else ("theme", self.themes)
+                )
                 cur = getattr(s, attr)
-                setattr(s, attr, options[(options.index(cur) + 1) % len(options)]
-                        if cur in options else options[0])
+                setattr(
+                    s,
+                    attr,
+                    options[(options.index(cur) + 1) % len(options)]
+                    if cur in options
+                    else options[0],
+                )
         elif name == "keystone_corner":
             self.keystone_corner = (self.keystone_corner + 1) % 4
         elif name in ("record_toggle", "record_start", "record_stop"):

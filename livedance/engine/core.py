@@ -47,7 +47,7 @@ class MotionState:
         self.m = cfg.motion_frames
         self.n = cfg.n_pred
         self.stride = stride
-        self.seed = np.asarray(seed[-self.m:], dtype=np.float32)
+        self.seed = np.asarray(seed[-self.m :], dtype=np.float32)
         self.history = self.seed.copy()  # committed frames c-M+1 .. c
         self.c = -1  # frame index of the last committed frame
         self.tentative = np.zeros((0, cfg.motion_dim), np.float32)  # frames c+1 ..
@@ -69,7 +69,7 @@ class MotionState:
         """Restart from a seed motion, placed where the dancer stands now and turned to
         face where the dancer faces. `crossfade` keeps the forecast being shown, so the
         next step's prediction (from the seed) blends into it instead of cutting."""
-        s = np.array(seed[-self.m:] if seed is not None else self.seed, dtype=np.float32)
+        s = np.array(seed[-self.m :] if seed is not None else self.seed, dtype=np.float32)
         here = self.history[-1]
         if np.isfinite(here).all():
             s = align_to(s, here)
@@ -111,7 +111,7 @@ class MotionState:
         self._track_speed(k)
 
     def _track_speed(self, k: int) -> None:
-        trans, rots = from_motion_vector(self.history[-k - 1:], project=False)
+        trans, rots = from_motion_vector(self.history[-k - 1 :], project=False)
         pos, _ = forward_kinematics(rots, trans)
         # The root's drift across the floor is not dancing (and the stage leash hides it):
         # the guard measures the body's own motion, the horizontal root path left out.
@@ -128,7 +128,7 @@ class MotionState:
         if len(take) < need:
             last = take[-1:] if len(take) else self.history[-1:]
             take = np.concatenate([take, np.repeat(last, need - len(take), axis=0)])
-        self.history = np.concatenate([self.history, take])[-self.m:]
+        self.history = np.concatenate([self.history, take])[-self.m :]
         self.tentative = self.tentative[need:]
         self.c = frame
 
@@ -246,8 +246,14 @@ class Reviver:
 
     QUIET, LOUD = 0.35, 0.75  # music level (relative) where the floor is none / full
 
-    def __init__(self, fps: float, floor: float = 0.25, bars: float = 2.0,
-                 ceiling: float = 4.0, height: tuple[float, float] = (0.25, 1.6)) -> None:
+    def __init__(
+        self,
+        fps: float,
+        floor: float = 0.25,
+        bars: float = 2.0,
+        ceiling: float = 4.0,
+        height: tuple[float, float] = (0.25, 1.6),
+    ) -> None:
         self.fps, self.floor, self.bars = fps, floor, bars
         self.ceiling, self.height = ceiling, height
         self.low_frames = 0.0
@@ -262,16 +268,20 @@ class Reviver:
         w = (level - self.QUIET) / (self.LOUD - self.QUIET)
         return self.floor * float(min(1.0, max(0.0, w)))
 
-    def update(self, speed: float, bpm: float, frames: int, pelvis_y: float = 1.0,
-               level: float = 1.0) -> None:
+    def update(
+        self, speed: float, bpm: float, frames: int, pelvis_y: float = 1.0, level: float = 1.0
+    ) -> None:
         """After a model step that committed `frames` frames at `speed` (m/s), with the
         music at `level` (MusicLevel.relative)."""
         if self.floor <= 0:
             return
         # Leaky: a moment above the floor takes a moment off, it does not restart the
         # count (a dancer hovering just around the floor would otherwise never count).
-        self.low_frames = self.low_frames + frames if speed < self.floor_at(level) else \
-            max(0.0, self.low_frames - 2 * frames)
+        self.low_frames = (
+            self.low_frames + frames
+            if speed < self.floor_at(level)
+            else max(0.0, self.low_frames - 2 * frames)
+        )
         bar = 4 * 60.0 * self.fps / (bpm if bpm > 0 else 120.0)
         if self.low_frames >= self.bars * bar:
             self.due = True
@@ -293,8 +303,14 @@ class Reviver:
         return True
 
 
-def pose_from_vector(vec: np.ndarray, frame: int, held: bool, energy: float = 1.0,
-                     want_euler: bool = False, project: bool = False) -> Pose:
+def pose_from_vector(
+    vec: np.ndarray,
+    frame: int,
+    held: bool,
+    energy: float = 1.0,
+    want_euler: bool = False,
+    project: bool = False,
+) -> Pose:
     # Forecast vectors are already projected onto rotations: no SVD on the tick, unless
     # the vector is a blend of two frames (beat sync between frames).
     trans, rots = from_motion_vector(vec[None], project=project)
@@ -307,8 +323,14 @@ def pose_from_vector(vec: np.ndarray, frame: int, held: bool, energy: float = 1.
     pos, _ = forward_kinematics(rots, trans)
     quats = matrix_to_quaternion(rots[0])
     euler = matrix_to_euler(rots[0], "xyz") if want_euler else None
-    return Pose(frame, pos[0].astype(np.float32), quats.astype(np.float32),
-                trans[0].astype(np.float32), euler, held)
+    return Pose(
+        frame,
+        pos[0].astype(np.float32),
+        quats.astype(np.float32),
+        trans[0].astype(np.float32),
+        euler,
+        held,
+    )
 
 
 LEVELS = (0.5, 1.0, 2.0)  # kinematic beats per music beat that beat sync may lock to
@@ -340,8 +362,15 @@ class BeatSync:
     HALF_TIME_BPM = (135.0, 145.0)  # accent every other beat above 145, every beat below 135
     ACCENT_SLEW = 0.12  # the accent factor's largest change a frame (a phase jump eases in)
 
-    def __init__(self, fps: float = 60.0, lo: float = 0.75, hi: float = 1.35,
-                 enabled: bool = True, ease: float = 0.25, groove: float = 0.4) -> None:
+    def __init__(
+        self,
+        fps: float = 60.0,
+        lo: float = 0.75,
+        hi: float = 1.35,
+        enabled: bool = True,
+        ease: float = 0.25,
+        groove: float = 0.4,
+    ) -> None:
         self.fps, self.lo, self.hi, self.enabled, self.ease = fps, lo, hi, enabled, ease
         self.groove = groove
         self.m = -1.0  # motion time of the current audio frame
@@ -372,7 +401,7 @@ class BeatSync:
         i = np.arange(1, len(sm) - 1)
         minima = i[(sm[i] < sm[i - 1]) & (sm[i] <= sm[i + 1])]
         # Only clear dips count (a wiggle is not a beat): well below the local peak.
-        peak = np.array([sm[max(k - 6, 0):k + 7].max() for k in minima])
+        peak = np.array([sm[max(k - 6, 0) : k + 7].max() for k in minima])
         minima = minima[sm[minima] < 0.8 * peak] if len(minima) else minima
         # speed[k] is the motion between frames k and k+1: its time is k + 0.5
         kb = first + minima + 0.5
@@ -464,6 +493,9 @@ class BeatSync:
         d = 2.0 * np.pi * self._acc_step
         th = 2.0 * np.pi * self._acc_phase
         # sum over i = 1..n of cos(th + i d), in closed form
-        s = np.sin(frames * d / 2) / np.sin(d / 2) * np.cos(th + (frames + 1) * d / 2) \
-            if abs(d) > 1e-9 else frames * np.cos(th)
+        s = (
+            np.sin(frames * d / 2) / np.sin(d / 2) * np.cos(th + (frames + 1) * d / 2)
+            if abs(d) > 1e-9
+            else frames * np.cos(th)
+        )
         return self.m + self.rate * float(frames - self.groove * s)

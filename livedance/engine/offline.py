@@ -34,23 +34,45 @@ def play(engine: Engine, frames: int | None = None) -> Take:
     engine.run_offline(frames)
     if not poses:
         empty = np.zeros((0, 24, 3), np.float32)
-        return Take(empty, np.zeros((0, 24, 4), np.float32), np.zeros((0, 3), np.float32),
-                    engine.fps, 0, engine.stride_now())
-    return Take(np.array([p.positions for p in poses]), np.array([p.quats for p in poses]),
-                np.array([p.trans for p in poses]), engine.fps, engine.stats.revivals,
-                engine.stride_now())
+        return Take(
+            empty,
+            np.zeros((0, 24, 4), np.float32),
+            np.zeros((0, 3), np.float32),
+            engine.fps,
+            0,
+            engine.stride_now(),
+        )
+    return Take(
+        np.array([p.positions for p in poses]),
+        np.array([p.quats for p in poses]),
+        np.array([p.trans for p in poses]),
+        engine.fps,
+        engine.stats.revivals,
+        engine.stride_now(),
+    )
 
 
-def dance(runtime, audio: np.ndarray, seed: np.ndarray, sample_rate: int = 48000,  # noqa: ANN001
-          seeds: dict[str, np.ndarray] | None = None, fps: int = 60, stride: int = 0,
-          beat_sync: bool = True, frames: int | None = None, style: str = "",
-          stage_radius_m: float = 1.0, groove: float | None = None) -> Take:
+def dance(
+    runtime,
+    audio: np.ndarray,
+    seed: np.ndarray,
+    sample_rate: int = 48000,  # noqa: ANN001
+    seeds: dict[str, np.ndarray] | None = None,
+    fps: int = 60,
+    stride: int = 0,
+    beat_sync: bool = True,
+    frames: int | None = None,
+    style: str = "",
+    stage_radius_m: float = 1.0,
+    groove: float | None = None,
+) -> Take:
     """The engine's dance to `audio` (mono samples), offline; `groove` None: the
     controls' default."""
     from livedance.audio.source import ArraySource
 
-    eng = Engine(ArraySource(audio, sample_rate), runtime, seed, [], fps=fps, stride=stride,
-                 seeds=seeds)
+    eng = Engine(
+        ArraySource(audio, sample_rate), runtime, seed, [], fps=fps, stride=stride, seeds=seeds
+    )
     eng.sync.enabled = beat_sync
     eng.leash.radius = stage_radius_m
     eng.controls.style = style

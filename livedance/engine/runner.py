@@ -107,21 +107,36 @@ def _realtime_priority():  # noqa: ANN202 - a restore function or None
             os.sched_setscheduler(tid, old[0], old[1])
         except OSError:
             pass
+
     return restore
 
 
 class Engine:
-    def __init__(self, source, runtime, seed: np.ndarray, outputs: list[Output],
-                 fps: int = 60, stride: int = 0, input_latency_s: float | None = None,
-                 seeds: dict[str, np.ndarray] | None = None, stride_min: int = 1,
-                 tempo_range: tuple[float, float] = (70.0, 180.0)) -> None:
+    def __init__(
+        self,
+        source,
+        runtime,
+        seed: np.ndarray,
+        outputs: list[Output],
+        fps: int = 60,
+        stride: int = 0,
+        input_latency_s: float | None = None,
+        seeds: dict[str, np.ndarray] | None = None,
+        stride_min: int = 1,
+        tempo_range: tuple[float, float] = (70.0, 180.0),
+    ) -> None:
         self.source = source
         self.runtime = runtime
         self.fps = fps
         cfg = runtime.config
         runtime.check_features(fps)
-        self.ex = FeatureExtractor(source.sample_rate, fps, window_frames=cfg.audio_frames,
-                                   tempo_min=tempo_range[0], tempo_max=tempo_range[1])
+        self.ex = FeatureExtractor(
+            source.sample_rate,
+            fps,
+            window_frames=cfg.audio_frames,
+            tempo_min=tempo_range[0],
+            tempo_max=tempo_range[1],
+        )
         self.tuner = StrideTuner(fps, cfg.n_pred, lo=stride_min)
         self.motion = MotionState(runtime, seed, stride or OFFLINE_STRIDE)
         self.outputs = outputs
@@ -153,13 +168,28 @@ class Engine:
         self._event_sinks: list = []
 
     @classmethod
-    def from_config(cls, cfg: Config, source, runtime, seed: np.ndarray,  # noqa: ANN001
-                    outputs: list[Output], seeds: dict[str, np.ndarray] | None = None) -> Engine:
+    def from_config(
+        cls,
+        cfg: Config,
+        source,
+        runtime,
+        seed: np.ndarray,  # noqa: ANN001
+        outputs: list[Output],
+        seeds: dict[str, np.ndarray] | None = None,
+    ) -> Engine:
         """The engine as [features], [model], [engine] and [output] configure it."""
         e, o = cfg.engine, cfg.output
-        eng = cls(source, runtime, seed, outputs, fps=cfg.features.fps, stride=cfg.model.stride,
-                  seeds=seeds, stride_min=cfg.model.stride_min,
-                  tempo_range=(cfg.features.tempo_min_bpm, cfg.features.tempo_max_bpm))
+        eng = cls(
+            source,
+            runtime,
+            seed,
+            outputs,
+            fps=cfg.features.fps,
+            stride=cfg.model.stride,
+            seeds=seeds,
+            stride_min=cfg.model.stride_min,
+            tempo_range=(cfg.features.tempo_min_bpm, cfg.features.tempo_max_bpm),
+        )
         eng.leash.radius = e.stage_radius_m
         eng.sync.enabled = e.beat_sync
         eng.tick_priority = e.realtime_priority
@@ -173,8 +203,9 @@ class Engine:
 
     def _prepare(self) -> None:
         # Decided once per run, not on every tick: does any output need Euler angles?
-        self._want_euler = any(getattr(o, "needs_euler", False) for o in self.outputs) or \
-            any(getattr(t, "needs_euler", False) for t in self.audio_taps)
+        self._want_euler = any(getattr(o, "needs_euler", False) for o in self.outputs) or any(
+            getattr(t, "needs_euler", False) for t in self.audio_taps
+        )
         # Outputs that take events the moment the audio thread finds them (a beat or onset
         # then leaves within the hop that holds it, not at the next tick: up to a frame
         # less latency). The rest get them from `events` on the tick.
@@ -239,8 +270,7 @@ class Engine:
         """Time a few steps before the show: the self-tuning stride starts from them."""
         times = time_steps(self.runtime, self.motion.history)
         self.motion.stride = self.tuner.warmup(times)
-        log.info("model step %.1f ms here: stride %d", float(np.median(times)),
-                 self.tuner.stride)
+        log.info("model step %.1f ms here: stride %d", float(np.median(times)), self.tuner.stride)
 
     def _apply_controls(self) -> None:
         c = self.controls
@@ -263,8 +293,12 @@ class Engine:
             seed = self.seeds[names[self.reviver.count % len(names)]] if names else None
             self.motion.reseed(seed, crossfade=True)
             self.stats.revivals += 1
-            log.info("re-seeded: the dance %s", "went wild (too fast, or off the floor)"
-                     if wild else f"wound down for {self.reviver.bars:g} bars")
+            log.info(
+                "re-seeded: the dance %s",
+                "went wild (too fast, or off the floor)"
+                if wild
+                else f"wound down for {self.reviver.bars:g} bars",
+            )
 
     def beat_phase(self) -> float:
         ext = self.tempo
@@ -309,8 +343,9 @@ class Engine:
         vec, held, blend = self.motion.vector_at_time(self.sync.ahead(lat))
         if held:
             self.stats.held_frames += 1
-        pose = pose_from_vector(vec, f, held, self.controls.energy,
-                                want_euler=self._want_euler, project=blend)
+        pose = pose_from_vector(
+            vec, f, held, self.controls.energy, want_euler=self._want_euler, project=blend
+        )
         off = self.leash.update(pose.trans)
         if off.any():
             pose.positions += off
@@ -333,8 +368,14 @@ class Engine:
         rots = quaternion_to_matrix(quats)
         pos, _ = forward_kinematics(rots[None], trans[None])
         euler = matrix_to_euler(rots, "xyz") if pose.euler is not None else None
-        return Pose(pose.frame, pos[0].astype(np.float32), quats.astype(np.float32),
-                    trans.astype(np.float32), euler, pose.held)
+        return Pose(
+            pose.frame,
+            pos[0].astype(np.float32),
+            quats.astype(np.float32),
+            trans.astype(np.float32),
+            euler,
+            pose.held,
+        )
 
     def smoothing_lag_ms(self) -> float:
         """The latency the smoothing adds at most (0 when off)."""
@@ -353,13 +394,19 @@ class Engine:
         try:
             self.motion.step(window, frame)
             self.sync.update_beats(self.motion)
-            self.reviver.update(self.motion.speed, self.bpm(), self.motion.stride,
-                                self.motion.pelvis_y, self.music_level.relative)
+            self.reviver.update(
+                self.motion.speed,
+                self.bpm(),
+                self.motion.stride,
+                self.motion.pelvis_y,
+                self.music_level.relative,
+            )
         except Exception as exc:  # noqa: BLE001 - a failing step degrades, never stops
             self.stats.step_errors += 1
             if self.stats.step_errors == 1 or self.stats.step_errors % 600 == 0:
-                log.warning("model step failed (%d so far): %s; re-seeding",
-                            self.stats.step_errors, exc)
+                log.warning(
+                    "model step failed (%d so far): %s; re-seeding", self.stats.step_errors, exc
+                )
             self.motion.reseed()
         dt = time.perf_counter() - t0
         self.stats.step_ms.append(dt * 1000)
@@ -398,10 +445,10 @@ class Engine:
         # not kept waiting behind the model or audio thread's Python work.
         old_switch = sys.getswitchinterval()
         sys.setswitchinterval(min(old_switch, 0.001))
-        threads = [threading.Thread(target=self._audio_loop, name="livedance-audio",
-                                    daemon=True),
-                   threading.Thread(target=self._model_loop, name="livedance-model",
-                                    daemon=True)]
+        threads = [
+            threading.Thread(target=self._audio_loop, name="livedance-audio", daemon=True),
+            threading.Thread(target=self._model_loop, name="livedance-model", daemon=True),
+        ]
         with self.source:
             for t in threads:
                 t.start()

@@ -17,8 +17,9 @@ import numpy as np
 
 
 class OneEuro:
-    def __init__(self, fps: float, min_cutoff: float = 1.0, beta: float = 0.05,
-                 d_cutoff: float = 1.0) -> None:
+    def __init__(
+        self, fps: float, min_cutoff: float = 1.0, beta: float = 0.05, d_cutoff: float = 1.0
+    ) -> None:
         self.dt = 1.0 / fps
         self.min_cutoff, self.beta, self.d_cutoff = min_cutoff, beta, d_cutoff
         self.x: np.ndarray | None = None

@@ -20,8 +20,15 @@ OFFLINE_STRIDE = 4  # offline runs (render, bench) are deterministic: a fixed st
 
 
 class StrideTuner:
-    def __init__(self, fps: float, n_pred: int, lo: int = 1, margin: float = 2.0,
-                 window: int = 40, settle_s: float = 3.0) -> None:
+    def __init__(
+        self,
+        fps: float,
+        n_pred: int,
+        lo: int = 1,
+        margin: float = 2.0,
+        window: int = 40,
+        settle_s: float = 3.0,
+    ) -> None:
         self.fps, self.n_pred = fps, n_pred
         self.lo = max(1, min(lo, n_pred))
         self.margin, self.settle_s = margin, settle_s
@@ -45,8 +52,11 @@ class StrideTuner:
     def strained(self) -> bool:
         """Short of CPU: even the longest stride no longer fits (steps slower than the
         frames they make)."""
-        return bool(self.times) and self.stride == self.n_pred and \
-            self.times[-1] * self.fps / 1000.0 > self.stride
+        return (
+            bool(self.times)
+            and self.stride == self.n_pred
+            and self.times[-1] * self.fps / 1000.0 > self.stride
+        )
 
     def update(self, step_ms: float) -> int:
         """After each step: the stride to use from now on."""

@@ -53,8 +53,9 @@ def _plane_side(p: np.ndarray, a: int, b: int, c: int, q: int) -> np.ndarray:
 def _angle(p: np.ndarray, a: int, b: int, c: int) -> np.ndarray:
     """Angle at joint b between bones b->a and b->c (degrees)."""
     u, w = p[:, a] - p[:, b], p[:, c] - p[:, b]
-    cos = np.sum(u * w, -1) / np.maximum(np.linalg.norm(u, axis=-1) *
-                                         np.linalg.norm(w, axis=-1), 1e-9)
+    cos = np.sum(u * w, -1) / np.maximum(
+        np.linalg.norm(u, axis=-1) * np.linalg.norm(w, axis=-1), 1e-9
+    )
     return np.degrees(np.arccos(np.clip(cos, -1, 1)))
 
 
@@ -70,10 +71,10 @@ def geometric_features(joints: np.ndarray, fps: float = 60.0) -> np.ndarray:
         o = "right" if side == "left" else "left"
         hand, foot = J[f"{side}_wrist"], J[f"{side}_ankle"]
         # Foot in front of / behind the plane of the other leg and the pelvis.
-        feats.append(_plane_side(p, J["pelvis"], J[f"{o}_hip"], J[f"{o}_ankle"], foot)
-                     > 0.38 * hum)
-        feats.append(_plane_side(p, J["pelvis"], J[f"{o}_hip"], J[f"{o}_ankle"], foot)
-                     < -0.38 * hum)
+        feats.append(_plane_side(p, J["pelvis"], J[f"{o}_hip"], J[f"{o}_ankle"], foot) > 0.38 * hum)
+        feats.append(
+            _plane_side(p, J["pelvis"], J[f"{o}_hip"], J[f"{o}_ankle"], foot) < -0.38 * hum
+        )
         # Hand in front of / behind the torso plane.
         feats.append(_plane_side(p, J["neck"], J["left_hip"], J["right_hip"], hand) > hum)
         feats.append(_plane_side(p, J["neck"], J["left_hip"], J["right_hip"], hand) < -0.5 * hum)
@@ -96,15 +97,18 @@ def geometric_features(joints: np.ndarray, fps: float = 60.0) -> np.ndarray:
     lw, rw = J["left_wrist"], J["right_wrist"]
     feats.append(np.linalg.norm(p[:, lw] - p[:, rw], axis=-1) > 2.5 * hum)
     feats.append(np.linalg.norm(p[:, lw] - p[:, rw], axis=-1) < 0.6 * hum)
-    feats.append(np.linalg.norm(p[:, J["left_ankle"]] - p[:, J["right_ankle"]], axis=-1)
-                 > 1.5 * hum)
+    feats.append(
+        np.linalg.norm(p[:, J["left_ankle"]] - p[:, J["right_ankle"]], axis=-1) > 1.5 * hum
+    )
     feats.append(p[:, lw, 0] < p[:, rw, 0])  # left hand right of the right hand
     feats.append(speed[:, J["pelvis"]] > 1.0)
     pel = p[:, J["pelvis"], 1] - np.minimum(p[:, J["left_ankle"], 1], p[:, J["right_ankle"], 1])
     feats.append(pel < 0.8 * np.median(pel))
-    feats.append(np.minimum(p[:, J["left_ankle"], 1], p[:, J["right_ankle"], 1])
-                 > np.percentile(np.minimum(p[:, J["left_ankle"], 1],
-                                            p[:, J["right_ankle"], 1]), 10) + 0.3 * hum)
+    feats.append(
+        np.minimum(p[:, J["left_ankle"], 1], p[:, J["right_ankle"], 1])
+        > np.percentile(np.minimum(p[:, J["left_ankle"], 1], p[:, J["right_ankle"], 1]), 10)
+        + 0.3 * hum
+    )
     feats.append(_angle(p, J["neck"], J["pelvis"], J["left_knee"]) < 140)  # bent forward
     return np.mean(np.stack(feats, axis=1).astype(np.float64), axis=0)
 
@@ -137,8 +141,12 @@ def mean_pairwise_distance(x: np.ndarray) -> float:
     return float(d[np.triu_indices(len(x), 1)].mean())
 
 
-def evaluate(generated: list[np.ndarray], real: list[np.ndarray], fps: float = 60.0,
-             music_beats: list[np.ndarray | None] | None = None) -> dict:
+def evaluate(
+    generated: list[np.ndarray],
+    real: list[np.ndarray],
+    fps: float = 60.0,
+    music_beats: list[np.ndarray | None] | None = None,
+) -> dict:
     """Metrics of generated joint sequences against real ones. `music_beats[i]` (frame
     indices) pairs with `generated[i]` for BeatAlign."""
     kg = np.array([kinetic_features(j, fps) for j in generated])
@@ -148,9 +156,13 @@ def evaluate(generated: list[np.ndarray], real: list[np.ndarray], fps: float = 6
     kr_n, kg_n = _normalize(kr, kg)
     gr_n, gg_n = _normalize(gr, gg)
     out: dict[str, Any] = {
-        "FID_k": frechet_distance(kr_n, kg_n), "FID_g": frechet_distance(gr_n, gg_n),
-        "Dist_k": mean_pairwise_distance(kg_n), "Dist_g": mean_pairwise_distance(gg_n),
-        "n_generated": len(generated), "n_real": len(real)}
+        "FID_k": frechet_distance(kr_n, kg_n),
+        "FID_g": frechet_distance(gr_n, gg_n),
+        "Dist_k": mean_pairwise_distance(kg_n),
+        "Dist_g": mean_pairwise_distance(gg_n),
+        "n_generated": len(generated),
+        "n_real": len(real),
+    }
     if music_beats is not None:
         m2m, mu2m = [], []
         for j, mb in zip(generated, music_beats, strict=True):
@@ -160,8 +172,10 @@ def evaluate(generated: list[np.ndarray], real: list[np.ndarray], fps: float = 6
             m2m.append(beat_align(kb, mb, fps))
             mu2m.append(beat_align(mb, kb, fps))
         if m2m:
-            out["BeatAlign"] = {"motion_to_music": float(np.mean(m2m)),
-                                "music_to_motion": float(np.mean(mu2m))}
+            out["BeatAlign"] = {
+                "motion_to_music": float(np.mean(m2m)),
+                "music_to_motion": float(np.mean(mu2m)),
+            }
     return out
 
 

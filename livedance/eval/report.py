@@ -26,8 +26,14 @@ from livedance.motion.skeleton import SMPL_PARENTS
 FPS = 60
 SR = 48000
 HELD_OUT = ("05_15", "05_16", "60_14", "61_14")
-TEMPO_SET = (("house", 84.0, None), ("techno", 128.0, None), ("breakbeat", 174.0, None),
-             ("funk", 100.0, 140.0), ("disco", 150.0, None), ("boom_bap", 92.0, None))
+TEMPO_SET = (
+    ("house", 84.0, None),
+    ("techno", 128.0, None),
+    ("breakbeat", 174.0, None),
+    ("funk", 100.0, 140.0),
+    ("disco", 150.0, None),
+    ("boom_bap", 92.0, None),
+)
 LEVELS = (0.5, 1.0, 2.0)
 
 
@@ -42,20 +48,40 @@ def _paper_loop(rt, audio: np.ndarray, seed: np.ndarray, frames: int) -> np.ndar
 
     ex = FeatureExtractor(SR, FPS)
     hop = ex.hop
-    feats = np.array([ex.process(audio[i:i + hop]).copy()
-                      for i in range(0, len(audio) - hop + 1, hop)], np.float32)
+    feats = np.array(
+        [ex.process(audio[i : i + hop]).copy() for i in range(0, len(audio) - hop + 1, hop)],
+        np.float32,
+    )
     vec = generate(rt, feats, seed, frames, stride=1)
     return SmplMotion.from_vector(vec, FPS).joints()
 
 
-def _live(rt, audio: np.ndarray, seed: np.ndarray, seeds: dict, frames: int, stride: int,  # noqa: ANN001
-          beat_sync: bool = True, style: str = ""):  # noqa: ANN202
+def _live(
+    rt,
+    audio: np.ndarray,
+    seed: np.ndarray,
+    seeds: dict,
+    frames: int,
+    stride: int,  # noqa: ANN001
+    beat_sync: bool = True,
+    style: str = "",
+):  # noqa: ANN202
     from livedance.engine.offline import dance
 
     if style:
         rt.set_style(style)
-    return dance(rt, audio, seed, SR, seeds=seeds, fps=FPS, stride=stride,
-                 beat_sync=beat_sync, frames=frames, style=style)
+    return dance(
+        rt,
+        audio,
+        seed,
+        SR,
+        seeds=seeds,
+        fps=FPS,
+        stride=stride,
+        beat_sync=beat_sync,
+        frames=frames,
+        style=style,
+    )
 
 
 def _untrained(cfg, tmp: Path) -> Path:  # noqa: ANN001
@@ -70,10 +96,12 @@ def _untrained(cfg, tmp: Path) -> Path:  # noqa: ANN001
 
 def _row(gen: list[np.ndarray], real: list[np.ndarray], beats: list[np.ndarray]) -> dict:
     r = evaluate(gen, real, FPS, [b * FPS for b in beats])
-    return {"BeatAlign_motion_to_music": round(r["BeatAlign"]["motion_to_music"], 4),
-            "BeatAlign_music_to_motion": round(r["BeatAlign"]["music_to_motion"], 4),
-            **{k: round(r[k], 3) for k in ("FID_k", "FID_g", "Dist_k", "Dist_g")},
-            "speed_m_s": round(float(np.mean([_speed(j).mean() for j in gen])), 3)}
+    return {
+        "BeatAlign_motion_to_music": round(r["BeatAlign"]["motion_to_music"], 4),
+        "BeatAlign_music_to_motion": round(r["BeatAlign"]["music_to_motion"], 4),
+        **{k: round(r[k], 3) for k in ("FID_k", "FID_g", "Dist_k", "Dist_g")},
+        "speed_m_s": round(float(np.mean([_speed(j).mean() for j in gen])), 3),
+    }
 
 
 def _real_dance(motion_dirs: list[Path]) -> dict[str, SmplMotion]:
@@ -87,9 +115,15 @@ def _real_dance(motion_dirs: list[Path]) -> dict[str, SmplMotion]:
     return clips
 
 
-def dancer_report(model: str | Path, motion_dir: Path, music_dir: Path | None,
-                  live_stride: int = 0, quick: bool = False, salsa_dir: Path | None = None,
-                  sheet: Path | None = None) -> dict:
+def dancer_report(
+    model: str | Path,
+    motion_dir: Path,
+    music_dir: Path | None,
+    live_stride: int = 0,
+    quick: bool = False,
+    salsa_dir: Path | None = None,
+    sheet: Path | None = None,
+) -> dict:
     import tempfile
 
     from livedance.audio.demo import DemoTrack
@@ -104,8 +138,9 @@ def dancer_report(model: str | Path, motion_dir: Path, music_dir: Path | None,
         from livedance.config import ModelConfig
         from livedance.engine.runner import live_stride as stride_here
 
-        live_stride = stride_here(rt, load_seed()[-cfg.motion_frames:],
-                                  lo=ModelConfig().stride_min)
+        live_stride = stride_here(
+            rt, load_seed()[-cfg.motion_frames :], lo=ModelConfig().stride_min
+        )
     stride = live_stride
     seconds = 20.0 if quick else 60.0
     dirs = [motion_dir] + ([salsa_dir] if salsa_dir is not None and salsa_dir.is_dir() else [])
@@ -113,8 +148,9 @@ def dancer_report(model: str | Path, motion_dir: Path, music_dir: Path | None,
     real = [m.joints() for m in clips.values()]
     held_motion = [clips[k] for k in HELD_OUT if k in clips]
     music = []
-    for k, (genre, bpm) in enumerate([("house", 124), ("boom_bap", 92), ("funk", 104),
-                                      ("disco", 118)][: 2 if quick else 4]):
+    for k, (genre, bpm) in enumerate(
+        [("house", 124), ("boom_bap", 92), ("funk", 104), ("disco", 118)][: 2 if quick else 4]
+    ):
         audio, bt = DemoTrack(genre, seed=1000 + 50 + k, bpm=bpm).render(seconds + 2)
         music.append((f"demo-{genre}", audio, bt))
     vibe = music_dir / "Kevin_MacLeod_-_Vibe_Ace.ogg" if music_dir else None
@@ -125,7 +161,7 @@ def dancer_report(model: str | Path, motion_dir: Path, music_dir: Path | None,
         music.append(("vibe_ace", audio, np.asarray(track_audio(audio).beats)))
     frames = int(seconds * FPS)
     seeds = {n: load_seed(n) for n in seed_names()}
-    seed = load_seed()[-cfg.motion_frames:]
+    seed = load_seed()[-cfg.motion_frames :]
     beats: list[np.ndarray] = [b[b < seconds] for _, _, b in music]
     rows: dict[str, dict] = {}
     # Real dance on unrelated music (the paper's "random" row) and warped pairs (ceiling).
@@ -145,33 +181,56 @@ def dancer_report(model: str | Path, motion_dir: Path, music_dir: Path | None,
     rows["frozen pose"] = _row([frozen] * len(music), real, beats)
     with tempfile.TemporaryDirectory() as td:
         un = FactRuntime(_untrained(cfg, Path(td)))
-        rows["untrained model"] = _row([_live(un, a, seed, seeds, frames, stride).positions
-                                        for _, a, _ in music], real, beats)
+        rows["untrained model"] = _row(
+            [_live(un, a, seed, seeds, frames, stride).positions for _, a, _ in music], real, beats
+        )
     styles = rt.styles or [""]
     rows["ours, the paper's loop (stride 1, no beat sync, no leash)"] = _row(
-        [_paper_loop(rt, a, seed, frames) for _, a, _ in music], real, beats)
+        [_paper_loop(rt, a, seed, frames) for _, a, _ in music], real, beats
+    )
     rows[f"ours, stride {stride}, no beat sync"] = _row(
-        [_live(rt, a, seed, seeds, frames, stride, beat_sync=False, style=styles[0]).positions
-         for _, a, _ in music], real, beats)
+        [
+            _live(rt, a, seed, seeds, frames, stride, beat_sync=False, style=styles[0]).positions
+            for _, a, _ in music
+        ],
+        real,
+        beats,
+    )
     for style in styles:
         rows[f"ours, live{f' ({style})' if style else ''}"] = _row(
-            [_live(rt, a, seed, seeds, frames, stride, style=style).positions
-             for _, a, _ in music], real, beats)
-    out = {"model": str(model), "seconds": seconds, "stride": stride,
-           "styles": rt.styles, "held_out_music": [n for n, _, _ in music],
-           "real_dance_clips": len(real), "table": rows}
-    out["long_run"] = long_run(rt, seed, seeds, real, stride, 60.0 if quick else 600.0,
-                               styles[0])
-    out["tempo"] = tempo_following(rt, seed, seeds, stride, 12.0 if quick else 24.0,
-                                   styles[0], quick)
+            [_live(rt, a, seed, seeds, frames, stride, style=style).positions for _, a, _ in music],
+            real,
+            beats,
+        )
+    out = {
+        "model": str(model),
+        "seconds": seconds,
+        "stride": stride,
+        "styles": rt.styles,
+        "held_out_music": [n for n, _, _ in music],
+        "real_dance_clips": len(real),
+        "table": rows,
+    }
+    out["long_run"] = long_run(rt, seed, seeds, real, stride, 60.0 if quick else 600.0, styles[0])
+    out["tempo"] = tempo_following(
+        rt, seed, seeds, stride, 12.0 if quick else 24.0, styles[0], quick
+    )
     out["energy"] = energy_following(rt, seed, seeds, stride, styles[0], quick, sheet)
-    out["music_following"] = music_following(rt, seed, seeds, stride,
-                                             20.0 if quick else 40.0, real, styles[0])
+    out["music_following"] = music_following(
+        rt, seed, seeds, stride, 20.0 if quick else 40.0, real, styles[0]
+    )
     return out
 
 
-def long_run(rt, seed: np.ndarray, seeds: dict, real: list[np.ndarray], stride: int,  # noqa: ANN001
-             seconds: float, style: str = "") -> dict:
+def long_run(
+    rt,
+    seed: np.ndarray,
+    seeds: dict,
+    real: list[np.ndarray],
+    stride: int,  # noqa: ANN001
+    seconds: float,
+    style: str = "",
+) -> dict:
     from livedance.audio.demo import DemoTrack
 
     audio, _ = DemoTrack("house", seed=1090, bpm=122).render(seconds + 1)
@@ -179,7 +238,7 @@ def long_run(rt, seed: np.ndarray, seeds: dict, real: list[np.ndarray], stride: 
     j = take.positions
     sp = _speed(j)
     win = 10 * FPS
-    windows = [float(sp[i:i + win].mean()) for i in range(0, len(sp) - win + 1, win)]
+    windows = [float(sp[i : i + win].mean()) for i in range(0, len(sp) - win + 1, win)]
     minute = min(60 * FPS, len(j) // 2)
     real_speed = float(np.mean([_speed(r).mean() for r in real]))
     parents = np.array(SMPL_PARENTS[1:])
@@ -187,29 +246,34 @@ def long_run(rt, seed: np.ndarray, seeds: dict, real: list[np.ndarray], stride: 
     feet = j[:, [10, 11], 1].min(axis=1)
     root = j[:, 0] - j[0, 0]
     pfc_real = float(np.mean([foot_skating(r, FPS) for r in real]))
-    pfc = float(np.mean([foot_skating(j[i:i + win], FPS) for i in range(0, len(j) - win + 1,
-                                                                         win)]))
-    return {"seconds": seconds, "stride": take.stride,
-            "speed_mean": round(float(sp.mean()), 3),
-            "speed_per_10s": [round(w, 3) for w in windows],
-            "speed_min_10s": round(min(windows), 3) if windows else 0.0,
-            "windows_below_0.5": int(sum(w < 0.5 for w in windows)),
-            "speed_first_minute": round(float(sp[:minute].mean()), 3),
-            "speed_last_minute": round(float(sp[-minute:].mean()), 3),
-            "speed_real_dance": round(real_speed, 3),
-            "last_over_first": round(float(sp[-minute:].mean() / max(sp[:minute].mean(),
-                                                                      1e-9)), 3),
-            "mean_over_real": round(float(sp.mean()) / real_speed, 3),
-            "revivals": take.revivals,
-            "root_max_horizontal_m": round(float(np.linalg.norm(root[:, [0, 2]],
-                                                                axis=1).max()), 3),
-            "lowest_foot_m": {"median": round(float(np.median(feet)), 3),
-                              "p5": round(float(np.percentile(feet, 5)), 3),
-                              "p95": round(float(np.percentile(feet, 95)), 3)},
-            "foot_skating_PFC": round(pfc, 4), "foot_skating_PFC_real": round(pfc_real, 4),
-            "PFC_over_real": round(pfc / max(pfc_real, 1e-9), 3),
-            "nan": bool(~np.isfinite(j).all()),
-            "bone_length_max_std_m": round(float(bones.std(axis=0).max()), 6)}
+    pfc = float(
+        np.mean([foot_skating(j[i : i + win], FPS) for i in range(0, len(j) - win + 1, win)])
+    )
+    return {
+        "seconds": seconds,
+        "stride": take.stride,
+        "speed_mean": round(float(sp.mean()), 3),
+        "speed_per_10s": [round(w, 3) for w in windows],
+        "speed_min_10s": round(min(windows), 3) if windows else 0.0,
+        "windows_below_0.5": int(sum(w < 0.5 for w in windows)),
+        "speed_first_minute": round(float(sp[:minute].mean()), 3),
+        "speed_last_minute": round(float(sp[-minute:].mean()), 3),
+        "speed_real_dance": round(real_speed, 3),
+        "last_over_first": round(float(sp[-minute:].mean() / max(sp[:minute].mean(), 1e-9)), 3),
+        "mean_over_real": round(float(sp.mean()) / real_speed, 3),
+        "revivals": take.revivals,
+        "root_max_horizontal_m": round(float(np.linalg.norm(root[:, [0, 2]], axis=1).max()), 3),
+        "lowest_foot_m": {
+            "median": round(float(np.median(feet)), 3),
+            "p5": round(float(np.percentile(feet, 5)), 3),
+            "p95": round(float(np.percentile(feet, 95)), 3),
+        },
+        "foot_skating_PFC": round(pfc, 4),
+        "foot_skating_PFC_real": round(pfc_real, 4),
+        "PFC_over_real": round(pfc / max(pfc_real, 1e-9), 3),
+        "nan": bool(~np.isfinite(j).all()),
+        "bone_length_max_std_m": round(float(bones.std(axis=0).max()), 6),
+    }
 
 
 def tempo_set(piece_s: float, quick: bool = False):  # noqa: ANN201
@@ -219,15 +283,15 @@ def tempo_set(piece_s: float, quick: bool = False):  # noqa: ANN201
     parts = TEMPO_SET[:3] if quick else TEMPO_SET
     audio, beats, spans, t = [], [], [], 0.0
     for k, (genre, bpm, end) in enumerate(parts):
-        tr = DemoTrack(genre, seed=1200 + k, bpm=bpm, bpm_end=end, ramp_bars=12,
-                       breakdowns=False, intro=False)
+        tr = DemoTrack(
+            genre, seed=1200 + k, bpm=bpm, bpm_end=end, ramp_bars=12, breakdowns=False, intro=False
+        )
         dur = piece_s * (1.5 if end else 1.0)
         a, b = tr.render(dur)
-        a = a[:int(dur * SR)]
+        a = a[: int(dur * SR)]
         audio.append(a)
         beats.append(b[b < dur] + t)
-        spans.append((t, t + dur, f"{genre} {bpm:.0f}" + (f"->{end:.0f}" if end else "")
-                      + " BPM"))
+        spans.append((t, t + dur, f"{genre} {bpm:.0f}" + (f"->{end:.0f}" if end else "") + " BPM"))
         t += dur
     return np.concatenate(audio), np.concatenate(beats), spans
 
@@ -237,8 +301,15 @@ def _rate(times: np.ndarray) -> float:
     return 60.0 / float(np.median(np.diff(times))) if len(times) >= 3 else 0.0
 
 
-def tempo_following(rt, seed: np.ndarray, seeds: dict, stride: int, piece_s: float,  # noqa: ANN001
-                    style: str = "", quick: bool = False) -> dict:
+def tempo_following(
+    rt,
+    seed: np.ndarray,
+    seeds: dict,
+    stride: int,
+    piece_s: float,  # noqa: ANN001
+    style: str = "",
+    quick: bool = False,
+) -> dict:
     """Over cuts and a ramp: in each 12-s segment, is the dance's kinematic beat rate at
     1/2, 1 or 2 times the music's (within 10 %)?"""
     audio, beats, spans = tempo_set(piece_s, quick)
@@ -253,16 +324,32 @@ def tempo_following(rt, seed: np.ndarray, seeds: dict, stride: int, piece_s: flo
         ratio = kr / mr if mr > 0 else 0.0
         ok = any(abs(ratio / lv - 1.0) <= 0.10 for lv in LEVELS)
         locked += ok
-        segs.append({"start_s": round(float(t0), 1), "music_bpm": round(mr, 1),
-                     "kinematic_per_min": round(kr, 1), "ratio": round(ratio, 3),
-                     "locked": bool(ok),
-                     "beat_align": round(beat_align(k * FPS, m * FPS, FPS), 3)})
-    return {"pieces": [s[2] for s in spans], "segments": segs,
-            "locked_fraction": round(locked / max(len(segs), 1), 3)}
+        segs.append(
+            {
+                "start_s": round(float(t0), 1),
+                "music_bpm": round(mr, 1),
+                "kinematic_per_min": round(kr, 1),
+                "ratio": round(ratio, 3),
+                "locked": bool(ok),
+                "beat_align": round(beat_align(k * FPS, m * FPS, FPS), 3),
+            }
+        )
+    return {
+        "pieces": [s[2] for s in spans],
+        "segments": segs,
+        "locked_fraction": round(locked / max(len(segs), 1), 3),
+    }
 
 
-def energy_following(rt, seed: np.ndarray, seeds: dict, stride: int, style: str = "",  # noqa: ANN001
-                     quick: bool = False, sheet: Path | None = None) -> dict:
+def energy_following(
+    rt,
+    seed: np.ndarray,
+    seeds: dict,
+    stride: int,
+    style: str = "",  # noqa: ANN001
+    quick: bool = False,
+    sheet: Path | None = None,
+) -> dict:
     """Demo tracks with an 8-bar drumless breakdown and the drop after it: the dance's
     speed in the drop over its speed in the breakdown (the first bar of each, a
     transition, left out)."""
@@ -281,15 +368,20 @@ def energy_following(rt, seed: np.ndarray, seeds: dict, stride: int, style: str 
         brk = sp[(t >= 25 * bar) & (t < 32 * bar)]  # bars 24-31 are the breakdown
         drop = sp[(t >= 33 * bar) & (t < 40 * bar)]
         main = sp[(t >= 9 * bar) & (t < 24 * bar)]
-        out.append({"track": f"demo-{genre} {bpm:.0f} BPM",
-                    "speed_main": round(float(main.mean()), 3),
-                    "speed_breakdown": round(float(brk.mean()), 3),
-                    "speed_drop": round(float(drop.mean()), 3),
-                    "drop_over_breakdown": round(float(drop.mean() / max(brk.mean(), 1e-9)),
-                                                 3)})
+        out.append(
+            {
+                "track": f"demo-{genre} {bpm:.0f} BPM",
+                "speed_main": round(float(main.mean()), 3),
+                "speed_breakdown": round(float(brk.mean()), 3),
+                "speed_drop": round(float(drop.mean()), 3),
+                "drop_over_breakdown": round(float(drop.mean() / max(brk.mean(), 1e-9)), 3),
+            }
+        )
         takes.append((take, bar))
-    res = {"tracks": out, "drop_over_breakdown": round(float(np.mean(
-        [o["drop_over_breakdown"] for o in out])), 3)}
+    res = {
+        "tracks": out,
+        "drop_over_breakdown": round(float(np.mean([o["drop_over_breakdown"] for o in out])), 3),
+    }
     if sheet is not None:
         res["contact_sheet"] = str(write_sheet(takes[0][0].positions, takes[0][1], sheet))
     return res
@@ -304,18 +396,27 @@ def write_sheet(joints: np.ndarray, bar: float, path: Path) -> Path:
     times = [10, 14, 18, 22, 27, 30, 34, 38]
     sections = ["main"] * 4 + ["breakdown"] * 2 + ["drop"] * 2
     frames = [min(int(b * bar * FPS), len(joints) - 1) for b in times]
-    labels = [f"{f / FPS:5.1f} s  bar {b}  {s}" for f, b, s in zip(frames, times, sections,
-                                                                   strict=True)]
-    img = contact_sheet(joints, FPS, frames, StageSettings(camera="front", hud=False),
-                        labels=labels)
+    labels = [
+        f"{f / FPS:5.1f} s  bar {b}  {s}" for f, b, s in zip(frames, times, sections, strict=True)
+    ]
+    img = contact_sheet(
+        joints, FPS, frames, StageSettings(camera="front", hud=False), labels=labels
+    )
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     save_png(img, path)
     return path
 
 
-def music_following(rt, seed: np.ndarray, seeds: dict, stride: int, seconds: float,  # noqa: ANN001
-                    real: list[np.ndarray], style: str = "") -> dict:
+def music_following(
+    rt,
+    seed: np.ndarray,
+    seeds: dict,
+    stride: int,
+    seconds: float,  # noqa: ANN001
+    real: list[np.ndarray],
+    style: str = "",
+) -> dict:
     from livedance.audio.demo import DemoTrack
 
     frames = int(seconds * FPS)
@@ -331,36 +432,60 @@ def music_following(rt, seed: np.ndarray, seeds: dict, stride: int, seconds: flo
     half = 0.5 * 60 / 100 * FPS
     own = beat_align(kb, beats, FPS)
     shifted = beat_align(kb, beats + half, FPS)
-    return {"different_music_Dist_k": round(diff["Dist_k"], 3),
-            "different_music_Dist_g": round(diff["Dist_g"], 3),
-            "BeatAlign_own_beats": round(own, 4),
-            "BeatAlign_beats_shifted_half_beat": round(shifted, 4),
-            "own_minus_shifted": round(own - shifted, 4)}
+    return {
+        "different_music_Dist_k": round(diff["Dist_k"], 3),
+        "different_music_Dist_g": round(diff["Dist_g"], 3),
+        "BeatAlign_own_beats": round(own, 4),
+        "BeatAlign_beats_shifted_half_beat": round(shifted, 4),
+        "own_minus_shifted": round(own - shifted, 4),
+    }
 
 
 def format_report(r: dict) -> str:
-    cols = ["BeatAlign_motion_to_music", "BeatAlign_music_to_motion", "FID_k", "FID_g",
-            "Dist_k", "Dist_g", "speed_m_s"]
+    cols = [
+        "BeatAlign_motion_to_music",
+        "BeatAlign_music_to_motion",
+        "FID_k",
+        "FID_g",
+        "Dist_k",
+        "Dist_g",
+        "speed_m_s",
+    ]
     head = "| | BeatAlign m->M | BeatAlign M->m | FID_k | FID_g | Dist_k | Dist_g | speed |"
-    lines = [f"{r['seconds']:.0f}-second takes as played live (stride {r['stride']}) on "
-             f"held-out music: {', '.join(r['held_out_music'])}", "", head, "|---" * 8 + "|"]
+    lines = [
+        f"{r['seconds']:.0f}-second takes as played live (stride {r['stride']}) on "
+        f"held-out music: {', '.join(r['held_out_music'])}",
+        "",
+        head,
+        "|---" * 8 + "|",
+    ]
     for name, row in r["table"].items():
         lines.append(f"| {name} | " + " | ".join(f"{row[c]}" for c in cols) + " |")
     lr = r["long_run"]
-    lines += ["", "long run: " + ", ".join(f"{k} {v}" for k, v in lr.items()
-                                          if k != "speed_per_10s"),
-              "speed per 10 s: " + " ".join(f"{v:.2f}" for v in lr["speed_per_10s"]),
-              "", f"tempo following: locked in {r['tempo']['locked_fraction']:.0%} of 12-s "
-                  f"segments over {', '.join(r['tempo']['pieces'])}"]
+    lines += [
+        "",
+        "long run: " + ", ".join(f"{k} {v}" for k, v in lr.items() if k != "speed_per_10s"),
+        "speed per 10 s: " + " ".join(f"{v:.2f}" for v in lr["speed_per_10s"]),
+        "",
+        f"tempo following: locked in {r['tempo']['locked_fraction']:.0%} of 12-s "
+        f"segments over {', '.join(r['tempo']['pieces'])}",
+    ]
     for s in r["tempo"]["segments"]:
-        lines.append(f"  {s['start_s']:6.1f} s: music {s['music_bpm']} BPM, dance "
-                     f"{s['kinematic_per_min']}/min (x{s['ratio']}) "
-                     f"{'locked' if s['locked'] else 'NOT locked'}")
+        lines.append(
+            f"  {s['start_s']:6.1f} s: music {s['music_bpm']} BPM, dance "
+            f"{s['kinematic_per_min']}/min (x{s['ratio']}) "
+            f"{'locked' if s['locked'] else 'NOT locked'}"
+        )
     lines += ["", f"energy: drop / breakdown speed {r['energy']['drop_over_breakdown']}"]
-    lines += [f"  {t['track']}: main {t['speed_main']}, breakdown {t['speed_breakdown']}, drop "
-              f"{t['speed_drop']} m/s" for t in r["energy"]["tracks"]]
+    lines += [
+        f"  {t['track']}: main {t['speed_main']}, breakdown {t['speed_breakdown']}, drop "
+        f"{t['speed_drop']} m/s"
+        for t in r["energy"]["tracks"]
+    ]
     if "contact_sheet" in r["energy"]:
         lines.append(f"  contact sheet: {r['energy']['contact_sheet']}")
-    lines += ["", "music following: " + ", ".join(f"{k} {v}" for k, v in
-                                                r["music_following"].items())]
+    lines += [
+        "",
+        "music following: " + ", ".join(f"{k} {v}" for k, v in r["music_following"].items()),
+    ]
     return "\n".join(lines)

@@ -46,6 +46,8 @@ def run_eval(generated: str | Path, real: str | Path, music: str | Path | None =
     if music is not None:
         beats = [music_beat_frames(Path(music), s) for s in gen]
         if all(b is None for b in beats):
-            raise InputError(f"{music}: no music or NAME.beats.json matches the generated "
-                             f"files ({', '.join(list(gen)[:3])}...)")
+            raise InputError(
+                f"{music}: no music or NAME.beats.json matches the generated "
+                f"files ({', '.join(list(gen)[:3])}...)"
+            )
     return evaluate(list(gen.values()), list(ref.values()), FPS, beats)

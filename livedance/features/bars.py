@@ -62,8 +62,7 @@ class BarTracker:
         self.beat_in_bar = 0
         self.confidence = 0.0
 
-    def frame(self, chroma: np.ndarray, kick: float, snare: float,
-              beat_period: float) -> None:
+    def frame(self, chroma: np.ndarray, kick: float, snare: float, beat_period: float) -> None:
         """One feature frame: raw chroma and the kick and snare bands' onset strengths."""
         self._chroma += chroma
         self._frames += 1
@@ -128,8 +127,9 @@ class BarTracker:
         """Per metre, the weighted cues' standing at each offset (score minus the mean
         over offsets: a cue with no bar structure, a kick on every beat, adds nothing),
         and the cues' typical size, to judge a lead by."""
-        prof = {m: CUE_WEIGHTS @ (s - s.mean(axis=1, keepdims=True))
-                for m, s in self._scores.items()}
+        prof = {
+            m: CUE_WEIGHTS @ (s - s.mean(axis=1, keepdims=True)) for m, s in self._scores.items()
+        }
         s4 = self._scores[4]
         scale = float(CUE_WEIGHTS @ np.abs(s4).mean(axis=1)) + 1e-9
         return prof, scale

@@ -69,8 +69,13 @@ class BeatState:
 
 
 class BeatTracker:
-    def __init__(self, fps: float = 60.0, tempo_min: float = 70.0, tempo_max: float = 180.0,
-                 delay_s: float = 0.0) -> None:
+    def __init__(
+        self,
+        fps: float = 60.0,
+        tempo_min: float = 70.0,
+        tempo_max: float = 180.0,
+        delay_s: float = 0.0,
+    ) -> None:
         if tempo_min * 2 > tempo_max:
             raise ValueError("tempo_min must be at most half of tempo_max")
         self.fps = fps
@@ -134,8 +139,7 @@ class BeatTracker:
             ok = lag < (n - 1) * up
             score[ok] += weight * np.interp(lag[ok], grid, acf)
             used[ok] += weight
-        sub = np.maximum(np.interp(lags / 2, grid, acf),
-                         TERNARY * np.interp(lags / 3, grid, acf))
+        sub = np.maximum(np.interp(lags / 2, grid, acf), TERNARY * np.interp(lags / 3, grid, acf))
         score += SUB_WEIGHT * sub
         used += SUB_WEIGHT
         # Average over the multiples that fit the window, so short windows do not
@@ -143,7 +147,7 @@ class BeatTracker:
         return np.maximum(score / np.maximum(used, 1e-9), 0.0) * self._prior
 
     def _update_tempo(self) -> None:
-        recent = self._benv[-int(2 * self.fps):]
+        recent = self._benv[-int(2 * self.fps) :]
         if recent.mean() < 0.02:  # near silence or a breakdown: keep the tempo we have
             return
         scores = self._tempo_scores()
@@ -251,16 +255,16 @@ class BeatTracker:
         off = 0.5 * (a - c) / denom if denom < 0 else 0.0
         return ((k + off) / PHASE_BINS) % 1.0
 
-    def step(self, onset: float, onset_low: float, onset_mid: float,
-             time_s: float) -> BeatState:
+    def step(self, onset: float, onset_low: float, onset_mid: float, time_s: float) -> BeatState:
         """Advance one frame; `time_s` is the audio-clock time at the end of this frame."""
         self._frame += 1
         decay = np.exp(-1.0 / (8.0 * self.fps))  # level trackers forget over ~8 s
         self._level_low = max(onset_low, self._level_low * decay, 1e-6)
         self._level_full = max(onset, self._level_full * decay, 1e-6)
         self._level_mid = max(onset_mid, self._level_mid * decay, 1e-6)
-        beat_val = (LOW_WEIGHT * onset_low / self._level_low
-                    + MID_WEIGHT * onset_mid / self._level_mid)
+        beat_val = (
+            LOW_WEIGHT * onset_low / self._level_low + MID_WEIGHT * onset_mid / self._level_mid
+        )
         self._env[:-1] = self._env[1:]
         self._env[-1] = onset / max(self._level_full, 1e-6) + beat_val
         self._benv[:-1] = self._benv[1:]
@@ -297,8 +301,11 @@ class BeatTracker:
         # after it (in clock phase) mean the clock runs fast, before it that it runs slow.
         d = (self._clock - self._theta + 0.5) % 1.0 - 0.5
         if not self._settle and abs(d) < 0.08 and g > 1.5:
-            self._rate = float(np.clip(self._rate - PLL_RATE_GAIN * min(g, 3.0) * d,
-                                       -PLL_RATE_LIMIT, PLL_RATE_LIMIT))
+            self._rate = float(
+                np.clip(
+                    self._rate - PLL_RATE_GAIN * min(g, 3.0) * d, -PLL_RATE_LIMIT, PLL_RATE_LIMIT
+                )
+            )
         # Beat grid position: beats sit at the histogram peak, minus the analysis delay.
         pos = self._clock - self._theta + self.delay_frames / period
         if np.floor(pos) > np.floor(self._last_beat_pos) and pos - self._last_beat_pos > 0.6:

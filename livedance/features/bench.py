@@ -27,8 +27,7 @@ SR = 48000
 REAL_SONGS = {
     "vibe_ace": "Kevin_MacLeod_-_Vibe_Ace.ogg",
     "lets_go_fishin": "Karissa_Hobbs_-_Lets_Go_Fishin.ogg",
-    "hungarian_dance_5":
-        "Hungarian_Dance_number_5_-_Allegro_in_F_sharp_minor_(string_orchestra).ogg",
+    "hungarian_dance_5": "Hungarian_Dance_number_5_-_Allegro_in_F_sharp_minor_(string_orchestra).ogg",  # noqa: E501 - a file name
     "808_kick_120": "808kick120bpm.mp3",
 }
 # Songs whose bar references are reviewed: madmom's downbeat tracker runs "Let's Go
@@ -48,10 +47,16 @@ class Clip:
 
 def demo_clips(quick: bool = False) -> list[Clip]:
     secs = 25.0 if quick else 60.0
-    specs = [("club_house", "house", 1000), ("club_techno", "techno", 1001),
-             ("swung_house", "swung_house", 1002), ("boom_bap", "boom_bap", 1003),
-             ("breakbeat", "breakbeat", 1004), ("funk", "funk", 1005),
-             ("disco", "disco", 1006), ("live_drums", "live_drums", 1007)]
+    specs = [
+        ("club_house", "house", 1000),
+        ("club_techno", "techno", 1001),
+        ("swung_house", "swung_house", 1002),
+        ("boom_bap", "boom_bap", 1003),
+        ("breakbeat", "breakbeat", 1004),
+        ("funk", "funk", 1005),
+        ("disco", "disco", 1006),
+        ("live_drums", "live_drums", 1007),
+    ]
     if quick:
         specs = specs[2:5]
     clips = []
@@ -69,8 +74,9 @@ def demo_clips(quick: bool = False) -> list[Clip]:
     cut = 31.7  # not on a beat of either track
     a1, b1 = a.render(cut)
     a2, b2 = b.render(30)
-    clips.append(Clip("new_track_126_to_92", np.concatenate([a1, a2]),
-                      np.concatenate([b1, b2 + cut])))
+    clips.append(
+        Clip("new_track_126_to_92", np.concatenate([a1, a2]), np.concatenate([b1, b2 + cut]))
+    )
     tr = DemoTrack("disco", seed=1103, bpm=120, sample_rate=SR)
     audio, beats = tr.render(80)  # bars 24-31 are a drumless breakdown
     clips.append(Clip("breakdown", audio, beats, 120.0))
@@ -84,8 +90,7 @@ def shared_clips(music_dir: Path) -> list[Clip]:
     kick = music_dir / "808kick120bpm.mp3"
     if kick.exists():
         audio = read_audio(kick, SR)
-        clips.append(Clip("808_kick_120", audio, np.arange(0, len(audio) / SR - 0.25, 0.5),
-                          120.0))
+        clips.append(Clip("808_kick_120", audio, np.arange(0, len(audio) / SR - 0.25, 0.5), 120.0))
     trumpet = music_dir / "sorohanro_-_solo-trumpet-06.ogg"
     if trumpet.exists():
         clips.append(Clip("trumpet_90", read_audio(trumpet, SR), None, 90.0))
@@ -100,7 +105,7 @@ def aubio_beats(audio: np.ndarray, sr: int = SR) -> np.ndarray:
     out = []
     pad = np.zeros(hop, dtype=np.float32)
     for i in range(0, len(audio), hop):
-        block = audio[i:i + hop]
+        block = audio[i : i + hop]
         if len(block) < hop:
             pad[:] = 0
             pad[: len(block)] = block
@@ -124,13 +129,14 @@ def _scores(ref: np.ndarray, est: np.ndarray) -> dict[str, float]:
     import mir_eval
 
     s = mir_eval.beat.evaluate(ref, est)
-    return {"F": round(float(s["F-measure"]), 4),
-            "CMLt": round(float(s["Correct Metric Level Total"]), 4),
-            "AMLt": round(float(s["Any Metric Level Total"]), 4)}
+    return {
+        "F": round(float(s["F-measure"]), 4),
+        "CMLt": round(float(s["Correct Metric Level Total"]), 4),
+        "AMLt": round(float(s["Any Metric Level Total"]), 4),
+    }
 
 
-def window_tempi(beats: np.ndarray, start: float, end: float,
-                 window: float = 10.0) -> list[float]:
+def window_tempi(beats: np.ndarray, start: float, end: float, window: float = 10.0) -> list[float]:
     """The tempo (median beat interval) in each `window`-second window from start to end."""
     out = []
     beats = np.asarray(beats)
@@ -143,8 +149,14 @@ def window_tempi(beats: np.ndarray, start: float, end: float,
 def _downbeat_f(ref: np.ndarray, est: np.ndarray | list[float]) -> float:
     import mir_eval
 
-    return round(float(mir_eval.beat.f_measure(mir_eval.beat.trim_beats(np.asarray(ref)),
-                                               mir_eval.beat.trim_beats(np.asarray(est)))), 4)
+    return round(
+        float(
+            mir_eval.beat.f_measure(
+                mir_eval.beat.trim_beats(np.asarray(ref)), mir_eval.beat.trim_beats(np.asarray(est))
+            )
+        ),
+        4,
+    )
 
 
 def real_music(music_dir: Path, refs_dir: Path) -> dict:
@@ -167,8 +179,10 @@ def real_music(music_dir: Path, refs_dir: Path) -> dict:
         bars = np.loadtxt(refs_dir / f"{name}.bars.txt", ndmin=2)
         ref_down = bars[bars[:, 1] == 1, 0]
         dur = len(audio) / SR
-        row: dict = {"reference_bpm": round(float(60.0 / np.median(np.diff(ref))), 1),
-                     "seconds": round(dur, 1)}
+        row: dict = {
+            "reference_bpm": round(float(60.0 / np.median(np.diff(ref))), 1),
+            "seconds": round(dur, 1),
+        }
         rep = track_audio(audio, SR)
         est = {"livedance": np.array(rep.beats), "aubio": aubio_beats(audio)}
         lib = librosa_beats(audio)
@@ -188,10 +202,10 @@ def real_music(music_dir: Path, refs_dir: Path) -> dict:
     for tname in ("livedance", "aubio", "librosa", "madmom_online"):
         rows = [r[tname] for r in songs.values() if tname in r]
         if rows:
-            means[tname] = {k: round(float(np.mean([r[k] for r in rows])), 4)
-                            for k in ("F", "CMLt", "AMLt")}
-    dfs = [r["livedance"]["downbeat_F"] for r in songs.values()
-           if "downbeat_F" in r["livedance"]]
+            means[tname] = {
+                k: round(float(np.mean([r[k] for r in rows])), 4) for k in ("F", "CMLt", "AMLt")
+            }
+    dfs = [r["livedance"]["downbeat_F"] for r in songs.values() if "downbeat_F" in r["livedance"]]
     if dfs:
         means["livedance"]["downbeat_F"] = round(float(np.mean(dfs)), 4)
     return {"songs": songs, "mean": means}
@@ -201,8 +215,16 @@ def demo_downbeats(quick: bool = False) -> dict:
     """Downbeat F of this tracker on demo tracks (bars of 4 from t = 0)."""
     from livedance.features.extractor import track_audio
 
-    specs = [("house", 1000), ("techno", 1001), ("swung_house", 1002), ("boom_bap", 1003),
-             ("breakbeat", 1004), ("funk", 1005), ("disco", 1006), ("live_drums", 1007)]
+    specs = [
+        ("house", 1000),
+        ("techno", 1001),
+        ("swung_house", 1002),
+        ("boom_bap", 1003),
+        ("breakbeat", 1004),
+        ("funk", 1005),
+        ("disco", 1006),
+        ("live_drums", 1007),
+    ]
     if quick:
         specs = specs[3:6]
     out = {}
@@ -222,17 +244,20 @@ def feature_cost_us(seconds: float = 20.0) -> dict[str, float]:
     hop = ex.hop
     times = np.empty(len(audio) // hop)
     for i in range(len(times)):
-        block = audio[i * hop:(i + 1) * hop]
+        block = audio[i * hop : (i + 1) * hop]
         t0 = time.perf_counter()
         ex.process(block)
         times[i] = time.perf_counter() - t0
     times *= 1e6
-    return {"p50": round(float(np.percentile(times, 50)), 1),
-            "p99": round(float(np.percentile(times, 99)), 1)}
+    return {
+        "p50": round(float(np.percentile(times, 50)), 1),
+        "p99": round(float(np.percentile(times, 99)), 1),
+    }
 
 
-def run_bench(music_dir: Path | None = None, quick: bool = False,
-              refs_dir: Path | None = None) -> dict:
+def run_bench(
+    music_dir: Path | None = None, quick: bool = False, refs_dir: Path | None = None
+) -> dict:
     clips = demo_clips(quick)
     if music_dir is not None:
         clips += shared_clips(music_dir)
@@ -241,8 +266,7 @@ def run_bench(music_dir: Path | None = None, quick: bool = False,
         "aubio": aubio_beats,
         "librosa": librosa_beats,
     }
-    result: dict = {"feature_us_per_frame": feature_cost_us(8.0 if quick else 20.0),
-                    "tracker": {}}
+    result: dict = {"feature_us_per_frame": feature_cost_us(8.0 if quick else 20.0), "tracker": {}}
     for tname, fn in trackers.items():
         per_clip: dict[str, dict] = {}
         tempo_only: dict[str, dict] = {}
@@ -271,8 +295,11 @@ def run_bench(music_dir: Path | None = None, quick: bool = False,
 
 def format_bench(res: dict) -> str:
     cost = res["feature_us_per_frame"]
-    lines = [f"feature extraction: p50 {cost['p50']} us/frame, p99 {cost['p99']} us/frame "
-             f"(budget 1000 us)", ""]
+    lines = [
+        f"feature extraction: p50 {cost['p50']} us/frame, p99 {cost['p99']} us/frame "
+        f"(budget 1000 us)",
+        "",
+    ]
     names = list(res["tracker"])
     ok = [n for n in names if "clips" in res["tracker"][n]]
     if not ok:
@@ -286,9 +313,13 @@ def format_bench(res: dict) -> str:
             s = res["tracker"][n]["clips"][c]
             row += f"{s['F']:>10.3f} {s['CMLt']:.3f} {s['AMLt']:.3f}"
         lines.append(row)
-    lines.append(f"{'mean F / AMLt':22s}" + "".join(
-        f"{res['tracker'][n]['mean_F']:>10.3f}       {res['tracker'][n]['mean_AMLt']:.3f}"
-        for n in ok))
+    lines.append(
+        f"{'mean F / AMLt':22s}"
+        + "".join(
+            f"{res['tracker'][n]['mean_F']:>10.3f}       {res['tracker'][n]['mean_AMLt']:.3f}"
+            for n in ok
+        )
+    )
     for n in ok:
         for c, t in res["tracker"][n]["tempo_only"].items():
             lines.append(f"{n}: {c} tempo {t['tempo_bpm']} BPM (labelled {t['true_bpm']})")
@@ -297,26 +328,38 @@ def format_bench(res: dict) -> str:
             lines.append(f"{n}: {res['tracker'][n]['error']}")
     db = res.get("downbeats_demo")
     if db:
-        lines += ["", "downbeat F on demo tracks: " + "  ".join(
-            f"{k} {v:.2f}" for k, v in db["clips"].items()) + f"  (mean {db['mean_F']:.3f})"]
+        lines += [
+            "",
+            "downbeat F on demo tracks: "
+            + "  ".join(f"{k} {v:.2f}" for k, v in db["clips"].items())
+            + f"  (mean {db['mean_F']:.3f})",
+        ]
     real = res.get("real_music")
     if real:
         trackers = list(real["mean"])
-        lines += ["", "real music, against madmom's offline references: F / CMLt / AMLt "
-                  "(downbeat F)", f"{'song':20s}" + "".join(f"{n:>24s}" for n in trackers)]
+        lines += [
+            "",
+            "real music, against madmom's offline references: F / CMLt / AMLt (downbeat F)",
+            f"{'song':20s}" + "".join(f"{n:>24s}" for n in trackers),
+        ]
         for song, row in real["songs"].items():
             cells = ""
             for n in trackers:
                 s = row.get(n)
-                cells += (f"{s['F']:>10.3f} {s['CMLt']:.3f} {s['AMLt']:.3f}" if s
-                          else f"{'-':>24s}")
+                cells += f"{s['F']:>10.3f} {s['CMLt']:.3f} {s['AMLt']:.3f}" if s else f"{'-':>24s}"
             extra = row["livedance"].get("downbeat_F")
-            lines.append(f"{song:20s}{cells}" + (f"  ({extra:.2f})" if extra is not None
-                                                   else ""))
-        lines.append(f"{'mean':20s}" + "".join(
-            f"{real['mean'][n]['F']:>10.3f} {real['mean'][n]['CMLt']:.3f} "
-            f"{real['mean'][n]['AMLt']:.3f}" for n in trackers))
+            lines.append(f"{song:20s}{cells}" + (f"  ({extra:.2f})" if extra is not None else ""))
+        lines.append(
+            f"{'mean':20s}"
+            + "".join(
+                f"{real['mean'][n]['F']:>10.3f} {real['mean'][n]['CMLt']:.3f} "
+                f"{real['mean'][n]['AMLt']:.3f}"
+                for n in trackers
+            )
+        )
         for song, row in real["songs"].items():
-            lines.append(f"{song}: livedance tempo per 10 s {row['livedance']['tempo_per_10s']}"
-                         f" (reference {row['reference_bpm']} BPM)")
+            lines.append(
+                f"{song}: livedance tempo per 10 s {row['livedance']['tempo_per_10s']}"
+                f" (reference {row['reference_bpm']} BPM)"
+            )
     return "\n".join(lines)

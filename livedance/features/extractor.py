@@ -43,8 +43,14 @@ class FrameInfo:
 
 
 class FeatureExtractor:
-    def __init__(self, sample_rate: int = 48000, fps: int = 60, window_frames: int = 240,
-                 tempo_min: float = 70.0, tempo_max: float = 180.0) -> None:
+    def __init__(
+        self,
+        sample_rate: int = 48000,
+        fps: int = 60,
+        window_frames: int = 240,
+        tempo_min: float = 70.0,
+        tempo_max: float = 180.0,
+    ) -> None:
         if sample_rate % fps:
             raise ValueError(f"sample rate {sample_rate} is not a multiple of fps {fps}")
         self.sample_rate = sample_rate
@@ -89,8 +95,12 @@ class FeatureExtractor:
         # Onset peak: the previous frame was a local maximum well above the running level.
         prev, prev2 = self._env_prev
         thresh = self._env_mean + ONSET_THRESHOLD * np.sqrt(self._env_var)
-        onset = (prev > prev2 and prev >= env and prev > thresh
-                 and info.time - self._last_onset >= ONSET_MIN_GAP_S)
+        onset = (
+            prev > prev2
+            and prev >= env
+            and prev > thresh
+            and info.time - self._last_onset >= ONSET_MIN_GAP_S
+        )
         if onset:
             self._last_onset = info.time
             info.onset_time = info.time - 1.0 / self.fps - self.delay_s
@@ -116,8 +126,13 @@ class FeatureExtractor:
         return f
 
 
-def extract_features(path: str | Path, sample_rate: int = 48000, fps: int = 60,
-                     tempo_min: float = 70.0, tempo_max: float = 180.0) -> np.ndarray:
+def extract_features(
+    path: str | Path,
+    sample_rate: int = 48000,
+    fps: int = 60,
+    tempo_min: float = 70.0,
+    tempo_max: float = 180.0,
+) -> np.ndarray:
     """Offline: the (T, 35) features of a whole file, by the streaming code."""
     from livedance.audio.filesource import FileSource
 
@@ -138,8 +153,13 @@ class BeatReport:
     beats_in_bar: list[int] = field(default_factory=list)  # per beat: 1..meter, 0 unknown
 
 
-def track_audio(samples: np.ndarray, sample_rate: int = 48000, fps: int = 60,
-                tempo_min: float = 70.0, tempo_max: float = 180.0) -> BeatReport:
+def track_audio(
+    samples: np.ndarray,
+    sample_rate: int = 48000,
+    fps: int = 60,
+    tempo_min: float = 70.0,
+    tempo_max: float = 180.0,
+) -> BeatReport:
     """Run the streaming tracker over samples as if live; beat and onset times in s."""
     ex = FeatureExtractor(sample_rate, fps, tempo_min=tempo_min, tempo_max=tempo_max)
     hop = ex.hop
@@ -148,16 +168,21 @@ def track_audio(samples: np.ndarray, sample_rate: int = 48000, fps: int = 60,
     def hops():  # noqa: ANN202
         buf = np.zeros(hop, dtype=np.float32)
         for i in range(n + (1 if samples.shape[0] % hop else 0)):
-            chunk = samples[i * hop:(i + 1) * hop]
+            chunk = samples[i * hop : (i + 1) * hop]
             buf[: chunk.shape[0]] = chunk
-            buf[chunk.shape[0]:] = 0.0
+            buf[chunk.shape[0] :] = 0.0
             yield buf
 
     return _track(ex, hops())
 
 
-def track_file(path: str | Path, sample_rate: int = 48000, fps: int = 60,
-               tempo_min: float = 70.0, tempo_max: float = 180.0) -> BeatReport:
+def track_file(
+    path: str | Path,
+    sample_rate: int = 48000,
+    fps: int = 60,
+    tempo_min: float = 70.0,
+    tempo_max: float = 180.0,
+) -> BeatReport:
     """`track_audio` over a file, streamed: memory stays flat in the file's length."""
     from livedance.audio.filesource import FileSource
 

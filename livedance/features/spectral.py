@@ -21,8 +21,7 @@ def _highpass(sample_rate: int, cutoff: float) -> aubio.digital_filter:
     c = np.cos(w0)
     a0 = 1 + alpha
     f = aubio.digital_filter(3)
-    f.set_biquad((1 + c) / 2 / a0, -(1 + c) / a0, (1 + c) / 2 / a0, -2 * c / a0,
-                 (1 - alpha) / a0)
+    f.set_biquad((1 + c) / 2 / a0, -(1 + c) / a0, (1 + c) / 2 / a0, -2 * c / a0, (1 - alpha) / a0)
     return f
 
 
@@ -31,8 +30,9 @@ def window_size(sample_rate: int) -> int:
     return int(2 ** round(np.log2(sample_rate * 2048 / 48000)))
 
 
-def chroma_filters(sample_rate: int, n_fft: int, fmin: float = 55.0,
-                   fmax: float = 5000.0) -> np.ndarray:
+def chroma_filters(
+    sample_rate: int, n_fft: int, fmin: float = 55.0, fmax: float = 5000.0
+) -> np.ndarray:
     """(12, n_fft//2+1) pitch-class weights: a Gaussian of 1 semitone width around each
     pitch class, per FFT bin, bins outside [fmin, fmax] ignored, columns sum to 1."""
     freqs = np.arange(n_fft // 2 + 1) * sample_rate / n_fft

@@ -25,7 +25,7 @@ class RollingWindow:
     def view(self) -> np.ndarray:
         """(frames, dim) oldest first; a view that the next push changes. Copy to keep."""
         start = self._i + 1
-        return self._buf[start:start + self.frames]
+        return self._buf[start : start + self.frames]
 
     def latest(self) -> np.ndarray:
         return self._buf[self._i]

@@ -61,8 +61,17 @@ class FactConfig:
         def bad(key: str, msg: str) -> ConfigError:
             return ConfigError(f"{where}: {key}: {msg}")
 
-        for key in ("hidden", "heads", "ff", "motion_frames", "audio_frames", "n_pred",
-                    "motion_dim", "audio_dim", "fps"):
+        for key in (
+            "hidden",
+            "heads",
+            "ff",
+            "motion_frames",
+            "audio_frames",
+            "n_pred",
+            "motion_dim",
+            "audio_dim",
+            "fps",
+        ):
             v = getattr(self, key)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise bad(key, f"expected a positive integer, got {v!r}")
@@ -77,23 +86,25 @@ class FactConfig:
         if not (isinstance(self.dropout, (int, float)) and 0 <= self.dropout < 1):
             raise bad("dropout", f"expected a number in [0, 1), got {self.dropout!r}")
         if self.attention_scale not in ATTENTION_SCALES:
-            raise bad("attention_scale", f"expected one of {ATTENTION_SCALES}, "
-                      f"got {self.attention_scale!r}")
+            raise bad(
+                "attention_scale",
+                f"expected one of {ATTENTION_SCALES}, got {self.attention_scale!r}",
+            )
         k = self.frames_per_token
         if not isinstance(k, int) or isinstance(k, bool) or k < 1:
             raise bad("frames_per_token", f"expected a positive integer, got {k!r}")
         for key in ("motion_frames", "audio_frames", "n_pred"):
             if getattr(self, key) % k:
-                raise bad(key, f"{getattr(self, key)} is not a multiple of frames_per_token "
-                               f"= {k}")
+                raise bad(key, f"{getattr(self, key)} is not a multiple of frames_per_token = {k}")
         for key in ("canonical", "residual"):
             if not isinstance(getattr(self, key), bool):
                 raise bad(key, f"expected true or false, got {getattr(self, key)!r}")
-        if not (isinstance(self.styles, list) and all(isinstance(x, str) and x
-                                                      for x in self.styles)
-                and len(set(self.styles)) == len(self.styles)):
-            raise bad("styles", f"expected a list of distinct non-empty names, got "
-                                f"{self.styles!r}")
+        if not (
+            isinstance(self.styles, list)
+            and all(isinstance(x, str) and x for x in self.styles)
+            and len(set(self.styles)) == len(self.styles)
+        ):
+            raise bad("styles", f"expected a list of distinct non-empty names, got {self.styles!r}")
         if self.alignment not in ALIGNMENTS:
             raise bad("alignment", f"expected one of {ALIGNMENTS}, got {self.alignment!r}")
 
@@ -109,8 +120,9 @@ class FactConfig:
         fields = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - fields)
         if unknown:
-            raise ConfigError(f"{where}: unknown key {unknown[0]!r}; keys are "
-                              f"{', '.join(sorted(fields))}")
+            raise ConfigError(
+                f"{where}: unknown key {unknown[0]!r}; keys are {', '.join(sorted(fields))}"
+            )
         try:
             return cls(**data)
         except ConfigError as exc:
@@ -125,8 +137,9 @@ def load_model_config(path: str | Path) -> FactConfig:
     try:
         data = tomllib.loads(p.read_text())
     except FileNotFoundError:
-        raise ConfigError(f"{p}: no such model config (presets: "
-                          f"{', '.join(preset_names())})") from None
+        raise ConfigError(
+            f"{p}: no such model config (presets: {', '.join(preset_names())})"
+        ) from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: not valid TOML ({exc})") from None
     data = data.get("model", data)

@@ -22,8 +22,10 @@ def default_model_path() -> Path:
     if DEFAULT_MODEL_INT8.exists():
         return DEFAULT_MODEL_INT8
     if not DEFAULT_MODEL.exists():
-        raise InputError(f"the default model {DEFAULT_MODEL} is missing from this install; "
-                         "give --model MODEL.onnx")
+        raise InputError(
+            f"the default model {DEFAULT_MODEL} is missing from this install; "
+            "give --model MODEL.onnx"
+        )
     return DEFAULT_MODEL
 
 

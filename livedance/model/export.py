@@ -20,16 +20,23 @@ from livedance.model.runtime import FORMAT_VERSION
 
 
 def identity_norm(cfg: FactConfig) -> dict[str, np.ndarray]:
-    return {"motion_mean": np.zeros(cfg.motion_dim, np.float32),
-            "motion_std": np.ones(cfg.motion_dim, np.float32),
-            "audio_mean": np.zeros(cfg.audio_dim, np.float32),
-            "audio_std": np.ones(cfg.audio_dim, np.float32)}
+    return {
+        "motion_mean": np.zeros(cfg.motion_dim, np.float32),
+        "motion_std": np.ones(cfg.motion_dim, np.float32),
+        "audio_mean": np.zeros(cfg.audio_dim, np.float32),
+        "audio_std": np.ones(cfg.audio_dim, np.float32),
+    }
 
 
 def metadata(cfg: FactConfig, norm: dict[str, np.ndarray], extra: dict[str, Any]) -> dict:
-    return {"livedance_format": str(FORMAT_VERSION), "config": json.dumps(cfg.to_dict()),
-            "normalization": json.dumps({k: np.asarray(v).tolist() for k, v in norm.items()}),
-            "alignment": cfg.alignment, "fps": str(cfg.fps), "extra": json.dumps(extra)}
+    return {
+        "livedance_format": str(FORMAT_VERSION),
+        "config": json.dumps(cfg.to_dict()),
+        "normalization": json.dumps({k: np.asarray(v).tolist() for k, v in norm.items()}),
+        "alignment": cfg.alignment,
+        "fps": str(cfg.fps),
+        "extra": json.dumps(extra),
+    }
 
 
 def _set_metadata(path: Path, meta: dict[str, str]) -> None:
@@ -43,8 +50,13 @@ def _set_metadata(path: Path, meta: dict[str, str]) -> None:
     onnx.save(proto, str(path))
 
 
-def export_onnx(model: FACT, norm: dict[str, np.ndarray], out: str | Path,
-                int8: bool = False, extra: dict[str, Any] | None = None) -> list[Path]:
+def export_onnx(
+    model: FACT,
+    norm: dict[str, np.ndarray],
+    out: str | Path,
+    int8: bool = False,
+    extra: dict[str, Any] | None = None,
+) -> list[Path]:
     """Write `out` (fp32) and, with `int8`, `out` with an `.int8.onnx` suffix. The batch
     dimension is dynamic. Returns the written paths."""
     out = Path(out)
@@ -65,9 +77,16 @@ def export_onnx(model: FACT, norm: dict[str, np.ndarray], out: str | Path,
     with torch.no_grad(), warnings.catch_warnings():
         # The tracer warns about unpacking q, k, v from a tensor; shapes are fixed here.
         warnings.simplefilter("ignore", torch.jit.TracerWarning)
-        torch.onnx.export(wrapped, args, str(tmp), input_names=names,
-                          output_names=["pred"], opset_version=17, dynamo=False,
-                          dynamic_axes=axes)
+        torch.onnx.export(
+            wrapped,
+            args,
+            str(tmp),
+            input_names=names,
+            output_names=["pred"],
+            opset_version=17,
+            dynamo=False,
+            dynamic_axes=axes,
+        )
     meta = metadata(cfg, norm, dict(extra or {}, precision="fp32"))
     _set_metadata(tmp, meta)
     tmp.replace(out)
@@ -110,8 +129,10 @@ def import_onnx(path: str | Path) -> tuple[FactConfig, dict[str, torch.Tensor], 
     meta = {p.key: p.value for p in proto.metadata_props}
     info = read_metadata(meta, str(path))
     if info.extra.get("precision", "fp32") != "fp32":
-        raise InputError(f"{path}: an {info.extra['precision']} model; fine-tune from the "
-                         "fp32 file (without .int8)")
+        raise InputError(
+            f"{path}: an {info.extra['precision']} model; fine-tune from the "
+            "fp32 file (without .int8)"
+        )
     inits = {i.name: numpy_helper.to_array(i) for i in proto.graph.initializer}
     want = FACT(info.config).state_dict()
     got: dict[str, torch.Tensor] = {}
@@ -121,8 +142,7 @@ def import_onnx(path: str | Path) -> tuple[FactConfig, dict[str, torch.Tensor], 
             got[key] = torch.from_numpy(arr.copy())
     for node in proto.graph.node:
         w = [x for x in node.input if x in inits]
-        if node.op_type not in ("MatMul", "Gemm") or not w or \
-                not node.name.startswith("/model/"):
+        if node.op_type not in ("MatMul", "Gemm") or not w or not node.name.startswith("/model/"):
             continue
         parts: list[str] = []
         for seg in node.name.strip("/").split("/")[1:-1]:
@@ -138,6 +158,8 @@ def import_onnx(path: str | Path) -> tuple[FactConfig, dict[str, torch.Tensor], 
             got[key] = torch.from_numpy(np.ascontiguousarray(mat))
     missing = sorted(set(want) - set(got))
     if missing:
-        raise InputError(f"{path}: cannot recover the weights {', '.join(missing[:4])}"
-                         f"{' ...' if len(missing) > 4 else ''} from the graph")
+        raise InputError(
+            f"{path}: cannot recover the weights {', '.join(missing[:4])}"
+            f"{' ...' if len(missing) > 4 else ''} from the graph"
+        )
     return info.config, got, info.norm

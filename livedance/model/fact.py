@@ -47,8 +47,12 @@ class Block(nn.Module):
         self.ln1 = nn.LayerNorm(cfg.hidden)
         self.attn = Attention(cfg)
         self.ln2 = nn.LayerNorm(cfg.hidden)
-        self.mlp = nn.Sequential(nn.Linear(cfg.hidden, cfg.ff), nn.GELU(approximate="tanh"),
-                                 nn.Linear(cfg.ff, cfg.hidden), nn.Dropout(cfg.dropout))
+        self.mlp = nn.Sequential(
+            nn.Linear(cfg.hidden, cfg.ff),
+            nn.GELU(approximate="tanh"),
+            nn.Linear(cfg.ff, cfg.hidden),
+            nn.Dropout(cfg.dropout),
+        )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         x = x + self.attn(self.ln1(x))
@@ -77,8 +81,7 @@ class FACT(nn.Module):
         super().__init__()
         self.cfg = cfg
         k = cfg.frames_per_token
-        self.motion = Encoder(cfg, cfg.motion_dim * k, cfg.motion_frames // k,
-                              cfg.motion_layers)
+        self.motion = Encoder(cfg, cfg.motion_dim * k, cfg.motion_frames // k, cfg.motion_layers)
         self.audio = Encoder(cfg, cfg.audio_dim * k, cfg.audio_frames // k, cfg.audio_layers)
         self.style = nn.Embedding(len(cfg.styles), cfg.hidden) if cfg.styles else None
         self.cross = nn.ModuleList(Block(cfg) for _ in range(cfg.cross_layers))
@@ -96,15 +99,21 @@ class FACT(nn.Module):
         elif isinstance(m, nn.Embedding):
             nn.init.normal_(m.weight, std=0.02)
 
-    def forward(self, motion: torch.Tensor, audio: torch.Tensor,
-                style: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(
+        self, motion: torch.Tensor, audio: torch.Tensor, style: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """(B, motion_frames, motion_dim), (B, audio_frames, audio_dim) [, (B,) style index]
         -> (B, n_pred, motion_dim): the next n_pred frames (normalised units)."""
         cfg = self.cfg
         k = cfg.frames_per_token
         b = motion.shape[0]
-        x = torch.cat([self.motion(motion.reshape(b, cfg.motion_frames // k, -1)),
-                       self.audio(audio.reshape(b, cfg.audio_frames // k, -1))], dim=1)
+        x = torch.cat(
+            [
+                self.motion(motion.reshape(b, cfg.motion_frames // k, -1)),
+                self.audio(audio.reshape(b, cfg.audio_frames // k, -1)),
+            ],
+            dim=1,
+        )
         if self.style is not None:
             if style is None:
                 style = torch.zeros(b, dtype=torch.long, device=motion.device)
@@ -138,7 +147,7 @@ def change_frame(x: torch.Tensor, origin: torch.Tensor, rot: torch.Tensor) -> to
     """Express motion vectors (B, T, 219) given in world in the frame (origin, rot):
     trans' = rot^T (trans - origin), root' = rot^T root; joint rotations are local."""
     rt = rot.transpose(1, 2)
-    trans = ((x[..., :3] - origin[:, None]) @ rot)  # row vectors: (rot^T v)^T = v^T rot
+    trans = (x[..., :3] - origin[:, None]) @ rot  # row vectors: (rot^T v)^T = v^T rot
     root = rt[:, None] @ x[..., 3:12].reshape(*x.shape[:2], 3, 3)
     return torch.cat([trans, root.reshape(*x.shape[:2], 9), x[..., 12:]], dim=-1)
 
@@ -174,8 +183,10 @@ class FactIO(nn.Module):
     def inputs(self, motion: torch.Tensor, audio: torch.Tensor, fr) -> tuple:  # noqa: ANN001
         if fr is not None:
             motion = change_frame(motion, *fr)
-        return ((motion - self.motion_mean) / self.motion_std,
-                (audio - self.audio_mean) / self.audio_std)
+        return (
+            (motion - self.motion_mean) / self.motion_std,
+            (audio - self.audio_mean) / self.audio_std,
+        )
 
     def targets(self, y: torch.Tensor, fr) -> torch.Tensor:  # noqa: ANN001
         if fr is not None:
@@ -186,8 +197,9 @@ class FactIO(nn.Module):
         y = pred * self.motion_std + self.motion_mean
         return restore_frame(y, *fr) if fr is not None else y
 
-    def forward(self, motion: torch.Tensor, audio: torch.Tensor,
-                style: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(
+        self, motion: torch.Tensor, audio: torch.Tensor, style: torch.Tensor | None = None
+    ) -> torch.Tensor:
         fr = self.frame(motion)
         m, a = self.inputs(motion, audio, fr)
         return self.outputs(self.model(m, a, style), fr)

@@ -23,19 +23,24 @@ def neutral_seed(frames: int) -> np.ndarray:
     return to_motion_vector(trans, rots).astype(np.float32)
 
 
-def generate(runtime: FactRuntime, features: np.ndarray, seed: np.ndarray, frames: int,
-             stride: int = 1, alignment: str | None = None) -> np.ndarray:
+def generate(
+    runtime: FactRuntime,
+    features: np.ndarray,
+    seed: np.ndarray,
+    frames: int,
+    stride: int = 1,
+    alignment: str | None = None,
+) -> np.ndarray:
     """(frames, 219) motion vectors following `seed`, for the music `features` (T, 35):
     frame i of the output is music frame i (the seed occupies the frames before 0)."""
     cfg = runtime.config
     if not 1 <= stride <= cfg.n_pred:
         raise InputError(f"stride {stride}: expected 1..{cfg.n_pred} (frames per step)")
     if len(seed) < cfg.motion_frames:
-        raise InputError(f"seed motion has {len(seed)} frames; the model needs "
-                         f"{cfg.motion_frames}")
+        raise InputError(f"seed motion has {len(seed)} frames; the model needs {cfg.motion_frames}")
     if len(features) < 1:
         raise InputError("the music holds no feature frames")
-    window = np.array(seed[-cfg.motion_frames:], dtype=np.float32)
+    window = np.array(seed[-cfg.motion_frames :], dtype=np.float32)
     out = np.empty((frames, cfg.motion_dim), np.float32)
     n = 0
     while n < frames:
@@ -45,7 +50,7 @@ def generate(runtime: FactRuntime, features: np.ndarray, seed: np.ndarray, frame
         trans, rots = from_motion_vector(pred)
         pred = to_motion_vector(trans, rots).astype(np.float32)
         k = min(stride, frames - n)
-        out[n:n + k] = pred[:k]
+        out[n : n + k] = pred[:k]
         window = np.concatenate([window[k:], pred[:k]])
         n += k
     return out

@@ -16,8 +16,12 @@ from livedance.errors import InputError, LivedanceError
 from livedance.model.config import FactConfig
 
 FORMAT_VERSION = 1
-PROVIDERS = {"cpu": "CPUExecutionProvider", "cuda": "CUDAExecutionProvider",
-             "coreml": "CoreMLExecutionProvider", "directml": "DmlExecutionProvider"}
+PROVIDERS = {
+    "cpu": "CPUExecutionProvider",
+    "cuda": "CUDAExecutionProvider",
+    "coreml": "CoreMLExecutionProvider",
+    "directml": "DmlExecutionProvider",
+}
 AUTO_ORDER = ("cuda", "directml", "coreml")  # tried in this order by provider = "auto"
 log = logging.getLogger(__name__)
 
@@ -30,8 +34,10 @@ def choose_provider(wanted: str, available: list[str]) -> tuple[str, str | None]
     for name in AUTO_ORDER:
         if PROVIDERS[name] in available:
             return name, f"model runs on {name} ({PROVIDERS[name]})"
-    return "cpu", ("model runs on the CPU: this onnxruntime has no GPU execution provider "
-                   "(install onnxruntime-gpu for CUDA)")
+    return "cpu", (
+        "model runs on the CPU: this onnxruntime has no GPU execution provider "
+        "(install onnxruntime-gpu for CUDA)"
+    )
 
 
 @dataclass
@@ -48,15 +54,19 @@ def read_metadata(meta: dict[str, str], where: str) -> ModelInfo:
     try:
         version = int(meta["livedance_format"])
     except ValueError:
-        raise InputError(f"{where}: livedance_format {meta['livedance_format']!r} is not a "
-                         "format number") from None
+        raise InputError(
+            f"{where}: livedance_format {meta['livedance_format']!r} is not a format number"
+        ) from None
     if version > FORMAT_VERSION:
-        raise InputError(f"{where}: model format {version} is newer than this livedance "
-                         f"reads ({FORMAT_VERSION}); upgrade livedance")
+        raise InputError(
+            f"{where}: model format {version} is newer than this livedance "
+            f"reads ({FORMAT_VERSION}); upgrade livedance"
+        )
     try:
         cfg = FactConfig.from_dict(json.loads(meta["config"]), where)
-        norm = {k: np.asarray(v, dtype=np.float32)
-                for k, v in json.loads(meta["normalization"]).items()}
+        norm = {
+            k: np.asarray(v, dtype=np.float32) for k, v in json.loads(meta["normalization"]).items()
+        }
         extra = json.loads(meta.get("extra", "{}"))
     except (KeyError, ValueError, TypeError) as exc:
         raise InputError(f"{where}: damaged livedance metadata ({exc})") from None
@@ -66,8 +76,14 @@ def read_metadata(meta: dict[str, str], where: str) -> ModelInfo:
 class FactRuntime:
     """Runs one prediction step: seed motion window + music window -> n_pred frames."""
 
-    def __init__(self, path: str | Path, provider: str = "cpu", threads: int = 1,
-                 spin: bool = False, check: bool = True) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        provider: str = "cpu",
+        threads: int = 1,
+        spin: bool = False,
+        check: bool = True,
+    ) -> None:
         # threads/spin default to [model]'s defaults: one thread, no spinning (the live
         # engine's choice: the audio, tick and window threads need the other cores).
         import onnxruntime as ort
@@ -76,17 +92,20 @@ class FactRuntime:
         if not self.path.exists():
             raise InputError(f"{self.path}: no such model file")
         if provider not in PROVIDERS and provider != "auto":
-            raise LivedanceError(f"execution provider {provider!r}: expected auto or one of "
-                                 f"{', '.join(PROVIDERS)}")
+            raise LivedanceError(
+                f"execution provider {provider!r}: expected auto or one of {', '.join(PROVIDERS)}"
+            )
         available = ort.get_available_providers()
         provider, note = choose_provider(provider, available)
         if note:
             log.info(note)
         self.provider_note = note
         if PROVIDERS[provider] not in available:
-            raise LivedanceError(f"execution provider {provider!r} ({PROVIDERS[provider]}) is "
-                                 f"not in this onnxruntime build; available: "
-                                 f"{', '.join(available)}")
+            raise LivedanceError(
+                f"execution provider {provider!r} ({PROVIDERS[provider]}) is "
+                f"not in this onnxruntime build; available: "
+                f"{', '.join(available)}"
+            )
         opts = ort.SessionOptions()
         opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
         if threads:
@@ -96,21 +115,25 @@ class FactRuntime:
         opts.add_session_config_entry("session.intra_op.allow_spinning", "1" if spin else "0")
         opts.log_severity_level = 3
         try:
-            self.session = ort.InferenceSession(str(self.path), opts,
-                                                providers=[PROVIDERS[provider]])
+            self.session = ort.InferenceSession(
+                str(self.path), opts, providers=[PROVIDERS[provider]]
+            )
         except Exception as exc:  # onnxruntime raises its own untyped errors
             raise InputError(f"{self.path}: not a loadable ONNX model ({exc})") from None
-        self.info = read_metadata(self.session.get_modelmeta().custom_metadata_map,
-                                  str(self.path))
+        self.info = read_metadata(self.session.get_modelmeta().custom_metadata_map, str(self.path))
         cfg = self.info.config
         shapes = {i.name: i.shape for i in self.session.get_inputs()}
         want = {"motion", "audio"} | ({"style"} if cfg.styles else set())
-        if set(shapes) != want or shapes["motion"][1:] != [
-                cfg.motion_frames, cfg.motion_dim] or shapes["audio"][1:] != [
-                cfg.audio_frames, cfg.audio_dim]:
-            raise InputError(f"{self.path}: inputs {shapes} do not match its config "
-                             f"(motion {cfg.motion_frames}x{cfg.motion_dim}, audio "
-                             f"{cfg.audio_frames}x{cfg.audio_dim})")
+        if (
+            set(shapes) != want
+            or shapes["motion"][1:] != [cfg.motion_frames, cfg.motion_dim]
+            or shapes["audio"][1:] != [cfg.audio_frames, cfg.audio_dim]
+        ):
+            raise InputError(
+                f"{self.path}: inputs {shapes} do not match its config "
+                f"(motion {cfg.motion_frames}x{cfg.motion_dim}, audio "
+                f"{cfg.audio_frames}x{cfg.audio_dim})"
+            )
         self.provider = provider
         self._style = np.zeros(1, np.int64) if cfg.styles else None
         if check:
@@ -128,11 +151,15 @@ class FactRuntime:
         except Exception as exc:  # onnxruntime raises its own untyped errors
             raise InputError(f"{self.path}: the model fails on a test step ({exc})") from None
         if out.shape != (cfg.n_pred, cfg.motion_dim):
-            raise InputError(f"{self.path}: the model outputs {out.shape}, its metadata "
-                             f"promises ({cfg.n_pred}, {cfg.motion_dim})")
+            raise InputError(
+                f"{self.path}: the model outputs {out.shape}, its metadata "
+                f"promises ({cfg.n_pred}, {cfg.motion_dim})"
+            )
         if not np.isfinite(out).all():
-            raise InputError(f"{self.path}: the model outputs NaN or infinite values on a "
-                             "test step (a broken export or training run)")
+            raise InputError(
+                f"{self.path}: the model outputs NaN or infinite values on a "
+                "test step (a broken export or training run)"
+            )
 
     @property
     def styles(self) -> list[str]:
@@ -147,8 +174,9 @@ class FactRuntime:
         if not self.config.styles:
             raise InputError(f"{self.path}: this model has no styles (asked for {name!r})")
         if name not in self.config.styles:
-            raise InputError(f"style {name!r}: {self.path.name} knows "
-                             f"{', '.join(self.config.styles)}")
+            raise InputError(
+                f"style {name!r}: {self.path.name} knows {', '.join(self.config.styles)}"
+            )
         self._style = np.full(1, self.config.styles.index(name), np.int64)
 
     @property
@@ -158,9 +186,11 @@ class FactRuntime:
     def check_features(self, fps: int, audio_dim: int = 35) -> None:
         cfg = self.config
         if cfg.fps != fps or cfg.audio_dim != audio_dim:
-            raise InputError(f"{self.path}: the model was trained on {cfg.audio_dim}-dim "
-                             f"features at {cfg.fps} fps; the engine makes {audio_dim}-dim "
-                             f"at {fps} fps")
+            raise InputError(
+                f"{self.path}: the model was trained on {cfg.audio_dim}-dim "
+                f"features at {cfg.fps} fps; the engine makes {audio_dim}-dim "
+                f"at {fps} fps"
+            )
 
     def predict(self, motion: np.ndarray, audio: np.ndarray) -> np.ndarray:
         """motion (B, motion_frames, 219) or (motion_frames, 219); audio likewise ->

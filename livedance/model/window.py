@@ -9,8 +9,9 @@ import numpy as np
 from livedance.model.config import FactConfig
 
 
-def audio_window(features: np.ndarray, current: int, cfg: FactConfig,
-                 alignment: str | None = None) -> np.ndarray:
+def audio_window(
+    features: np.ndarray, current: int, cfg: FactConfig, alignment: str | None = None
+) -> np.ndarray:
     """The music window for predicting frame `current + 1`, edge-padded.
 
     causal: the audio_frames frames ending at `current` (what a live show has).

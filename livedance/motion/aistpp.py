@@ -20,10 +20,15 @@ AISTPP_FPS = 60.0
 # Only numpy array reconstruction may run while unpickling: a motion file is data, and
 # pickle can otherwise execute arbitrary code.
 _ALLOWED = {
-    ("numpy.core.multiarray", "_reconstruct"), ("numpy._core.multiarray", "_reconstruct"),
-    ("numpy.core.multiarray", "scalar"), ("numpy._core.multiarray", "scalar"),
-    ("numpy", "ndarray"), ("numpy", "dtype"), ("numpy.core.numeric", "_frombuffer"),
-    ("numpy._core.numeric", "_frombuffer"), ("builtins", "slice"),
+    ("numpy.core.multiarray", "_reconstruct"),
+    ("numpy._core.multiarray", "_reconstruct"),
+    ("numpy.core.multiarray", "scalar"),
+    ("numpy._core.multiarray", "scalar"),
+    ("numpy", "ndarray"),
+    ("numpy", "dtype"),
+    ("numpy.core.numeric", "_frombuffer"),
+    ("numpy._core.numeric", "_frombuffer"),
+    ("builtins", "slice"),
     ("_codecs", "encode"),  # protocol-2 pickles (Python 2 era files) store bytes this way
 }
 
@@ -42,16 +47,27 @@ def load_aistpp_pkl(path: str | Path) -> SmplMotion:
             data = _DataUnpickler(fh).load()
     except FileNotFoundError:
         raise InputError(f"{path}: no such file") from None
-    except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError,
-            IndexError, KeyError, ImportError) as exc:
-        raise InputError(f"{path}: not a readable AIST++ motion pickle ({exc or 'truncated'})"
-                         ) from None
+    except (
+        pickle.UnpicklingError,
+        EOFError,
+        ValueError,
+        TypeError,
+        AttributeError,
+        IndexError,
+        KeyError,
+        ImportError,
+    ) as exc:
+        raise InputError(
+            f"{path}: not a readable AIST++ motion pickle ({exc or 'truncated'})"
+        ) from None
     if not isinstance(data, dict):
         raise InputError(f"{path}: expected a dict of arrays, found {type(data).__name__}")
     missing = [k for k in ("smpl_poses", "smpl_trans") if k not in data]
     if missing:
-        raise InputError(f"{path}: missing key(s) {', '.join(missing)}; "
-                         f"found {', '.join(map(str, data)) or 'none'}")
+        raise InputError(
+            f"{path}: missing key(s) {', '.join(missing)}; "
+            f"found {', '.join(map(str, data)) or 'none'}"
+        )
     scaling = np.asarray(data.get("smpl_scaling", [1.0]), dtype=np.float64).reshape(-1)
     if scaling.size != 1 or not np.isfinite(scaling[0]) or scaling[0] <= 0:
         raise InputError(f"{path}: smpl_scaling must be one positive number, got {scaling}")

@@ -79,9 +79,12 @@ class BvhMotion:
     def forward_kinematics(self) -> tuple[np.ndarray, np.ndarray]:
         """World joint positions (F, J, 3) and rotations, in the file's own units."""
         lt = self.local_translations()
-        return forward_kinematics(self.local_rotations(), lt[:, 0], self.skeleton,
-                                  local_translations=np.concatenate(
-                                      [np.zeros_like(lt[:, :1]), lt[:, 1:]], axis=1))
+        return forward_kinematics(
+            self.local_rotations(),
+            lt[:, 0],
+            self.skeleton,
+            local_translations=np.concatenate([np.zeros_like(lt[:, :1]), lt[:, 1:]], axis=1),
+        )
 
 
 def _error(path: Path, line: int, msg: str) -> InputError:
@@ -119,8 +122,13 @@ def read_bvh(path: str | Path) -> BvhMotion:
             if len(tok) < 2:
                 raise _error(path, ln, f"{key} without a name")
             if (key == "ROOT") != (not stack):
-                raise _error(path, ln, "ROOT must be the outermost joint (one ROOT per file)"
-                             if key == "ROOT" else "JOINT outside of the ROOT block")
+                raise _error(
+                    path,
+                    ln,
+                    "ROOT must be the outermost joint (one ROOT per file)"
+                    if key == "ROOT"
+                    else "JOINT outside of the ROOT block",
+                )
             if stack and stack[-1] == -2:
                 raise _error(path, ln, "JOINT inside an End Site")
             names.append(" ".join(tok[1:]))
@@ -145,8 +153,9 @@ def read_bvh(path: str | Path) -> BvhMotion:
             try:
                 vals = [float(v) for v in tok[1:4]]
             except ValueError:
-                raise _error(path, ln, f"OFFSET values are not numbers: {' '.join(tok[1:])}"
-                             ) from None
+                raise _error(
+                    path, ln, f"OFFSET values are not numbers: {' '.join(tok[1:])}"
+                ) from None
             if len(vals) != 3 or not np.all(np.isfinite(vals)):
                 raise _error(path, ln, "OFFSET needs 3 finite numbers")
             if not stack:
@@ -187,7 +196,7 @@ def read_bvh(path: str | Path) -> BvhMotion:
         if i >= len(lines) or not lines[i].strip().startswith(prefix):
             raise _error(path, i + 1, f"expected '{prefix}' after MOTION (file truncated?)")
         i += 1
-        return lines[i - 1].strip()[len(prefix):].strip()
+        return lines[i - 1].strip()[len(prefix) :].strip()
 
     try:
         n_frames = int(header("Frames:"))
@@ -199,22 +208,25 @@ def read_bvh(path: str | Path) -> BvhMotion:
     n_chan = sum(len(c) for c in channels)
     rows = [ln for ln in lines[i:] if ln.strip()]
     if len(rows) < n_frames:
-        raise InputError(f"{path}: declares {n_frames} frames but holds {len(rows)} "
-                         "(file truncated?)")
+        raise InputError(
+            f"{path}: declares {n_frames} frames but holds {len(rows)} (file truncated?)"
+        )
     rows = rows[:n_frames]
     counts = [len(r.split()) for r in rows]
     for k, c in enumerate(counts):
         if c != n_chan:
-            raise InputError(f"{path}: frame {k} has {c} values, expected {n_chan} "
-                             "(one per channel)")
+            raise InputError(
+                f"{path}: frame {k} has {c} values, expected {n_chan} (one per channel)"
+            )
     try:
         motion = np.array(" ".join(rows).split(), dtype=np.float64).reshape(n_frames, n_chan)
     except ValueError:
         raise InputError(f"{path}: MOTION holds values that are not numbers") from None
     nonfinite = ~np.isfinite(motion)
     if nonfinite.any():
-        raise InputError(f"{path}: MOTION holds NaN/inf (first at frame "
-                         f"{int(np.argwhere(nonfinite)[0][0])})")
+        raise InputError(
+            f"{path}: MOTION holds NaN/inf (first at frame {int(np.argwhere(nonfinite)[0][0])})"
+        )
     try:
         skeleton = Skeleton(tuple(names), tuple(parents), np.array(offsets))
     except ValueError as exc:
@@ -236,7 +248,8 @@ def bvh_from_rotations(
     f, j = rotations.shape[:2]
     euler = matrix_to_euler(rotations, "ZYX", degrees=True)  # (F, J, 3)
     channels: list[tuple[str, ...]] = [
-        ("Xposition", "Yposition", "Zposition", "Zrotation", "Yrotation", "Xrotation")]
+        ("Xposition", "Yposition", "Zposition", "Zrotation", "Yrotation", "Xrotation")
+    ]
     channels += [("Zrotation", "Yrotation", "Xrotation")] * (j - 1)
     ends = {}
     for k in range(j):
@@ -283,8 +296,9 @@ def write_bvh(bvh: BvhMotion, path: str | Path) -> None:
             emit(c, depth + 1)
         if not kids:
             end = bvh.end_sites.get(k, np.zeros(3))
-            out.extend([f"{ind}\tEnd Site", f"{ind}\t{{", f"{ind}\t\tOFFSET {fmt(end)}",
-                        f"{ind}\t}}"])
+            out.extend(
+                [f"{ind}\tEnd Site", f"{ind}\t{{", f"{ind}\t\tOFFSET {fmt(end)}", f"{ind}\t}}"]
+            )
         out.append(f"{ind}}}")
 
     emit(0, 0)
@@ -292,8 +306,11 @@ def write_bvh(bvh: BvhMotion, path: str | Path) -> None:
     # be the skeleton's index order (SMPL's is breadth first).
     starts = bvh._columns()
     order = _depth_first(sk)
-    cols = np.concatenate([np.arange(starts[k], starts[k] + len(bvh.channels[k]))
-                           for k in order]) if order else np.arange(0)
+    cols = (
+        np.concatenate([np.arange(starts[k], starts[k] + len(bvh.channels[k])) for k in order])
+        if order
+        else np.arange(0)
+    )
     motion = bvh.motion[:, cols]
     out.append("MOTION")
     out.append(f"Frames: {bvh.num_frames}")

@@ -17,8 +17,12 @@ MOTION_INPUTS = (".pkl", ".npz", ".bvh")
 MOTION_OUTPUTS = (".npz", ".bvh", ".pkl")
 
 
-def load_motion(path: str | Path, fps: float | None = None,
-                joint_map: Mapping[str, str] | None = None, ik: bool = True) -> SmplMotion:
+def load_motion(
+    path: str | Path,
+    fps: float | None = None,
+    joint_map: Mapping[str, str] | None = None,
+    ik: bool = True,
+) -> SmplMotion:
     """Read any supported motion file as SMPL motion, resampled to `fps` if given.
 
     A BVH is retargeted onto SMPL (see `livedance.motion.retarget`); one written by
@@ -34,8 +38,10 @@ def load_motion(path: str | Path, fps: float | None = None,
         bvh = read_bvh(path)
         motion = retarget_bvh(bvh, joint_map, fps=fps or 60.0, where=str(path), ik=ik)
     else:
-        raise InputError(f"{path}: unsupported motion file type {ext or '(none)'}; "
-                         f"expected one of {', '.join(MOTION_INPUTS)}")
+        raise InputError(
+            f"{path}: unsupported motion file type {ext or '(none)'}; "
+            f"expected one of {', '.join(MOTION_INPUTS)}"
+        )
     if len(motion) == 0:
         raise InputError(f"{path}: holds no frames")
     if fps is not None and abs(motion.fps - fps) > 1e-6:
@@ -51,10 +57,16 @@ def save_motion(motion: SmplMotion, path: str | Path, unit: str = "cm") -> None:
     elif ext == ".bvh":
         if unit not in UNIT_SCALE:
             raise InputError(f"BVH unit {unit!r}: expected one of {', '.join(UNIT_SCALE)}")
-        write_bvh(bvh_from_rotations(SMPL_SKELETON, motion.rotations, motion.trans,
-                                     1.0 / motion.fps, unit=unit), path)
+        write_bvh(
+            bvh_from_rotations(
+                SMPL_SKELETON, motion.rotations, motion.trans, 1.0 / motion.fps, unit=unit
+            ),
+            path,
+        )
     elif ext == ".pkl":
         save_aistpp_pkl(motion, path)
     else:
-        raise InputError(f"{path}: cannot write {ext or '(no extension)'}; "
-                         f"expected one of {', '.join(MOTION_OUTPUTS)}")
+        raise InputError(
+            f"{path}: cannot write {ext or '(no extension)'}; "
+            f"expected one of {', '.join(MOTION_OUTPUTS)}"
+        )

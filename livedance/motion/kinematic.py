@@ -31,4 +31,4 @@ def beat_align(from_beats: np.ndarray, to_beats: np.ndarray, fps: float = 60.0) 
         return 0.0
     sigma = 3.0 * fps / 60.0
     d = np.min(np.abs(from_beats[:, None] - to_beats[None, :]), axis=1)
-    return float(np.mean(np.exp(-(d ** 2) / (2 * sigma ** 2))))
+    return float(np.mean(np.exp(-(d**2) / (2 * sigma**2))))

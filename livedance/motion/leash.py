@@ -34,8 +34,9 @@ class StageLeash:
         return self.offset
 
 
-def leash_joints(joints: np.ndarray, radius: float = 1.0, speed: float = 0.25,
-                 fps: float = 60.0) -> np.ndarray:
+def leash_joints(
+    joints: np.ndarray, radius: float = 1.0, speed: float = 0.25, fps: float = 60.0
+) -> np.ndarray:
     """Offline: the leash over a whole clip of joint positions (T, J, 3)."""
     lead = StageLeash(radius, speed, fps)
     out = np.array(joints, np.float32, copy=True)

@@ -41,8 +41,9 @@ class SmplMotion:
             raise ValueError(f"fps: expected a positive number, got {self.fps}")
 
     @classmethod
-    def from_axis_angle(cls, poses: np.ndarray, trans: np.ndarray, fps: float = 60.0,
-                        source: str = "motion") -> SmplMotion:
+    def from_axis_angle(
+        cls, poses: np.ndarray, trans: np.ndarray, fps: float = 60.0, source: str = "motion"
+    ) -> SmplMotion:
         """From axis-angle `poses` (T, 72) or (T, 24, 3); `source` names the input in errors."""
         poses = np.asarray(poses, dtype=np.float64)
         trans = np.asarray(trans, dtype=np.float64)
@@ -51,8 +52,10 @@ class SmplMotion:
         if poses.ndim != 3 or poses.shape[1:] != (24, 3):
             raise InputError(f"{source}: smpl_poses has shape {poses.shape}, expected (T, 72)")
         if trans.shape != (poses.shape[0], 3):
-            raise InputError(f"{source}: smpl_trans has shape {trans.shape}, expected "
-                             f"({poses.shape[0]}, 3) to match smpl_poses")
+            raise InputError(
+                f"{source}: smpl_trans has shape {trans.shape}, expected "
+                f"({poses.shape[0]}, 3) to match smpl_poses"
+            )
         check_finite(poses, f"{source}: smpl_poses")
         check_finite(trans, f"{source}: smpl_trans")
         return cls(axis_angle_to_matrix(poses), trans, fps)

@@ -33,8 +33,9 @@ def load_npz(path: str | Path) -> SmplMotion:
         raise InputError(f"{path}: not a readable npz file ({exc})") from None
     missing = [k for k in ("smpl_poses", "smpl_trans") if k not in arrays]
     if missing:
-        raise InputError(f"{path}: missing key(s) {', '.join(missing)}; "
-                         f"found {', '.join(arrays) or 'none'}")
+        raise InputError(
+            f"{path}: missing key(s) {', '.join(missing)}; found {', '.join(arrays) or 'none'}"
+        )
     for k in ("smpl_poses", "smpl_trans", "joints", "fps"):
         if k in arrays and not np.issubdtype(arrays[k].dtype, np.number):
             raise InputError(f"{path}: {k} holds {arrays[k].dtype} values, expected numbers")
@@ -43,5 +44,6 @@ def load_npz(path: str | Path) -> SmplMotion:
         raise InputError(f"{path}: fps must be a positive number, got {fps}")
     if "joints" in arrays:
         check_finite(arrays["joints"], f"{path}: joints")
-    return SmplMotion.from_axis_angle(arrays["smpl_poses"], arrays["smpl_trans"], fps,
-                                      source=str(path))
+    return SmplMotion.from_axis_angle(
+        arrays["smpl_poses"], arrays["smpl_trans"], fps, source=str(path)
+    )

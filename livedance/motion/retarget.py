@@ -38,41 +38,83 @@ from livedance.motion.skeleton import SMPL_JOINT_NAMES, SMPL_SKELETON, Skeleton
 
 # CMU mocap database BVH (31 joints, Hips-rooted) -> SMPL.
 CMU_MAP: dict[str, str] = {
-    "pelvis": "Hips", "left_hip": "LeftUpLeg", "right_hip": "RightUpLeg",
-    "spine1": "LowerBack", "left_knee": "LeftLeg", "right_knee": "RightLeg",
-    "spine2": "Spine", "left_ankle": "LeftFoot", "right_ankle": "RightFoot",
-    "spine3": "Spine1", "left_foot": "LeftToeBase", "right_foot": "RightToeBase",
-    "neck": "Neck1", "left_collar": "LeftShoulder", "right_collar": "RightShoulder",
-    "head": "Head", "left_shoulder": "LeftArm", "right_shoulder": "RightArm",
-    "left_elbow": "LeftForeArm", "right_elbow": "RightForeArm", "left_wrist": "LeftHand",
-    "right_wrist": "RightHand", "left_hand": "LeftHandIndex1", "right_hand": "RightHandIndex1",
+    "pelvis": "Hips",
+    "left_hip": "LeftUpLeg",
+    "right_hip": "RightUpLeg",
+    "spine1": "LowerBack",
+    "left_knee": "LeftLeg",
+    "right_knee": "RightLeg",
+    "spine2": "Spine",
+    "left_ankle": "LeftFoot",
+    "right_ankle": "RightFoot",
+    "spine3": "Spine1",
+    "left_foot": "LeftToeBase",
+    "right_foot": "RightToeBase",
+    "neck": "Neck1",
+    "left_collar": "LeftShoulder",
+    "right_collar": "RightShoulder",
+    "head": "Head",
+    "left_shoulder": "LeftArm",
+    "right_shoulder": "RightArm",
+    "left_elbow": "LeftForeArm",
+    "right_elbow": "RightForeArm",
+    "left_wrist": "LeftHand",
+    "right_wrist": "RightHand",
+    "left_hand": "LeftHandIndex1",
+    "right_hand": "RightHandIndex1",
 }
 
 # The "Daz/SecondLife" conversion of CMU (hip, abdomen, chest, lShldr, lThigh, ...), as
 # in the CMU salsa captures: one spine joint fewer than SMPL, no toes. spine2 follows
 # spine1, the toes follow the ankles, the hands follow the wrists (inferred).
 DAZ_MAP: dict[str, str] = {
-    "pelvis": "hip", "left_hip": "lThigh", "right_hip": "rThigh", "spine1": "abdomen",
-    "left_knee": "lShin", "right_knee": "rShin", "spine3": "chest",
-    "left_ankle": "lFoot", "right_ankle": "rFoot", "neck": "neck",
-    "left_collar": "lCollar", "right_collar": "rCollar", "head": "head",
-    "left_shoulder": "lShldr", "right_shoulder": "rShldr", "left_elbow": "lForeArm",
-    "right_elbow": "rForeArm", "left_wrist": "lHand", "right_wrist": "rHand",
+    "pelvis": "hip",
+    "left_hip": "lThigh",
+    "right_hip": "rThigh",
+    "spine1": "abdomen",
+    "left_knee": "lShin",
+    "right_knee": "rShin",
+    "spine3": "chest",
+    "left_ankle": "lFoot",
+    "right_ankle": "rFoot",
+    "neck": "neck",
+    "left_collar": "lCollar",
+    "right_collar": "rCollar",
+    "head": "head",
+    "left_shoulder": "lShldr",
+    "right_shoulder": "rShldr",
+    "left_elbow": "lForeArm",
+    "right_elbow": "rForeArm",
+    "left_wrist": "lHand",
+    "right_wrist": "rHand",
 }
 
 IDENTITY_MAP: dict[str, str] = {n: n for n in SMPL_JOINT_NAMES}
 
-BUILTIN_MAPS: dict[str, dict[str, str]] = {"cmu": CMU_MAP, "daz": DAZ_MAP,
-                                           "smpl": IDENTITY_MAP}
+BUILTIN_MAPS: dict[str, dict[str, str]] = {"cmu": CMU_MAP, "daz": DAZ_MAP, "smpl": IDENTITY_MAP}
 # A partial map must name at least these: the limbs' IK chains, the pelvis (root) and the
 # size measure (legs).
-REQUIRED_JOINTS = ("pelvis", "left_hip", "right_hip", "left_knee", "right_knee",
-                   "left_ankle", "right_ankle", "left_shoulder", "right_shoulder",
-                   "left_elbow", "right_elbow", "left_wrist", "right_wrist")
+REQUIRED_JOINTS = (
+    "pelvis",
+    "left_hip",
+    "right_hip",
+    "left_knee",
+    "right_knee",
+    "left_ankle",
+    "right_ankle",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "right_elbow",
+    "left_wrist",
+    "right_wrist",
+)
 
 # Joints whose rest correction uses two directions: (main child, left child, right child).
-_TWO_AXIS = {"pelvis": ("spine1", "left_hip", "right_hip"),
-             "spine3": ("neck", "left_collar", "right_collar")}
+_TWO_AXIS = {
+    "pelvis": ("spine1", "left_hip", "right_hip"),
+    "spine3": ("neck", "left_collar", "right_collar"),
+}
 
 
 def load_joint_map(path: str | Path) -> dict[str, str]:
@@ -109,13 +151,17 @@ def _validate(joint_map: Mapping[str, str], source: Skeleton, where: str) -> lis
     """Source joint index per SMPL joint; None where the map names no source joint."""
     unknown = [k for k in joint_map if k not in SMPL_JOINT_NAMES]
     if unknown:
-        raise InputError(f"{where}: joint map names {unknown[0]!r}, which is not an SMPL joint "
-                         f"(SMPL joints: {', '.join(SMPL_JOINT_NAMES)})")
+        raise InputError(
+            f"{where}: joint map names {unknown[0]!r}, which is not an SMPL joint "
+            f"(SMPL joints: {', '.join(SMPL_JOINT_NAMES)})"
+        )
     missing = [n for n in REQUIRED_JOINTS if n not in joint_map]
     if missing:
-        raise InputError(f"{where}: joint map has no source joint for {', '.join(missing)} "
-                         f"(a map may leave out other joints, which then follow their "
-                         f"parents, but not these: {', '.join(REQUIRED_JOINTS)})")
+        raise InputError(
+            f"{where}: joint map has no source joint for {', '.join(missing)} "
+            f"(a map may leave out other joints, which then follow their "
+            f"parents, but not these: {', '.join(REQUIRED_JOINTS)})"
+        )
     idx: list[int | None] = []
     for smpl_name in SMPL_JOINT_NAMES:
         src = joint_map.get(smpl_name)
@@ -123,8 +169,10 @@ def _validate(joint_map: Mapping[str, str], source: Skeleton, where: str) -> lis
             idx.append(None)
             continue
         if src not in source.names:
-            raise InputError(f"{where}: joint map sends {smpl_name!r} to {src!r}, which the "
-                             f"source skeleton does not have (it has {', '.join(source.names)})")
+            raise InputError(
+                f"{where}: joint map sends {smpl_name!r} to {src!r}, which the "
+                f"source skeleton does not have (it has {', '.join(source.names)})"
+            )
         idx.append(source.names.index(src))
     return idx
 
@@ -197,15 +245,22 @@ def skeleton_size(skeleton: Skeleton, idx: Sequence[int | None] | None = None) -
     return float(sum(np.linalg.norm(rest[c] - rest[p]) for c, p in _LEG_BONES))
 
 
-def retarget_bvh(bvh: BvhMotion, joint_map: Mapping[str, str] | None = None,
-                 fps: float = 60.0, where: str = "bvh", ik: bool = True) -> SmplMotion:
+def retarget_bvh(
+    bvh: BvhMotion,
+    joint_map: Mapping[str, str] | None = None,
+    fps: float = 60.0,
+    where: str = "bvh",
+    ik: bool = True,
+) -> SmplMotion:
     """Retarget a BVH clip onto SMPL; `joint_map` defaults to a detected built-in map.
     `ik` solves the limbs so end effectors follow the source (see module docstring)."""
     if joint_map is None:
         joint_map = detect_map(bvh.skeleton)
         if joint_map is None:
-            raise InputError(f"{where}: no built-in joint map fits this skeleton (joints: "
-                             f"{', '.join(bvh.skeleton.names)}); give one with --map FILE")
+            raise InputError(
+                f"{where}: no built-in joint map fits this skeleton (joints: "
+                f"{', '.join(bvh.skeleton.names)}); give one with --map FILE"
+            )
     raw_idx = _validate(joint_map, bvh.skeleton, where)
     idx = _filled(raw_idx)
     scale = skeleton_size(SMPL_SKELETON) / skeleton_size(bvh.skeleton, idx)
@@ -222,8 +277,9 @@ def retarget_bvh(bvh: BvhMotion, joint_map: Mapping[str, str] | None = None,
     trans = pos[:, idx[0]] * scale - SMPL_SKELETON.offsets[0]
     local = project_to_so3(local)
     if ik and dict(joint_map) != IDENTITY_MAP:  # the same skeleton needs no IK
-        local = solve_limbs(local, trans, limb_targets(local, trans, pos[:, idx] * scale,
-                                                       bvh.skeleton, idx, scale))
+        local = solve_limbs(
+            local, trans, limb_targets(local, trans, pos[:, idx] * scale, bvh.skeleton, idx, scale)
+        )
     motion = SmplMotion(local, trans, bvh.fps).resample(fps)
     motion.inferred = tuple(inferred_joints(joint_map))
     return motion
@@ -233,8 +289,14 @@ def retarget_bvh(bvh: BvhMotion, joint_map: Mapping[str, str] | None = None,
 LIMBS = ((16, 18, 20), (17, 19, 21), (1, 4, 7), (2, 5, 8))
 
 
-def limb_targets(local: np.ndarray, trans: np.ndarray, src: np.ndarray, source: Skeleton,
-                 idx: list[int], scale: float) -> np.ndarray:
+def limb_targets(
+    local: np.ndarray,
+    trans: np.ndarray,
+    src: np.ndarray,
+    source: Skeleton,
+    idx: list[int],
+    scale: float,
+) -> np.ndarray:
     """(F, 4, 2, 3) world targets (end, middle) per limb from the scaled source joints `src`.
 
     Legs take the source's absolute positions (feet stay where the source's feet are).
@@ -247,10 +309,14 @@ def limb_targets(local: np.ndarray, trans: np.ndarray, src: np.ndarray, source: 
     out = np.empty((local.shape[0], 4, 2, 3))
     for n, (a, b, c) in enumerate(LIMBS):
         if n < 2:
-            ratio = (np.linalg.norm(smpl_rest[b] - smpl_rest[a]) +
-                     np.linalg.norm(smpl_rest[c] - smpl_rest[b])) / max(
-                np.linalg.norm(src_rest[b] - src_rest[a]) +
-                np.linalg.norm(src_rest[c] - src_rest[b]), 1e-9)
+            ratio = (
+                np.linalg.norm(smpl_rest[b] - smpl_rest[a])
+                + np.linalg.norm(smpl_rest[c] - smpl_rest[b])
+            ) / max(
+                np.linalg.norm(src_rest[b] - src_rest[a])
+                + np.linalg.norm(src_rest[c] - src_rest[b]),
+                1e-9,
+            )
             out[:, n, 0] = pos[:, a] + (src[:, c] - src[:, a]) * ratio
             out[:, n, 1] = pos[:, a] + (src[:, b] - src[:, a]) * ratio
         else:

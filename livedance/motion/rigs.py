@@ -16,26 +16,57 @@ from livedance.errors import InputError
 from livedance.motion.skeleton import SMPL_SKELETON, Skeleton
 
 VRM_BONES = {
-    "pelvis": "Hips", "left_hip": "LeftUpperLeg", "right_hip": "RightUpperLeg",
-    "spine1": "Spine", "left_knee": "LeftLowerLeg", "right_knee": "RightLowerLeg",
-    "spine2": "Chest", "left_ankle": "LeftFoot", "right_ankle": "RightFoot",
-    "spine3": "UpperChest", "left_foot": "LeftToes", "right_foot": "RightToes",
-    "neck": "Neck", "left_collar": "LeftShoulder", "right_collar": "RightShoulder",
-    "head": "Head", "left_shoulder": "LeftUpperArm", "right_shoulder": "RightUpperArm",
-    "left_elbow": "LeftLowerArm", "right_elbow": "RightLowerArm", "left_wrist": "LeftHand",
+    "pelvis": "Hips",
+    "left_hip": "LeftUpperLeg",
+    "right_hip": "RightUpperLeg",
+    "spine1": "Spine",
+    "left_knee": "LeftLowerLeg",
+    "right_knee": "RightLowerLeg",
+    "spine2": "Chest",
+    "left_ankle": "LeftFoot",
+    "right_ankle": "RightFoot",
+    "spine3": "UpperChest",
+    "left_foot": "LeftToes",
+    "right_foot": "RightToes",
+    "neck": "Neck",
+    "left_collar": "LeftShoulder",
+    "right_collar": "RightShoulder",
+    "head": "Head",
+    "left_shoulder": "LeftUpperArm",
+    "right_shoulder": "RightUpperArm",
+    "left_elbow": "LeftLowerArm",
+    "right_elbow": "RightLowerArm",
+    "left_wrist": "LeftHand",
     "right_wrist": "RightHand",
 }
 MIXAMO_PREFIX = "mixamorig:"  # as Mixamo's FBX downloads name them (Blender keeps it)
-MIXAMO_BONES = {k: MIXAMO_PREFIX + v for k, v in {
-    "pelvis": "Hips", "left_hip": "LeftUpLeg", "right_hip": "RightUpLeg",
-    "spine1": "Spine", "left_knee": "LeftLeg", "right_knee": "RightLeg",
-    "spine2": "Spine1", "left_ankle": "LeftFoot", "right_ankle": "RightFoot",
-    "spine3": "Spine2", "left_foot": "LeftToeBase", "right_foot": "RightToeBase",
-    "neck": "Neck", "left_collar": "LeftShoulder", "right_collar": "RightShoulder",
-    "head": "Head", "left_shoulder": "LeftArm", "right_shoulder": "RightArm",
-    "left_elbow": "LeftForeArm", "right_elbow": "RightForeArm", "left_wrist": "LeftHand",
-    "right_wrist": "RightHand",
-}.items()}
+MIXAMO_BONES = {
+    k: MIXAMO_PREFIX + v
+    for k, v in {
+        "pelvis": "Hips",
+        "left_hip": "LeftUpLeg",
+        "right_hip": "RightUpLeg",
+        "spine1": "Spine",
+        "left_knee": "LeftLeg",
+        "right_knee": "RightLeg",
+        "spine2": "Spine1",
+        "left_ankle": "LeftFoot",
+        "right_ankle": "RightFoot",
+        "spine3": "Spine2",
+        "left_foot": "LeftToeBase",
+        "right_foot": "RightToeBase",
+        "neck": "Neck",
+        "left_collar": "LeftShoulder",
+        "right_collar": "RightShoulder",
+        "head": "Head",
+        "left_shoulder": "LeftArm",
+        "right_shoulder": "RightArm",
+        "left_elbow": "LeftForeArm",
+        "right_elbow": "RightForeArm",
+        "left_wrist": "LeftHand",
+        "right_wrist": "RightHand",
+    }.items()
+}
 RIGS = {"smpl": None, "mixamo": MIXAMO_BONES, "vrm": VRM_BONES}
 
 
@@ -54,11 +85,9 @@ def rig_skeleton(rig: str) -> tuple[Skeleton, np.ndarray]:
     return Skeleton(names, parents, np.asarray(sk.offsets)[kept]), np.array(kept)
 
 
-def rig_bvh(rotations: np.ndarray, trans: np.ndarray, fps: float, rig: str,
-            unit: str = "cm"):  # noqa: ANN201 - BvhMotion
+def rig_bvh(rotations: np.ndarray, trans: np.ndarray, fps: float, rig: str, unit: str = "cm"):  # noqa: ANN201 - BvhMotion
     """SMPL local rotations (F, 24, 3, 3) and root translation (F, 3) as a BVH on `rig`."""
     from livedance.motion.bvh import bvh_from_rotations
 
     skel, kept = rig_skeleton(rig)
-    return bvh_from_rotations(skel, np.asarray(rotations)[:, kept], trans, 1.0 / fps,
-                              unit=unit)
+    return bvh_from_rotations(skel, np.asarray(rotations)[:, kept], trans, 1.0 / fps, unit=unit)

@@ -47,14 +47,42 @@ def matrix_to_quaternion(m: np.ndarray) -> np.ndarray:
     # Candidate quaternions (x, y, z, w) scaled by 4*component; choose the best conditioned.
     cand = np.stack(
         [
-            np.stack([m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0],
-                      m[..., 1, 0] - m[..., 0, 1], 1.0 + tr], -1),
-            np.stack([1.0 + m00 - m11 - m22, m[..., 0, 1] + m[..., 1, 0],
-                      m[..., 0, 2] + m[..., 2, 0], m[..., 2, 1] - m[..., 1, 2]], -1),
-            np.stack([m[..., 0, 1] + m[..., 1, 0], 1.0 - m00 + m11 - m22,
-                      m[..., 1, 2] + m[..., 2, 1], m[..., 0, 2] - m[..., 2, 0]], -1),
-            np.stack([m[..., 0, 2] + m[..., 2, 0], m[..., 1, 2] + m[..., 2, 1],
-                      1.0 - m00 - m11 + m22, m[..., 1, 0] - m[..., 0, 1]], -1),
+            np.stack(
+                [
+                    m[..., 2, 1] - m[..., 1, 2],
+                    m[..., 0, 2] - m[..., 2, 0],
+                    m[..., 1, 0] - m[..., 0, 1],
+                    1.0 + tr,
+                ],
+                -1,
+            ),
+            np.stack(
+                [
+                    1.0 + m00 - m11 - m22,
+                    m[..., 0, 1] + m[..., 1, 0],
+                    m[..., 0, 2] + m[..., 2, 0],
+                    m[..., 2, 1] - m[..., 1, 2],
+                ],
+                -1,
+            ),
+            np.stack(
+                [
+                    m[..., 0, 1] + m[..., 1, 0],
+                    1.0 - m00 + m11 - m22,
+                    m[..., 1, 2] + m[..., 2, 1],
+                    m[..., 0, 2] - m[..., 2, 0],
+                ],
+                -1,
+            ),
+            np.stack(
+                [
+                    m[..., 0, 2] + m[..., 2, 0],
+                    m[..., 1, 2] + m[..., 2, 1],
+                    1.0 - m00 - m11 + m22,
+                    m[..., 1, 0] - m[..., 0, 1],
+                ],
+                -1,
+            ),
         ],
         axis=-2,
     )
@@ -71,9 +99,15 @@ def quaternion_to_matrix(q: np.ndarray) -> np.ndarray:
     x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     return np.stack(
         [
-            1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
-            2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
-            2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y),
+            1 - 2 * (y * y + z * z),
+            2 * (x * y - z * w),
+            2 * (x * z + y * w),
+            2 * (x * y + z * w),
+            1 - 2 * (x * x + z * z),
+            2 * (y * z - x * w),
+            2 * (x * z - y * w),
+            2 * (y * z + x * w),
+            1 - 2 * (x * x + y * y),
         ],
         axis=-1,
     ).reshape(q.shape[:-1] + (3, 3))
@@ -145,12 +179,15 @@ def _elementary(axis: int, angle: np.ndarray) -> np.ndarray:
 
 def _parse_order(order: str) -> tuple[tuple[int, int, int], bool]:
     if len(order) != 3 or not (order.isupper() or order.islower()):
-        raise ValueError(f"Euler order {order!r}: expected 3 letters, all upper (intrinsic) "
-                         "or all lower case (extrinsic), e.g. 'ZYX' or 'xyz'")
+        raise ValueError(
+            f"Euler order {order!r}: expected 3 letters, all upper (intrinsic) "
+            "or all lower case (extrinsic), e.g. 'ZYX' or 'xyz'"
+        )
     axes = tuple(_AXES.get(ch.upper(), -1) for ch in order)
     if -1 in axes or len(set(axes)) != 3:
-        raise ValueError(f"Euler order {order!r}: expected a permutation of X, Y, Z "
-                         "(Tait-Bryan orders only)")
+        raise ValueError(
+            f"Euler order {order!r}: expected a permutation of X, Y, Z (Tait-Bryan orders only)"
+        )
     return axes, order.islower()  # type: ignore[return-value]
 
 
@@ -179,8 +216,11 @@ def matrix_to_euler(m: np.ndarray, order: str = "ZYX", degrees: bool = True) -> 
     sin_b = np.clip(s * m[..., i, k], -1.0, 1.0)
     b = np.arcsin(sin_b)
     locked = np.abs(sin_b) > 1.0 - 1e-9
-    a = np.where(locked, np.arctan2(s * m[..., k, j], m[..., j, j]),
-                 np.arctan2(-s * m[..., j, k], m[..., k, k]))
+    a = np.where(
+        locked,
+        np.arctan2(s * m[..., k, j], m[..., j, j]),
+        np.arctan2(-s * m[..., j, k], m[..., k, k]),
+    )
     c = np.where(locked, 0.0, np.arctan2(-s * m[..., i, j], m[..., i, i]))
     out = np.stack([a, b, c], axis=-1)
     if extrinsic:

@@ -12,14 +12,57 @@ from dataclasses import dataclass
 import numpy as np
 
 SMPL_JOINT_NAMES: tuple[str, ...] = (
-    "pelvis", "left_hip", "right_hip", "spine1", "left_knee", "right_knee", "spine2",
-    "left_ankle", "right_ankle", "spine3", "left_foot", "right_foot", "neck",
-    "left_collar", "right_collar", "head", "left_shoulder", "right_shoulder",
-    "left_elbow", "right_elbow", "left_wrist", "right_wrist", "left_hand", "right_hand",
+    "pelvis",
+    "left_hip",
+    "right_hip",
+    "spine1",
+    "left_knee",
+    "right_knee",
+    "spine2",
+    "left_ankle",
+    "right_ankle",
+    "spine3",
+    "left_foot",
+    "right_foot",
+    "neck",
+    "left_collar",
+    "right_collar",
+    "head",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "right_elbow",
+    "left_wrist",
+    "right_wrist",
+    "left_hand",
+    "right_hand",
 )
 
 SMPL_PARENTS: tuple[int, ...] = (
-    -1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 20, 21,
+    -1,
+    0,
+    0,
+    0,
+    1,
+    2,
+    3,
+    4,
+    5,
+    6,
+    7,
+    8,
+    9,
+    9,
+    9,
+    12,
+    13,
+    14,
+    16,
+    17,
+    18,
+    19,
+    20,
+    21,
 )
 
 # Parent-relative joint offsets of the gender-neutral SMPL template at zero shape (metres).
@@ -68,12 +111,16 @@ class Skeleton:
     def __post_init__(self) -> None:
         n = len(self.names)
         if len(self.parents) != n or np.shape(self.offsets) != (n, 3):
-            raise ValueError(f"skeleton: {n} names, {len(self.parents)} parents and offsets "
-                             f"of shape {np.shape(self.offsets)} do not agree")
+            raise ValueError(
+                f"skeleton: {n} names, {len(self.parents)} parents and offsets "
+                f"of shape {np.shape(self.offsets)} do not agree"
+            )
         for j, p in enumerate(self.parents):
             if (j == 0) != (p == -1) or p >= j:
-                raise ValueError(f"skeleton: joint {self.names[j]!r} has parent index {p}; "
-                                 "joint 0 must be the only root and parents must come first")
+                raise ValueError(
+                    f"skeleton: joint {self.names[j]!r} has parent index {p}; "
+                    "joint 0 must be the only root and parents must come first"
+                )
         if len(set(self.names)) != n:
             raise ValueError("skeleton: joint names are not unique")
 
@@ -111,7 +158,8 @@ SMPL_SKELETON = Skeleton(SMPL_JOINT_NAMES, SMPL_PARENTS, SMPL_OFFSETS)
 
 # Left/right joint pairs, for mirroring.
 SMPL_MIRROR = tuple(
-    SMPL_JOINT_NAMES.index(n.replace("left_", "right_") if n.startswith("left_")
-                           else n.replace("right_", "left_"))
+    SMPL_JOINT_NAMES.index(
+        n.replace("left_", "right_") if n.startswith("left_") else n.replace("right_", "left_")
+    )
     for n in SMPL_JOINT_NAMES
 )

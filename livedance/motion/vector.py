@@ -16,8 +16,10 @@ def to_motion_vector(trans: np.ndarray, rotations: np.ndarray) -> np.ndarray:
     rotations = np.asarray(rotations)
     t = trans.shape[0]
     if trans.shape != (t, 3) or rotations.shape != (t, NUM_SMPL_JOINTS, 3, 3):
-        raise ValueError(f"expected trans (T, 3) and rotations (T, 24, 3, 3), got "
-                         f"{trans.shape} and {rotations.shape}")
+        raise ValueError(
+            f"expected trans (T, 3) and rotations (T, 24, 3, 3), got "
+            f"{trans.shape} and {rotations.shape}"
+        )
     return np.concatenate([trans, rotations.reshape(t, -1)], axis=1)
 
 

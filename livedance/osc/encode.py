@@ -45,10 +45,28 @@ VMC_POS_SIGN = np.array([-1.0, 1.0, 1.0], np.float32)
 VMC_QUAT_SIGN = np.array([1.0, -1.0, -1.0, 1.0], np.float32)
 
 TORSO = ("pelvis", "spine1", "spine2", "spine3", "neck", "head")
-ARMS = ("left_collar", "right_collar", "left_shoulder", "right_shoulder", "left_elbow",
-        "right_elbow", "left_wrist", "right_wrist", "left_hand", "right_hand")
-LEGS = ("left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle",
-        "left_foot", "right_foot")
+ARMS = (
+    "left_collar",
+    "right_collar",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "right_elbow",
+    "left_wrist",
+    "right_wrist",
+    "left_hand",
+    "right_hand",
+)
+LEGS = (
+    "left_hip",
+    "right_hip",
+    "left_knee",
+    "right_knee",
+    "left_ankle",
+    "right_ankle",
+    "left_foot",
+    "right_foot",
+)
 TD_CHANNELS = ("tx", "ty", "tz", "rx", "ry", "rz")
 
 
@@ -146,7 +164,7 @@ class PoseEncoder:
             names = list(SMPL_JOINT_NAMES)
             for start in range(0, 24, 4):  # 4 joints x 6 channels: 24 messages, < 1472 B
                 msgs, gather = [], []
-                for name in names[start:start + 4]:
+                for name in names[start : start + 4]:
                     j = idx[name]
                     for c, ch in enumerate(TD_CHANNELS):
                         msgs.append((f"{p}/{name}:{ch}", "f"))
@@ -179,8 +197,11 @@ class PoseEncoder:
         for b, chunk in enumerate((names[:half], names[half:])):
             msgs, gather = [], []
             if b == 0:
-                msgs += [("/VMC/Ext/OK", "iiii"), ("/VMC/Ext/T", "f"),
-                         ("/VMC/Ext/Root/Pos", "sfffffff", ("root",))]
+                msgs += [
+                    ("/VMC/Ext/OK", "iiii"),
+                    ("/VMC/Ext/T", "f"),
+                    ("/VMC/Ext/Root/Pos", "sfffffff", ("root",)),
+                ]
                 gather += list(range(0, 8))
             for n in chunk:
                 k = names.index(n)
@@ -188,9 +209,17 @@ class PoseEncoder:
                 gather += [8 + 7 * k + c for c in range(7)]
             self._bundles.append((BundleTemplate(msgs), np.array(gather, np.intp)))
 
-    def encode(self, frame: int, seconds: float, phase: float, positions: np.ndarray,
-               quats: np.ndarray, trans: np.ndarray,
-               euler: np.ndarray | None = None, tracking: bool = True) -> list[bytearray]:
+    def encode(
+        self,
+        frame: int,
+        seconds: float,
+        phase: float,
+        positions: np.ndarray,
+        quats: np.ndarray,
+        trans: np.ndarray,
+        euler: np.ndarray | None = None,
+        tracking: bool = True,
+    ) -> list[bytearray]:
         if self.profile == "vmc":
             return self._encode_vmc(seconds, positions, quats, tracking)
         f = self._flat
@@ -206,8 +235,9 @@ class PoseEncoder:
             out.append(tmpl.fill(f[gather], self._frame_int if len(tmpl.int_slots) else None))
         return out
 
-    def _encode_vmc(self, seconds: float, positions: np.ndarray, quats: np.ndarray,
-                    tracking: bool) -> list[bytearray]:
+    def _encode_vmc(
+        self, seconds: float, positions: np.ndarray, quats: np.ndarray, tracking: bool
+    ) -> list[bytearray]:
         v = self._vmc
         v[0] = seconds
         pelvis = positions[0]

@@ -27,19 +27,40 @@ class OscOutput:
         if tracking != self._tracking:  # first pose and every change: receivers and takes
             self._tracking = tracking  # learn it before the pose it applies to
             self.osc.send_event("/livedance/tracking", "i", (int(tracking),))
-        self.osc.send_pose(pose.frame, seconds, engine.beat_phase(), pose.positions, pose.quats,
-                           pose.trans, pose.euler, tracking)
+        self.osc.send_pose(
+            pose.frame,
+            seconds,
+            engine.beat_phase(),
+            pose.positions,
+            pose.quats,
+            pose.trans,
+            pose.euler,
+            tracking,
+        )
         while engine.events:
             address, types, args = engine.events.popleft()
             self.osc.send_event(address, types, args)
         now = time.monotonic()
         if now - self._last_status >= 1.0:
             st = engine.stats
-            fps = (st.ticks - self._ticks_at_status) / (now - self._last_status) \
-                if self._last_status else 0.0
+            fps = (
+                (st.ticks - self._ticks_at_status) / (now - self._last_status)
+                if self._last_status
+                else 0.0
+            )
             latency = engine.latency_frames() * 1000.0 / engine.fps
             ok = 1 if engine.motion.reseeds == 0 or engine.motion.steps > 0 else 0
-            self.osc.send_event("/livedance/status", "ffiiiii",
-                                (fps, latency, st.dropped_ticks, ok, st.held_frames,
-                                 engine.stride_now(), st.revivals))
+            self.osc.send_event(
+                "/livedance/status",
+                "ffiiiii",
+                (
+                    fps,
+                    latency,
+                    st.dropped_ticks,
+                    ok,
+                    st.held_frames,
+                    engine.stride_now(),
+                    st.revivals,
+                ),
+            )
             self._last_status, self._ticks_at_status = now, st.ticks

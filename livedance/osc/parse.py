@@ -76,7 +76,7 @@ def _message(data: bytes, i: int, end: int, timetag: int) -> OscMessage:
             (n,) = struct.unpack_from(">i", data, i)
             if n < 0 or i + 4 + n > end:
                 raise OscParseError(f"{address}: blob of {n} bytes does not fit")
-            args.append(bytes(data[i + 4:i + 4 + n]))
+            args.append(bytes(data[i + 4 : i + 4 + n]))
             i += 4 + ((n + 3) & ~3)
         elif t in "TF":
             args.append(t == "T")

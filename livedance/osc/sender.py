@@ -41,15 +41,17 @@ def parse_target(spec: str, default_profile: str = "core") -> Target:
         end = s.find("]")
         if end < 0:
             raise ConfigError(f"OSC target {spec!r}: no ']' after the IPv6 address")
-        host6, s = s[1:end], "h" + s[end + 1:]
+        host6, s = s[1:end], "h" + s[end + 1 :]
     parts = s.rsplit(":", 2) if s.count(":") >= 2 else s.rsplit(":", 1)
     if len(parts) == 3 and parts[2] in PROFILES:
         host, port, profile = parts
     elif len(parts) == 2:
         (host, port), profile = parts, default_profile
     else:
-        raise ConfigError(f"OSC target {spec!r}: expected HOST:PORT[:PROFILE] with PROFILE "
-                          f"one of {', '.join(PROFILES)}")
+        raise ConfigError(
+            f"OSC target {spec!r}: expected HOST:PORT[:PROFILE] with PROFILE "
+            f"one of {', '.join(PROFILES)}"
+        )
     try:
         port_n = int(port)
     except ValueError:
@@ -81,8 +83,9 @@ class OscOut(Closing):
                 info = socket.getaddrinfo(t.host, t.port, family, socket.SOCK_DGRAM)
                 t.addr = info[0][4]
             except OSError as exc:
-                log.warning("OSC target %s:%d cannot be resolved (%s); skipping it", t.host,
-                            t.port, exc)
+                log.warning(
+                    "OSC target %s:%d cannot be resolved (%s); skipping it", t.host, t.port, exc
+                )
                 continue
             if family == socket.AF_INET6 and self.sock6 is None:
                 try:
@@ -106,18 +109,35 @@ class OscOut(Closing):
             now = time.monotonic()
             if now - t.last_warning > 5.0:
                 t.last_warning = now
-                log.warning("OSC target %s:%d: %s (%d errors so far)", t.host, t.port, exc,
-                            t.errors)
+                log.warning(
+                    "OSC target %s:%d: %s (%d errors so far)", t.host, t.port, exc, t.errors
+                )
 
-    def send_pose(self, frame: int, seconds: float, phase: float, positions: np.ndarray,
-                  quats: np.ndarray, trans: np.ndarray, euler: np.ndarray | None,
-                  tracking: bool = True) -> None:
+    def send_pose(
+        self,
+        frame: int,
+        seconds: float,
+        phase: float,
+        positions: np.ndarray,
+        quats: np.ndarray,
+        trans: np.ndarray,
+        euler: np.ndarray | None,
+        tracking: bool = True,
+    ) -> None:
         with self._lock:
             for tap in self.taps:
                 tap.pose(frame, seconds, phase, positions, quats, trans, euler)
             for profile, enc in self.encoders.items():
-                datagrams = enc.encode(frame, seconds, phase, positions, quats, trans,
-                                       euler if enc.needs_euler else None, tracking)
+                datagrams = enc.encode(
+                    frame,
+                    seconds,
+                    phase,
+                    positions,
+                    quats,
+                    trans,
+                    euler if enc.needs_euler else None,
+                    tracking,
+                )
                 for t in self.targets:
                     if t.profile == profile:
                         for d in datagrams:

@@ -48,8 +48,9 @@ def export_motion(src: str | Path, out: str | Path, skeleton: str = "smpl") -> s
     if skeleton not in RIGS:
         raise InputError(f"--skeleton {skeleton!r}: expected one of {', '.join(RIGS)}")
     if skeleton != "smpl" and ext != ".bvh":
-        raise InputError(f"--skeleton {skeleton}: only BVH carries another rig's joints "
-                         f"(--out {out} is {ext})")
+        raise InputError(
+            f"--skeleton {skeleton}: only BVH carries another rig's joints (--out {out} is {ext})"
+        )
     motion, positions, label, damage = load_any(src)
     if ext == ".csv":
         write_csv(positions if positions is not None else motion.joints(), motion.fps, out)
@@ -57,6 +58,7 @@ def export_motion(src: str | Path, out: str | Path, skeleton: str = "smpl") -> s
         write_bvh(rig_bvh(motion.rotations, motion.trans, motion.fps, skeleton), out)
     else:
         save_motion(motion, out)
-    msg = f"{label} -> {out}: {len(motion)} frames at {motion.fps:g} fps" + \
-        (f", {skeleton} skeleton" if skeleton != "smpl" else "")
+    msg = f"{label} -> {out}: {len(motion)} frames at {motion.fps:g} fps" + (
+        f", {skeleton} skeleton" if skeleton != "smpl" else ""
+    )
     return msg + (f" (note: {damage})" if damage else "")

@@ -67,9 +67,16 @@ class Recorder(Closing):
 
     needs_euler = True  # record Euler angles too, so a replay to a `td` target is exact
 
-    def __init__(self, root: str | Path, sample_rate: int, fps: int, channels: int = 1,
-                 config_toml: str = "", model_path: str | Path | None = None,
-                 record_audio: bool = True) -> None:
+    def __init__(
+        self,
+        root: str | Path,
+        sample_rate: int,
+        fps: int,
+        channels: int = 1,
+        config_toml: str = "",
+        model_path: str | Path | None = None,
+        record_audio: bool = True,
+    ) -> None:
         self.root = Path(root)
         self.sample_rate, self.fps, self.channels = sample_rate, fps, channels
         self.config_toml = config_toml
@@ -103,23 +110,27 @@ class Recorder(Closing):
             take = next_take(self.root)
             take.mkdir()
         except OSError as exc:
-            self.error = (f"cannot record to {exc.filename or self.root}: "
-                          f"{exc.strerror or exc}")
+            self.error = f"cannot record to {exc.filename or self.root}: {exc.strerror or exc}"
             log.error("%s", self.error)
             return None
         self.take, self.error = take, None
         self._q.clear()
         self._stop.clear()
         self._t0 = time.monotonic()
-        self._meta = {"format": FORMAT, "livedance": _version(), "fps": self.fps,
-                      "sample_rate": self.sample_rate, "channels": self.channels,
-                      "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "complete": False,
-                      "audio": "audio.wav" if self.record_audio else None,
-                      "model": None}
+        self._meta = {
+            "format": FORMAT,
+            "livedance": _version(),
+            "fps": self.fps,
+            "sample_rate": self.sample_rate,
+            "channels": self.channels,
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "complete": False,
+            "audio": "audio.wav" if self.record_audio else None,
+            "model": None,
+        }
         self._write_meta()
         (take / "config.toml").write_text(self.config_toml)
-        self._thread = threading.Thread(target=self._writer, name="livedance-recorder",
-                                        daemon=True)
+        self._thread = threading.Thread(target=self._writer, name="livedance-recorder", daemon=True)
         self._active = True
         self._thread.start()
         self.takes.append(take)
@@ -145,12 +156,31 @@ class Recorder(Closing):
         self.stop(now=True)
 
     # -- taps (real-time threads: append only) --
-    def pose(self, frame: int, seconds: float, phase: float, positions: np.ndarray,
-             quats: np.ndarray, trans: np.ndarray, euler: np.ndarray | None) -> None:
+    def pose(
+        self,
+        frame: int,
+        seconds: float,
+        phase: float,
+        positions: np.ndarray,
+        quats: np.ndarray,
+        trans: np.ndarray,
+        euler: np.ndarray | None,
+    ) -> None:
         if self._active:
             self._last_t = seconds
-            self._q.append(("p", frame, seconds, time.monotonic() - self._t0, phase,
-                            positions, quats, trans, euler))
+            self._q.append(
+                (
+                    "p",
+                    frame,
+                    seconds,
+                    time.monotonic() - self._t0,
+                    phase,
+                    positions,
+                    quats,
+                    trans,
+                    euler,
+                )
+            )
 
     def event(self, address: str, types: str, args: tuple) -> None:
         if self._active:
@@ -206,8 +236,10 @@ class Recorder(Closing):
             log.info("recording stopped: %s", take)
         except OSError as exc:
             self._active = False
-            self.error = (f"recording stopped: {exc.filename or take}: {exc.strerror or exc}; "
-                          f"the take up to here is kept in {take}, the show goes on")
+            self.error = (
+                f"recording stopped: {exc.filename or take}: {exc.strerror or exc}; "
+                f"the take up to here is kept in {take}, the show goes on"
+            )
             log.error("%s", self.error)
         finally:
             for f in (stream, wav):
@@ -231,8 +263,11 @@ class Recorder(Closing):
                 out.append(pose_record(frame, seconds, wall, phase, pos, quat, trans, euler))
             elif tag == "e":
                 _, t, address, types, args = item
-                out.append(json_record(EVENT, {"t": t, "a": address, "ty": types,
-                                               "v": [_plain(a) for a in args]}))
+                out.append(
+                    json_record(
+                        EVENT, {"t": t, "a": address, "ty": types, "v": [_plain(a) for a in args]}
+                    )
+                )
             elif tag == "a":
                 _, hop, frame, feats = item
                 if wav is not None:
@@ -240,8 +275,11 @@ class Recorder(Closing):
                 out.append(features_record(frame, feats))
             elif tag == "c":
                 _, t, kind, name, value = item
-                out.append(json_record(CONTROL, {"t": t, "kind": kind, "name": name,
-                                                 "value": _plain(value)}))
+                out.append(
+                    json_record(
+                        CONTROL, {"t": t, "kind": kind, "name": name, "value": _plain(value)}
+                    )
+                )
         if out:
             stream.write(b"".join(out))
 
@@ -260,8 +298,11 @@ class Recorder(Closing):
                 os.replace(tmp, dst)
             except OSError as exc:  # name the recording, not the model we copied from
                 raise OSError(exc.errno, exc.strerror, str(dst)) from None
-        self._meta["model"] = {"file": os.path.relpath(dst, take),
-                               "source": str(self.model_path), "sha256": digest}
+        self._meta["model"] = {
+            "file": os.path.relpath(dst, take),
+            "source": str(self.model_path),
+            "sha256": digest,
+        }
         self._write_meta()
 
 

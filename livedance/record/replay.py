@@ -10,9 +10,16 @@ import time
 from livedance.record.session import Session
 
 
-def replay(session: Session, osc, slot=None, loop: bool = False,  # noqa: ANN001
-           t_from: float | None = None, t_to: float | None = None,
-           stop: threading.Event | None = None, speed: float = 1.0) -> int:
+def replay(
+    session: Session,
+    osc,
+    slot=None,
+    loop: bool = False,  # noqa: ANN001
+    t_from: float | None = None,
+    t_to: float | None = None,
+    stop: threading.Event | None = None,
+    speed: float = 1.0,
+) -> int:
     """Send the take; returns the number of pose frames sent. `t_from`/`t_to` are seconds
     from the start of the take (wall clock of the recording)."""
     from livedance.render.stage import StageFrame
@@ -49,15 +56,21 @@ def replay(session: Session, osc, slot=None, loop: bool = False,  # noqa: ANN001
             delay = (p.wall - base) / speed - (time.monotonic() - start)
             if delay > 0 and stop.wait(delay):
                 break
-            osc.send_pose(p.frame, p.seconds, p.phase, p.positions, p.quats, p.trans,
-                          p.euler, tracking)
+            osc.send_pose(
+                p.frame, p.seconds, p.phase, p.positions, p.quats, p.trans, p.euler, tracking
+            )
             for ev in session.events[i]:
                 osc.send_event(*ev)
                 note(ev)
             if slot is not None:
-                slot.frame = StageFrame(p.positions, beat_phase=p.phase, bpm=bpm,
-                                        beat_in_bar=bar,
-                                        fps=session.fps, time=p.wall - w0)
+                slot.frame = StageFrame(
+                    p.positions,
+                    beat_phase=p.phase,
+                    bpm=bpm,
+                    beat_in_bar=bar,
+                    fps=session.fps,
+                    time=p.wall - w0,
+                )
             sent += 1
         if not loop:
             break

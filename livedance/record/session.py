@@ -40,8 +40,10 @@ class Session:
         d = self.damage
         if d is None:
             return None
-        return (f"{self.path / 'stream.ldr'}: {d.reason} at byte {d.offset} (after {d.records} "
-                f"records, {d.seconds:.2f} s of audio clock); using what comes before")
+        return (
+            f"{self.path / 'stream.ldr'}: {d.reason} at byte {d.offset} (after {d.records} "
+            f"records, {d.seconds:.2f} s of audio clock); using what comes before"
+        )
 
     def motion(self):  # noqa: ANN201 - SmplMotion
         """The dance as shown: one frame per output tick, local rotations and root."""
@@ -67,8 +69,7 @@ def resolve_take(path: str | Path) -> Path:
         return p
     takes = sorted(t for t in p.glob("take-*") if (t / "stream.ldr").is_file())
     if not takes:
-        raise InputError(f"{p}: not a recorded take (no stream.ldr) and holds no take-NNN "
-                         "folders")
+        raise InputError(f"{p}: not a recorded take (no stream.ldr) and holds no take-NNN folders")
     log.info("%s: using the newest take, %s", p, takes[-1].name)
     return takes[-1]
 
@@ -79,13 +80,20 @@ def _event(rec) -> tuple | None:  # noqa: ANN001
     if not isinstance(rec, dict):
         return None
     a, ty, v = rec.get("a"), rec.get("ty"), rec.get("v")
-    if not (isinstance(a, str) and isinstance(ty, str) and isinstance(v, list)
-            and len(ty) == len(v) and set(ty) <= set("ifs")):
+    if not (
+        isinstance(a, str)
+        and isinstance(ty, str)
+        and isinstance(v, list)
+        and len(ty) == len(v)
+        and set(ty) <= set("ifs")
+    ):
         return None
     for t, x in zip(ty, v, strict=True):
-        ok = isinstance(x, str) if t == "s" else (isinstance(x, (int, float)) and
-                                                  not isinstance(x, bool) and
-                                                  np.isfinite(x))
+        ok = (
+            isinstance(x, str)
+            if t == "s"
+            else (isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x))
+        )
         if not ok:
             return None
     return a, ty, tuple(v)
@@ -105,8 +113,9 @@ def _check_meta(meta, mp: Path) -> dict:  # noqa: ANN001
     if not isinstance(fmt, int) or isinstance(fmt, bool):
         raise InputError(f"{mp}: format {fmt!r} is not a format number")
     if fmt > 1:
-        raise InputError(f"{mp}: format {fmt} is newer than this livedance reads (1); "
-                         "upgrade livedance")
+        raise InputError(
+            f"{mp}: format {fmt} is newer than this livedance reads (1); upgrade livedance"
+        )
     out = dict(meta)
     fps = meta.get("fps", 60.0)
     if not (_number(fps) and 1 <= fps <= 1000):
@@ -115,16 +124,21 @@ def _check_meta(meta, mp: Path) -> dict:  # noqa: ANN001
         fps = 60.0
     out["fps"] = float(fps)
     if not isinstance(meta.get("complete", False), bool):
-        log.warning("%s: complete %r is not true/false; treating the take as unclosed", mp,
-                    meta["complete"])
+        log.warning(
+            "%s: complete %r is not true/false; treating the take as unclosed", mp, meta["complete"]
+        )
         out["complete"] = False
     return out
 
 
 def _control_ok(rec) -> bool:  # noqa: ANN001
     """A control record as the recorder writes it: time, kind and name (value: any JSON)."""
-    return isinstance(rec, dict) and _number(rec.get("t")) and \
-        isinstance(rec.get("kind"), str) and isinstance(rec.get("name"), str)
+    return (
+        isinstance(rec, dict)
+        and _number(rec.get("t"))
+        and isinstance(rec.get("kind"), str)
+        and isinstance(rec.get("name"), str)
+    )
 
 
 def open_session(path: str | Path) -> Session:
@@ -169,6 +183,7 @@ def open_session(path: str | Path) -> Session:
     if s.damage is not None:
         log.warning("%s", s.describe_damage())
     if not meta.get("complete", False) and s.damage is None:
-        log.warning("%s: the take was not closed cleanly (crash or kill); it reads to its "
-                    "end", take)
+        log.warning(
+            "%s: the take was not closed cleanly (crash or kill); it reads to its end", take
+        )
     return s

@@ -33,14 +33,28 @@ POSE_FLOATS = 72 + 96 + 3 + 72
 MAX_RECORD = 1 << 20
 
 
-def pose_record(frame: int, seconds: float, wall: float, phase: float, positions: np.ndarray,
-                quats: np.ndarray, trans: np.ndarray, euler: np.ndarray) -> bytes:
-    floats = np.concatenate([np.asarray(positions, np.float32).ravel(),
-                             np.asarray(quats, np.float32).ravel(),
-                             np.asarray(trans, np.float32).ravel(),
-                             np.asarray(euler, np.float32).ravel()])
-    return _frame(POSE, POSE_HEAD.pack(int(frame), float(seconds), float(wall), float(phase))
-                  + floats.tobytes())
+def pose_record(
+    frame: int,
+    seconds: float,
+    wall: float,
+    phase: float,
+    positions: np.ndarray,
+    quats: np.ndarray,
+    trans: np.ndarray,
+    euler: np.ndarray,
+) -> bytes:
+    floats = np.concatenate(
+        [
+            np.asarray(positions, np.float32).ravel(),
+            np.asarray(quats, np.float32).ravel(),
+            np.asarray(trans, np.float32).ravel(),
+            np.asarray(euler, np.float32).ravel(),
+        ]
+    )
+    return _frame(
+        POSE,
+        POSE_HEAD.pack(int(frame), float(seconds), float(wall), float(phase)) + floats.tobytes(),
+    )
 
 
 def json_record(kind: int, obj: dict) -> bytes:
@@ -48,8 +62,7 @@ def json_record(kind: int, obj: dict) -> bytes:
 
 
 def features_record(frame: int, feats: np.ndarray) -> bytes:
-    return _frame(FEATURES, struct.pack("<q", int(frame)) +
-                  np.asarray(feats, np.float32).tobytes())
+    return _frame(FEATURES, struct.pack("<q", int(frame)) + np.asarray(feats, np.float32).tobytes())
 
 
 def _frame(kind: int, payload: bytes) -> bytes:
@@ -102,12 +115,12 @@ class StreamReader:
                     why = f"record length {length} is implausible"
                 elif end > len(data):
                     why = "ends inside a record (cut short)"
-                elif zlib.crc32(data[pos + HEAD.size - 1:end]) != crc:
+                elif zlib.crc32(data[pos + HEAD.size - 1 : end]) != crc:
                     why = "record checksum mismatch"
             if why is not None:
                 self.damage = Damage(pos, n, last_t, why)
                 return
-            payload = data[pos + HEAD.size:end]
+            payload = data[pos + HEAD.size : end]
             try:
                 rec = _decode(kind, payload)
             except (ValueError, struct.error, json.JSONDecodeError) as exc:
@@ -127,8 +140,16 @@ def _decode(kind: int, payload: bytes):  # noqa: ANN202
         f = np.frombuffer(payload, np.float32, offset=POSE_HEAD.size)
         if f.size != POSE_FLOATS:
             raise ValueError(f"pose record holds {f.size} floats, expected {POSE_FLOATS}")
-        return PoseRec(frame, seconds, wall, phase, f[:72].reshape(24, 3), f[72:168].reshape(24, 4),
-                       f[168:171], f[171:].reshape(24, 3))
+        return PoseRec(
+            frame,
+            seconds,
+            wall,
+            phase,
+            f[:72].reshape(24, 3),
+            f[72:168].reshape(24, 4),
+            f[168:171],
+            f[171:].reshape(24, 3),
+        )
     if kind in (EVENT, CONTROL):
         return json.loads(payload)
     if kind == FEATURES:

@@ -19,12 +19,17 @@ class GrowingWav:
 
     def _header(self, data_bytes: int) -> bytes:
         block = 4 * self.channels
-        fmt = struct.pack("<HHIIHH", 3, self.channels, self.sample_rate,
-                          self.sample_rate * block, block, 32)  # 3 = IEEE float
+        fmt = struct.pack(
+            "<HHIIHH", 3, self.channels, self.sample_rate, self.sample_rate * block, block, 32
+        )  # 3 = IEEE float
         fact = struct.pack("<4sII", b"fact", 4, data_bytes // block)
-        return (struct.pack("<4sI4s", b"RIFF", 4 + 8 + len(fmt) + len(fact) + 8 + data_bytes,
-                            b"WAVE") + struct.pack("<4sI", b"fmt ", len(fmt)) + fmt + fact +
-                struct.pack("<4sI", b"data", data_bytes))
+        return (
+            struct.pack("<4sI4s", b"RIFF", 4 + 8 + len(fmt) + len(fact) + 8 + data_bytes, b"WAVE")
+            + struct.pack("<4sI", b"fmt ", len(fmt))
+            + fmt
+            + fact
+            + struct.pack("<4sI", b"data", data_bytes)
+        )
 
     def write(self, samples: np.ndarray) -> None:
         a = np.asarray(samples, np.float32)

@@ -11,28 +11,56 @@ _J = {n: i for i, n in enumerate(SMPL_JOINT_NAMES)}
 
 # (radius at the parent, radius at the child) of the bone that ends at each joint (metres).
 _BONE_RADII = {
-    "hip": (0.075, 0.075), "spine1": (0.115, 0.105), "knee": (0.075, 0.055),
-    "spine2": (0.105, 0.115), "ankle": (0.052, 0.042), "spine3": (0.115, 0.12),
-    "foot": (0.042, 0.034), "neck": (0.05, 0.045), "collar": (0.055, 0.05),
-    "head": (0.045, 0.05), "shoulder": (0.05, 0.048), "elbow": (0.045, 0.037),
-    "wrist": (0.036, 0.03), "hand": (0.03, 0.036),
+    "hip": (0.075, 0.075),
+    "spine1": (0.115, 0.105),
+    "knee": (0.075, 0.055),
+    "spine2": (0.105, 0.115),
+    "ankle": (0.052, 0.042),
+    "spine3": (0.115, 0.12),
+    "foot": (0.042, 0.034),
+    "neck": (0.05, 0.045),
+    "collar": (0.055, 0.05),
+    "head": (0.045, 0.05),
+    "shoulder": (0.05, 0.048),
+    "elbow": (0.045, 0.037),
+    "wrist": (0.036, 0.03),
+    "hand": (0.03, 0.036),
 }
 HEAD_RADIUS = 0.105
 HEAD_LIFT = 0.085  # head sphere centre above the head joint, along neck->head
 
 BONES = np.array([(SMPL_PARENTS[j], j) for j in range(1, len(SMPL_JOINT_NAMES))], np.int32)
-BONE_RADII = np.array([_BONE_RADII[SMPL_JOINT_NAMES[j].replace("left_", "")
-                                   .replace("right_", "")] for j in BONES[:, 1]], np.float32)
+BONE_RADII = np.array(
+    [
+        _BONE_RADII[SMPL_JOINT_NAMES[j].replace("left_", "").replace("right_", "")]
+        for j in BONES[:, 1]
+    ],
+    np.float32,
+)
 N_SEGMENTS = len(BONES) + 1  # the bones and the head sphere
 
 # Joints whose soft shadow falls on the floor (feet, ankles, hands, pelvis, head).
-SHADOW_JOINTS = np.array([_J[n] for n in ("left_foot", "right_foot", "left_ankle",
-                                          "right_ankle", "left_hand", "right_hand",
-                                          "pelvis", "head")], np.int32)
+SHADOW_JOINTS = np.array(
+    [
+        _J[n]
+        for n in (
+            "left_foot",
+            "right_foot",
+            "left_ankle",
+            "right_ankle",
+            "left_hand",
+            "right_hand",
+            "pelvis",
+            "head",
+        )
+    ],
+    np.int32,
+)
 SHADOW_RADII = np.array([0.09, 0.09, 0.08, 0.08, 0.06, 0.06, 0.22, 0.14], np.float32)
 # Joints that leave trails.
-TRAIL_JOINTS = np.array([_J[n] for n in ("left_hand", "right_hand", "left_foot",
-                                         "right_foot")], np.int32)
+TRAIL_JOINTS = np.array(
+    [_J[n] for n in ("left_hand", "right_hand", "left_foot", "right_foot")], np.int32
+)
 
 
 def segments(positions: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:

@@ -33,8 +33,9 @@ def preset_view(name: str, t: float = 0.0, orbit: float = 0.0) -> View:
     raise ValueError(f"camera {name!r}: not one of {', '.join(PRESETS)}")
 
 
-def perspective(fov_deg: float, aspect: float, near: float = 0.05,
-                far: float = 100.0) -> np.ndarray:
+def perspective(
+    fov_deg: float, aspect: float, near: float = 0.05, far: float = 100.0
+) -> np.ndarray:
     f = 1.0 / math.tan(math.radians(fov_deg) / 2)
     m = np.zeros((4, 4))
     m[0, 0], m[1, 1] = f / aspect, f
@@ -60,7 +61,8 @@ def look_at(eye: np.ndarray, target: np.ndarray, up=(0.0, 1.0, 0.0)) -> np.ndarr
 def eye_position(view: View, target: np.ndarray) -> np.ndarray:
     ce = math.cos(view.elevation)
     return np.asarray(target, float) + view.distance * np.array(
-        [ce * math.sin(view.azimuth), math.sin(view.elevation), ce * math.cos(view.azimuth)])
+        [ce * math.sin(view.azimuth), math.sin(view.elevation), ce * math.cos(view.azimuth)]
+    )
 
 
 def view_proj(view: View, target: np.ndarray, aspect: float) -> tuple[np.ndarray, np.ndarray]:

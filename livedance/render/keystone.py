@@ -22,16 +22,18 @@ def homography(corners) -> np.ndarray:
     try:
         h = np.linalg.solve(a, b)
     except np.linalg.LinAlgError:
-        raise ValueError(f"keystone corners {c.ravel().tolist()}: degenerate (three in a line "
-                         "or two the same)") from None
+        raise ValueError(
+            f"keystone corners {c.ravel().tolist()}: degenerate (three in a line or two the same)"
+        ) from None
     return np.append(h, 1.0).reshape(3, 3)
 
 
 def check_corners(corners) -> tuple[float, ...]:
     c = np.asarray(corners, float).ravel()
     if c.shape != (8,) or not np.all(np.isfinite(c)):
-        raise ValueError(f"keystone {list(corners)!r}: needs 8 finite numbers (x, y of four "
-                         "corners)")
+        raise ValueError(
+            f"keystone {list(corners)!r}: needs 8 finite numbers (x, y of four corners)"
+        )
     if np.any(c < -1.0) or np.any(c > 2.0):
         raise ValueError(f"keystone {c.tolist()}: corners must lie within -1..2")
     homography(c)  # raises if degenerate

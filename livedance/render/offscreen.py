@@ -20,23 +20,33 @@ def egl_context():
     try:
         return moderngl.create_context(standalone=True, backend="egl")
     except Exception as exc:  # noqa: BLE001 - any backend failure is "no OpenGL"
-        raise InputError(f"offscreen OpenGL (EGL) is not available: {exc}. Install Mesa's "
-                         "EGL (Debian: libegl1 libegl-mesa0 libgl1-mesa-dri)") from None
+        raise InputError(
+            f"offscreen OpenGL (EGL) is not available: {exc}. Install Mesa's "
+            "EGL (Debian: libegl1 libegl-mesa0 libgl1-mesa-dri)"
+        ) from None
 
 
 class OffscreenStage:
     """A StageRenderer drawing into its own framebuffer; `render` returns RGB uint8 (H, W, 3)
     with row 0 at the top."""
 
-    def __init__(self, size=(1280, 720), settings: StageSettings | None = None, ctx=None,  # noqa: ANN001
-                 shader_dir=None, samples: int | None = None) -> None:  # noqa: ANN001
+    def __init__(
+        self,
+        size=(1280, 720),
+        settings: StageSettings | None = None,
+        ctx=None,  # noqa: ANN001
+        shader_dir=None,
+        samples: int | None = None,
+    ) -> None:  # noqa: ANN001
         self.ctx = ctx or egl_context()
         self.size = (int(size[0]), int(size[1]))
-        self.stage = StageRenderer(self.ctx, self.size, settings, shader_dir=shader_dir,
-                                   samples=samples)
+        self.stage = StageRenderer(
+            self.ctx, self.size, settings, shader_dir=shader_dir, samples=samples
+        )
         self.fbo = self.ctx.framebuffer(
             color_attachments=[self.ctx.renderbuffer(self.size, 4)],
-            depth_attachment=self.ctx.depth_renderbuffer(self.size))
+            depth_attachment=self.ctx.depth_renderbuffer(self.size),
+        )
 
     def draw(self, frame: StageFrame, dt: float | None = None) -> None:
         self.stage.draw(frame, self.fbo, dt)
@@ -72,8 +82,14 @@ def parse_size(text: str) -> tuple[int, int]:
     return w, h
 
 
-def render_motion_frames(joints: np.ndarray, fps: float, size, settings: StageSettings,  # noqa: ANN001
-                         beats: np.ndarray | None = None, warmup: bool = True):
+def render_motion_frames(
+    joints: np.ndarray,
+    fps: float,
+    size,
+    settings: StageSettings,  # noqa: ANN001
+    beats: np.ndarray | None = None,
+    warmup: bool = True,
+):
     """Yield (index, RGB image) for every frame of `joints` (T, 24, 3). The camera eases and
     follows as it would live; `warmup` settles it on the first pose before frame 0."""
     off = OffscreenStage(size, settings)
@@ -95,19 +111,42 @@ def render_motion_frames(joints: np.ndarray, fps: float, size, settings: StageSe
         off.release()
 
 
-def write_video(joints: np.ndarray, fps: float, out: str | Path, size, settings: StageSettings,  # noqa: ANN001
-                music: str | Path | None = None, beats: np.ndarray | None = None) -> str:
+def write_video(
+    joints: np.ndarray,
+    fps: float,
+    out: str | Path,
+    size,
+    settings: StageSettings,  # noqa: ANN001
+    music: str | Path | None = None,
+    beats: np.ndarray | None = None,
+) -> str:
     """Write OUT.mp4 (ffmpeg, H.264, music muxed in) or, for any other OUT, a folder of
     PNG frames. Returns a one-line description of what was written."""
     out = Path(out)
     if out.suffix.lower() in (".mp4", ".mov", ".mkv"):
         ffmpeg = shutil.which("ffmpeg")
         if ffmpeg is None:
-            raise InputError(f"{out}: writing video needs ffmpeg, which is not installed; "
-                             "give a folder instead to get a PNG sequence")
+            raise InputError(
+                f"{out}: writing video needs ffmpeg, which is not installed; "
+                "give a folder instead to get a PNG sequence"
+            )
         w, h = size
-        cmd = [ffmpeg, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
-               "-s", f"{w}x{h}", "-r", str(fps), "-i", "-"]
+        cmd = [
+            ffmpeg,
+            "-y",
+            "-loglevel",
+            "error",
+            "-f",
+            "rawvideo",
+            "-pix_fmt",
+            "rgb24",
+            "-s",
+            f"{w}x{h}",
+            "-r",
+            str(fps),
+            "-i",
+            "-",
+        ]
         if music:
             cmd += ["-i", str(music), "-map", "0:v", "-map", "1:a", "-c:a", "aac", "-shortest"]
         cmd += ["-c:v", "libx264", "-pix_fmt", "yuv420p", "-preset", "veryfast", str(out)]
@@ -134,8 +173,15 @@ def write_video(joints: np.ndarray, fps: float, out: str | Path, size, settings:
     return f"{out}/frame_NNNNNN.png: {n} frames at {fps:g} fps"
 
 
-def contact_sheet(joints: np.ndarray, fps: float, frames: list[int], settings: StageSettings,
-                  tile=(360, 270), cols: int = 4, labels: list[str] | None = None) -> np.ndarray:  # noqa: ANN001
+def contact_sheet(
+    joints: np.ndarray,
+    fps: float,
+    frames: list[int],
+    settings: StageSettings,
+    tile=(360, 270),
+    cols: int = 4,
+    labels: list[str] | None = None,
+) -> np.ndarray:  # noqa: ANN001
     """One RGB image of the poses at `frames` of `joints` (T, 24, 3), `cols` tiles a row,
     each drawn after the camera has followed the dance for the half second before it."""
     from PIL import Image, ImageDraw

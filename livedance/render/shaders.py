@@ -60,8 +60,9 @@ def expand_includes(text: str, path: Path, stage: str = "") -> tuple[str, list[P
         try:
             body = inc.read_text()
         except OSError as exc:
-            raise ShaderError(f"{path}:{n}: cannot include {m.group(1)!r}: "
-                              f"{exc.strerror or exc}") from None
+            raise ShaderError(
+                f"{path}:{n}: cannot include {m.group(1)!r}: {exc.strerror or exc}"
+            ) from None
         files.append(inc)
         out += [f"#line 1 {len(files) - 1}", *body.splitlines(), f"#line {n + 1} 0"]
     return "\n".join(out) + "\n", files
@@ -102,14 +103,22 @@ def compile_program(ctx, path: Path):  # noqa: ANN001 - moderngl.Context
     frag, files_f = expand_includes(text, path, "FRAGMENT_SHADER")
     files = files_v + [f for f in files_f if f not in files_v]
     try:
-        prog = ctx.program(vertex_shader=_stage_source(vert, "VERTEX_SHADER"),
-                           fragment_shader=_stage_source(frag, "FRAGMENT_SHADER"))
+        prog = ctx.program(
+            vertex_shader=_stage_source(vert, "VERTEX_SHADER"),
+            fragment_shader=_stage_source(frag, "FRAGMENT_SHADER"),
+        )
     except moderngl.Error as exc:
         msg = str(exc)
-        stage = "fragment" if "fragment_shader" in msg.lower() or "FRAGMENT" in msg else \
-            "vertex" if "vertex_shader" in msg.lower() or "VERTEX" in msg else "link"
-        raise ShaderError(format_error(files_f if stage == "fragment" else files_v, stage,
-                                       msg)) from None
+        stage = (
+            "fragment"
+            if "fragment_shader" in msg.lower() or "FRAGMENT" in msg
+            else "vertex"
+            if "vertex_shader" in msg.lower() or "VERTEX" in msg
+            else "link"
+        )
+        raise ShaderError(
+            format_error(files_f if stage == "fragment" else files_v, stage, msg)
+        ) from None
     return prog, files
 
 

@@ -67,9 +67,15 @@ class StageSettings:
     @classmethod
     def from_config(cls, r, **override) -> StageSettings:  # noqa: ANN001 - RenderConfig
         """From the config's [render] section; keyword arguments replace fields."""
-        values = dict(theme=r.theme, camera=r.camera, beat_accents=r.beat_accents,
-                      trail_length=r.trail_length, hud=r.hud, dimmer=r.dimmer,
-                      keystone=list(r.keystone))
+        values = dict(
+            theme=r.theme,
+            camera=r.camera,
+            beat_accents=r.beat_accents,
+            trail_length=r.trail_length,
+            hud=r.hud,
+            dimmer=r.dimmer,
+            keystone=list(r.keystone),
+        )
         values.update(override)
         return cls(**values)
 
@@ -95,8 +101,14 @@ def _stage_uniforms(prog, view_proj: bytes, warp: bytes, dimmer: float) -> None:
 
 
 class StageRenderer:
-    def __init__(self, ctx, size: tuple[int, int], settings: StageSettings | None = None,  # noqa: ANN001
-                 shader_dir=None, samples: int | None = None) -> None:  # noqa: ANN001
+    def __init__(
+        self,
+        ctx,
+        size: tuple[int, int],
+        settings: StageSettings | None = None,  # noqa: ANN001
+        shader_dir=None,
+        samples: int | None = None,
+    ) -> None:  # noqa: ANN001
         import moderngl
 
         self.ctx = ctx
@@ -152,7 +164,8 @@ class StageRenderer:
         if self.samples > 1:
             self._msaa = ctx.framebuffer(
                 color_attachments=[ctx.renderbuffer((w, h), 4, samples=self.samples)],
-                depth_attachment=ctx.depth_renderbuffer((w, h), samples=self.samples))
+                depth_attachment=ctx.depth_renderbuffer((w, h), samples=self.samples),
+            )
         self.size = (w, h)
 
     def _warp_bytes(self) -> bytes:
@@ -168,22 +181,33 @@ class StageRenderer:
             return prog, cached[1]
         ctx = self.ctx
         if name == "body":
-            vao = ctx.vertex_array(prog, [(self._mesh_vbo, "3f 3f", "in_pos", "in_normal"),
-                                          (self._seg_vbo, "3f 3f 2f/i", "in_a", "in_b", "in_r")],
-                                   index_buffer=self._mesh_ibo)
+            vao = ctx.vertex_array(
+                prog,
+                [
+                    (self._mesh_vbo, "3f 3f", "in_pos", "in_normal"),
+                    (self._seg_vbo, "3f 3f 2f/i", "in_a", "in_b", "in_r"),
+                ],
+                index_buffer=self._mesh_ibo,
+            )
         elif name == "floor":
             vao = ctx.vertex_array(prog, [(self._square_vbo, "2f", "in_xz")])
         elif name in ("decal", "ring"):
             vbo = self._decal_vbo if name == "decal" else self._ring_vbo
-            vao = ctx.vertex_array(prog, [(self._square_vbo, "2f", "in_corner"),
-                                          (vbo, "4f/i", "in_decal")])
+            vao = ctx.vertex_array(
+                prog, [(self._square_vbo, "2f", "in_corner"), (vbo, "4f/i", "in_decal")]
+            )
         elif name == "trail":
             vao = ctx.vertex_array(prog, [(self._trail_vbo, "3f 1f", "in_pos", "in_alpha")])
         elif name == "upscale":
             vao = ctx.vertex_array(prog, [(self._quad_vbo, "2f", "in_corner")])
         elif name == "hud":
-            vao = ctx.vertex_array(prog, [(self._quad_vbo, "2f", "in_corner"),
-                                          (self._hud_vbo, "2f 1f/i", "in_cell", "in_glyph")])
+            vao = ctx.vertex_array(
+                prog,
+                [
+                    (self._quad_vbo, "2f", "in_corner"),
+                    (self._hud_vbo, "2f 1f/i", "in_cell", "in_glyph"),
+                ],
+            )
         else:
             raise KeyError(name)
         self._vaos[name] = (prog, vao)
@@ -227,12 +251,19 @@ class StageRenderer:
         verts = np.empty((pts.shape[0], n, 2, 4), np.float32)
         verts[:, :, 0, :3] = pts + side * width
         verts[:, :, 1, :3] = pts - side * width
-        verts[:, :, :, 3] = (age ** 1.5 * 0.8)[None, :, None]
+        verts[:, :, :, 3] = (age**1.5 * 0.8)[None, :, None]
         self._trail_vbo.write(verts.tobytes())
         return n * 2
 
-    def draw_scaled(self, frame: StageFrame, target, size: tuple[int, int], scale: float,  # noqa: ANN001
-                    dt: float | None = None, finish=None) -> None:  # noqa: ANN001
+    def draw_scaled(
+        self,
+        frame: StageFrame,
+        target,
+        size: tuple[int, int],
+        scale: float,  # noqa: ANN001
+        dt: float | None = None,
+        finish=None,
+    ) -> None:  # noqa: ANN001
         """Render `frame` at `scale` x `size` pixels and stretch it over `target` (`size`
         pixels, e.g. the window): the frame budget's dynamic resolution. The HUD is drawn
         at full resolution after the stretch, so its text stays sharp. `finish` (a
@@ -254,8 +285,12 @@ class StageRenderer:
             f = mgl.NEAREST if is_software(ctx) else mgl.LINEAR
             tex.filter = (f, f)
             depth = ctx.depth_renderbuffer(low)
-            self._low = (low, tex, depth, ctx.framebuffer(color_attachments=[tex],
-                                                          depth_attachment=depth))
+            self._low = (
+                low,
+                tex,
+                depth,
+                ctx.framebuffer(color_attachments=[tex], depth_attachment=depth),
+            )
         assert self._low is not None
         _, tex, _, fbo = self._low
         self.resize(low)
@@ -276,8 +311,13 @@ class StageRenderer:
                 obj.release()
             self._low = None
 
-    def draw(self, frame: StageFrame, target, dt: float | None = None,  # noqa: ANN001
-             hud: bool = True) -> None:
+    def draw(
+        self,
+        frame: StageFrame,
+        target,
+        dt: float | None = None,  # noqa: ANN001
+        hud: bool = True,
+    ) -> None:
         """Render `frame` into `target` (a moderngl Framebuffer the size of the renderer)."""
         ctx, mgl, s = self.ctx, self._mgl, self.settings
         now = time.perf_counter()
@@ -341,8 +381,9 @@ class StageRenderer:
             prog, vao = self._vao("ring")
             _stage_uniforms(prog, vp_bytes, warp, dimmer)
             _set(prog, "u_rim", col["rim"])
-            ring = np.array([p[0, 0], p[0, 2], 0.5 + 2.7 * self._ring,
-                             0.8 * (1.0 - self._ring)], np.float32)
+            ring = np.array(
+                [p[0, 0], p[0, 2], 0.5 + 2.7 * self._ring, 0.8 * (1.0 - self._ring)], np.float32
+            )
             self._ring_vbo.write(ring.tobytes())
             ctx.blend_func = mgl.ONE, mgl.ONE
             _set(prog, "u_mode", 1)
@@ -396,8 +437,9 @@ class StageRenderer:
 
         # Locate moderngl-window's bundled font without importing the package (slow).
         spec = importlib.util.find_spec("moderngl_window")
-        base = Path(next(iter(spec.submodule_search_locations))) / "text" / "bitmapped" / \
-            "bitmapped"
+        base = (
+            Path(next(iter(spec.submodule_search_locations))) / "text" / "bitmapped" / "bitmapped"
+        )
         meta = json.loads((base / "text" / "meta.json").read_text())
         img = np.asarray(Image.open(base / "textures" / "VeraMono.png").convert("RGBA"))
         cw, ch, n = meta["character_width"], meta["character_height"], meta["characters"]
@@ -419,8 +461,10 @@ class StageRenderer:
         tex, table, aspect = self._font
         bar = f"{frame.beat_in_bar}/{frame.bar_beats}" if frame.beat_in_bar else "-/-"
         db = 20 * math.log10(max(frame.level, 1e-5))
-        text = (f"fps {frame.fps:5.1f}  bpm {frame.bpm:5.1f}  beat {bar}  latency "
-                f"{frame.latency_ms:4.0f} ms  level {db:5.1f} dB")[:256]
+        text = (
+            f"fps {frame.fps:5.1f}  bpm {frame.bpm:5.1f}  beat {bar}  latency "
+            f"{frame.latency_ms:4.0f} ms  level {db:5.1f} dB"
+        )[:256]
         cells = np.array([(i, 0, table.get(c, table[" "])) for i, c in enumerate(text)], "f4")
         self._hud_vbo.write(cells.tobytes())
         prog, vao = self._vao("hud")

@@ -47,6 +47,8 @@ def load_state(path: Path | None = None) -> dict:
 def save_state(keystone, monitor: str, path: Path | None = None) -> Path:  # noqa: ANN001
     path = path or state_path()
     corners = ", ".join(f"{x:.5f}" for x in check_corners(keystone))
-    text = ("# livedance stage calibration (written by the projection window)\n"
-            f"keystone = [{corners}]\nmonitor = {monitor!r}\n").replace("'", '"')
+    text = (
+        "# livedance stage calibration (written by the projection window)\n"
+        f"keystone = [{corners}]\nmonitor = {monitor!r}\n"
+    ).replace("'", '"')
     return write_text_atomic(path, text)

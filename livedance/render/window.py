@@ -60,11 +60,17 @@ class PoseSlot:
             self._fps += (1000.0 / max(iv[-1], 1e-3) - self._fps) * 0.05
         ex = engine.ex
         pos, beats = engine.beat_in_bar()
-        self.frame = StageFrame(pose.positions, beat_phase=engine.beat_phase(),
-                                bpm=engine.bpm(), beat_in_bar=pos, bar_beats=beats,
-                                fps=self._fps,
-                                latency_ms=engine.latency_frames() * 1000.0 / engine.fps,
-                                level=float(ex.info.rms), time=pose.frame / engine.fps)
+        self.frame = StageFrame(
+            pose.positions,
+            beat_phase=engine.beat_phase(),
+            bpm=engine.bpm(),
+            beat_in_bar=pos,
+            bar_beats=beats,
+            fps=self._fps,
+            latency_ms=engine.latency_frames() * 1000.0 / engine.fps,
+            level=float(ex.info.rms),
+            time=pose.frame / engine.fps,
+        )
 
 
 def display_available() -> str | None:
@@ -109,8 +115,7 @@ def pick_monitor(spec: str, monitors: list[Monitor]) -> Monitor:
     """By index ("1") or name substring ("HDMI"); empty = the first (primary)."""
     if not monitors:
         raise InputError("no monitors found on this display")
-    listing = "; ".join(f"{m.index}: {m.name} {m.width}x{m.height}@{m.refresh}Hz"
-                        for m in monitors)
+    listing = "; ".join(f"{m.index}: {m.name} {m.width}x{m.height}@{m.refresh}Hz" for m in monitors)
     if not spec:
         return monitors[0]
     if spec.strip().isdigit():
@@ -120,8 +125,9 @@ def pick_monitor(spec: str, monitors: list[Monitor]) -> Monitor:
         raise InputError(f"[render] monitor {spec}: no such monitor; monitors: {listing}")
     hits = [m for m in monitors if spec.lower() in m.name.lower()]
     if not hits:
-        raise InputError(f"[render] monitor {spec!r}: no monitor name contains it; "
-                         f"monitors: {listing}")
+        raise InputError(
+            f"[render] monitor {spec!r}: no monitor name contains it; monitors: {listing}"
+        )
     return hits[0]
 
 
@@ -160,15 +166,26 @@ def _lower_priority():  # noqa: ANN202 - a restore function or None
             os.setpriority(os.PRIO_PROCESS, tid, old)
         except OSError:  # raising priority back needs CAP_SYS_NICE: the thread stays nice
             pass
+
     return restore
 
 
 class StageWindow(Closing):
-    def __init__(self, settings: StageSettings, size=(1280, 720), monitor: str = "",  # noqa: ANN001
-                 fullscreen: bool = False, shader_dir: str | None = None,
-                 samples: int | None = None, show=None, title: str = "livedance",  # noqa: ANN001
-                 save_state_to=None, max_fps: float = 0.0, scale: float = 0.0,  # noqa: ANN001
-                 min_scale: float = 0.5) -> None:
+    def __init__(
+        self,
+        settings: StageSettings,
+        size=(1280, 720),
+        monitor: str = "",  # noqa: ANN001
+        fullscreen: bool = False,
+        shader_dir: str | None = None,
+        samples: int | None = None,
+        show=None,
+        title: str = "livedance",  # noqa: ANN001
+        save_state_to=None,
+        max_fps: float = 0.0,
+        scale: float = 0.0,  # noqa: ANN001
+        min_scale: float = 0.5,
+    ) -> None:
         import glfw
         from moderngl_window.context.glfw import Window
 
@@ -184,8 +201,15 @@ class StageWindow(Closing):
         self.save_state_to = save_state_to
         monitors = list_monitors()
         self.monitor = pick_monitor(monitor, monitors)
-        self.win = Window(title=title, size=tuple(size), resizable=True, vsync=True,
-                          fullscreen=False, cursor=not fullscreen, samples=0)
+        self.win = Window(
+            title=title,
+            size=tuple(size),
+            resizable=True,
+            vsync=True,
+            fullscreen=False,
+            cursor=not fullscreen,
+            samples=0,
+        )
         self._glfw = glfw
         self.ctx = self.win.ctx
         self._windowed = (tuple(size), None)
@@ -195,26 +219,34 @@ class StageWindow(Closing):
             mx, my = glfw.get_monitor_pos(self.monitor.handle)
             glfw.set_window_pos(self.win._window, mx + 40, my + 40)
         self.fullscreen = fullscreen
-        self.stage = StageRenderer(self.ctx, self.win.buffer_size, settings,
-                                   shader_dir=shader_dir, samples=samples)
+        self.stage = StageRenderer(
+            self.ctx, self.win.buffer_size, settings, shader_dir=shader_dir, samples=samples
+        )
         self.dev = shader_dir is not None
         self.keystone_edit = False
         self.frames = 0
         renderer = self.ctx.info.get("GL_RENDERER", "")
         self.software = is_software(self.ctx)
         self._finish = _gl_finish(glfw)
-        self.budget = FrameBudget(max_fps=max_fps or self.monitor.refresh or 60,
-                                  scale=scale or 1.0, auto=not scale, min_scale=min_scale)
-        log.info("window: %s, frame cap %.0f FPS, render scale %s", renderer,
-                 self.budget.max_fps, "auto" if not scale else f"{scale:g}")
+        self.budget = FrameBudget(
+            max_fps=max_fps or self.monitor.refresh or 60,
+            scale=scale or 1.0,
+            auto=not scale,
+            min_scale=min_scale,
+        )
+        log.info(
+            "window: %s, frame cap %.0f FPS, render scale %s",
+            renderer,
+            self.budget.max_fps,
+            "auto" if not scale else f"{scale:g}",
+        )
         self.win.key_event_func = self._on_key
         self.win.resize_func = lambda w, h: None
 
     def set_fullscreen(self, on: bool) -> None:
         glfw, m = self._glfw, self.monitor
         if on:
-            glfw.set_window_monitor(self.win._window, m.handle, 0, 0, m.width, m.height,
-                                    m.refresh)
+            glfw.set_window_monitor(self.win._window, m.handle, 0, 0, m.width, m.height, m.refresh)
             self.win.cursor = False
         else:
             (w, h), _ = self._windowed
@@ -228,9 +260,12 @@ class StageWindow(Closing):
     # OSC and MIDI: validated, and logged in a recording). Window-only keys (fullscreen,
     # keystone editing, save, close) are handled in _on_key.
     KEYS = {
-        "NUMBER_1": ("camera", "front"), "NUMBER_2": ("camera", "three_quarter"),
-        "NUMBER_3": ("camera", "orbit"), "NUMBER_4": ("camera", "top"),
-        "C": ("next_camera", None), "T": ("next_theme", None),
+        "NUMBER_1": ("camera", "front"),
+        "NUMBER_2": ("camera", "three_quarter"),
+        "NUMBER_3": ("camera", "orbit"),
+        "NUMBER_4": ("camera", "top"),
+        "C": ("next_camera", None),
+        "T": ("next_theme", None),
         "B": ("beat_accents", lambda s: not s.beat_accents),
         "H": ("hud", lambda s: not s.hud),
         "L": ("trail_length", lambda s: 0 if s.trail_length else 60),
@@ -291,8 +326,13 @@ class StageWindow(Closing):
         log.info("stage calibration saved to %s", path)
 
     # -- loop --
-    def run(self, slot: PoseSlot, stop: threading.Event, duration: float | None = None,
-            max_fps: float | None = None) -> int:
+    def run(
+        self,
+        slot: PoseSlot,
+        stop: threading.Event,
+        duration: float | None = None,
+        max_fps: float | None = None,
+    ) -> int:
         """Draw until the window closes, `stop` is set or `duration` passes; returns the
         number of frames drawn. Paced by the frame budget (render/budget.py): at most the
         display rate (or `max_fps`), less while the engine is short of CPU, at a render
@@ -327,8 +367,9 @@ class StageWindow(Closing):
                     budget.engine(slot.strained or counts != last, now - last_check)
                     last, last_check = counts, now
                 frame = slot.frame if slot.frame is not None else rest
-                self.stage.draw_scaled(frame, self.ctx.screen, self.win.buffer_size,
-                                       budget.scale, finish=self._finish)
+                self.stage.draw_scaled(
+                    frame, self.ctx.screen, self.win.buffer_size, budget.scale, finish=self._finish
+                )
                 self.win.swap_buffers()
                 budget.frame_done((time.perf_counter() - now) * 1000)
                 self.frames += 1
@@ -341,8 +382,16 @@ class StageWindow(Closing):
         finally:
             if restore is not None:
                 restore()
-            if self.keystone_edit or self.settings.keystone != [0.0, 0.0, 1.0, 0.0, 1.0,
-                                                                 1.0, 0.0, 1.0]:
+            if self.keystone_edit or self.settings.keystone != [
+                0.0,
+                0.0,
+                1.0,
+                0.0,
+                1.0,
+                1.0,
+                0.0,
+                1.0,
+            ]:
                 try:
                     self.save()
                 except OSError as exc:

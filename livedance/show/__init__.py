@@ -20,8 +20,14 @@ from livedance.config import Config
 log = logging.getLogger(__name__)
 
 
-def build_engine(cfg: Config, input_spec: str, model: str | Path | None, targets: list[str],
-                 realtime: bool = True, seed: np.ndarray | None = None):
+def build_engine(
+    cfg: Config,
+    input_spec: str,
+    model: str | Path | None,
+    targets: list[str],
+    realtime: bool = True,
+    seed: np.ndarray | None = None,
+):
     from livedance.audio.select import open_source
     from livedance.engine.runner import Engine
     from livedance.model.defaults import DEFAULT_SEED, default_model_path, load_seed, seed_names
@@ -29,8 +35,12 @@ def build_engine(cfg: Config, input_spec: str, model: str | Path | None, targets
     from livedance.osc.output import OscOutput
     from livedance.osc.sender import OscOut, parse_target
 
-    rt = FactRuntime(model or cfg.model.path or default_model_path(), cfg.model.provider,
-                     threads=cfg.model.threads, spin=cfg.model.spin)
+    rt = FactRuntime(
+        model or cfg.model.path or default_model_path(),
+        cfg.model.provider,
+        threads=cfg.model.threads,
+        spin=cfg.model.spin,
+    )
     rt.check_features(cfg.features.fps)
     if cfg.model.style:
         from livedance.errors import ConfigError, InputError
@@ -45,11 +55,17 @@ def build_engine(cfg: Config, input_spec: str, model: str | Path | None, targets
     if seed is None:
         from livedance.errors import InputError
 
-        raise InputError(f"[model] seed_motion {cfg.model.seed_motion!r}: no such seed; "
-                         f"seeds: {', '.join(seeds)}")
-    source = open_source(input_spec, cfg.audio.sample_rate,
-                         realtime=realtime and cfg.audio.realtime,
-                         block_size=cfg.audio.block_size, channels=cfg.audio.channels or None)
+        raise InputError(
+            f"[model] seed_motion {cfg.model.seed_motion!r}: no such seed; "
+            f"seeds: {', '.join(seeds)}"
+        )
+    source = open_source(
+        input_spec,
+        cfg.audio.sample_rate,
+        realtime=realtime and cfg.audio.realtime,
+        block_size=cfg.audio.block_size,
+        channels=cfg.audio.channels or None,
+    )
     osc = OscOut([parse_target(t, cfg.osc.profile) for t in targets])
     eng = Engine.from_config(cfg, source, rt, seed, [OscOutput(osc)], seeds=seeds)
     return eng, osc
@@ -63,8 +79,9 @@ def stage_settings(cfg: Config):
 
     r = cfg.render
     saved = load_state()
-    return StageSettings.from_config(r, keystone=list(saved.get("keystone", r.keystone))), \
-        saved.get("monitor", r.monitor)
+    return StageSettings.from_config(
+        r, keystone=list(saved.get("keystone", r.keystone))
+    ), saved.get("monitor", r.monitor)
 
 
 def open_window(cfg: Config, settings, monitor: str, show):  # noqa: ANN001
@@ -76,14 +93,29 @@ def open_window(cfg: Config, settings, monitor: str, show):  # noqa: ANN001
         print(f"livedance: {why}: running headless (OSC only)", file=sys.stderr)
         return None
     r = cfg.render
-    return StageWindow(settings, size=(r.width, r.height), monitor=monitor,
-                       fullscreen=r.fullscreen, shader_dir=r.shader_dir or None,
-                       samples=None if r.msaa < 0 else r.msaa, show=show,
-                       max_fps=r.max_fps, scale=r.scale, min_scale=r.min_scale)
+    return StageWindow(
+        settings,
+        size=(r.width, r.height),
+        monitor=monitor,
+        fullscreen=r.fullscreen,
+        shader_dir=r.shader_dir or None,
+        samples=None if r.msaa < 0 else r.msaa,
+        show=show,
+        max_fps=r.max_fps,
+        scale=r.scale,
+        min_scale=r.min_scale,
+    )
 
 
-def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str],
-             duration: float | None, quiet: bool = False, window: bool | None = None) -> dict:
+def run_show(
+    cfg: Config,
+    input_spec: str,
+    model: str | None,
+    targets: list[str],
+    duration: float | None,
+    quiet: bool = False,
+    window: bool | None = None,
+) -> dict:
     from livedance.control.osc_in import ControlServer
     from livedance.control.params import ShowControl
     from livedance.control.tempo import ExternalTempo
@@ -99,12 +131,20 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
         if eng.runtime.provider_note and not quiet:
             print(f"livedance: {eng.runtime.provider_note}", file=sys.stderr)
         if eng.controls.smoothing and not quiet:
-            print(f"livedance: One Euro smoothing adds up to {eng.smoothing_lag_ms():.0f} ms "
-                  f"of lag on slow motion (min_cutoff {cfg.output.min_cutoff:g} Hz, beta "
-                  f"{cfg.output.beta:g})", file=sys.stderr)
+            print(
+                f"livedance: One Euro smoothing adds up to {eng.smoothing_lag_ms():.0f} ms "
+                f"of lag on slow motion (min_cutoff {cfg.output.min_cutoff:g} Hz, beta "
+                f"{cfg.output.beta:g})",
+                file=sys.stderr,
+            )
         settings, monitor = stage_settings(cfg)
-        show = ShowControl(eng.controls, settings, seeds=list(eng.seeds),
-                           max_stride=eng.runtime.config.n_pred, styles=eng.runtime.styles)
+        show = ShowControl(
+            eng.controls,
+            settings,
+            seeds=list(eng.seeds),
+            max_stride=eng.runtime.config.n_pred,
+            styles=eng.runtime.styles,
+        )
         eng.tempo = show.tempo = ExternalTempo()  # tap tempo, MIDI clock
         if cfg.tempo.source == "link":
             from livedance.control.link import LinkTempo
@@ -113,20 +153,33 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
                 if not quiet:
                     print(f"livedance: {msg}", file=sys.stderr)
 
-            link = stack.enter_context(LinkTempo(cfg.tempo.link_quantum,
-                                                 cfg.tempo.link_publish,
-                                                 tracked_bpm=lambda: eng.ex.beat.bpm,
-                                                 say=say).start())
+            link = stack.enter_context(
+                LinkTempo(
+                    cfg.tempo.link_quantum,
+                    cfg.tempo.link_publish,
+                    tracked_bpm=lambda: eng.ex.beat.bpm,
+                    say=say,
+                ).start()
+            )
             eng.tempo = show.tempo = link
-            say("Link enabled: beat sync follows the session when peers join"
-                + (" (and leads its tempo)" if cfg.tempo.link_publish else ""))
+            say(
+                "Link enabled: beat sync follows the session when peers join"
+                + (" (and leads its tempo)" if cfg.tempo.link_publish else "")
+            )
         if cfg.record.dir:
             from livedance.config import to_toml
             from livedance.record.recorder import Recorder
 
-            recorder = stack.enter_context(Recorder(
-                cfg.record.dir, eng.source.sample_rate, eng.fps, config_toml=to_toml(cfg),
-                model_path=eng.runtime.path, record_audio=cfg.record.audio))
+            recorder = stack.enter_context(
+                Recorder(
+                    cfg.record.dir,
+                    eng.source.sample_rate,
+                    eng.fps,
+                    config_toml=to_toml(cfg),
+                    model_path=eng.runtime.path,
+                    record_audio=cfg.record.audio,
+                )
+            )
             osc.taps.append(recorder)
             eng.audio_taps.append(recorder)
             show.recorder = recorder
@@ -135,10 +188,16 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
             from livedance.control.mapping import load_mapping, mapping_path
             from livedance.control.midi import MidiInput
 
-            stack.enter_context(MidiInput(
-                cfg.midi.input, load_mapping(mapping_path(cfg.midi.mapping)), show,
-                tempo=eng.tempo, clock=cfg.midi.clock or cfg.tempo.source == "midi",
-                api=cfg.midi.api).start())
+            stack.enter_context(
+                MidiInput(
+                    cfg.midi.input,
+                    load_mapping(mapping_path(cfg.midi.mapping)),
+                    show,
+                    tempo=eng.tempo,
+                    clock=cfg.midi.clock or cfg.tempo.source == "midi",
+                    api=cfg.midi.api,
+                ).start()
+            )
         slot = None
         if want_window and (win := open_window(cfg, settings, monitor, show)) is not None:
             from livedance.render.window import PoseSlot
@@ -147,9 +206,15 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
             slot = PoseSlot()
             eng.outputs.append(slot)
         if cfg.osc.control_port:
-            stack.enter_context(ControlServer(eng.controls, cfg.osc.control_port,
-                                              host=cfg.osc.control_host,
-                                              allow=cfg.osc.control_allow, show=show).start())
+            stack.enter_context(
+                ControlServer(
+                    eng.controls,
+                    cfg.osc.control_port,
+                    host=cfg.osc.control_host,
+                    allow=cfg.osc.control_allow,
+                    show=show,
+                ).start()
+            )
         if recorder is not None and cfg.record.autostart and recorder.start() is None:
             from livedance.errors import InputError
 
@@ -158,31 +223,48 @@ def run_show(cfg: Config, input_spec: str, model: str | None, targets: list[str]
         if not quiet:
             stack.callback(print, file=sys.stderr)  # the status line's last line ends
             threading.Thread(target=_status_line, args=(eng, stop), daemon=True).start()
-        perform(stack, win, slot, stop, lambda: eng.run(duration), on_stop=eng.stop,
-                name="livedance-engine")
+        perform(
+            stack,
+            win,
+            slot,
+            stop,
+            lambda: eng.run(duration),
+            on_stop=eng.stop,
+            name="livedance-engine",
+        )
     st = eng.stats
     iv = np.array(st.tick_intervals_ms) if st.tick_intervals_ms else np.zeros(1)
     src = eng.source
     ended = getattr(src, "_eof", False) and not getattr(src, "loop", False)
-    return {"ticks": st.ticks, "dropped_ticks": st.dropped_ticks, "held": st.held_frames,
-            "input_ended": f"{getattr(src, 'path', 'the input')} after "
-                           f"{src.position / src.sample_rate:.1f} s" if ended else None,
-            "model_steps": eng.motion.steps, "tick_ms_p99": float(np.percentile(iv, 99)),
-            "window_frames": win.frames if win is not None else 0,
-            "window_budget": {"scale": win.budget.scale, "cap_fps": win.budget.cap,
-                              "frame_ms": round(win.budget.frame_ms, 1),
-                              "scale_changes": win.budget.scale_changes,
-                              "cap_changes": win.budget.cap_changes}
-            if win is not None else None,
-            "takes": [str(t) for t in recorder.takes] if recorder else [],
-            "record_error": recorder.error if recorder else None}
+    return {
+        "ticks": st.ticks,
+        "dropped_ticks": st.dropped_ticks,
+        "held": st.held_frames,
+        "input_ended": f"{getattr(src, 'path', 'the input')} after "
+        f"{src.position / src.sample_rate:.1f} s"
+        if ended
+        else None,
+        "model_steps": eng.motion.steps,
+        "tick_ms_p99": float(np.percentile(iv, 99)),
+        "window_frames": win.frames if win is not None else 0,
+        "window_budget": {
+            "scale": win.budget.scale,
+            "cap_fps": win.budget.cap,
+            "frame_ms": round(win.budget.frame_ms, 1),
+            "scale_changes": win.budget.scale_changes,
+            "cap_changes": win.budget.cap_changes,
+        }
+        if win is not None
+        else None,
+        "takes": [str(t) for t in recorder.takes] if recorder else [],
+        "record_error": recorder.error if recorder else None,
+    }
 
 
 @contextmanager
 def _signals(on_signal: Callable[[], None]) -> Iterator[None]:
     """SIGINT and SIGTERM call `on_signal` inside the block; the old handlers come back."""
-    old = {s: signal.signal(s, lambda *_: on_signal()) for s in (signal.SIGINT,
-                                                                  signal.SIGTERM)}
+    old = {s: signal.signal(s, lambda *_: on_signal()) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
@@ -190,9 +272,15 @@ def _signals(on_signal: Callable[[], None]) -> Iterator[None]:
             signal.signal(s, h)
 
 
-def perform(stack: ExitStack, win, slot, stop: threading.Event,  # noqa: ANN001
-            work: Callable[[], None], on_stop: Callable[[], None] | None = None,
-            name: str = "livedance-worker") -> None:
+def perform(
+    stack: ExitStack,
+    win,
+    slot,
+    stop: threading.Event,  # noqa: ANN001
+    work: Callable[[], None],
+    on_stop: Callable[[], None] | None = None,
+    name: str = "livedance-worker",
+) -> None:
     """The one show loop, for a live show and a replay alike: `work` runs (on a thread
     while the window draws `slot` on this one, or here when headless) until it ends,
     Ctrl-C/SIGTERM or the window closing stop it; `stop` is set at the end either way."""
@@ -210,8 +298,14 @@ def perform(stack: ExitStack, win, slot, stop: threading.Event,  # noqa: ANN001
         with_window(win, slot, stop, work, on_close=on_stop, name=name)
 
 
-def with_window(win, slot, stop: threading.Event, work, on_close=None,  # noqa: ANN001
-                name: str = "livedance-worker") -> None:
+def with_window(
+    win,
+    slot,
+    stop: threading.Event,
+    work,
+    on_close=None,  # noqa: ANN001
+    name: str = "livedance-worker",
+) -> None:
     """Run `work` on a thread while the window draws `slot` on this one (GL lives on the
     main thread); either ending ends both. An exception in `work` is raised here. The
     window is the caller's to close."""
@@ -247,18 +341,26 @@ def _status_line(eng, stop: threading.Event) -> None:  # noqa: ANN001
         fps = (st.ticks - last_ticks) / (now - last_t)
         last_t, last_ticks = now, st.ticks
         src = eng.source.status()
-        line = (f"fps {fps:5.1f} | bpm {eng.bpm():5.1f} | latency "
-                f"{eng.latency_frames() * 1000 / eng.fps:4.0f} ms | dropped {st.dropped_ticks}"
-                f" | held {st.held_frames} | stride {eng.stride_now()} | steps "
-                f"{eng.motion.steps} | re-seeds {st.revivals}"
-                + (f" | {src.message}" if src.lost else ""))
-        print(("\r" + line) if tty else line, end="" if tty else "\n", file=sys.stderr,
-              flush=True)
+        line = (
+            f"fps {fps:5.1f} | bpm {eng.bpm():5.1f} | latency "
+            f"{eng.latency_frames() * 1000 / eng.fps:4.0f} ms | dropped {st.dropped_ticks}"
+            f" | held {st.held_frames} | stride {eng.stride_now()} | steps "
+            f"{eng.motion.steps} | re-seeds {st.revivals}"
+            + (f" | {src.message}" if src.lost else "")
+        )
+        print(("\r" + line) if tty else line, end="" if tty else "\n", file=sys.stderr, flush=True)
 
 
-def run_replay(cfg, path, targets: list[str], loop: bool = False,  # noqa: ANN001
-               t_from: float | None = None, t_to: float | None = None,
-               window: bool | None = None, quiet: bool = False) -> dict:
+def run_replay(
+    cfg,
+    path,
+    targets: list[str],
+    loop: bool = False,  # noqa: ANN001
+    t_from: float | None = None,
+    t_to: float | None = None,
+    window: bool | None = None,
+    quiet: bool = False,
+) -> dict:
     """`livedance replay`: open the take, send it over OSC and to the window (where a
     display exists), stop on Ctrl-C/SIGTERM, the window closing, or the end: the live
     show's harness (`perform`) with a recorded take for the engine."""
@@ -279,8 +381,11 @@ def run_replay(cfg, path, targets: list[str], loop: bool = False,  # noqa: ANN00
         settings, monitor = stage_settings(cfg)
         slot = win = None
         # The window's keys change the stage through ShowControl, as in a live show.
-        if want and (win := open_window(cfg, settings, monitor,
-                                        ShowControl(Controls(), settings))) is not None:
+        if (
+            want
+            and (win := open_window(cfg, settings, monitor, ShowControl(Controls(), settings)))
+            is not None
+        ):
             from livedance.render.window import PoseSlot
 
             stack.enter_context(win)
@@ -291,6 +396,7 @@ def run_replay(cfg, path, targets: list[str], loop: bool = False,  # noqa: ANN00
             result["frames"] = replay(session, osc, slot, loop, t_from, t_to, stop)
 
         perform(stack, win, slot, stop, work, name="livedance-replay")
-    result.update(take=str(session.path), poses=len(session.poses),
-                  duration_s=session.duration, damage=note)
+    result.update(
+        take=str(session.path), poses=len(session.poses), duration_s=session.duration, damage=note
+    )
     return result

@@ -40,8 +40,9 @@ def _pct(x, q) -> float:
     return round(float(np.percentile(np.asarray(x), q)), 2) if len(x) else 0.0
 
 
-def offline_fps(model: Path, seconds: float = 30.0, stride: int = 0, threads: int = 1,
-                spin: bool = False) -> float:
+def offline_fps(
+    model: Path, seconds: float = 30.0, stride: int = 0, threads: int = 1, spin: bool = False
+) -> float:
     import soundfile as sf
 
     from livedance.audio.demo import DemoTrack
@@ -53,8 +54,13 @@ def offline_fps(model: Path, seconds: float = 30.0, stride: int = 0, threads: in
     with tempfile.TemporaryDirectory() as td:
         f = Path(td) / "music.wav"
         sf.write(f, DemoTrack("house", seed=77).render(seconds)[0], 48000)
-        eng = Engine(FileSource(f, 48000), FactRuntime(model, threads=threads, spin=spin),
-                     load_seed(), [], stride=stride)
+        eng = Engine(
+            FileSource(f, 48000),
+            FactRuntime(model, threads=threads, spin=spin),
+            load_seed(),
+            [],
+            stride=stride,
+        )
         t0 = time.perf_counter()
         n = eng.run_offline()
         return round(n / (time.perf_counter() - t0), 1)
@@ -66,8 +72,14 @@ def _jack_up(server: str) -> bool:
     return out.strip() == "running"  # it exits 0 and prints "not running" otherwise
 
 
-def realtime(model: Path, seconds: float = 30.0, stride: int = 0, threads: int = 1,
-             spin: bool = False, stride_min: int = 2) -> dict:
+def realtime(
+    model: Path,
+    seconds: float = 30.0,
+    stride: int = 0,
+    threads: int = 1,
+    spin: bool = False,
+    stride_min: int = 2,
+) -> dict:
     from pythonosc.dispatcher import Dispatcher
     from pythonosc.osc_server import ThreadingOSCUDPServer
 
@@ -77,9 +89,11 @@ def realtime(model: Path, seconds: float = 30.0, stride: int = 0, threads: int =
         if not shutil.which("jackd"):
             return {"error": "no JACK server and no jackd to start (apt install jackd2)"}
         server = "livedance_bench"
-        jackd = subprocess.Popen(["jackd", "-n", server, "--no-realtime", "-d", "dummy", "-r",
-                                  "48000", "-p", "256"], stdout=subprocess.DEVNULL,
-                                 stderr=subprocess.DEVNULL)
+        jackd = subprocess.Popen(
+            ["jackd", "-n", server, "--no-realtime", "-d", "dummy", "-r", "48000", "-p", "256"],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         for _ in range(100):
             if _jack_up(server):
                 break
@@ -96,8 +110,9 @@ def realtime(model: Path, seconds: float = 30.0, stride: int = 0, threads: int =
     click = (rng.uniform(-0.8, 0.8, int(0.004 * 48000))).astype(np.float32)
     clicks: list[float] = []
     try:
-        return _measure(model, seconds, stride, onsets, rx, clicks, every, click, rng,
-                        threads, spin, stride_min)
+        return _measure(
+            model, seconds, stride, onsets, rx, clicks, every, click, rng, threads, spin, stride_min
+        )
     finally:
         rx.shutdown()
         rx.server_close()
@@ -106,8 +121,20 @@ def realtime(model: Path, seconds: float = 30.0, stride: int = 0, threads: int =
             jackd.wait(10)
 
 
-def _measure(model, seconds, stride, onsets, rx, clicks, every, click, rng, threads=1,  # noqa: ANN001
-             spin=False, stride_min=2) -> dict:
+def _measure(
+    model,
+    seconds,
+    stride,
+    onsets,
+    rx,
+    clicks,
+    every,
+    click,
+    rng,
+    threads=1,  # noqa: ANN001
+    spin=False,
+    stride_min=2,
+) -> dict:
     import jack
 
     from livedance.audio.device import DeviceSource
@@ -137,9 +164,15 @@ def _measure(model, seconds, stride, onsets, rx, clicks, every, click, rng, thre
 
     src = DeviceSource("system", 48000, 256)
     osc = OscOut([parse_target(f"127.0.0.1:{rx.server_address[1]}")])
-    eng = Engine(src, FactRuntime(model, threads=threads, spin=spin), load_seed(),
-                 [OscOutput(osc)], stride=stride, stride_min=stride_min,
-                 input_latency_s=0.0)
+    eng = Engine(
+        src,
+        FactRuntime(model, threads=threads, spin=spin),
+        load_seed(),
+        [OscOutput(osc)],
+        stride=stride,
+        stride_min=stride_min,
+        input_latency_s=0.0,
+    )
     rss0, cpu0, wall0 = _rss_mb(), _cpu_s(), time.monotonic()
     result: dict = {}
     try:
@@ -147,8 +180,11 @@ def _measure(model, seconds, stride, onsets, rx, clicks, every, click, rng, thre
             runner = threading.Thread(target=eng.run, args=(seconds,), daemon=True)
             runner.start()
             for _ in range(100):  # wait for the capture process's input port
-                ins = [p for p in client.get_ports(is_input=True, is_audio=True)
-                       if not p.name.startswith("system:")]
+                ins = [
+                    p
+                    for p in client.get_ports(is_input=True, is_audio=True)
+                    if not p.name.startswith("system:")
+                ]
                 if ins:
                     break
                 time.sleep(0.05)
@@ -168,21 +204,24 @@ def _measure(model, seconds, stride, onsets, rx, clicks, every, click, rng, thre
         st = eng.stats
         iv = np.array(st.tick_intervals_ms)
         period = 1000 / eng.fps
-        result = {"seconds": seconds, "fps": round(st.ticks / max(seconds, 1e-9), 2),
-                  "tick_ms": {"p50": _pct(iv, 50), "p99": _pct(iv, 99)},
-                  "jitter_ms_p99": _pct(np.abs(iv - period), 99),
-                  "dropped_ticks": int(st.dropped_ticks),
-                  "held_frames": int(st.held_frames),
-                  "held_percent": round(100.0 * st.held_frames / max(st.ticks, 1), 3),
-                  "stride": eng.stride_now(),
-                  "stride_mode": "auto" if stride == 0 else "fixed",
-                  "stride_changes": eng.tuner.changes,
-                  "revivals": int(st.revivals),
-                  "model_step_ms": {"p50": _pct(st.step_ms, 50), "p99": _pct(st.step_ms, 99)},
-                  "cpu_percent": round(cpu, 1),
-                  "rss_mb": {"start": round(rss0, 1), "end": round(_rss_mb(), 1)},
-                  "audio_to_osc_ms": {"p50": _pct(lat, 50), "p99": _pct(lat, 99)},
-                  "clicks_detected": f"{len(lat)}/{max(len(clicks) - 2, 0)}"}
+        result = {
+            "seconds": seconds,
+            "fps": round(st.ticks / max(seconds, 1e-9), 2),
+            "tick_ms": {"p50": _pct(iv, 50), "p99": _pct(iv, 99)},
+            "jitter_ms_p99": _pct(np.abs(iv - period), 99),
+            "dropped_ticks": int(st.dropped_ticks),
+            "held_frames": int(st.held_frames),
+            "held_percent": round(100.0 * st.held_frames / max(st.ticks, 1), 3),
+            "stride": eng.stride_now(),
+            "stride_mode": "auto" if stride == 0 else "fixed",
+            "stride_changes": eng.tuner.changes,
+            "revivals": int(st.revivals),
+            "model_step_ms": {"p50": _pct(st.step_ms, 50), "p99": _pct(st.step_ms, 99)},
+            "cpu_percent": round(cpu, 1),
+            "rss_mb": {"start": round(rss0, 1), "end": round(_rss_mb(), 1)},
+            "audio_to_osc_ms": {"p50": _pct(lat, 50), "p99": _pct(lat, 99)},
+            "clicks_detected": f"{len(lat)}/{max(len(clicks) - 2, 0)}",
+        }
     finally:
         osc.close()
         if src.status().running:
@@ -190,11 +229,19 @@ def _measure(model, seconds, stride, onsets, rx, clicks, every, click, rng, thre
     return result
 
 
-def run_bench(model: Path, seconds: float = 30.0, stride: int = 0, threads: int = 1,
-              spin: bool = False, stride_min: int = 2) -> dict:
-    return {"realtime": realtime(model, seconds, stride, threads, spin, stride_min),
-            "offline": {"fps": offline_fps(model, min(seconds, 30.0), stride, threads, spin)},
-            "runtime": {"threads": threads, "spin": spin}}
+def run_bench(
+    model: Path,
+    seconds: float = 30.0,
+    stride: int = 0,
+    threads: int = 1,
+    spin: bool = False,
+    stride_min: int = 2,
+) -> dict:
+    return {
+        "realtime": realtime(model, seconds, stride, threads, spin, stride_min),
+        "offline": {"fps": offline_fps(model, min(seconds, 30.0), stride, threads, spin)},
+        "runtime": {"threads": threads, "spin": spin},
+    }
 
 
 def format_bench(res: dict) -> str:
@@ -202,13 +249,15 @@ def format_bench(res: dict) -> str:
     if "error" in r:
         head = f"realtime: {r['error']}"
     else:
-        head = (f"realtime ({r['seconds']:.0f} s): {r['fps']} fps, tick p50 {r['tick_ms']['p50']}"
-                f" / p99 {r['tick_ms']['p99']} ms, jitter p99 {r['jitter_ms_p99']} ms, dropped "
-                f"{r['dropped_ticks']}, held {r['held_frames']} ({r['held_percent']} %), "
-                f"stride {r['stride']} ({r['stride_mode']}), model step p50 "
-                f"{r['model_step_ms']['p50']} / p99 "
-                f"{r['model_step_ms']['p99']} ms, CPU {r['cpu_percent']} %, RSS "
-                f"{r['rss_mb']['start']} -> {r['rss_mb']['end']} MB, audio-in to OSC-out p50 "
-                f"{r['audio_to_osc_ms']['p50']} / p99 {r['audio_to_osc_ms']['p99']} ms "
-                f"({r['clicks_detected']} clicks)")
+        head = (
+            f"realtime ({r['seconds']:.0f} s): {r['fps']} fps, tick p50 {r['tick_ms']['p50']}"
+            f" / p99 {r['tick_ms']['p99']} ms, jitter p99 {r['jitter_ms_p99']} ms, dropped "
+            f"{r['dropped_ticks']}, held {r['held_frames']} ({r['held_percent']} %), "
+            f"stride {r['stride']} ({r['stride_mode']}), model step p50 "
+            f"{r['model_step_ms']['p50']} / p99 "
+            f"{r['model_step_ms']['p99']} ms, CPU {r['cpu_percent']} %, RSS "
+            f"{r['rss_mb']['start']} -> {r['rss_mb']['end']} MB, audio-in to OSC-out p50 "
+            f"{r['audio_to_osc_ms']['p50']} / p99 {r['audio_to_osc_ms']['p99']} ms "
+            f"({r['clicks_detected']} clicks)"
+        )
     return head + f"\noffline: {res['offline']['fps']} frames/s"

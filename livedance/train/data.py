@@ -45,8 +45,9 @@ class Pair:
 def _features(audio: Path, cache: Path | None, sample_rate: int, fps: int) -> np.ndarray:
     if cache is not None:
         st = audio.stat()
-        key = hashlib.sha1(f"{audio.resolve()}:{st.st_size}:{st.st_mtime_ns}:{sample_rate}:"
-                           f"{fps}".encode()).hexdigest()[:16]
+        key = hashlib.sha1(
+            f"{audio.resolve()}:{st.st_size}:{st.st_mtime_ns}:{sample_rate}:{fps}".encode()
+        ).hexdigest()[:16]
         f = cache / f"{audio.stem}.{key}.npy"
         if f.exists():
             return np.load(f)
@@ -65,9 +66,18 @@ def _find_audio(folder: Path, stem: str) -> Path | None:
     return None
 
 
-AIST_GENRES = {"gBR": "break", "gPO": "pop", "gLO": "lock", "gMH": "middle_hiphop",
-               "gLH": "la_hiphop", "gHO": "house", "gWA": "waack", "gKR": "krump",
-               "gJS": "street_jazz", "gJB": "ballet_jazz"}
+AIST_GENRES = {
+    "gBR": "break",
+    "gPO": "pop",
+    "gLO": "lock",
+    "gMH": "middle_hiphop",
+    "gLH": "la_hiphop",
+    "gHO": "house",
+    "gWA": "waack",
+    "gKR": "krump",
+    "gJS": "street_jazz",
+    "gJB": "ballet_jazz",
+}
 
 
 def style_folders(data: Path) -> list[Path]:
@@ -77,8 +87,9 @@ def style_folders(data: Path) -> list[Path]:
     return sorted(d for d in data.iterdir() if d.is_dir() and any(d.glob("*.npz")))
 
 
-def load_pairs(data: str | Path, cfg: FactConfig, cache: Path | None = None,
-               sample_rate: int = 48000) -> tuple[list[Pair], list[Pair]]:
+def load_pairs(
+    data: str | Path, cfg: FactConfig, cache: Path | None = None, sample_rate: int = 48000
+) -> tuple[list[Pair], list[Pair]]:
     """(train, val) pairs from an AIST++ folder, a paired folder, or a folder of style
     folders of pairs."""
     data = Path(data)
@@ -96,8 +107,9 @@ def load_pairs(data: str | Path, cfg: FactConfig, cache: Path | None = None,
     return _load_pairs(data, cfg, cache, sample_rate)
 
 
-def _load_pairs(data: Path, cfg: FactConfig, cache: Path | None, sample_rate: int,
-                style: str = "") -> tuple[list[Pair], list[Pair]]:
+def _load_pairs(
+    data: Path, cfg: FactConfig, cache: Path | None, sample_rate: int, style: str = ""
+) -> tuple[list[Pair], list[Pair]]:
     from livedance.motion.aistpp import load_aistpp_pkl, load_split, music_id
     from livedance.motion.npzfile import load_npz
 
@@ -147,19 +159,28 @@ def _load_pairs(data: Path, cfg: FactConfig, cache: Path | None, sample_rate: in
     if short:
         log.warning("%d pairs are shorter than %d frames and were left out", len(short), need)
     if not train:
-        raise InputError(f"{data}: no usable (motion, music) pairs of at least {need} frames"
-                         + (f"; skipped: {'; '.join(skipped[:3])}" if skipped else ""))
+        raise InputError(
+            f"{data}: no usable (motion, music) pairs of at least {need} frames"
+            + (f"; skipped: {'; '.join(skipped[:3])}" if skipped else "")
+        )
     return train, val
 
 
-def _make_pair(name: str, motion: SmplMotion, audio: Path, cfg: FactConfig,
-               cache: Path | None, sample_rate: int, offset_s: float = 0.0) -> Pair:
+def _make_pair(
+    name: str,
+    motion: SmplMotion,
+    audio: Path,
+    cfg: FactConfig,
+    cache: Path | None,
+    sample_rate: int,
+    offset_s: float = 0.0,
+) -> Pair:
     if abs(motion.fps - cfg.fps) > 1e-6:
         motion = motion.resample(cfg.fps)
     feats = _features(audio, cache, sample_rate, cfg.fps)
     offset = int(round(offset_s * cfg.fps))
     n = min(len(motion), len(feats) - offset)
-    return Pair(name, motion.vector()[:n].astype(np.float32), feats[:offset + n], offset)
+    return Pair(name, motion.vector()[:n].astype(np.float32), feats[: offset + n], offset)
 
 
 class WindowSampler:
@@ -167,8 +188,14 @@ class WindowSampler:
     motion window, `rollout` model steps of `stride` frames and the n_pred targets, with
     the music window of each step and the pair's style index (`styles`)."""
 
-    def __init__(self, pairs: list[Pair], cfg: FactConfig, seed: int = 0,
-                 max_rollout: int = 0, stride: int | None = None) -> None:
+    def __init__(
+        self,
+        pairs: list[Pair],
+        cfg: FactConfig,
+        seed: int = 0,
+        max_rollout: int = 0,
+        stride: int | None = None,
+    ) -> None:
         self.pairs = pairs
         self.cfg = cfg
         self.rng = np.random.default_rng(seed)
@@ -176,8 +203,10 @@ class WindowSampler:
         self.max_len = cfg.motion_frames + max_rollout * self.stride + cfg.n_pred
         w = np.array([len(p.motion) - self.max_len + 1 for p in pairs], dtype=np.float64)
         if not (w > 0).any():
-            raise InputError(f"no pair is {self.max_len} frames long (motion window, "
-                             f"{max_rollout} rollout steps and the targets)")
+            raise InputError(
+                f"no pair is {self.max_len} frames long (motion window, "
+                f"{max_rollout} rollout steps and the targets)"
+            )
         self.weights = np.maximum(w, 0) / np.maximum(w, 0).sum()
         self.styles = list(cfg.styles)
 
@@ -193,7 +222,7 @@ class WindowSampler:
         for i, k in enumerate(which):
             p = self.pairs[k]
             s = int(self.rng.integers(0, len(p.motion) - length + 1))
-            m[i] = p.motion[s:s + length]
+            m[i] = p.motion[s : s + length]
             for r in range(rollout + 1):
                 cur = s + cfg.motion_frames - 1 + r * self.stride
                 a[i, r] = audio_window(p.features, cur + p.offset, cfg)

@@ -81,14 +81,29 @@ def _device(name: str, local_rank: int) -> torch.device:
     return torch.device(name)
 
 
-def save_checkpoint(path: Path, model: torch.nn.Module, opt: torch.optim.Optimizer,
-                    step: int, cfg: FactConfig, norm: dict, best: float,
-                    weights_only: bool = False) -> None:
+def save_checkpoint(
+    path: Path,
+    model: torch.nn.Module,
+    opt: torch.optim.Optimizer,
+    step: int,
+    cfg: FactConfig,
+    norm: dict,
+    best: float,
+    weights_only: bool = False,
+) -> None:
     tmp = path.with_name(path.name + ".partial")
-    torch.save({"model": model.state_dict(),
-                "optimizer": {} if weights_only else opt.state_dict(), "step": step,
-                "config": cfg.to_dict(), "norm": {k: np.asarray(v) for k, v in norm.items()},
-                "best_val": best, "format": 1}, tmp)
+    torch.save(
+        {
+            "model": model.state_dict(),
+            "optimizer": {} if weights_only else opt.state_dict(),
+            "step": step,
+            "config": cfg.to_dict(),
+            "norm": {k: np.asarray(v) for k, v in norm.items()},
+            "best_val": best,
+            "format": 1,
+        },
+        tmp,
+    )
     tmp.replace(path)  # a crash mid-write never leaves a broken checkpoint
 
 
@@ -117,17 +132,19 @@ def normalization(sampler: WindowSampler, cfg: FactConfig, n: int = 4000) -> dic
     """Per-dimension mean and std of motion (in the canonical frame, if the model uses it)
     and music over `n` random training windows (std floored: constant dims)."""
     m, a, _ = sampler.batch(n)
-    mt = torch.from_numpy(m[:, :cfg.motion_frames + cfg.n_pred])
+    mt = torch.from_numpy(m[:, : cfg.motion_frames + cfg.n_pred])
     if cfg.canonical:  # the frame of the window's last input frame, targets included
-        mt = change_frame(mt, *heading_frame(mt[:, :cfg.motion_frames]))
+        mt = change_frame(mt, *heading_frame(mt[:, : cfg.motion_frames]))
     vel = torch.diff(mt, dim=1).reshape(-1, cfg.motion_dim).numpy()
     flat = mt.reshape(-1, cfg.motion_dim).numpy()
     at = a[:, 0].reshape(-1, cfg.audio_dim)
-    return {"motion_mean": flat.mean(0).astype(np.float32),
-            "motion_std": np.maximum(flat.std(0), 1e-3).astype(np.float32),
-            "audio_mean": at.mean(0).astype(np.float32),
-            "audio_std": np.maximum(at.std(0), 1e-3).astype(np.float32),
-            "velocity_std": np.maximum(vel.std(0), 1e-4).astype(np.float32)}
+    return {
+        "motion_mean": flat.mean(0).astype(np.float32),
+        "motion_std": np.maximum(flat.std(0), 1e-3).astype(np.float32),
+        "audio_mean": at.mean(0).astype(np.float32),
+        "audio_std": np.maximum(at.std(0), 1e-3).astype(np.float32),
+        "velocity_std": np.maximum(vel.std(0), 1e-4).astype(np.float32),
+    }
 
 
 def project_rotations(x: torch.Tensor) -> torch.Tensor:
@@ -142,9 +159,18 @@ def project_rotations(x: torch.Tensor) -> torch.Tensor:
     return torch.cat([x[..., :3], rot.reshape(*x.shape[:-1], 216)], dim=-1)
 
 
-def clip_loss(io: FactIO, m: torch.Tensor, a: torch.Tensor, st: torch.Tensor | None,
-              rollout: int, stride: int, noise: float, velocity_weight: float,
-              gen: torch.Generator | None = None, speed_weight: float = 0.0) -> torch.Tensor:
+def clip_loss(
+    io: FactIO,
+    m: torch.Tensor,
+    a: torch.Tensor,
+    st: torch.Tensor | None,
+    rollout: int,
+    stride: int,
+    noise: float,
+    velocity_weight: float,
+    gen: torch.Generator | None = None,
+    speed_weight: float = 0.0,
+) -> torch.Tensor:
     """The loss on one batch of clips (see the module docstring)."""
     cfg = io.model.cfg
     mf, n = cfg.motion_frames, cfg.n_pred
@@ -163,7 +189,7 @@ def clip_loss(io: FactIO, m: torch.Tensor, a: torch.Tensor, st: torch.Tensor | N
         mi = mi + sd * torch.randn(mi.shape, generator=gen, device=mi.device)
     out = io.model(mi, ai, st)
     start = mf + rollout * stride
-    y = io.targets(m[:, start:start + n], fr)
+    y = io.targets(m[:, start : start + n], fr)
     loss = torch.mean((out - y) ** 2)
     if velocity_weight or speed_weight:
         last = io.targets(win[:, -1:], fr)  # the clean last input frame
@@ -179,7 +205,7 @@ def clip_loss(io: FactIO, m: torch.Tensor, a: torch.Tensor, st: torch.Tensor | N
             loss = loss + velocity_weight * torch.mean((v_out - v_y) ** 2)
         if speed_weight:
             sp = v_out.abs().mean(1) - v_y.abs().mean(1)  # per clip and dimension
-            loss = loss + speed_weight * torch.mean(sp ** 2)
+            loss = loss + speed_weight * torch.mean(sp**2)
     return loss
 
 
@@ -213,13 +239,20 @@ def _with_styles(sd: dict, cfg: FactConfig, styles: list[str], hidden: int) -> d
     if not styles:
         return {k: v for k, v in sd.items() if not k.startswith("style.")}
     old = sd.get("style.weight")
-    rows = [old[cfg.styles.index(s)] if old is not None and s in cfg.styles
-            else torch.zeros(hidden) for s in styles]
+    rows = [
+        old[cfg.styles.index(s)] if old is not None and s in cfg.styles else torch.zeros(hidden)
+        for s in styles
+    ]
     return dict(sd, **{"style.weight": torch.stack(rows)})
 
 
-def train(data: str | Path, cfg: FactConfig | None, out: str | Path, opts: TrainOptions,
-          quiet: bool = False) -> dict:
+def train(
+    data: str | Path,
+    cfg: FactConfig | None,
+    out: str | Path,
+    opts: TrainOptions,
+    quiet: bool = False,
+) -> dict:
     rank, world, local = _dist()
     out = Path(out)
     main = rank == 0
@@ -240,16 +273,20 @@ def train(data: str | Path, cfg: FactConfig | None, out: str | Path, opts: Train
     train_pairs, val_pairs = load_pairs(data, cfg, cache=out / "cache")
     if not ck:  # the styles the data labels (none, or one alone: no style input)
         labels = sorted({p.style for p in train_pairs})
-        cfg = FactConfig.from_dict(dict(cfg.to_dict(), styles=labels if len(labels) > 1
-                                        else []))
+        cfg = FactConfig.from_dict(dict(cfg.to_dict(), styles=labels if len(labels) > 1 else []))
     unknown = sorted({p.style for p in train_pairs + val_pairs} - set(cfg.styles))
     if cfg.styles and unknown:
-        raise InputError(f"{data}: style {unknown[0]!r} is not one the run knows "
-                         f"({', '.join(cfg.styles)})")
+        raise InputError(
+            f"{data}: style {unknown[0]!r} is not one the run knows ({', '.join(cfg.styles)})"
+        )
     stride = opts.rollout_stride or cfg.n_pred
-    sampler = WindowSampler(train_pairs, cfg, seed=opts.seed * 1000 + rank
-                            + (ck["step"] if ck else 0), max_rollout=opts.rollout,
-                            stride=stride)
+    sampler = WindowSampler(
+        train_pairs,
+        cfg,
+        seed=opts.seed * 1000 + rank + (ck["step"] if ck else 0),
+        max_rollout=opts.rollout,
+        stride=stride,
+    )
     norm = ck["norm"] if ck else init[2] if init else normalization(sampler, cfg)
     if "velocity_std" not in norm:  # a run begun before the velocity term was scaled
         norm = dict(norm, velocity_std=normalization(sampler, cfg)["velocity_std"])
@@ -274,7 +311,8 @@ def train(data: str | Path, cfg: FactConfig | None, out: str | Path, opts: Train
     net: torch.nn.Module = io
     if world > 1:
         net = torch.nn.parallel.DistributedDataParallel(
-            io, device_ids=[local] if device.type == "cuda" else None)
+            io, device_ids=[local] if device.type == "cuda" else None
+        )
     t0 = time.monotonic()
     start_step = step
     history = []
@@ -286,8 +324,18 @@ def train(data: str | Path, cfg: FactConfig | None, out: str | Path, opts: Train
         r = int(rng.integers(0, opts.rollout + 1))
         m, a, st = (torch.from_numpy(x).to(device) for x in sampler.batch(opts.batch_size, r))
         net.train()
-        loss = clip_loss(io, m, a, st if cfg.styles else None,
-                         r, stride, opts.noise, opts.velocity_weight, gen, opts.speed_weight)
+        loss = clip_loss(
+            io,
+            m,
+            a,
+            st if cfg.styles else None,
+            r,
+            stride,
+            opts.noise,
+            opts.velocity_weight,
+            gen,
+            opts.speed_weight,
+        )
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
@@ -301,35 +349,58 @@ def train(data: str | Path, cfg: FactConfig | None, out: str | Path, opts: Train
                 save_checkpoint(out / "best.pt", model, opt, step, cfg, norm, best)
         if main and opts.snapshot_every and step % opts.snapshot_every == 0:
             (out / "snapshots").mkdir(exist_ok=True)
-            save_checkpoint(out / "snapshots" / f"step{step:06d}.pt", model, opt, step, cfg,
-                            norm, best, weights_only=True)
+            save_checkpoint(
+                out / "snapshots" / f"step{step:06d}.pt",
+                model,
+                opt,
+                step,
+                cfg,
+                norm,
+                best,
+                weights_only=True,
+            )
         if main and (step % opts.ckpt_every == 0 or step == opts.steps or timed_out):
             save_checkpoint(out / "checkpoint.pt", model, opt, step, cfg, norm, best)
         if main and (step % opts.log_every == 0 or step == opts.steps or timed_out):
             el = time.monotonic() - t0
             rate = (step - start_step) / max(el, 1e-9)
             eta = (opts.steps - step) / max(rate, 1e-9)
-            rec = {"step": step, "loss": round(loss.item(), 5),
-                   "val": None if math.isnan(last_val) else round(last_val, 5),
-                   "lr": _lr(step, opts), "steps_per_s": round(rate, 2),
-                   "elapsed_s": round(el, 1)}
+            rec = {
+                "step": step,
+                "loss": round(loss.item(), 5),
+                "val": None if math.isnan(last_val) else round(last_val, 5),
+                "lr": _lr(step, opts),
+                "steps_per_s": round(rate, 2),
+                "elapsed_s": round(el, 1),
+            }
             history.append(rec)
             with (out / "log.jsonl").open("a") as fh:
                 fh.write(json.dumps(rec) + "\n")
             if not quiet:
                 bar = "#" * int(30 * step / opts.steps)
-                line = (f"[{bar:<30s}] {step}/{opts.steps} loss {loss.item():.4f} val "
-                        f"{last_val:.4f} {rate:.1f} steps/s ETA {_fmt_time(eta)}")
-                print(("\r" + line) if tty else line, end="" if tty else "\n",
-                      file=sys.stderr, flush=True)
+                line = (
+                    f"[{bar:<30s}] {step}/{opts.steps} loss {loss.item():.4f} val "
+                    f"{last_val:.4f} {rate:.1f} steps/s ETA {_fmt_time(eta)}"
+                )
+                print(
+                    ("\r" + line) if tty else line,
+                    end="" if tty else "\n",
+                    file=sys.stderr,
+                    flush=True,
+                )
         if timed_out:
             break
     if main and not quiet and tty:
         print(file=sys.stderr)
     if world > 1:
         torch.distributed.barrier()
-    return {"steps": step, "best_val": best, "history": history,
-            "train_pairs": len(train_pairs), "val_pairs": len(val_pairs)}
+    return {
+        "steps": step,
+        "best_val": best,
+        "history": history,
+        "train_pairs": len(train_pairs),
+        "val_pairs": len(val_pairs),
+    }
 
 
 @torch.no_grad()

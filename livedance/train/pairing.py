@@ -49,7 +49,7 @@ def loudness_db(audio: np.ndarray, sr: int = 48000, fps: int = FPS) -> np.ndarra
     percentile): ~0 in the full arrangement, about -13 in a drumless breakdown."""
     hop = sr // fps
     n = len(audio) // hop
-    ms = (np.asarray(audio[:n * hop], np.float64).reshape(n, hop) ** 2).mean(axis=1)
+    ms = (np.asarray(audio[: n * hop], np.float64).reshape(n, hop) ** 2).mean(axis=1)
     env = np.convolve(ms, np.ones(fps) / fps)[:n]
     db = 10 * np.log10(env + 1e-10)
     return db - np.percentile(db, 95)
@@ -151,8 +151,7 @@ def warp_to_music(motion: SmplMotion, music_beats: np.ndarray, music_len: float)
 
 def pairing_beat_align(motion: SmplMotion, beats_s: np.ndarray) -> float:
     """BeatAlign (motion->music) of a motion against music beats given in seconds."""
-    return beat_align(motion_beats(motion.joints()), np.asarray(beats_s) * motion.fps,
-                      motion.fps)
+    return beat_align(motion_beats(motion.joints()), np.asarray(beats_s) * motion.fps, motion.fps)
 
 
 @dataclass
@@ -184,10 +183,17 @@ def file_track(path: Path) -> MusicTrack:
     return MusicTrack(path.stem, audio, np.asarray(track_audio(audio).beats))
 
 
-def build_pairs(motions: dict[str, SmplMotion], train_music: list[MusicTrack],
-                val_music: list[MusicTrack], val_motions: set[str], out: Path,
-                per_motion: int = 6, mirror: bool = True, seed: int = 0,
-                calm: float = 1.0) -> dict:
+def build_pairs(
+    motions: dict[str, SmplMotion],
+    train_music: list[MusicTrack],
+    val_music: list[MusicTrack],
+    val_motions: set[str],
+    out: Path,
+    per_motion: int = 6,
+    mirror: bool = True,
+    seed: int = 0,
+    calm: float = 1.0,
+) -> dict:
     """Write the paired folder; return a summary with BeatAlign of warped vs random pairs.
     `calm` < 1 follows the music's energy (module docstring, step 4)."""
     import soundfile as sf
@@ -220,8 +226,10 @@ def build_pairs(motions: dict[str, SmplMotion], train_music: list[MusicTrack],
             start = w.music_start
             lead = min(MUSIC_LEAD_S, start)
             s0, s1 = int((start - lead) * 48000), int((start + w.motion.duration) * 48000)
-            beats_rel = track.beats[(track.beats >= start) & (track.beats < start +
-                                                             w.motion.duration)] - start
+            beats_rel = (
+                track.beats[(track.beats >= start) & (track.beats < start + w.motion.duration)]
+                - start
+            )
             report["warped_beat_align"].append(pairing_beat_align(w.motion, beats_rel))
             # Random pairing: the same motion, unwarped, on the same music at this start.
             plain = motion.slice(0, min(len(motion), len(w.motion)))
@@ -229,7 +237,7 @@ def build_pairs(motions: dict[str, SmplMotion], train_music: list[MusicTrack],
             danced = w.motion
             if calm < 1.0:
                 f0 = int(round(start * FPS))
-                rel = loudness(track)[f0:f0 + len(danced)]
+                rel = loudness(track)[f0 : f0 + len(danced)]
                 danced = follow_energy(danced, rel, calm)
             variants = [("", danced)] + ([("-mirror", danced.mirrored())] if mirror else [])
             for suffix, mot in variants:
@@ -237,16 +245,18 @@ def build_pairs(motions: dict[str, SmplMotion], train_music: list[MusicTrack],
                 save_npz(mot, out / f"{name}.npz")
                 with np.load(out / f"{name}.npz") as d:
                     arrays = dict(d)
-                np.savez_compressed(out / f"{name}.npz", **arrays,
-                                    music_offset_s=np.float32(lead))
+                np.savez_compressed(out / f"{name}.npz", **arrays, music_offset_s=np.float32(lead))
                 sf.write(out / f"{name}.wav", track.audio[s0:s1], 48000, subtype="PCM_16")
                 pairs += 1
                 if is_val:
                     val_names.append(name)
     (out / "splits").mkdir(exist_ok=True)
     (out / "splits" / "val.txt").write_text("\n".join(val_names) + "\n")
-    summary = {"pairs": pairs, "val_pairs": len(val_names),
-               "warped_beat_align": float(np.mean(report["warped_beat_align"])),
-               "random_beat_align": float(np.mean(report["random_beat_align"]))}
+    summary = {
+        "pairs": pairs,
+        "val_pairs": len(val_names),
+        "warped_beat_align": float(np.mean(report["warped_beat_align"])),
+        "random_beat_align": float(np.mean(report["random_beat_align"])),
+    }
     (out / "pairing.json").write_text(json.dumps(summary, indent=1))
     return summary

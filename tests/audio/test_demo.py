@@ -29,7 +29,7 @@ def test_every_genre_is_music_in_range(genre):
     assert 80 <= lo <= tr.bpm <= hi <= 140
     audio, beats = tr.render(20)
     assert np.isfinite(audio).all() and np.abs(audio).max() < 1.0
-    assert 0.05 < np.sqrt(np.mean(audio ** 2)) < 0.5
+    assert 0.05 < np.sqrt(np.mean(audio**2)) < 0.5
     assert len(beats) == pytest.approx(20 * tr.bpm / 60, abs=1)
 
 
@@ -37,8 +37,8 @@ def test_breakdown_has_no_drums_and_ramp_changes_tempo():
     tr = DemoTrack("disco", seed=1, bpm=120)
     audio, _ = tr.render(64)
     sr = 48000
-    main = audio[int(40 * sr):int(48 * sr)]  # bars 20-23: main section
-    brk = audio[int(50 * sr):int(62 * sr)]  # bars 25-30: breakdown
+    main = audio[int(40 * sr) : int(48 * sr)]  # bars 20-23: main section
+    brk = audio[int(50 * sr) : int(62 * sr)]  # bars 25-30: breakdown
     assert tr.section(26) == "breakdown" and tr.section(20) == "main"
 
     def hf_energy(x):  # hats and snares live above 5 kHz

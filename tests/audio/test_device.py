@@ -13,8 +13,10 @@ from livedance.audio.device import (
     list_input_devices,
 )
 
-SIGNAL = (0.4 * np.sin(np.arange(48000 * 6) * 0.013)
-          + np.random.default_rng(0).uniform(-0.1, 0.1, 48000 * 6)).astype(np.float32)
+SIGNAL = (
+    0.4 * np.sin(np.arange(48000 * 6) * 0.013)
+    + np.random.default_rng(0).uniform(-0.1, 0.1, 48000 * 6)
+).astype(np.float32)
 
 
 class Player:
@@ -28,9 +30,9 @@ class Player:
         @self.client.set_process_callback
         def process(frames):
             buf = self.port.get_array()
-            chunk = SIGNAL[self.pos:self.pos + frames]
+            chunk = SIGNAL[self.pos : self.pos + frames]
             buf[: len(chunk)] = chunk
-            buf[len(chunk):] = 0.0
+            buf[len(chunk) :] = 0.0
             self.pos += frames
 
     def __enter__(self):
@@ -38,8 +40,11 @@ class Player:
         return self
 
     def connect_to_portaudio(self, channel=0):
-        ins = [p for p in self.client.get_ports(is_input=True, is_audio=True)
-               if not p.name.startswith("system:")]
+        ins = [
+            p
+            for p in self.client.get_ports(is_input=True, is_audio=True)
+            if not p.name.startswith("system:")
+        ]
         assert ins, "the PortAudio client has no input ports"
         for p in ins:  # detach the automatic system:capture connections
             for src in self.client.get_all_connections(p):
@@ -62,7 +67,7 @@ def exact_segments(got, sig, min_len=1024):
             continue
         j = where[0]
         m = min(len(got) - i, len(sig) - j)
-        neq = np.flatnonzero(got[i:i + m] != sig[j:j + m])
+        neq = np.flatnonzero(got[i : i + m] != sig[j : j + m])
         run = int(neq[0]) if len(neq) else m
         if run >= min_len:
             segs.append(run)
@@ -76,8 +81,9 @@ def test_devices_listed_and_found_by_name_or_index(jack_server):
     assert find_input_device("SYS").name == "system"  # case-insensitive substring
     idx = next(d.index for d in devices if d.name == "system")
     assert find_input_device(str(idx)).index == idx
-    with pytest.raises(DeviceError,
-                       match=r"no input device matches 'Focusrite'; input devices: \[\d+\] sys"):
+    with pytest.raises(
+        DeviceError, match=r"no input device matches 'Focusrite'; input devices: \[\d+\] sys"
+    ):
         find_input_device("Focusrite")
     with pytest.raises(DeviceError, match="no input device with index 99"):
         find_input_device(99)

@@ -67,8 +67,11 @@ def test_multichannel_downmix_and_channel_selection(tmp_path):
 
 def test_realtime_and_fast_give_identical_frames(tmp_path):
     f = tmp_path / "t.wav"
-    sf.write(f, tone(44100, 1.0) + np.random.default_rng(0).normal(0, 0.01, (44100, 1))
-             .astype(np.float32), 44100)
+    sf.write(
+        f,
+        tone(44100, 1.0) + np.random.default_rng(0).normal(0, 0.01, (44100, 1)).astype(np.float32),
+        44100,
+    )
 
     def frames(realtime):
         with FileSource(f, 48000, realtime=realtime) as src:

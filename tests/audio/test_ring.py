@@ -9,7 +9,7 @@ def test_write_read_across_the_wrap():
     data = np.arange(40, dtype=np.float32).reshape(20, 2)
     got = []
     for k in range(0, 20, 3):
-        ring.write(data[k:k + 3])
+        ring.write(data[k : k + 3])
         while ring.read_into(out):
             got.append(out.copy())
     got = np.concatenate(got)

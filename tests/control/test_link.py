@@ -83,14 +83,30 @@ def test_a_show_follows_a_link_session_and_falls_back_when_it_ends(peer, tiny_mo
     from udp_peer import UdpPeer
 
     osc = UdpPeer()
-    args = [sys.executable, "-m", "livedance", "run", "--input", "demo:house", "--model",
-            str(tiny_model), "--no-window", "--duration", "20", "--osc",
-            f"127.0.0.1:{osc.port}", "--set", "osc.control_port=0", "--set",
-            'tempo.source="link"']
+    args = [
+        sys.executable,
+        "-m",
+        "livedance",
+        "run",
+        "--input",
+        "demo:house",
+        "--model",
+        str(tiny_model),
+        "--no-window",
+        "--duration",
+        "20",
+        "--osc",
+        f"127.0.0.1:{osc.port}",
+        "--set",
+        "osc.control_port=0",
+        "--set",
+        'tempo.source="link"',
+    ]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        assert wait_until(lambda: osc.messages(0, "/livedance/frame")
-                          or proc.poll() is not None, 60)
+        assert wait_until(
+            lambda: osc.messages(0, "/livedance/frame") or proc.poll() is not None, 60
+        )
         assert proc.poll() is None, proc.communicate()[1]
         assert wait_until(lambda: peer.numPeers() > 0, 10)  # the show joined the session
         # (Merging picks one of the two timelines; then any peer may set the tempo.) The

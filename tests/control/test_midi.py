@@ -29,16 +29,36 @@ def show(jack_server, tiny_model, tmp_path):
     port_name = f"ldtest{os.getpid()}"
     out = b.open_output(port_name, virtual=True)
     osc = UdpPeer()
-    args = [sys.executable, "-m", "livedance", "run", "--input", "demo:house", "--model",
-            str(tiny_model), "--no-window", "-q", "--duration", "40", "--osc",
-            f"127.0.0.1:{osc.port}", "--set", "osc.control_port=0", "--set",
-            f'midi.input="{port_name}"', "--set", 'midi.api="UNIX_JACK"', "--set",
-            "midi.clock=true"]
+    args = [
+        sys.executable,
+        "-m",
+        "livedance",
+        "run",
+        "--input",
+        "demo:house",
+        "--model",
+        str(tiny_model),
+        "--no-window",
+        "-q",
+        "--duration",
+        "40",
+        "--osc",
+        f"127.0.0.1:{osc.port}",
+        "--set",
+        "osc.control_port=0",
+        "--set",
+        f'midi.input="{port_name}"',
+        "--set",
+        'midi.api="UNIX_JACK"',
+        "--set",
+        "midi.clock=true",
+    ]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     state = {"out": out, "osc": osc, "proc": proc, "name": port_name, "backend": b}
     try:
-        assert wait_until(lambda: osc.messages(0, "/livedance/frame")
-                          or proc.poll() is not None, 60)
+        assert wait_until(
+            lambda: osc.messages(0, "/livedance/frame") or proc.poll() is not None, 60
+        )
         assert proc.poll() is None, proc.communicate()[1]
         time.sleep(1.0)  # the show's MIDI port connected
         yield state
@@ -125,10 +145,27 @@ def test_midi_learn_binds_and_saves(jack_server, tmp_path):
     out = b.open_output(name, virtual=True)
     try:
         mapping = tmp_path / "m.toml"
-        proc = subprocess.Popen([sys.executable, "-m", "livedance", "midi", "learn", "dimmer",
-                                 "--port", name, "--mapping", str(mapping), "--timeout", "30",
-                                 "--set", 'midi.api="UNIX_JACK"'], stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True)
+        proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "livedance",
+                "midi",
+                "learn",
+                "dimmer",
+                "--port",
+                name,
+                "--mapping",
+                str(mapping),
+                "--timeout",
+                "30",
+                "--set",
+                'midi.api="UNIX_JACK"',
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         line = proc.stdout.readline()
         assert "listening on" in line, proc.stderr.read() if proc.poll() else line
         time.sleep(0.5)
@@ -149,14 +186,37 @@ def test_unknown_port_lists_ports_and_devices_lists_midi(jack_server, tiny_model
     name = f"ldlist{os.getpid()}"
     out = b.open_output(name, virtual=True)
     try:
-        r = subprocess.run([sys.executable, "-m", "livedance", "devices", "--set",
-                            'midi.api="UNIX_JACK"'], capture_output=True, text=True, timeout=60)
+        r = subprocess.run(
+            [sys.executable, "-m", "livedance", "devices", "--set", 'midi.api="UNIX_JACK"'],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert r.returncode == 0 and "MIDI inputs:" in r.stdout and name in r.stdout
-        r = subprocess.run([sys.executable, "-m", "livedance", "run", "--input", "demo",
-                            "--model", str(tiny_model), "--no-window", "--duration", "1",
-                            "--set", 'midi.input="NoSuchController"', "--set",
-                            'midi.api="UNIX_JACK"', "--set", "osc.control_port=0"],
-                           capture_output=True, text=True, timeout=60)
+        r = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "livedance",
+                "run",
+                "--input",
+                "demo",
+                "--model",
+                str(tiny_model),
+                "--no-window",
+                "--duration",
+                "1",
+                "--set",
+                'midi.input="NoSuchController"',
+                "--set",
+                'midi.api="UNIX_JACK"',
+                "--set",
+                "osc.control_port=0",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert r.returncode == 3
         assert "MIDI input 'NoSuchController': no port name contains it; ports:" in r.stderr
         assert name in r.stderr
@@ -164,14 +224,20 @@ def test_unknown_port_lists_ports_and_devices_lists_midi(jack_server, tiny_model
         out.close()
 
 
-@pytest.mark.parametrize("text,line,match", [
-    ("[[cc]]\ncc = 1\nparam = 'energy'\n\n[[cc]]\ncc = 2\nparam = 'enrgy'\n", 7,
-     "param 'enrgy' is not a continuous parameter"),
-    ("[[note]]\nnote = 200\naction = 'reseed'\n", 2, "note must be an integer 0-127"),
-    ("[[note]]\nnote = 36\naction = 'explode'\n", 3, "action 'explode' is unknown"),
-    ("[[cc]]\ncc = 3\nparam = 'dimmer'\nmax = 5.0\n", 4, "max 5.0 is outside dimmer"),
-    ("[[cc]]\ncc = 3\nparam = 'dimmer'\ncolour = 1\n", 4, "unknown key 'colour'"),
-])
+@pytest.mark.parametrize(
+    "text,line,match",
+    [
+        (
+            "[[cc]]\ncc = 1\nparam = 'energy'\n\n[[cc]]\ncc = 2\nparam = 'enrgy'\n",
+            7,
+            "param 'enrgy' is not a continuous parameter",
+        ),
+        ("[[note]]\nnote = 200\naction = 'reseed'\n", 2, "note must be an integer 0-127"),
+        ("[[note]]\nnote = 36\naction = 'explode'\n", 3, "action 'explode' is unknown"),
+        ("[[cc]]\ncc = 3\nparam = 'dimmer'\nmax = 5.0\n", 4, "max 5.0 is outside dimmer"),
+        ("[[cc]]\ncc = 3\nparam = 'dimmer'\ncolour = 1\n", 4, "unknown key 'colour'"),
+    ],
+)
 def test_malformed_mapping_names_file_and_line(tmp_path, text, line, match):
     f = tmp_path / "bad.toml"
     f.write_text(text)

@@ -9,8 +9,7 @@ from livedance.errors import LivedanceError
 
 
 def oscsend(port, *args):
-    subprocess.run(["oscsend", "localhost", str(port), *map(str, args)], check=True,
-                   timeout=10)
+    subprocess.run(["oscsend", "localhost", str(port), *map(str, args)], check=True, timeout=10)
 
 
 def test_controls_from_liblo_oscsend():

@@ -44,8 +44,10 @@ def attacks() -> list[bytes]:
     for _ in range(1500):
         deep = b"#bundle\0" + struct.pack(">Qi", 1, len(deep)) + deep
     out = [negative] * 50 + [future] * 300 + [deep] * 300
-    out += [rng.integers(0, 256, int(rng.integers(1, 400)), dtype=np.uint8).tobytes()
-            for _ in range(300)]
+    out += [
+        rng.integers(0, 256, int(rng.integers(1, 400)), dtype=np.uint8).tobytes()
+        for _ in range(300)
+    ]
     out += [freeze[:k] for k in range(1, len(freeze))] * 10  # truncated
     out += [b"#bundle\0" + b"\xff" * 60000]  # oversized and nonsense
     return out
@@ -59,10 +61,22 @@ def test_bounded_decoder_refuses_each_attack_and_reads_good_packets():
         parse_datagram(deep)
     (m,) = parse_datagram(future)  # read at once, its timetag reported, nothing sleeps
     assert m.address == "/livedance/ctl/energy" and m.args == (0.5,) and m.timetag > 1
-    msg = _message("/a", "ifsTb", struct.pack(">i", -3), struct.pack(">f", 1.5),
-                   _osc_string("hé"), struct.pack(">i", 3) + b"xyz\0")
-    two = b"#bundle\0" + struct.pack(">Q", 1) + struct.pack(">i", len(msg)) + msg + \
-        struct.pack(">i", len(msg)) + msg
+    msg = _message(
+        "/a",
+        "ifsTb",
+        struct.pack(">i", -3),
+        struct.pack(">f", 1.5),
+        _osc_string("hé"),
+        struct.pack(">i", 3) + b"xyz\0",
+    )
+    two = (
+        b"#bundle\0"
+        + struct.pack(">Q", 1)
+        + struct.pack(">i", len(msg))
+        + msg
+        + struct.pack(">i", len(msg))
+        + msg
+    )
     got = parse_datagram(two)
     assert [(g.address, g.args) for g in got] == [("/a", (-3, 1.5, "hé", True, b"xyz"))] * 2
     for bad in (b"/a\0\0,i\0\0\0\0", b"/a\0\0,q\0\0", b"abc", b"/a\0\0,s\0\0abcd"):
@@ -74,15 +88,35 @@ def test_attacked_control_port_leaves_the_show_running(tiny_model, tmp_path):
     out_port, ctl_port = _free_port(), _free_port()
     # oscdump writes to a file: a pipe nobody reads would fill and stall it.
     dump_file = (tmp_path / "oscdump.txt").open("w")
-    dump = subprocess.Popen(["oscdump", "-L", str(out_port)], stdout=dump_file,
-                            stderr=subprocess.DEVNULL)
+    dump = subprocess.Popen(
+        ["oscdump", "-L", str(out_port)], stdout=dump_file, stderr=subprocess.DEVNULL
+    )
     duration = 8.0
     show = subprocess.Popen(
-        [sys.executable, "-m", "livedance", "run", "--input", "demo:house", "--model",
-         str(tiny_model), "--no-window", "-q", "--duration", str(duration), "--record",
-         str(tmp_path / "rec"), "--osc", f"127.0.0.1:{out_port}/core", "--set",
-         f"osc.control_port={ctl_port}"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-        text=True)
+        [
+            sys.executable,
+            "-m",
+            "livedance",
+            "run",
+            "--input",
+            "demo:house",
+            "--model",
+            str(tiny_model),
+            "--no-window",
+            "-q",
+            "--duration",
+            str(duration),
+            "--record",
+            str(tmp_path / "rec"),
+            "--osc",
+            f"127.0.0.1:{out_port}/core",
+            "--set",
+            f"osc.control_port={ctl_port}",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     t0 = time.monotonic()
     try:
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

@@ -27,8 +27,9 @@ def test_offline_run_one_pose_per_hop_and_deterministic(tiny_model):
     rt = FactRuntime(tiny_model)
     runs = []
     for _ in range(2):
-        eng = Engine(DemoSource("house", seed=2, realtime=False, seconds=3), rt, load_seed(),
-                     [], stride=4)
+        eng = Engine(
+            DemoSource("house", seed=2, realtime=False, seconds=3), rt, load_seed(), [], stride=4
+        )
         poses = collect(eng)
         assert eng.run_offline() == 180
         runs.append(np.array([p.positions for p in poses]))
@@ -43,8 +44,13 @@ def test_stride_crossfade_has_no_pops(tiny_model):
     rt = FactRuntime(tiny_model)
     jumps = {}
     for stride in (1, 8):
-        eng = Engine(DemoSource("funk", seed=3, realtime=False, seconds=4), rt, load_seed(),
-                     [], stride=stride)
+        eng = Engine(
+            DemoSource("funk", seed=3, realtime=False, seconds=4),
+            rt,
+            load_seed(),
+            [],
+            stride=stride,
+        )
         poses = collect(eng)
         eng.run_offline()
         p = np.array([x.positions for x in poses])[30:]
@@ -64,8 +70,13 @@ def test_nan_model_output_is_recovered_by_reseeding(tmp_path):
     with pytest.raises(InputError, match="nan.onnx: the model outputs NaN"):
         FactRuntime(path)  # refused at load...
     # ...and a model that goes bad mid-show (load check off) is recovered by re-seeding.
-    eng = Engine(DemoSource("house", seed=4, realtime=False, seconds=2),
-                 FactRuntime(path, check=False), load_seed(), [], stride=4)
+    eng = Engine(
+        DemoSource("house", seed=4, realtime=False, seconds=2),
+        FactRuntime(path, check=False),
+        load_seed(),
+        [],
+        stride=4,
+    )
     poses = collect(eng)
     eng.run_offline()
     assert eng.motion.reseeds > 0 and len(poses) == 120
@@ -89,11 +100,20 @@ def test_realtime_engine_streams_osc_with_controls(tiny_model):
     rx = UdpPeer()
     rx_td = UdpPeer()
     try:
-        osc = OscOut([parse_target(f"127.0.0.1:{rx.port}"),
-                      parse_target(f"127.0.0.1:{rx_td.port}/td"),
-                      parse_target("no-such-host.invalid:9000")])  # skipped, not fatal
-        eng = Engine(DemoSource("house", seed=5, realtime=True, bpm=120), FactRuntime(tiny_model),
-                     load_seed(), [OscOutput(osc)], stride=4)
+        osc = OscOut(
+            [
+                parse_target(f"127.0.0.1:{rx.port}"),
+                parse_target(f"127.0.0.1:{rx_td.port}/td"),
+                parse_target("no-such-host.invalid:9000"),
+            ]
+        )  # skipped, not fatal
+        eng = Engine(
+            DemoSource("house", seed=5, realtime=True, bpm=120),
+            FactRuntime(tiny_model),
+            load_seed(),
+            [OscOutput(osc)],
+            stride=4,
+        )
         eng.controls.energy = 0.5
         threading.Timer(1.5, lambda: setattr(eng.controls, "freeze", True)).start()
         eng.run(duration=4.0)
@@ -129,10 +149,19 @@ def test_demo_path_needs_no_portaudio_or_display(tiny_model):
         f"eng, osc = build_engine(Config(), 'demo', {str(tiny_model)!r}, ['127.0.0.1:9479'])\n"
         "eng.run(duration=1.0)\n"
         "print(json.dumps({m: m in sys.modules for m in "
-        "('sounddevice', 'moderngl', 'torch', 'jack')} | {'ticks': eng.stats.ticks}))\n")
+        "('sounddevice', 'moderngl', 'torch', 'jack')} | {'ticks': eng.stats.ticks}))\n"
+    )
     env = {k: v for k, v in __import__("os").environ.items() if k != "DISPLAY"}
-    out = json.loads(subprocess.run([sys.executable, "-c", code], capture_output=True,
-                                    text=True, check=True, env=env, timeout=120).stdout)
+    out = json.loads(
+        subprocess.run(
+            [sys.executable, "-c", code],
+            capture_output=True,
+            text=True,
+            check=True,
+            env=env,
+            timeout=120,
+        ).stdout
+    )
     assert out["ticks"] >= 50
     assert not (out["sounddevice"] or out["moderngl"] or out["torch"] or out["jack"])
 
@@ -180,8 +209,10 @@ def test_beat_sync_rate_stays_in_range_and_is_1x_without_tempo():
     assert off.rate == 1.0 and off.m == 29.0
 
 
-@pytest.mark.parametrize(("bpm", "level"), [(60.0, 2.0), (80.0, 2.0), (120.0, 1.0),
-                                            (150.0, 1.0), (180.0, 0.5), (240.0, 0.5)])
+@pytest.mark.parametrize(
+    ("bpm", "level"),
+    [(60.0, 2.0), (80.0, 2.0), (120.0, 1.0), (150.0, 1.0), (180.0, 0.5), (240.0, 0.5)],
+)
 def test_beat_sync_picks_the_metrical_level_needing_least_warp(bpm, level):
     """A dance stepping every 30 frames (120 steps a minute) on music at `bpm`: the level
     (kinematic beats per music beat) is the one whose grid is nearest the dance's own."""
@@ -228,11 +259,26 @@ def test_a_dancer_who_stops_is_reseeded_on_a_bar_line(tmp_path):
 
     rt = FactRuntime(_frozen_model(tmp_path))
     seeds = {n: load_seed(n) for n in seed_names()}
-    eng = Engine(DemoSource("house", seed=3, realtime=False, seconds=24, bpm=120), rt,
-                 load_seed(), [], stride=4, seeds=seeds)
+    eng = Engine(
+        DemoSource("house", seed=3, realtime=False, seconds=24, bpm=120),
+        rt,
+        load_seed(),
+        [],
+        stride=4,
+        seeds=seeds,
+    )
     bars = []
-    eng.audio_taps.append(type("Tap", (), {"audio": lambda self, hop, f, x: bars.append(
-        (f, eng.beat_count(), eng.stats.revivals))})())
+    eng.audio_taps.append(
+        type(
+            "Tap",
+            (),
+            {
+                "audio": lambda self, hop, f, x: bars.append(
+                    (f, eng.beat_count(), eng.stats.revivals)
+                )
+            },
+        )()
+    )
     eng.run_offline()
     assert eng.stats.revivals >= 2  # it stopped again after each re-seed
     # Each re-seed came at least two bars (4 s at 120 BPM) after the dance stopped...
@@ -262,8 +308,7 @@ def test_reseed_stands_and_faces_where_the_dancer_is():
     assert np.allclose(d0, d1, atol=1e-5)
 
 
-def test_unknown_style_is_a_clear_error_at_start_and_a_style_switch_changes_the_dance(
-        tmp_path):
+def test_unknown_style_is_a_clear_error_at_start_and_a_style_switch_changes_the_dance(tmp_path):
     from livedance.config import Config
     from livedance.errors import ConfigError
     from livedance.show import build_engine
@@ -282,8 +327,13 @@ def test_unknown_style_is_a_clear_error_at_start_and_a_style_switch_changes_the_
     assert eng.runtime.style == "salsa" and eng.controls.style == "salsa"
     runs = {}
     for style in ("modern", "salsa"):
-        eng = Engine(DemoSource("house", seed=2, realtime=False, seconds=2), FactRuntime(path),
-                     load_seed(), [], stride=4)
+        eng = Engine(
+            DemoSource("house", seed=2, realtime=False, seconds=2),
+            FactRuntime(path),
+            load_seed(),
+            [],
+            stride=4,
+        )
         eng.controls.style = style
         poses = collect(eng)
         eng.run_offline()
@@ -325,7 +375,7 @@ def test_a_calm_dancer_in_a_breakdown_is_not_reseeded_but_a_calm_dancer_in_the_d
     r = Reviver(60.0)
     fired = []
     for i in range(len(audio) // hop):
-        ex.process(audio[i * hop:(i + 1) * hop])
+        ex.process(audio[i * hop : (i + 1) * hop])
         lvl.update(ex.info.rms)
         t = i / 60
         if i % 4 == 0:  # a model step every 4 frames, the dancer at a calm 0.1 m/s
@@ -371,8 +421,14 @@ def test_stride_tuner_picks_the_smallest_affordable_stride_with_hysteresis():
 
 def test_realtime_engine_tunes_its_stride_to_the_machine(tiny_model):
     rt = FactRuntime(tiny_model, threads=1, spin=False)
-    eng = Engine(DemoSource("house", seed=5, realtime=True, bpm=120), rt, load_seed(), [],
-                 stride=0, stride_min=2)
+    eng = Engine(
+        DemoSource("house", seed=5, realtime=True, bpm=120),
+        rt,
+        load_seed(),
+        [],
+        stride=0,
+        stride_min=2,
+    )
     eng.run(duration=2.0)
     # What the tuner chose is what runs, never below stride_min, and no more than the
     # slowest step it saw needs (the tiny model's step is far under a frame: 2, unless

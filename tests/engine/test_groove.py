@@ -21,7 +21,7 @@ def _clock(sync: BeatSync, bpm: float, frames: int, start: int = 0) -> np.ndarra
 
 def test_groove_slows_on_the_beat_and_keeps_the_dance_tempo():
     bpm, beat = 120.0, 30
-    steps = _clock(BeatSync(60.0, groove=0.4), bpm, 20 * beat)[2 * beat:]
+    steps = _clock(BeatSync(60.0, groove=0.4), bpm, 20 * beat)[2 * beat :]
     phase = (np.arange(2 * beat, 20 * beat) % beat) / beat
     assert abs(steps.mean() - 1.0) < 0.01  # on average the dance keeps its own tempo
     on_beat = steps[(phase < 0.05) | (phase > 0.95)].mean()
@@ -76,7 +76,7 @@ def test_the_shipped_dancer_lands_on_the_beat_with_groove():
     from livedance.motion.kinematic import beat_align, motion_beats
 
     rt = FactRuntime(default_model_path())
-    seed = load_seed()[-rt.config.motion_frames:]
+    seed = load_seed()[-rt.config.motion_frames :]
     bpm = 124.0
     audio, beats = DemoTrack("house", seed=1050, bpm=bpm).render(16)
     b = beats[beats < 15] * 60

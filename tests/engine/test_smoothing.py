@@ -33,9 +33,11 @@ def test_one_euro_removes_jitter_from_a_real_take_and_keeps_the_motion(cmu_bvh_f
     quats = matrix_to_quaternion(m.rotations)
     sm = PoseSmoother(60.0, min_cutoff=3.0, beta=2.0)
     out = np.array([sm(t, q)[0] for t, q in zip(trans, quats, strict=True)])
+
     # Jitter: frame-to-frame acceleration, which the noise dominates.
     def acc(x):
         return float(np.linalg.norm(np.diff(x, 2, axis=0), axis=1).mean())
+
     assert acc(out) < 0.25 * acc(trans)
     # The motion itself stays: within a few cm of the clean path.
     assert float(np.median(np.linalg.norm(out - m.trans, axis=1))) < 0.03
@@ -55,8 +57,13 @@ def test_engine_smooths_every_output_and_reports_the_lag(tiny_model):
 
     runs = {}
     for on in (False, True):
-        eng = Engine(DemoSource("house", seed=2, realtime=False, seconds=3),
-                     FactRuntime(tiny_model), load_seed(), [], stride=4)
+        eng = Engine(
+            DemoSource("house", seed=2, realtime=False, seconds=3),
+            FactRuntime(tiny_model),
+            load_seed(),
+            [],
+            stride=4,
+        )
         eng.controls.smoothing = on
         eng.controls.smoothing_min_cutoff = 2.0
         poses = []
@@ -64,9 +71,11 @@ def test_engine_smooths_every_output_and_reports_the_lag(tiny_model):
         eng.run_offline()
         runs[on] = poses
         assert eng.smoothing_lag_ms() == (1000 / (2 * math.pi * 2.0) if on else 0.0)
+
     def acc(poses):
         x = np.array([p.positions for p in poses])
         return float(np.abs(np.diff(x, 2, axis=0)).mean())
+
     assert acc(runs[True]) < acc(runs[False])
     p = runs[True][-1]  # positions are the forward kinematics of what is sent
     pos, _ = forward_kinematics(quaternion_to_matrix(p.quats)[None], p.trans[None])

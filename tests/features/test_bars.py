@@ -53,7 +53,7 @@ def test_beat_state_carries_bar_position_per_frame():
     hop = ex.hop
     downbeats = 0
     for i in range(len(audio) // hop):
-        ex.process(audio[i * hop:(i + 1) * hop])
+        ex.process(audio[i * hop : (i + 1) * hop])
         st = ex.beat
         assert 0 <= st.beat_in_bar <= st.bar_beats
         if st.downbeat:

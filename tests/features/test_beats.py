@@ -23,8 +23,10 @@ def test_swung_house_no_offbeat_lock_where_plain_aubio_locks():
     assert f_aubio < 0.5  # the failure the tracker exists to fix (off-beat lock)
 
 
-@pytest.mark.parametrize("genre,seed", [("boom_bap", 32), ("breakbeat", 33), ("funk", 34),
-                                        ("live_drums", 35), ("techno", 36)])
+@pytest.mark.parametrize(
+    "genre,seed",
+    [("boom_bap", 32), ("breakbeat", 33), ("funk", 34), ("live_drums", 35), ("techno", 36)],
+)
 def test_genres_tracked_at_the_right_tempo(genre, seed):
     tr = DemoTrack(genre, seed=seed)
     audio, ref = tr.render(40)
@@ -40,7 +42,8 @@ def test_dance_range_folds_slow_music_into_range():
     assert track_audio(audio, tempo_min=70, tempo_max=180).tempo_bpm == pytest.approx(86, rel=0.03)
     # A range that excludes 86 BPM reports double time, the dancer's next best choice.
     assert track_audio(audio, tempo_min=100, tempo_max=200).tempo_bpm == pytest.approx(
-        172, rel=0.03)
+        172, rel=0.03
+    )
 
 
 def test_grid_holds_through_a_breakdown():
@@ -70,7 +73,7 @@ def test_state_phase_confidence_and_next_beat_prediction():
     hop = ex.hop
     predictions = []
     for i in range(len(audio) // hop):
-        ex.process(audio[i * hop:(i + 1) * hop])
+        ex.process(audio[i * hop : (i + 1) * hop])
         st = ex.beat
         assert 0.0 <= st.phase < 1.0 and 0.0 <= st.confidence <= 1.0
         if i > 8 * 60 and i % 7 == 0:

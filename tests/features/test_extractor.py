@@ -30,8 +30,9 @@ def clip(tmp_path_factory):
 def run(audio, ex=None):
     ex = ex or FeatureExtractor(SR)
     hop = ex.hop
-    return np.array([ex.process(audio[i:i + hop]).copy()
-                     for i in range(0, len(audio) - hop + 1, hop)])
+    return np.array(
+        [ex.process(audio[i : i + hop]).copy() for i in range(0, len(audio) - hop + 1, hop)]
+    )
 
 
 def test_streaming_equals_offline_on_a_file(clip):

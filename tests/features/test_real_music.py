@@ -18,8 +18,10 @@ def test_lets_go_fishin_holds_one_metrical_level(shared_data):
     rep = track_file(shared_data / "music" / REAL_SONGS["lets_go_fishin"])
     ref = np.loadtxt(REFS / "lets_go_fishin.beats.txt")
     beats = np.array(rep.beats)
-    assert mir_eval.beat.f_measure(mir_eval.beat.trim_beats(ref),
-                                   mir_eval.beat.trim_beats(beats)) >= 0.85
+    assert (
+        mir_eval.beat.f_measure(mir_eval.beat.trim_beats(ref), mir_eval.beat.trim_beats(beats))
+        >= 0.85
+    )
     song = 60.0 / np.median(np.diff(ref))
     # One level after the first 10 s (the last bars slow down: ref 78-87 BPM there).
     tempi = window_tempi(beats, 10.0, 120.0)

@@ -17,17 +17,25 @@ RNG = np.random.default_rng(0)
 
 
 def random_norm(cfg):
-    return {"motion_mean": RNG.normal(size=cfg.motion_dim).astype(np.float32),
-            "motion_std": RNG.uniform(0.5, 2, cfg.motion_dim).astype(np.float32),
-            "audio_mean": RNG.normal(size=cfg.audio_dim).astype(np.float32),
-            "audio_std": RNG.uniform(0.5, 2, cfg.audio_dim).astype(np.float32)}
+    return {
+        "motion_mean": RNG.normal(size=cfg.motion_dim).astype(np.float32),
+        "motion_std": RNG.uniform(0.5, 2, cfg.motion_dim).astype(np.float32),
+        "audio_mean": RNG.normal(size=cfg.audio_dim).astype(np.float32),
+        "audio_std": RNG.uniform(0.5, 2, cfg.audio_dim).astype(np.float32),
+    }
 
 
 def test_presets_and_paper_size():
     assert {"paper", "live", "tiny"} <= set(preset_names())
     paper = load_model_config("paper")
-    assert (paper.hidden, paper.heads, paper.audio_layers, paper.motion_layers,
-            paper.cross_layers, paper.ff) == (800, 10, 2, 2, 12, 3072)
+    assert (
+        paper.hidden,
+        paper.heads,
+        paper.audio_layers,
+        paper.motion_layers,
+        paper.cross_layers,
+        paper.ff,
+    ) == (800, 10, 2, 2, 12, 3072)
     assert paper.attention_scale == "hidden" and paper.alignment == "paper"
     live = load_model_config("live")
     assert live.alignment == "causal"
@@ -103,16 +111,21 @@ def test_onnxruntime_equals_torch_fp32_and_int8_tolerance(exported):
 
 def test_runtime_needs_no_torch_and_reads_metadata(exported):
     _, _, (fp32, _) = exported
-    code = ("import sys, numpy as np\n"
-            "from livedance.model.runtime import FactRuntime\n"
-            f"rt = FactRuntime({str(fp32)!r})\n"
-            "c = rt.config\n"
-            "y = rt.predict(np.zeros((c.motion_frames, 219), np.float32),"
-            " np.zeros((c.audio_frames, 35), np.float32))\n"
-            "import json; print(json.dumps({'torch': 'torch' in sys.modules, 'shape': y.shape,"
-            " 'alignment': c.alignment, 'fps': c.fps}))\n")
-    out = json.loads(subprocess.run([sys.executable, "-c", code], capture_output=True,
-                                    text=True, check=True).stdout)
+    code = (
+        "import sys, numpy as np\n"
+        "from livedance.model.runtime import FactRuntime\n"
+        f"rt = FactRuntime({str(fp32)!r})\n"
+        "c = rt.config\n"
+        "y = rt.predict(np.zeros((c.motion_frames, 219), np.float32),"
+        " np.zeros((c.audio_frames, 35), np.float32))\n"
+        "import json; print(json.dumps({'torch': 'torch' in sys.modules, 'shape': y.shape,"
+        " 'alignment': c.alignment, 'fps': c.fps}))\n"
+    )
+    out = json.loads(
+        subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, check=True
+        ).stdout
+    )
     assert out == {"torch": False, "shape": [20, 219], "alignment": "causal", "fps": 60}
 
 
@@ -136,8 +149,7 @@ def test_runtime_errors(exported, tmp_path):
 def test_provider_auto_takes_a_gpu_where_there_is_one_else_the_cpu_and_says_so(exported):
     from livedance.model.runtime import choose_provider
 
-    assert choose_provider("auto", ["CUDAExecutionProvider", "CPUExecutionProvider"])[0] \
-        == "cuda"
+    assert choose_provider("auto", ["CUDAExecutionProvider", "CPUExecutionProvider"])[0] == "cuda"
     name, note = choose_provider("auto", ["CPUExecutionProvider"])
     assert name == "cpu" and "no GPU execution provider" in note
     assert choose_provider("cpu", ["CUDAExecutionProvider"]) == ("cpu", None)

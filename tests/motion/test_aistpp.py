@@ -30,7 +30,8 @@ def test_load_divides_translation_by_scaling(tmp_path):
     assert len(m) == 30 and m.fps == 60.0
     assert np.allclose(m.trans, data["smpl_trans"] / 93.5)
     assert np.allclose(m.poses, data["smpl_poses"], atol=1e-9) or np.allclose(
-        SmplMotion.from_axis_angle(m.poses, m.trans).rotations, m.rotations)
+        SmplMotion.from_axis_angle(m.poses, m.trans).rotations, m.rotations
+    )
 
 
 def test_save_then_load_round_trip(tmp_path):
@@ -44,15 +45,18 @@ def test_save_then_load_round_trip(tmp_path):
     assert np.allclose(back.rotations, m.rotations) and np.allclose(back.trans, m.trans)
 
 
-@pytest.mark.parametrize("case,match", [
-    ("truncated", "not a readable"),
-    ("not_dict", "expected a dict"),
-    ("missing", "missing key"),
-    ("shape", r"smpl_poses has shape \(30, 69\)"),
-    ("nan", "NaN/inf"),
-    ("scaling", "smpl_scaling"),
-    ("trans_len", "smpl_trans has shape"),
-])
+@pytest.mark.parametrize(
+    "case,match",
+    [
+        ("truncated", "not a readable"),
+        ("not_dict", "expected a dict"),
+        ("missing", "missing key"),
+        ("shape", r"smpl_poses has shape \(30, 69\)"),
+        ("nan", "NaN/inf"),
+        ("scaling", "smpl_scaling"),
+        ("trans_len", "smpl_trans has shape"),
+    ],
+)
 def test_bad_files_name_file_and_problem(tmp_path, case, match):
     f = tmp_path / f"{case}.pkl"
     if case == "truncated":

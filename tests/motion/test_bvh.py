@@ -96,19 +96,24 @@ def test_reader_channel_order_and_positions(tmp_path):
     assert np.allclose(pos[1, 0], [1, 2, 3])
 
 
-@pytest.mark.parametrize("mutate,match", [
-    (lambda s: s[: s.index("MOTION")], "no MOTION"),
-    (lambda s: s.replace("Frames: 2", "Frames: 3"), "declares 3 frames"),
-    (lambda s: s.replace("1 2 3 0 0 0 0 0 0", "1 2 3 0 0 0 0 0"), "frame 1 has 8 values"),
-    (lambda s: s.replace("1 2 3 0", "1 nan 3 0"), "NaN/inf"),
-    (lambda s: s.replace("1 2 3 0", "1 x 3 0"), "not numbers"),
-    (lambda s: s.replace("OFFSET 0 -10 0", "OFFSET 0 ten 0", 1), "line 8: OFFSET"),
-    (lambda s: s.replace("CHANNELS 3", "CHANNELS 4"), "line 9: CHANNELS says 4"),
-    (lambda s: s.replace("Xrotation Yrotation\n\t\tEnd", "Xrotation Wrotation\n\t\tEnd"),
-     "unknown channel"),
-    (lambda s: "garbage\n" + s, "not a BVH"),
-    (lambda s: s.replace("\t}\n}\nMOTION", "\t}\nMOTION"), "unclosed"),
-])
+@pytest.mark.parametrize(
+    "mutate,match",
+    [
+        (lambda s: s[: s.index("MOTION")], "no MOTION"),
+        (lambda s: s.replace("Frames: 2", "Frames: 3"), "declares 3 frames"),
+        (lambda s: s.replace("1 2 3 0 0 0 0 0 0", "1 2 3 0 0 0 0 0"), "frame 1 has 8 values"),
+        (lambda s: s.replace("1 2 3 0", "1 nan 3 0"), "NaN/inf"),
+        (lambda s: s.replace("1 2 3 0", "1 x 3 0"), "not numbers"),
+        (lambda s: s.replace("OFFSET 0 -10 0", "OFFSET 0 ten 0", 1), "line 8: OFFSET"),
+        (lambda s: s.replace("CHANNELS 3", "CHANNELS 4"), "line 9: CHANNELS says 4"),
+        (
+            lambda s: s.replace("Xrotation Yrotation\n\t\tEnd", "Xrotation Wrotation\n\t\tEnd"),
+            "unknown channel",
+        ),
+        (lambda s: "garbage\n" + s, "not a BVH"),
+        (lambda s: s.replace("\t}\n}\nMOTION", "\t}\nMOTION"), "unclosed"),
+    ],
+)
 def test_bad_bvh_is_a_clear_error(tmp_path, mutate, match):
     f = tmp_path / "bad.bvh"
     f.write_text(mutate(GOOD))

@@ -9,8 +9,9 @@ RNG = np.random.default_rng(5)
 
 
 def test_npz_keys_and_round_trip(tmp_path):
-    m = SmplMotion.from_axis_angle(RNG.normal(scale=0.3, size=(20, 72)),
-                                   RNG.normal(size=(20, 3)), fps=30.0)
+    m = SmplMotion.from_axis_angle(
+        RNG.normal(scale=0.3, size=(20, 72)), RNG.normal(size=(20, 3)), fps=30.0
+    )
     save_npz(m, tmp_path / "m.npz")
     with np.load(tmp_path / "m.npz") as d:
         assert set(d.files) == {"smpl_poses", "smpl_trans", "joints", "fps"}
@@ -33,7 +34,11 @@ def test_npz_errors(tmp_path):
     np.savez(tmp_path / "inf.npz", smpl_poses=np.full((2, 72), np.inf), smpl_trans=np.zeros((2, 3)))
     with pytest.raises(InputError, match="NaN/inf"):
         load_npz(tmp_path / "inf.npz")
-    np.savez(tmp_path / "fps.npz", smpl_poses=np.zeros((2, 72)), smpl_trans=np.zeros((2, 3)),
-             fps=np.float32(0))
+    np.savez(
+        tmp_path / "fps.npz",
+        smpl_poses=np.zeros((2, 72)),
+        smpl_trans=np.zeros((2, 3)),
+        fps=np.float32(0),
+    )
     with pytest.raises(InputError, match="fps"):
         load_npz(tmp_path / "fps.npz")

@@ -52,7 +52,8 @@ def test_retargeted_end_effectors_follow_source(cmu_bvh_files, k):
         ref = ref - np.sum(ref * line, -1, keepdims=True) * line
         bend = bend - np.sum(bend * line, -1, keepdims=True) * line
         cos = np.sum(ref * bend, -1) / (
-            np.linalg.norm(ref, axis=-1) * np.linalg.norm(bend, axis=-1) + 1e-9)
+            np.linalg.norm(ref, axis=-1) * np.linalg.norm(bend, axis=-1) + 1e-9
+        )
         bent = np.linalg.norm(bend, axis=-1) > 0.02
         assert np.mean(cos[bent] > 0.9) > 0.95
 
@@ -64,7 +65,8 @@ def test_retarget_bone_directions_of_torso_follow_source(cmu_bvh_files):
     d_ours = j[:, 12] - j[:, 0]
     d_src = src[:, 12] - src[:, 0]
     cos = np.sum(d_ours * d_src, -1) / (
-        np.linalg.norm(d_ours, axis=-1) * np.linalg.norm(d_src, axis=-1))
+        np.linalg.norm(d_ours, axis=-1) * np.linalg.norm(d_src, axis=-1)
+    )
     assert np.median(cos) > 0.95
 
 
@@ -86,8 +88,9 @@ def test_unknown_joint_in_map_is_a_clear_error(cmu_bvh_files, tmp_path):
     del partial["left_elbow"]  # a limb joint cannot be inferred
     with pytest.raises(InputError, match="no source joint for left_elbow"):
         retarget_bvh(bvh, partial)
-    (tmp_path / "map.toml").write_text("[joints]\n" + "\n".join(
-        f'{k} = "{v}"' for k, v in CMU_MAP.items()))
+    (tmp_path / "map.toml").write_text(
+        "[joints]\n" + "\n".join(f'{k} = "{v}"' for k, v in CMU_MAP.items())
+    )
     assert load_joint_map(tmp_path / "map.toml") == CMU_MAP
     (tmp_path / "bad.toml").write_text("[joints\n")
     with pytest.raises(InputError, match="bad.toml"):
@@ -96,9 +99,11 @@ def test_unknown_joint_in_map_is_a_clear_error(cmu_bvh_files, tmp_path):
 
 def test_unmapped_skeleton_asks_for_a_map(tmp_path):
     f = tmp_path / "odd.bvh"
-    f.write_text("HIERARCHY\nROOT Body\n{\n\tOFFSET 0 0 0\n\tCHANNELS 3 Xposition Yposition "
-                 "Zposition\n\tEnd Site\n\t{\n\t\tOFFSET 0 1 0\n\t}\n}\nMOTION\nFrames: 1\n"
-                 "Frame Time: 0.1\n0 0 0\n")
+    f.write_text(
+        "HIERARCHY\nROOT Body\n{\n\tOFFSET 0 0 0\n\tCHANNELS 3 Xposition Yposition "
+        "Zposition\n\tEnd Site\n\t{\n\t\tOFFSET 0 1 0\n\t}\n}\nMOTION\nFrames: 1\n"
+        "Frame Time: 0.1\n0 0 0\n"
+    )
     with pytest.raises(InputError, match="--map"):
         retarget_bvh(read_bvh(f))
 
@@ -115,11 +120,19 @@ def test_partial_map_infers_joints_that_follow_their_parents(cmu_bvh_files):
     from livedance.motion.skeleton import SMPL_PARENTS
 
     bvh = read_bvh(cmu_bvh_files[3])
-    partial = {k: v for k, v in CMU_MAP.items()
-               if k not in ("spine2", "left_foot", "right_foot", "left_hand", "right_hand",
-                            "head")}
-    assert inferred_joints(partial) == ["spine2", "left_foot", "right_foot", "head",
-                                        "left_hand", "right_hand"]
+    partial = {
+        k: v
+        for k, v in CMU_MAP.items()
+        if k not in ("spine2", "left_foot", "right_foot", "left_hand", "right_hand", "head")
+    }
+    assert inferred_joints(partial) == [
+        "spine2",
+        "left_foot",
+        "right_foot",
+        "head",
+        "left_hand",
+        "right_hand",
+    ]
     full = retarget_bvh(bvh, CMU_MAP, fps=bvh.fps)
     part = retarget_bvh(bvh, partial, fps=bvh.fps)
     eye = np.eye(3)
@@ -146,8 +159,13 @@ def test_salsa_daz_skeleton_converts_with_the_builtin_map(shared_data):
     f = shared_data / "motion" / "cmu_salsa" / "60_01.bvh"
     bvh = read_bvh(f)
     assert detect_map(bvh.skeleton) is DAZ_MAP
-    assert set(inferred_joints(DAZ_MAP)) == {"spine2", "left_foot", "right_foot",
-                                             "left_hand", "right_hand"}
+    assert set(inferred_joints(DAZ_MAP)) == {
+        "spine2",
+        "left_foot",
+        "right_foot",
+        "left_hand",
+        "right_hand",
+    }
     motion = retarget_bvh(bvh, fps=60.0)
     j = motion.joints()
     assert np.isfinite(j).all() and abs(motion.duration - bvh.num_frames / bvh.fps) < 0.05

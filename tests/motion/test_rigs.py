@@ -59,7 +59,14 @@ def test_rig_skeleton_keeps_smpl_rest_and_refuses_unknown_rigs():
 
 
 def test_a_rig_needs_a_bvh_output(clip_npz, tmp_path):
-    proc = run("export-motion", clip_npz[0], "--out", tmp_path / "x.csv", "--skeleton",
-               "mixamo", check=False)
+    proc = run(
+        "export-motion",
+        clip_npz[0],
+        "--out",
+        tmp_path / "x.csv",
+        "--skeleton",
+        "mixamo",
+        check=False,
+    )
     assert proc.returncode != 0 and "only BVH" in proc.stderr
     assert not (tmp_path / "x.csv").exists()

@@ -51,8 +51,9 @@ def test_6d_round_trip_and_gram_schmidt():
     assert np.allclose(np.linalg.det(noisy), 1.0)
 
 
-@pytest.mark.parametrize("order", ["XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX",
-                                   "xyz", "xzy", "yxz", "yzx", "zxy", "zyx"])
+@pytest.mark.parametrize(
+    "order", ["XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX", "xyz", "xzy", "yxz", "yzx", "zxy", "zyx"]
+)
 def test_euler_all_tait_bryan_orders_match_scipy(order):
     ang = r.matrix_to_euler(MATS, order)
     assert np.allclose(r.euler_to_matrix(ang, order), MATS, atol=1e-10)
@@ -105,8 +106,9 @@ def test_slerp_matches_scipy_and_endpoints():
 
 def test_quaternion_multiply_composes_like_matrices():
     qa, qb = r.matrix_to_quaternion(MATS[:10]), r.matrix_to_quaternion(MATS[10:20])
-    assert np.allclose(r.quaternion_to_matrix(r.quaternion_multiply(qa, qb)),
-                       MATS[:10] @ MATS[10:20], atol=1e-12)
+    assert np.allclose(
+        r.quaternion_to_matrix(r.quaternion_multiply(qa, qb)), MATS[:10] @ MATS[10:20], atol=1e-12
+    )
 
 
 def test_rotation_between_including_opposite():
@@ -114,8 +116,11 @@ def test_rotation_between_including_opposite():
     b = RNG.normal(size=(100, 3))
     rot = r.rotation_between(a, b)
     out = (rot @ a[..., None])[..., 0]
-    assert np.allclose(out / np.linalg.norm(out, axis=1, keepdims=True),
-                       b / np.linalg.norm(b, axis=1, keepdims=True), atol=1e-10)
+    assert np.allclose(
+        out / np.linalg.norm(out, axis=1, keepdims=True),
+        b / np.linalg.norm(b, axis=1, keepdims=True),
+        atol=1e-10,
+    )
     flip = r.rotation_between(np.array([0.0, 1, 0]), np.array([0.0, -1, 0]))
     assert np.allclose(flip @ [0, 1, 0], [0, -1, 0], atol=1e-12)
     assert np.allclose(r.rotation_between(np.array([1.0, 0, 0]), np.array([2.0, 0, 0])), np.eye(3))

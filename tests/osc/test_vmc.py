@@ -13,14 +13,35 @@ from livedance.motion.rotations import axis_angle_to_matrix, matrix_to_quaternio
 from livedance.motion.skeleton import SMPL_JOINT_NAMES
 from livedance.osc.encode import MAX_DATAGRAM, VMC_BONES, PoseEncoder
 
-UNITY_BONES = {"Hips", "Spine", "Chest", "UpperChest", "Neck", "Head", "LeftUpperLeg",
-               "LeftLowerLeg", "LeftFoot", "LeftToes", "RightUpperLeg", "RightLowerLeg",
-               "RightFoot", "RightToes", "LeftShoulder", "LeftUpperArm", "LeftLowerArm",
-               "LeftHand", "RightShoulder", "RightUpperArm", "RightLowerArm", "RightHand"}
+UNITY_BONES = {
+    "Hips",
+    "Spine",
+    "Chest",
+    "UpperChest",
+    "Neck",
+    "Head",
+    "LeftUpperLeg",
+    "LeftLowerLeg",
+    "LeftFoot",
+    "LeftToes",
+    "RightUpperLeg",
+    "RightLowerLeg",
+    "RightFoot",
+    "RightToes",
+    "LeftShoulder",
+    "LeftUpperArm",
+    "LeftLowerArm",
+    "LeftHand",
+    "RightShoulder",
+    "RightUpperArm",
+    "RightLowerArm",
+    "RightHand",
+}
 
 
 def read_vmc(datagrams):
     """A minimal VMC Performer reader (spec: OSC bundles of /VMC/Ext/... messages)."""
+
     def string(d, i):
         j = d.index(b"\0", i)
         return d[i:j].decode(), (j + 4) & ~3
@@ -31,7 +52,7 @@ def read_vmc(datagrams):
         i = 16
         while i < len(d):
             (n,) = struct.unpack_from(">i", d, i)
-            m = d[i + 4:i + 4 + n]
+            m = d[i + 4 : i + 4 + n]
             i += 4 + n
             addr, k = string(m, 0)
             tags, k = string(m, k)
@@ -56,7 +77,8 @@ def pose_with_left_arm_raised():
     rots = np.tile(np.eye(3), (24, 1, 1))
     # SMPL's left shoulder: rest arm along +x; turning about +z by 90 degrees raises it.
     rots[SMPL_JOINT_NAMES.index("left_shoulder")] = axis_angle_to_matrix(
-        np.array([0.0, 0.0, np.pi / 2]))
+        np.array([0.0, 0.0, np.pi / 2])
+    )
     trans = np.array([0.3, 0.92, -0.5])
     pos, _ = forward_kinematics(rots[None], trans[None])
     return pos[0].astype(np.float32), matrix_to_quaternion(rots).astype(np.float32), trans
@@ -66,10 +88,18 @@ def unity_world(bones, root):
     """Forward kinematics in Unity's frame from the VMC message's local poses."""
     from scipy.spatial.transform import Rotation
 
-    parents = {"Hips": None, "Spine": "Hips", "Chest": "Spine", "UpperChest": "Chest",
-               "Neck": "UpperChest", "Head": "Neck", "LeftShoulder": "UpperChest",
-               "LeftUpperArm": "LeftShoulder", "LeftLowerArm": "LeftUpperArm",
-               "LeftHand": "LeftLowerArm"}
+    parents = {
+        "Hips": None,
+        "Spine": "Hips",
+        "Chest": "Spine",
+        "UpperChest": "Chest",
+        "Neck": "UpperChest",
+        "Head": "Neck",
+        "LeftShoulder": "UpperChest",
+        "LeftUpperArm": "LeftShoulder",
+        "LeftLowerArm": "LeftUpperArm",
+        "LeftHand": "LeftLowerArm",
+    }
     world = {}
     for name in parents:
         p, q = bones[name][:3], Rotation.from_quat(bones[name][3:])
@@ -102,8 +132,7 @@ def test_vmc_frames_carry_every_bone_in_unity_frame_and_fit_a_datagram():
     assert shoulder[0] < w["Hips"][0][0]  # the avatar's left side is -x in Unity
     assert abs(hand[0] - shoulder[0]) < 0.05  # straight up, not out to the side
     # Held or frozen: tracking 0.
-    v = read_vmc([bytes(d) for d in enc.encode(6, 1.3, 0.0, pos, quats, trans,
-                                               tracking=False)])
+    v = read_vmc([bytes(d) for d in enc.encode(6, 1.3, 0.0, pos, quats, trans, tracking=False)])
     assert v["/VMC/Ext/OK"][3] == 0
 
 
@@ -118,11 +147,29 @@ def test_vmc_stream_from_a_show_is_read_by_oscdump(tiny_model, tmp_path):
     dump = subprocess.Popen(["oscdump", "-L", str(port)], stdout=log, stderr=subprocess.DEVNULL)
     try:
         time.sleep(0.3)
-        proc = subprocess.run([sys.executable, "-m", "livedance", "run", "--input", "demo",
-                               "--model", str(tiny_model), "--no-window", "-q", "--duration",
-                               "3", "--osc", f"127.0.0.1:{port}/vmc", "--set",
-                               "osc.control_port=0"], capture_output=True, text=True,
-                              timeout=120)
+        proc = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "livedance",
+                "run",
+                "--input",
+                "demo",
+                "--model",
+                str(tiny_model),
+                "--no-window",
+                "-q",
+                "--duration",
+                "3",
+                "--osc",
+                f"127.0.0.1:{port}/vmc",
+                "--set",
+                "osc.control_port=0",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         assert proc.returncode == 0, proc.stderr
         ticks = int(proc.stdout.split("stopped after ")[1].split()[0])
         time.sleep(0.3)
@@ -135,5 +182,6 @@ def test_vmc_stream_from_a_show_is_read_by_oscdump(tiny_model, tmp_path):
     assert len(oks) >= 0.98 * ticks  # one frame per tick: 60 a second
     bones = [ln for ln in lines if " /VMC/Ext/Bone/Pos sfffffff " in ln]
     assert len(bones) >= 0.98 * ticks * 22
-    assert any(" /VMC/Ext/Bone/Pos sfffffff \"LeftUpperArm\"" in ln or
-               " LeftUpperArm " in ln for ln in bones)
+    assert any(
+        ' /VMC/Ext/Bone/Pos sfffffff "LeftUpperArm"' in ln or " LeftUpperArm " in ln for ln in bones
+    )

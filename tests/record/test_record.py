@@ -30,7 +30,7 @@ def frame_seconds(datagrams: list[bytes]) -> list[float]:
     for d in datagrams:
         k = d.find(tag)
         if k >= 0:
-            out.append(struct.unpack(">f", d[k + len(tag) + 4:k + len(tag) + 8])[0])
+            out.append(struct.unpack(">f", d[k + len(tag) + 4 : k + len(tag) + 8])[0])
     return out
 
 
@@ -46,13 +46,28 @@ def core_messages(datagrams: list[bytes]) -> list[tuple[str, list]]:
 
 
 def livedance(*args, **kw):
-    return subprocess.Popen([sys.executable, "-m", "livedance", *map(str, args)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+    return subprocess.Popen(
+        [sys.executable, "-m", "livedance", *map(str, args)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kw,
+    )
 
 
 def show_args(model, *extra):
-    return ["run", "--input", "demo:house", "--model", model, "--no-window", "-q",
-            "--set", "osc.control_port=0", *extra]
+    return [
+        "run",
+        "--input",
+        "demo:house",
+        "--model",
+        model,
+        "--no-window",
+        "-q",
+        "--set",
+        "osc.control_port=0",
+        *extra,
+    ]
 
 
 def replay_to(take, *targets_profiles):
@@ -68,10 +83,21 @@ def replay_to(take, *targets_profiles):
 
 def test_replay_is_byte_for_byte_the_live_osc(tiny_model, tmp_path):
     core, td, vmc = UdpPeer(), UdpPeer(), UdpPeer()
-    proc = livedance(*show_args(tiny_model, "--duration", "3", "--record", tmp_path / "rec",
-                                "--osc", f"127.0.0.1:{core.port}/core",
-                                "--osc", f"127.0.0.1:{td.port}/td",
-                                "--osc", f"127.0.0.1:{vmc.port}/vmc"))
+    proc = livedance(
+        *show_args(
+            tiny_model,
+            "--duration",
+            "3",
+            "--record",
+            tmp_path / "rec",
+            "--osc",
+            f"127.0.0.1:{core.port}/core",
+            "--osc",
+            f"127.0.0.1:{td.port}/td",
+            "--osc",
+            f"127.0.0.1:{vmc.port}/vmc",
+        )
+    )
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err
     live_core, live_td, live_vmc = core.close(0.6), td.close(0.6), vmc.close(0.6)
@@ -97,8 +123,17 @@ def test_replay_is_byte_for_byte_the_live_osc(tiny_model, tmp_path):
 
 def test_sigkill_loses_under_a_second_and_the_take_still_replays(tiny_model, tmp_path):
     core = UdpPeer()
-    proc = livedance(*show_args(tiny_model, "--duration", "60", "--record", tmp_path / "r",
-                                "--osc", f"127.0.0.1:{core.port}"))
+    proc = livedance(
+        *show_args(
+            tiny_model,
+            "--duration",
+            "60",
+            "--record",
+            tmp_path / "r",
+            "--osc",
+            f"127.0.0.1:{core.port}",
+        )
+    )
     try:
         deadline = time.monotonic() + 60
         while len(frame_seconds(core.data)) < 60 * 4 and time.monotonic() < deadline:
@@ -117,12 +152,15 @@ def test_sigkill_loses_under_a_second_and_the_take_still_replays(tiny_model, tmp
     assert live_last - s.poses[-1].seconds < 1.0, (live_last, s.poses[-1].seconds)
     (rep,), _, err = replay_to(take, "core")
     # The replay is the live stream up to where the take ends.
-    assert len(rep) > 0 and rep == live[:len(rep)]
+    assert len(rep) > 0 and rep == live[: len(rep)]
     assert len(live) - len(rep) < 60 * 6  # < 1 s of datagrams (3 bundles + events/frame)
     audio, sr = sf.read(take / "audio.wav", dtype="float32")
     assert abs(len(audio) / sr - s.poses[-1].seconds) < 1.0
-    out = subprocess.run([sys.executable, "-m", "livedance", "export-motion", take, "--out",
-                          tmp_path / "k.bvh"], capture_output=True, text=True)
+    out = subprocess.run(
+        [sys.executable, "-m", "livedance", "export-motion", take, "--out", tmp_path / "k.bvh"],
+        capture_output=True,
+        text=True,
+    )
     assert out.returncode == 0, out.stderr
 
 
@@ -141,7 +179,7 @@ def test_damaged_take_replays_up_to_the_damage_and_says_where(tiny_model, tmp_pa
     (rep,), out, err = replay_to(take, "core")
     assert "checksum mismatch at byte" in err and f"{len(s.poses)} of {len(s.poses)}" in out
     # Cut short inside a record: the same, "cut short".
-    (take / "stream.ldr").write_bytes(bytes(data[:cut - 7]))
+    (take / "stream.ldr").write_bytes(bytes(data[: cut - 7]))
     (_,), out, err = replay_to(take, "core")
     assert "cut short" in err or "checksum" in err
 
@@ -150,13 +188,19 @@ def _small_disk(path):
     """A real filesystem that fills up: a 1 MiB tmpfs (root), else a 1 MiB file-size limit
     (RLIMIT_FSIZE; writes then fail with EFBIG, the same error path)."""
     path.mkdir()
-    if os.geteuid() == 0 and subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs",
-                                             str(path)], capture_output=True).returncode == 0:
+    if (
+        os.geteuid() == 0
+        and subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(path)], capture_output=True
+        ).returncode
+        == 0
+    ):
         return None, lambda: subprocess.run(["umount", "-l", str(path)], check=False)
 
     def limit():
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, (1 << 20, 1 << 20))
+
     return limit, lambda: None
 
 
@@ -164,8 +208,9 @@ def test_disk_full_stops_the_recording_not_the_show(tiny_model, tmp_path):
     disk = tmp_path / "disk"
     preexec, cleanup = _small_disk(disk)
     try:
-        proc = livedance(*show_args(tiny_model, "--duration", "8", "--record", disk / "rec"),
-                         preexec_fn=preexec)
+        proc = livedance(
+            *show_args(tiny_model, "--duration", "8", "--record", disk / "rec"), preexec_fn=preexec
+        )
         out, err = proc.communicate(timeout=120)
         assert proc.returncode == 0, err
         assert "recording stopped" in err and ("No space left" in err or "too large" in err)
@@ -183,19 +228,36 @@ def test_recording_started_and_stopped_by_osc_actions(tiny_model, tmp_path):
     sock.bind(("127.0.0.1", 0))
     port = sock.getsockname()[1]
     sock.close()
-    proc = livedance("run", "--input", "demo", "--model", tiny_model, "--no-window", "-q",
-                     "--duration", "6", "--record", tmp_path / "a", "--set",
-                     "record.autostart=false", "--set", f"osc.control_port={port}")
+    proc = livedance(
+        "run",
+        "--input",
+        "demo",
+        "--model",
+        tiny_model,
+        "--no-window",
+        "-q",
+        "--duration",
+        "6",
+        "--record",
+        tmp_path / "a",
+        "--set",
+        "record.autostart=false",
+        "--set",
+        f"osc.control_port={port}",
+    )
     try:
         time.sleep(2.5)
-        subprocess.run(["oscsend", "localhost", str(port), "/livedance/ctl/record_start"],
-                       check=True)
+        subprocess.run(
+            ["oscsend", "localhost", str(port), "/livedance/ctl/record_start"], check=True
+        )
         time.sleep(1.5)
-        subprocess.run(["oscsend", "localhost", str(port), "/livedance/ctl/energy", "f",
-                        "1.5"], check=True)
+        subprocess.run(
+            ["oscsend", "localhost", str(port), "/livedance/ctl/energy", "f", "1.5"], check=True
+        )
         time.sleep(0.5)
-        subprocess.run(["oscsend", "localhost", str(port), "/livedance/ctl/record_stop"],
-                       check=True)
+        subprocess.run(
+            ["oscsend", "localhost", str(port), "/livedance/ctl/record_stop"], check=True
+        )
         out, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
@@ -203,8 +265,9 @@ def test_recording_started_and_stopped_by_osc_actions(tiny_model, tmp_path):
     assert proc.returncode == 0, err
     s = open_session(tmp_path / "a" / "take-001")
     assert s.meta["complete"] and 1.0 < s.duration < 3.5
-    assert {"kind": "param", "name": "energy", "value": 1.5}.items() <= \
-        next(c for c in s.controls if c["name"] == "energy").items()
+    assert {"kind": "param", "name": "energy", "value": 1.5}.items() <= next(
+        c for c in s.controls if c["name"] == "energy"
+    ).items()
 
 
 def names_order():
@@ -221,9 +284,19 @@ def test_export_motion_formats(tiny_model, tmp_path):
     s = open_session(tmp_path / "e")
     n = len(s.poses)
     for ext in ("bvh", "npz", "csv"):
-        r = subprocess.run([sys.executable, "-m", "livedance", "export-motion",
-                            tmp_path / "e", "--out", tmp_path / f"m.{ext}"],
-                           capture_output=True, text=True)
+        r = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "livedance",
+                "export-motion",
+                tmp_path / "e",
+                "--out",
+                tmp_path / f"m.{ext}",
+            ],
+            capture_output=True,
+            text=True,
+        )
         assert r.returncode == 0, r.stderr
     root = bvhio.readAsHierarchy(str(tmp_path / "m.bvh"))
     names = [j.Name for j, _, _ in root.layout()]
@@ -243,8 +316,19 @@ def test_export_motion_formats(tiny_model, tmp_path):
 
     back = load_motion(tmp_path / "m.bvh").joints()
     assert np.abs(back - s.positions()).max() < 1e-3
-    bad = subprocess.run([sys.executable, "-m", "livedance", "export-motion", tmp_path / "e",
-                          "--out", tmp_path / "m.fbx"], capture_output=True, text=True)
+    bad = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "livedance",
+            "export-motion",
+            tmp_path / "e",
+            "--out",
+            tmp_path / "m.fbx",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert bad.returncode == 3 and "expected one of .bvh, .npz, .csv" in bad.stderr
 
 
@@ -271,8 +355,17 @@ def test_replay_from_to_sends_that_stretch_at_its_timing(tiny_model, tmp_path):
     s = open_session(tmp_path / "ft")
     peer = UdpPeer()
     t0 = time.monotonic()
-    rep = livedance("replay", tmp_path / "ft", "--no-window", "--from", "1", "--to", "2",
-                    "--osc", f"127.0.0.1:{peer.port}")
+    rep = livedance(
+        "replay",
+        tmp_path / "ft",
+        "--no-window",
+        "--from",
+        "1",
+        "--to",
+        "2",
+        "--osc",
+        f"127.0.0.1:{peer.port}",
+    )
     out, err = rep.communicate(timeout=60)
     assert rep.returncode == 0, err
     peer.close(0.5)
@@ -297,7 +390,8 @@ def test_unwritable_record_folder_is_a_clear_error_before_the_show(tiny_model, t
 
 
 def test_a_flurry_of_record_toggles_makes_one_take_and_the_model_is_stored_once(
-        tiny_model, tmp_path):
+    tiny_model, tmp_path
+):
     from livedance.record.recorder import Recorder
 
     rec = Recorder(tmp_path / "rec", 48000, 60, model_path=tiny_model)
@@ -350,8 +444,7 @@ def test_a_take_with_nan_poses_and_malformed_events_replays_what_is_sound(tmp_pa
     time.sleep(1.0)
     rec.close()
     s = open_session(tmp_path / "rec" / "take-001")
-    assert len(s.poses) == 6 and s.skipped == {"non-finite poses": 2,
-                                                "malformed events": 16}
+    assert len(s.poses) == 6 and s.skipped == {"non-finite poses": 2, "malformed events": 16}
     assert all(np.isfinite(p.positions).all() for p in s.poses)
     out = tmp_path / "take.bvh"
     proc = livedance("export-motion", tmp_path / "rec" / "take-001", "--out", out)
@@ -387,8 +480,7 @@ def test_a_session_json_with_wrong_types_is_named_and_the_take_still_reads(tmp_p
     rec.start()
     quat = np.tile(np.array([0, 0, 0, 1], np.float32), (24, 1))
     for f in range(4):
-        rec.pose(f, f / 60, 0.0, np.zeros((24, 3), np.float32), quat,
-                 np.zeros(3, np.float32), None)
+        rec.pose(f, f / 60, 0.0, np.zeros((24, 3), np.float32), quat, np.zeros(3, np.float32), None)
         rec.control("osc", "energy", 1.5)
         rec.control("osc", 7, 1.5)  # a name that is not a string
         time.sleep(0.05)
@@ -399,9 +491,11 @@ def test_a_session_json_with_wrong_types_is_named_and_the_take_still_reads(tmp_p
     meta = json.loads(meta_path.read_text())
     s = open_session(take)
     assert len(s.controls) == 4 and s.skipped == {"malformed control records": 4}
-    for bad, check in (({"fps": "sixty"}, lambda s: s.fps == 60.0),
-                       ({"fps": -5}, lambda s: s.fps == 60.0),
-                       ({"complete": "yes"}, lambda s: s.meta["complete"] is False)):
+    for bad, check in (
+        ({"fps": "sixty"}, lambda s: s.fps == 60.0),
+        ({"fps": -5}, lambda s: s.fps == 60.0),
+        ({"complete": "yes"}, lambda s: s.meta["complete"] is False),
+    ):
         meta_path.write_text(json.dumps(dict(meta, **bad)))
         s = open_session(take)
         assert check(s) and len(s.poses) == 4

@@ -7,7 +7,7 @@ from livedance.render.budget import FrameBudget
 def _frames(b: FrameBudget, ms_at_full: float, n: int) -> None:
     """n frames of a scene that costs `ms_at_full` at scale 1 (cost ~ pixel count)."""
     for _ in range(n):
-        b.frame_done(ms_at_full * b.scale ** 2)
+        b.frame_done(ms_at_full * b.scale**2)
 
 
 def test_a_slow_frame_lowers_the_scale_until_it_fits_and_one_slow_frame_does_not():
@@ -17,7 +17,7 @@ def test_a_slow_frame_lowers_the_scale_until_it_fits_and_one_slow_frame_does_not
     assert b.scale == 1.0
     _frames(b, 34.0, 400)  # llvmpipe at 1080p here: ~34 ms a frame
     assert b.scale < 1.0
-    assert 34.0 * b.scale ** 2 <= 0.6 * 1000 / 60 or b.scale == b.min_scale
+    assert 34.0 * b.scale**2 <= 0.6 * 1000 / 60 or b.scale == b.min_scale
     assert b.scale >= b.min_scale
 
 
@@ -31,7 +31,7 @@ def test_the_scale_comes_back_when_frames_get_cheap_without_flapping():
     final = b.scale
     _frames(b, 14.0, 2000)  # steady: it stays
     assert b.scale == final
-    assert 14.0 * b.scale ** 2 < 0.6 * 1000 / 60
+    assert 14.0 * b.scale**2 < 0.6 * 1000 / 60
     assert b.scale_changes - changes <= 4
 
 
@@ -74,7 +74,7 @@ def test_overrun_at_the_lowest_scale_lowers_the_cap_which_recovers_only_if_frame
     b = FrameBudget(max_fps=60, recover_s=1.0)
     # A fixed cost (the upscale pass): 12 ms whatever the scale, 20 ms at full size.
     for _ in range(600):
-        b.frame_done(max(12.0, 20.0 * b.scale ** 2))
+        b.frame_done(max(12.0, 20.0 * b.scale**2))
     assert b.scale == b.min_scale
     assert b.cap < 60.0  # 12 ms > 60 % of 16.7 ms: it draws less often
     cap = b.cap

@@ -30,33 +30,73 @@ def motion_npz(tmp_path_factory, cmu_bvh_files):
 def test_snapshot_writes_a_png_with_the_dancer(motion_npz, tmp_path):
     for cam in ("front", "top"):
         out = tmp_path / f"{cam}.png"
-        run("snapshot", motion_npz, "--frame", "120", "--out", out, "--camera", cam,
-            "--size", "320x180")
+        run(
+            "snapshot",
+            motion_npz,
+            "--frame",
+            "120",
+            "--out",
+            out,
+            "--camera",
+            cam,
+            "--size",
+            "320x180",
+        )
         img = np.asarray(Image.open(out).convert("RGB"))
         assert img.shape == (180, 320, 3)
         assert 0.002 < (img.max(axis=2) > 60).mean() < 0.25  # a figure on black
-    bad = run("snapshot", motion_npz, "--frame", "99999", "--out", tmp_path / "x.png",
-              check=False)
+    bad = run("snapshot", motion_npz, "--frame", "99999", "--out", tmp_path / "x.png", check=False)
     assert bad.returncode == 3 and "out of range" in bad.stderr
-    bad = run("snapshot", motion_npz, "--out", tmp_path / "x.png", "--size", "big",
-              check=False)
+    bad = run("snapshot", motion_npz, "--out", tmp_path / "x.png", "--size", "big", check=False)
     assert bad.returncode == 3 and "WIDTHxHEIGHT" in bad.stderr
 
 
 def test_render_video_png_sequence_and_mp4_with_music(tiny_model, tmp_path):
     music = tmp_path / "m.wav"
     sf.write(music, DemoTrack("house", seed=1, bpm=124).render(5.0)[0], 48000)
-    run("render", music, "--model", tiny_model, "--video", tmp_path / "frames",
-        "--size", "160x90", "--duration", "4.5")
+    run(
+        "render",
+        music,
+        "--model",
+        tiny_model,
+        "--video",
+        tmp_path / "frames",
+        "--size",
+        "160x90",
+        "--duration",
+        "4.5",
+    )
     frames = sorted((tmp_path / "frames").glob("frame_*.png"))
     assert len(frames) == 270  # 4.5 s at 60 fps
     assert shutil.which("ffmpeg"), "ffmpeg is not installed (apt install ffmpeg; .ci/run)"
     mp4 = tmp_path / "dance.mp4"
-    run("render", music, "--model", tiny_model, "--video", mp4, "--size", "160x90",
-        "--duration", "4.5")
-    probe = subprocess.run(["ffprobe", "-v", "error", "-show_entries",
-                            "stream=codec_type,nb_frames", "-of", "json", mp4],
-                           capture_output=True, text=True, check=True)
+    run(
+        "render",
+        music,
+        "--model",
+        tiny_model,
+        "--video",
+        mp4,
+        "--size",
+        "160x90",
+        "--duration",
+        "4.5",
+    )
+    probe = subprocess.run(
+        [
+            "ffprobe",
+            "-v",
+            "error",
+            "-show_entries",
+            "stream=codec_type,nb_frames",
+            "-of",
+            "json",
+            mp4,
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     streams = {s["codec_type"]: s for s in json.loads(probe.stdout)["streams"]}
     assert set(streams) == {"video", "audio"}
     assert abs(int(streams["video"]["nb_frames"]) - 270) <= 1
@@ -77,10 +117,27 @@ def test_bench_render_json():
 
 def test_real_window_under_xvfb_shows_the_dancer(tiny_model, x_display, tmp_path):
     env = dict(os.environ, DISPLAY=x_display, XDG_CONFIG_HOME=str(tmp_path))
-    proc = subprocess.Popen([sys.executable, "-m", "livedance", "demo", "--model",
-                             str(tiny_model), "--duration", "8", "-q", "--set",
-                             "osc.control_port=0", "--osc", "127.0.0.1:9479"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "livedance",
+            "demo",
+            "--model",
+            str(tiny_model),
+            "--duration",
+            "8",
+            "-q",
+            "--set",
+            "osc.control_port=0",
+            "--osc",
+            "127.0.0.1:9479",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
     try:
         shot = dancer_on_screen(x_display, proc)
         out, err = proc.communicate(timeout=60)
@@ -100,12 +157,32 @@ def test_real_window_under_xvfb_shows_the_dancer(tiny_model, x_display, tmp_path
 
 def test_window_falls_back_to_headless_and_bad_monitor(tiny_model, x_display):
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
-    proc = run("demo", "--model", tiny_model, "--duration", "1", "-q", "--set",
-               "osc.control_port=0", env=env)
+    proc = run(
+        "demo",
+        "--model",
+        tiny_model,
+        "--duration",
+        "1",
+        "-q",
+        "--set",
+        "osc.control_port=0",
+        env=env,
+    )
     assert "no display" in proc.stderr and "running headless" in proc.stderr
-    proc = run("demo", "--model", tiny_model, "--duration", "1", "-q", "--set",
-               "osc.control_port=0", "--monitor", "7", check=False,
-               env=dict(os.environ, DISPLAY=x_display))
+    proc = run(
+        "demo",
+        "--model",
+        tiny_model,
+        "--duration",
+        "1",
+        "-q",
+        "--set",
+        "osc.control_port=0",
+        "--monitor",
+        "7",
+        check=False,
+        env=dict(os.environ, DISPLAY=x_display),
+    )
     assert proc.returncode == 3
     assert "monitor 7: no such monitor; monitors: 0:" in proc.stderr
 
@@ -114,10 +191,27 @@ def test_sigterm_with_the_window_open_stops_cleanly(tiny_model, x_display, tmp_p
     import signal
 
     env = dict(os.environ, DISPLAY=x_display, XDG_CONFIG_HOME=str(tmp_path))
-    proc = subprocess.Popen([sys.executable, "-m", "livedance", "demo", "--model",
-                             str(tiny_model), "--duration", "60", "-q", "--set",
-                             "osc.control_port=0", "--osc", "127.0.0.1:9480"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "livedance",
+            "demo",
+            "--model",
+            str(tiny_model),
+            "--duration",
+            "60",
+            "-q",
+            "--set",
+            "osc.control_port=0",
+            "--osc",
+            "127.0.0.1:9480",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
     try:
         dancer_on_screen(x_display, proc)  # wait for the window to draw
         t0 = time.monotonic()
@@ -136,17 +230,39 @@ def test_keys_edit_and_save_the_keystone_and_escape_closes(tiny_model, x_display
     through the show's control (validated, and in the recording's control log)."""
     assert shutil.which("xdotool"), "xdotool is not installed (apt install xdotool; .ci/run)"
     env = dict(os.environ, DISPLAY=x_display, XDG_CONFIG_HOME=str(tmp_path))
-    proc = subprocess.Popen([sys.executable, "-m", "livedance", "demo", "--model",
-                             str(tiny_model), "--duration", "60", "-q", "--set",
-                             "osc.control_port=0", "--osc", "127.0.0.1:9482",
-                             "--record", str(tmp_path / "rec")],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "livedance",
+            "demo",
+            "--model",
+            str(tiny_model),
+            "--duration",
+            "60",
+            "-q",
+            "--set",
+            "osc.control_port=0",
+            "--osc",
+            "127.0.0.1:9482",
+            "--record",
+            str(tmp_path / "rec"),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
     try:
         deadline = time.monotonic() + 60
         wid = ""
         while time.monotonic() < deadline and not wid:
-            r = subprocess.run(["xdotool", "search", "--name", "livedance"], env=env,
-                               capture_output=True, text=True)
+            r = subprocess.run(
+                ["xdotool", "search", "--name", "livedance"],
+                env=env,
+                capture_output=True,
+                text=True,
+            )
             wid = r.stdout.split()[0] if r.stdout.split() else ""
             time.sleep(0.3)
         assert wid, "the window did not appear"
@@ -154,8 +270,12 @@ def test_keys_edit_and_save_the_keystone_and_escape_closes(tiny_model, x_display
 
         def key(*names):
             # No window manager on Xvfb: focus the window, then type (XTEST events).
-            subprocess.run(["xdotool", "windowfocus", "--sync", wid, "key", "--delay", "80",
-                            *names], env=env, check=True, capture_output=True)
+            subprocess.run(
+                ["xdotool", "windowfocus", "--sync", wid, "key", "--delay", "80", *names],
+                env=env,
+                check=True,
+                capture_output=True,
+            )
 
         key("h", "2", "k", "Right", "Right", "Right", "Up", "s")
         saved = tmp_path / "livedance" / "stage.toml"
@@ -176,7 +296,9 @@ def test_keys_edit_and_save_the_keystone_and_escape_closes(tiny_model, x_display
     assert ks[2:] == pytest.approx([1.0, 0.0, 1.0, 1.0, 0.0, 1.0])
     from livedance.record.session import open_session
 
-    logged = [(c["kind"], c["name"], c["value"]) for c in
-              open_session(tmp_path / "rec" / "take-001").controls]
+    logged = [
+        (c["kind"], c["name"], c["value"])
+        for c in open_session(tmp_path / "rec" / "take-001").controls
+    ]
     assert ("param", "hud", True) in logged and ("param", "camera", "three_quarter") in logged
     assert sum(name == "keystone" for _, name, _ in logged) == 4  # three rights and an up

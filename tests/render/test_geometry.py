@@ -14,8 +14,9 @@ from livedance.render.window import Monitor, pick_monitor, rest_pose
 def test_homography_maps_the_unit_square_onto_the_corners():
     corners = [0.1, 0.05, 0.95, 0.0, 1.0, 1.0, 0.0, 0.9]
     h = homography(corners)
-    for (u, v), (x, y) in zip([(0, 0), (1, 0), (1, 1), (0, 1)],
-                              np.reshape(corners, (4, 2)), strict=True):
+    for (u, v), (x, y) in zip(
+        [(0, 0), (1, 0), (1, 1), (0, 1)], np.reshape(corners, (4, 2)), strict=True
+    ):
         p = h @ (u, v, 1)
         assert p[:2] / p[2] == pytest.approx((x, y), abs=1e-9)
     assert np.allclose(warp_matrix(IDENTITY), np.eye(4))
@@ -38,10 +39,15 @@ def test_warp_matrix_moves_clip_points_like_the_homography_and_keeps_depth_order
         assert near[2] / near[3] < out[2] / out[3]
 
 
-@pytest.mark.parametrize("bad", [[0, 0, 1, 0, 0, 1, 1, 1],  # crossed (bow-tie)
-                                 [0, 0, 1, 0, 1, 1],  # too few
-                                 [0, 0, 1, 0, 1, 1, 0, float("nan")],
-                                 [0, 0, 5, 0, 1, 1, 0, 1]])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        [0, 0, 1, 0, 0, 1, 1, 1],  # crossed (bow-tie)
+        [0, 0, 1, 0, 1, 1],  # too few
+        [0, 0, 1, 0, 1, 1, 0, float("nan")],
+        [0, 0, 5, 0, 1, 1, 0, 1],
+    ],
+)
 def test_bad_corners_are_refused_with_a_reason(bad):
     with pytest.raises(ValueError, match="keystone"):
         check_corners(bad)
@@ -77,9 +83,11 @@ def test_camera_eases_to_a_new_preset_and_follows_the_dancer():
 def test_front_camera_sees_the_dancers_left_on_the_right():
     p = rest_pose()
     vp, _ = view_proj(preset_view("front"), np.array([0, 0.9, 0]), 16 / 9)
+
     def sx(j):
         c = vp @ np.append(p[j], 1)
         return c[0] / c[3]
+
     # Facing the audience (+z), the dancer's left hand (+x) is on the viewer's right.
     assert sx(22) > 0.1 and sx(23) < -0.1
 
@@ -96,8 +104,7 @@ def test_body_segments_follow_the_skeleton():
 
 
 def test_pick_monitor_by_index_or_name_and_lists_them_when_wrong():
-    mons = [Monitor(0, "eDP-1", 1920, 1080, 60, None), Monitor(1, "HDMI-1", 1280, 720, 60,
-                                                              None)]
+    mons = [Monitor(0, "eDP-1", 1920, 1080, 60, None), Monitor(1, "HDMI-1", 1280, 720, 60, None)]
     assert pick_monitor("", mons).index == 0
     assert pick_monitor("1", mons).name == "HDMI-1"
     assert pick_monitor("hdmi", mons).index == 1

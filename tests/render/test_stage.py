@@ -53,7 +53,7 @@ def project(off, p):
 
 def lit_near(img, xy, r=2):
     x, y = int(round(xy[0])), int(round(xy[1]))
-    patch = img[max(0, y - r):y + r + 1, max(0, x - r):x + r + 1]
+    patch = img[max(0, y - r) : y + r + 1, max(0, x - r) : x + r + 1]
     return patch.max()
 
 
@@ -70,7 +70,7 @@ def test_silhouette_is_where_fk_projects_it(pose, camera):
         lo = np.floor(px.min(0)).astype(int) - 40
         hi = np.ceil(px.max(0)).astype(int) + 40
         mask = np.ones((H, W), bool)
-        mask[max(lo[1], 0):hi[1], max(lo[0], 0):hi[0]] = False
+        mask[max(lo[1], 0) : hi[1], max(lo[0], 0) : hi[0]] = False
         far = img[mask]
         assert np.percentile(far.max(axis=1), 90) < 40
         # And the dancer is a figure, not a full-screen fill: few pixels are bright.
@@ -90,7 +90,7 @@ def test_keystone_moves_the_picture_by_the_homography_and_blacks_the_outside(pos
         warped = np.c_[uv[:, 0] / uv[:, 2] * W, (1 - uv[:, 1] / uv[:, 2]) * H]
         assert min(lit_near(img, q) for q in warped) > 60
         # Outside the quad (left of the bottom-left corner's x at the bottom) is black.
-        assert img[H - 3:, :int(0.12 * W)].max() < 5
+        assert img[H - 3 :, : int(0.12 * W)].max() < 5
     finally:
         off.release()
 
@@ -102,8 +102,9 @@ def test_dimmer_and_blackout(pose):
         off.stage.settings.dimmer = 0.5
         half = off.render(StageFrame(pose), 1 / 30).astype(float)
         bright = full.max(axis=2) > 100
-        assert np.median(half[bright].max(axis=1) / full[bright].max(axis=1)) == \
-            pytest.approx(0.5, abs=0.05)
+        assert np.median(half[bright].max(axis=1) / full[bright].max(axis=1)) == pytest.approx(
+            0.5, abs=0.05
+        )
         off.stage.settings.blackout = True
         assert off.render(StageFrame(pose), 1 / 30).max() == 0
     finally:
@@ -116,8 +117,9 @@ def test_msaa_path_and_trails_and_hud_render(pose):
         assert off.stage.samples == 4
         motion = SmplMotion.from_vector(load_seed("cmu05_02")).joints().astype(np.float32)
         for i in range(60):
-            img = off.render(StageFrame(motion[i], beat_phase=(i % 20) / 20, bpm=123.0,
-                                        fps=60.0), 1 / 60)
+            img = off.render(
+                StageFrame(motion[i], beat_phase=(i % 20) / 20, bpm=123.0, fps=60.0), 1 / 60
+            )
         px = project(off, motion[59])
         assert min(lit_near(img, q) for q in px) > 60
         assert img[2:12, 2:120].max() > 60  # the HUD text, top left
@@ -132,8 +134,9 @@ def test_shader_error_names_file_and_line_and_reload_keeps_the_last_good(tmp_pat
     try:
         good = settle(off, pose, 30)
         line = line_of(d / "body.glsl", "float rim")
-        edit_line(d / "body.glsl", line,
-                  "    float rim = pow(1.0 - max(dot(n, view), 0.0), 2.5) +;", 1)
+        edit_line(
+            d / "body.glsl", line, "    float rim = pow(1.0 - max(dot(n, view), 0.0), 2.5) +;", 1
+        )
         assert off.stage.shaders.reload_changed() == []
         err = off.stage.shaders.last_error
         assert f"body.glsl:{line}:" in err and "fragment" in err
@@ -143,8 +146,9 @@ def test_shader_error_names_file_and_line_and_reload_keeps_the_last_good(tmp_pat
         with pytest.raises(ShaderError, match=rf"body.glsl:{line}:"):
             ShaderLibrary(off.ctx, d).get("body")
         # Fixing the file swaps the new program in.
-        edit_line(d / "body.glsl", line,
-                  "    float rim = pow(1.0 - max(dot(n, view), 0.0), 2.5);", 2)
+        edit_line(
+            d / "body.glsl", line, "    float rim = pow(1.0 - max(dot(n, view), 0.0), 2.5);", 2
+        )
         assert off.stage.shaders.reload_changed() == ["body"]
         with pytest.raises(ShaderError, match="nope.glsl: shader file not found"):
             ShaderLibrary(off.ctx, d).get("nope")
@@ -186,8 +190,7 @@ def test_a_lower_render_scale_draws_the_same_picture_upscaled_and_the_hud_sharp(
         off.stage.settings.hud = True
         hud = {}
         for scale in (1.0, 0.5):
-            off.stage.draw_scaled(StageFrame(pose, bpm=123.0, fps=60.0), off.fbo, (W, H),
-                                  scale)
+            off.stage.draw_scaled(StageFrame(pose, bpm=123.0, fps=60.0), off.fbo, (W, H), scale)
             hud[scale] = off.read()[0:24, 0:300].max(axis=2) > 60
         assert hud[1.0].sum() > 50
         # The same text pixels at either scale: not smeared by the stretch.

@@ -14,8 +14,9 @@ from livedance.show import perform, run_show
 
 
 def _ours() -> list[str]:
-    return [t.name for t in threading.enumerate() if t.name.startswith("livedance-")
-            and t.is_alive()]
+    return [
+        t.name for t in threading.enumerate() if t.name.startswith("livedance-") and t.is_alive()
+    ]
 
 
 def test_a_refused_show_closes_what_it_opened(tiny_model, tmp_path):
@@ -24,13 +25,13 @@ def test_a_refused_show_closes_what_it_opened(tiny_model, tmp_path):
     busy = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     busy.bind(("127.0.0.1", 0))
     port = busy.getsockname()[1]
-    cfg = apply_overrides(Config(), [f"osc.control_port={port}",
-                                     f"record.dir={tmp_path / 'takes'}"])
+    cfg = apply_overrides(
+        Config(), [f"osc.control_port={port}", f"record.dir={tmp_path / 'takes'}"]
+    )
     before = signal.getsignal(signal.SIGINT)
     try:
         with pytest.raises(LivedanceError, match="already in use"):
-            run_show(cfg, "demo", str(tiny_model), ["127.0.0.1:9"], 1.0, quiet=True,
-                     window=False)
+            run_show(cfg, "demo", str(tiny_model), ["127.0.0.1:9"], 1.0, quiet=True, window=False)
     finally:
         busy.close()
     assert not _ours()
@@ -41,8 +42,7 @@ def test_a_refused_show_closes_what_it_opened(tiny_model, tmp_path):
 def test_a_show_ends_with_every_resource_closed(tiny_model, tmp_path):
     cfg = apply_overrides(Config(), ["osc.control_port=0", f"record.dir={tmp_path}"])
     before = signal.getsignal(signal.SIGTERM)
-    r = run_show(cfg, "demo", str(tiny_model), ["127.0.0.1:9"], 1.5, quiet=True,
-                 window=False)
+    r = run_show(cfg, "demo", str(tiny_model), ["127.0.0.1:9"], 1.5, quiet=True, window=False)
     assert r["ticks"] > 30 and len(r["takes"]) == 1 and r["record_error"] is None
     assert not _ours()
     assert signal.getsignal(signal.SIGTERM) is before
@@ -82,13 +82,29 @@ class _Reads:
 # turns [audio] source/device/file, [model] path and [osc] targets into those arguments;
 # the rest belong to a part this show does not open.
 NOT_IN_THIS_SHOW = {
-    "audio.source", "audio.device", "audio.file", "model.path", "osc.targets",
-    "osc.control_host", "osc.control_allow",  # the control port is off here
-    "midi.api", "midi.clock", "midi.mapping",  # no [midi] input
-    "record.audio", "record.autostart",  # no [record] dir
-    "tempo.link_publish", "tempo.link_quantum",  # [tempo] source is the tracker
-    "render.window", "render.fullscreen", "render.width", "render.height", "render.msaa",
-    "render.shader_dir", "render.max_fps", "render.scale", "render.min_scale",  # headless
+    "audio.source",
+    "audio.device",
+    "audio.file",
+    "model.path",
+    "osc.targets",
+    "osc.control_host",
+    "osc.control_allow",  # the control port is off here
+    "midi.api",
+    "midi.clock",
+    "midi.mapping",  # no [midi] input
+    "record.audio",
+    "record.autostart",  # no [record] dir
+    "tempo.link_publish",
+    "tempo.link_quantum",  # [tempo] source is the tracker
+    "render.window",
+    "render.fullscreen",
+    "render.width",
+    "render.height",
+    "render.msaa",
+    "render.shader_dir",
+    "render.max_fps",
+    "render.scale",
+    "render.min_scale",  # headless
 }
 
 
@@ -105,6 +121,9 @@ def test_every_setting_is_read_by_the_show_it_configures(tiny_model):
     for f in dataclasses.fields(Config):
         setattr(proxy, f.name, _Reads(f.name, getattr(cfg, f.name), log))
     run_show(proxy, "demo", str(tiny_model), ["127.0.0.1:9"], 0.5, quiet=True, window=False)
-    every = {f"{s.name}.{k.name}" for s in dataclasses.fields(Config)
-             for k in dataclasses.fields(getattr(cfg, s.name))}
+    every = {
+        f"{s.name}.{k.name}"
+        for s in dataclasses.fields(Config)
+        for k in dataclasses.fields(getattr(cfg, s.name))
+    }
     assert every - log == NOT_IN_THIS_SHOW

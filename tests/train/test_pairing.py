@@ -41,8 +41,9 @@ def test_warp_puts_kinematic_beats_on_music_beats(cmu_bvh_files):
 def test_build_pairs_holds_out_clips_and_tracks(cmu_bvh_files, tmp_path):
     motions = {f.stem: load_motion(f) for f in cmu_bvh_files[2:5]}
     val_clip = cmu_bvh_files[4].stem
-    res = build_pairs(motions, demo_tracks([1, 2], 25), demo_tracks([500], 25), {val_clip},
-                      tmp_path, per_motion=2)
+    res = build_pairs(
+        motions, demo_tracks([1, 2], 25), demo_tracks([500], 25), {val_clip}, tmp_path, per_motion=2
+    )
     assert res["pairs"] >= 6 and res["warped_beat_align"] > res["random_beat_align"]
     val = (tmp_path / "splits" / "val.txt").read_text().split()
     assert val and all(n.startswith(val_clip) and "-500-" in n for n in val)

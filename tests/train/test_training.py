@@ -31,8 +31,16 @@ def pairs_dir(tmp_path_factory, cmu_bvh_files):
 
 
 def opts(**kw):
-    base = dict(steps=60, batch_size=8, lr=2e-3, warmup=10, val_every=20, ckpt_every=20,
-                log_every=10, seed=3)
+    base = dict(
+        steps=60,
+        batch_size=8,
+        lr=2e-3,
+        warmup=10,
+        val_every=20,
+        ckpt_every=20,
+        log_every=10,
+        seed=3,
+    )
     base.update(kw)
     return TrainOptions(**base)
 
@@ -66,8 +74,13 @@ def test_style_folders_label_pairs_and_condition_the_model(pairs_dir, tmp_path):
     train_pairs, val_pairs = load_pairs(data, cfg)
     assert {p.style for p in train_pairs} == {"modern", "salsa"}
     run = tmp_path / "run"
-    train(data, cfg, run, opts(steps=20, rollout=2, rollout_stride=5, noise=0.1,
-                               velocity_weight=1.0), quiet=True)
+    train(
+        data,
+        cfg,
+        run,
+        opts(steps=20, rollout=2, rollout_stride=5, noise=0.1, velocity_weight=1.0),
+        quiet=True,
+    )
     ck = load_checkpoint(run)
     assert ck["config"]["styles"] == ["modern", "salsa"]
     from livedance.model.export import export_onnx
@@ -77,8 +90,8 @@ def test_style_folders_label_pairs_and_condition_the_model(pairs_dir, tmp_path):
     path = export_onnx(model_from_checkpoint(ck), ck["norm"], tmp_path / "m.onnx")[0]
     rt = FactRuntime(path)
     assert rt.styles == ["modern", "salsa"] and rt.style == "modern"
-    x = train_pairs[0].motion[:cfg.motion_frames]
-    music = train_pairs[0].features[:cfg.audio_frames]
+    x = train_pairs[0].motion[: cfg.motion_frames]
+    music = train_pairs[0].features[: cfg.audio_frames]
     a = rt.predict(x, music)
     rt.set_style("salsa")
     b = rt.predict(x, music)
@@ -90,8 +103,9 @@ def test_style_folders_label_pairs_and_condition_the_model(pairs_dir, tmp_path):
 def test_training_learns_checkpoints_and_resumes(pairs_dir, tmp_path):
     cfg = load_model_config("tiny")
     run = tmp_path / "run"
-    res = train(pairs_dir, cfg, run, opts(steps=120, rollout=1, noise=0.05,
-                                          velocity_weight=0.5), quiet=True)
+    res = train(
+        pairs_dir, cfg, run, opts(steps=120, rollout=1, noise=0.05, velocity_weight=0.5), quiet=True
+    )
     hist = res["history"]
     assert res["steps"] == 120 and hist[-1]["loss"] < hist[0]["loss"] * 0.8
     for f in ("checkpoint.pt", "best.pt", "config.toml", "norm.npz", "log.jsonl"):
@@ -114,29 +128,29 @@ def test_fine_tune_from_an_exported_model_starts_where_it_left_off(pairs_dir, tm
     cfg = load_model_config("tiny")
     train(pairs_dir, cfg, tmp_path / "a", opts(steps=20), quiet=True)
     ck = load_checkpoint(tmp_path / "a")
-    fp32, int8 = export_onnx(model_from_checkpoint(ck), ck["norm"], tmp_path / "m.onnx",
-                             int8=True)
+    fp32, int8 = export_onnx(model_from_checkpoint(ck), ck["norm"], tmp_path / "m.onnx", int8=True)
     # The exported graph gives back the weights: same config, same predictions.
     got_cfg, sd, norm = import_onnx(fp32)
     assert got_cfg == model_from_checkpoint(ck).cfg
     model = FACT(got_cfg)
     model.load_state_dict(sd)
     pair = load_pairs(pairs_dir, cfg)[0][0]
-    x, music = pair.motion[:cfg.motion_frames], pair.features[:cfg.audio_frames]
+    x, music = pair.motion[: cfg.motion_frames], pair.features[: cfg.audio_frames]
     import torch
 
     with torch.no_grad():
-        ours = FactIO(model.eval(), norm)(torch.from_numpy(x)[None],
-                                          torch.from_numpy(music)[None])[0].numpy()
+        ours = FactIO(model.eval(), norm)(torch.from_numpy(x)[None], torch.from_numpy(music)[None])[
+            0
+        ].numpy()
     np.testing.assert_allclose(ours, FactRuntime(fp32).predict(x, music), atol=1e-4)
     with pytest.raises(InputError, match="int8 model"):
         import_onnx(int8)
     # Fine-tuning keeps the model's normalisation and learns on from its weights: the
     # first validation is the exported model's, not a fresh one's.
-    fresh = train(pairs_dir, cfg, tmp_path / "fresh", opts(steps=10, val_every=10),
-                  quiet=True)
-    tuned = train(pairs_dir, None, tmp_path / "ft", opts(steps=10, val_every=10,
-                                                        init=str(fp32)), quiet=True)
+    fresh = train(pairs_dir, cfg, tmp_path / "fresh", opts(steps=10, val_every=10), quiet=True)
+    tuned = train(
+        pairs_dir, None, tmp_path / "ft", opts(steps=10, val_every=10, init=str(fp32)), quiet=True
+    )
     ft = load_checkpoint(tmp_path / "ft")
     np.testing.assert_array_equal(ft["norm"]["motion_std"], norm["motion_std"])
     assert tuned["best_val"] < fresh["best_val"]
@@ -160,11 +174,19 @@ def test_aistpp_layout_is_read_directly(tmp_path):
     (tmp_path / "motions").mkdir()
     (tmp_path / "wav").mkdir()
     (tmp_path / "splits").mkdir()
-    names = ["gBR_sBM_cAll_d04_mBR0_ch01", "gBR_sBM_cAll_d04_mBR1_ch02",
-             "gPO_sBM_cAll_d10_mPO1_ch01", "gLH_sBM_cAll_d17_mLH4_ch02"]
+    names = [
+        "gBR_sBM_cAll_d04_mBR0_ch01",
+        "gBR_sBM_cAll_d04_mBR1_ch02",
+        "gPO_sBM_cAll_d10_mPO1_ch01",
+        "gLH_sBM_cAll_d17_mLH4_ch02",
+    ]
     for n in names:
-        data = {"smpl_loss": 0.0, "smpl_poses": rng.normal(scale=0.1, size=(150, 72)),
-                "smpl_scaling": np.array([90.0]), "smpl_trans": rng.normal(size=(150, 3)) * 10}
+        data = {
+            "smpl_loss": 0.0,
+            "smpl_poses": rng.normal(scale=0.1, size=(150, 72)),
+            "smpl_scaling": np.array([90.0]),
+            "smpl_trans": rng.normal(size=(150, 3)) * 10,
+        }
         (tmp_path / "motions" / f"{n}.pkl").write_bytes(pickle.dumps(data))
     for mid in ("mBR0", "mBR1", "mPO1", "mLH4"):
         sf.write(tmp_path / "wav" / f"{mid}.wav", DemoTrack("funk", seed=1).render(3)[0], 48000)
@@ -179,9 +201,29 @@ def test_aistpp_layout_is_read_directly(tmp_path):
 def test_torchrun_ddp_on_cpu(pairs_dir, tmp_path):
     torchrun = shutil.which("torchrun")
     cmd = ([torchrun] if torchrun else [sys.executable, "-m", "torch.distributed.run"]) + [
-        "--nproc_per_node", "2", "--master_port", "29533", "-m", "livedance", "train",
-        "--data", str(pairs_dir), "--config", "tiny", "--out", str(tmp_path / "ddp"),
-        "--steps", "20", "--val-every", "10", "--batch-size", "4", "--device", "cpu", "-q"]
+        "--nproc_per_node",
+        "2",
+        "--master_port",
+        "29533",
+        "-m",
+        "livedance",
+        "train",
+        "--data",
+        str(pairs_dir),
+        "--config",
+        "tiny",
+        "--out",
+        str(tmp_path / "ddp"),
+        "--steps",
+        "20",
+        "--val-every",
+        "10",
+        "--batch-size",
+        "4",
+        "--device",
+        "cpu",
+        "-q",
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert load_checkpoint(tmp_path / "ddp")["step"] == 20

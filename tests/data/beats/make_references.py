@@ -38,8 +38,7 @@ from scipy.signal import resample_poly  # noqa: E402
 SONGS = {  # file -> reference name; beats per bar madmom may choose
     "Kevin_MacLeod_-_Vibe_Ace.ogg": "vibe_ace",
     "Karissa_Hobbs_-_Lets_Go_Fishin.ogg": "lets_go_fishin",
-    "Hungarian_Dance_number_5_-_Allegro_in_F_sharp_minor_(string_orchestra).ogg":
-        "hungarian_dance_5",
+    "Hungarian_Dance_number_5_-_Allegro_in_F_sharp_minor_(string_orchestra).ogg": "hungarian_dance_5",  # noqa: E501 - a file name
     "808kick120bpm.mp3": "808_kick_120",
 }
 
@@ -81,8 +80,10 @@ def main(music: Path, out: Path) -> None:
         np.savetxt(out / f"{name}.bars.txt", bars, fmt=["%.3f", "%d"])
         bpm = 60 / np.median(np.diff(beats))
         meter = int(bars[:, 1].max())
-        print(f"{name}: {len(beats)} beats, {bpm:.1f} BPM, {meter}/4, "
-              f"{int((bars[:, 1] == 1).sum())} downbeats")
+        print(
+            f"{name}: {len(beats)} beats, {bpm:.1f} BPM, {meter}/4, "
+            f"{int((bars[:, 1] == 1).sum())} downbeats"
+        )
 
 
 if __name__ == "__main__":
