@@ -105,7 +105,7 @@ def _describe_onnx(path: Path) -> dict[str, Any]:
 
     try:
         sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    except Exception as exc:  # onnxruntime raises its own untyped errors
+    except Exception as exc:  # noqa: BLE001 - onnxruntime raises its own untyped errors
         raise InputError(f"{path}: not a loadable ONNX model ({exc})") from None
     meta = sess.get_modelmeta()
     out = {

@@ -151,7 +151,7 @@ def x_display() -> str:
 LIVE_FIXTURES = {"jack_server", "start_jackd", "x_display"}
 
 
-def pytest_collection_modifyitems(config, items) -> None:  # noqa: ANN001
+def pytest_collection_modifyitems(config, items) -> None:
     """`live`: tests that need a real service (a JACK server, an X server), the ones
     .ci/services.sh starts; `pytest -m "not live"` runs the rest alone, quickly."""
     for item in items:

@@ -9,7 +9,7 @@ from PIL import ImageGrab
 def dancer_on_screen(
     display: str,
     proc=None,
-    timeout: float = 60.0,  # noqa: ANN001
+    timeout: float = 60.0,
     every: float = 0.5,
 ) -> np.ndarray | None:
     """The first screenshot in which a figure is lit (> 0.2 % of pixels bright), or None

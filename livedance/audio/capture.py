@@ -72,7 +72,7 @@ def capture_main(
         conn.send(("error", f"PortAudio library not found ({exc})"))
         os._exit(1)
 
-    def callback(indata, frames, time_info, status) -> None:  # noqa: ANN001
+    def callback(indata, frames, time_info, status) -> None:
         # Real-time thread: copy and return.
         if status.input_overflow:
             counter[1] += 1

@@ -94,7 +94,7 @@ class FileSource(AudioSource):
         n = int(self.file_rate * CHUNK_SECONDS)
         try:
             data = self._file.read(n, dtype="float32", always_2d=True)
-        except Exception as exc:  # libsndfile reports damage mid-stream in several ways
+        except Exception as exc:  # noqa: BLE001 - libsndfile reports damage mid-stream in several ways
             self.truncated_at = self._file.tell() / self.file_rate if not self._file.closed else 0
             msg = f"{self.path}: decoding stopped at {self.truncated_at:.2f} s ({exc})"
             log.warning(msg)

@@ -11,7 +11,7 @@ from livedance.cli.common import add_config_args, default_data_dir, load_cli_con
 from livedance.errors import EXIT_OK, InputError
 
 
-def _print(args: argparse.Namespace, res: dict, fmt) -> int:  # noqa: ANN001
+def _print(args: argparse.Namespace, res: dict, fmt) -> int:
     print(json.dumps(res) if args.json else fmt(res))
     return EXIT_OK
 
@@ -107,7 +107,7 @@ def _music(p: argparse.ArgumentParser) -> None:
     )
 
 
-def register(sub) -> None:  # noqa: ANN001 - argparse's subparsers action
+def register(sub) -> None:  # argparse's subparsers action
     p = sub.add_parser(
         "bench",
         help="benchmarks that print figures",

@@ -116,7 +116,7 @@ def cmd_beats(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def register(sub) -> None:  # noqa: ANN001 - argparse's subparsers action
+def register(sub) -> None:  # argparse's subparsers action
     p = sub.add_parser("devices", help="list audio input devices and MIDI ports")
     p.add_argument("--json", action="store_true")
     add_config_args(p)

@@ -124,7 +124,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def register(sub) -> None:  # noqa: ANN001 - argparse's subparsers action
+def register(sub) -> None:  # argparse's subparsers action
     p = sub.add_parser(
         "train",
         help="train a FACT model on paired dance and music",

@@ -71,7 +71,7 @@ def cmd_export_motion(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def register(sub) -> None:  # noqa: ANN001 - argparse's subparsers action
+def register(sub) -> None:  # argparse's subparsers action
     p = sub.add_parser(
         "convert",
         help="convert motion between AIST++ pkl, npz and BVH",

@@ -163,7 +163,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _render_paper_loop(args: argparse.Namespace, model: str | Path, seed):  # noqa: ANN001, ANN202
+def _render_paper_loop(args: argparse.Namespace, model: str | Path, seed):
     """The paper's autoregressive loop (research): stride 1 unless --stride, no beat sync,
     no leash, the chosen alignment."""
     from livedance.features.extractor import extract_features
@@ -230,7 +230,7 @@ def cmd_config(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def register(sub) -> None:  # noqa: ANN001 - argparse's subparsers action
+def register(sub) -> None:  # argparse's subparsers action
     for name, helptext in (
         ("run", "run the live engine: audio in, poses out over OSC"),
         (

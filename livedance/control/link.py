@@ -31,7 +31,7 @@ POLL_S = 0.01
 PUBLISH_TOLERANCE = 0.01  # publish the tracked tempo when it differs by more than 1 %
 
 
-def _link_module():  # noqa: ANN202
+def _link_module():
     try:
         import link
     except ImportError:
@@ -80,7 +80,7 @@ class LinkTempo(Closing):
         while not self._stop.wait(POLL_S):
             try:
                 self._read()
-            except Exception as exc:  # a Link hiccup degrades to the tracker, never stops
+            except Exception as exc:  # noqa: BLE001 - a Link hiccup degrades to the tracker, never stops
                 self._snap = None
                 log.warning("Link: %s; following the audio tracker", exc)
 

@@ -44,7 +44,7 @@ def rtmidi_api(api: str = "") -> int:
     return const
 
 
-def _midi_in(api: str):  # noqa: ANN202 - rtmidi.MidiIn
+def _midi_in(api: str):  # rtmidi.MidiIn
     import rtmidi
 
     try:
@@ -121,7 +121,7 @@ class MidiInput(Closing):
         self.port_name = name
         log.info("MIDI input: %s", name)
 
-    def _on_raw(self, event, data=None) -> None:  # noqa: ANN001 - rtmidi thread
+    def _on_raw(self, event, data=None) -> None:  # rtmidi thread
         import mido
 
         raw, delta = event
@@ -135,7 +135,7 @@ class MidiInput(Closing):
             return
         self._on(msg, self._clock_t)
 
-    def _on(self, msg, t: float | None = None) -> None:  # noqa: ANN001 - mido Message
+    def _on(self, msg, t: float | None = None) -> None:  # mido Message
         self.received += 1
         msg_time = t
         try:
@@ -160,7 +160,7 @@ class MidiInput(Closing):
         except (ValueError, KeyError) as exc:
             self.ignored += 1
             log.warning("ignored MIDI %s: %s", msg, exc)
-        except Exception:  # noqa: BLE001 - a control failing never stops the show
+        except Exception:  # a control failing never stops the show (logged)
             self.ignored += 1
             log.exception("MIDI message %s failed", msg)
 
@@ -223,7 +223,7 @@ class MidiInput(Closing):
 
 def learn(
     spec: str, target: str, mapping: Mapping, api: str = "", timeout: float = 30.0, out=print
-) -> tuple[Mapping, str]:  # noqa: ANN001
+) -> tuple[Mapping, str]:
     """Wait for the first CC (target is a parameter) or note-on (an action) on the port
     and bind it; returns the updated mapping and a description."""
     from livedance.control.mapping import CC_PARAMS, CcBinding, NoteBinding
@@ -241,7 +241,7 @@ def learn(
     got: list = []
     event = threading.Event()
 
-    def on(ev, data=None) -> None:  # noqa: ANN001
+    def on(ev, data=None) -> None:
         try:
             msg = mido.Message.from_bytes(ev[0])
         except ValueError:

@@ -243,5 +243,5 @@ class ShowControl:
         if self.on_event is not None:
             try:
                 self.on_event(kind, name, value)
-            except Exception:  # noqa: BLE001 - a listener failing never blocks control
+            except Exception:  # a listener failing never blocks control (logged)
                 log.exception("control event listener failed")

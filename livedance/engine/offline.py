@@ -56,7 +56,7 @@ def dance(
     runtime,
     audio: np.ndarray,
     seed: np.ndarray,
-    sample_rate: int = 48000,  # noqa: ANN001
+    sample_rate: int = 48000,
     seeds: dict[str, np.ndarray] | None = None,
     fps: int = 60,
     stride: int = 0,

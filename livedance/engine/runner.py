@@ -70,7 +70,7 @@ class Stats:
 Output = Callable[[Pose, "Engine"], None]
 
 
-def time_steps(runtime, history: np.ndarray, n: int = 5) -> list[float]:  # noqa: ANN001
+def time_steps(runtime, history: np.ndarray, n: int = 5) -> list[float]:
     """Milliseconds of `n` model steps on this machine now (after one untimed warm-up)."""
     cfg = runtime.config
     music = np.zeros((cfg.audio_frames, cfg.audio_dim), np.float32)
@@ -82,13 +82,13 @@ def time_steps(runtime, history: np.ndarray, n: int = 5) -> list[float]:  # noqa
     return times[1:]
 
 
-def live_stride(runtime, history: np.ndarray, lo: int, fps: float = 60.0) -> int:  # noqa: ANN001
+def live_stride(runtime, history: np.ndarray, lo: int, fps: float = 60.0) -> int:
     """The stride the self-tuning engine starts a show with on this machine (its warm-up):
     what offline runs that mean to play as live (bench dancer) use."""
     return StrideTuner(fps, runtime.config.n_pred, lo=lo).warmup(time_steps(runtime, history))
 
 
-def _realtime_priority():  # noqa: ANN202 - a restore function or None
+def _realtime_priority():  # a restore function or None
     """Put the calling thread in SCHED_FIFO (Linux; needs CAP_SYS_NICE or an rtprio
     limit, as audio users usually have); returns how to undo it, or None if not allowed."""
     if not hasattr(os, "sched_setscheduler"):
@@ -173,7 +173,7 @@ class Engine:
         cfg: Config,
         source,
         runtime,
-        seed: np.ndarray,  # noqa: ANN001
+        seed: np.ndarray,
         outputs: list[Output],
         seeds: dict[str, np.ndarray] | None = None,
     ) -> Engine:

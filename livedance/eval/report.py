@@ -42,7 +42,7 @@ def _speed(j: np.ndarray) -> np.ndarray:
     return np.linalg.norm(np.diff(j, axis=0), axis=-1).mean(axis=-1) * FPS
 
 
-def _paper_loop(rt, audio: np.ndarray, seed: np.ndarray, frames: int) -> np.ndarray:  # noqa: ANN001
+def _paper_loop(rt, audio: np.ndarray, seed: np.ndarray, frames: int) -> np.ndarray:
     from livedance.features.extractor import FeatureExtractor
     from livedance.model.generate import generate
 
@@ -62,10 +62,10 @@ def _live(
     seed: np.ndarray,
     seeds: dict,
     frames: int,
-    stride: int,  # noqa: ANN001
+    stride: int,
     beat_sync: bool = True,
     style: str = "",
-):  # noqa: ANN202
+):
     from livedance.engine.offline import dance
 
     if style:
@@ -84,7 +84,7 @@ def _live(
     )
 
 
-def _untrained(cfg, tmp: Path) -> Path:  # noqa: ANN001
+def _untrained(cfg, tmp: Path) -> Path:
     import torch
 
     from livedance.model.export import export_onnx, identity_norm
@@ -227,7 +227,7 @@ def long_run(
     seed: np.ndarray,
     seeds: dict,
     real: list[np.ndarray],
-    stride: int,  # noqa: ANN001
+    stride: int,
     seconds: float,
     style: str = "",
 ) -> dict:
@@ -276,7 +276,7 @@ def long_run(
     }
 
 
-def tempo_set(piece_s: float, quick: bool = False):  # noqa: ANN201
+def tempo_set(piece_s: float, quick: bool = False):
     """Demo music with hard tempo cuts and a ramp: (audio, beats in s, [(start, end, name)])."""
     from livedance.audio.demo import DemoTrack
 
@@ -306,7 +306,7 @@ def tempo_following(
     seed: np.ndarray,
     seeds: dict,
     stride: int,
-    piece_s: float,  # noqa: ANN001
+    piece_s: float,
     style: str = "",
     quick: bool = False,
 ) -> dict:
@@ -346,7 +346,7 @@ def energy_following(
     seed: np.ndarray,
     seeds: dict,
     stride: int,
-    style: str = "",  # noqa: ANN001
+    style: str = "",
     quick: bool = False,
     sheet: Path | None = None,
 ) -> dict:
@@ -413,7 +413,7 @@ def music_following(
     seed: np.ndarray,
     seeds: dict,
     stride: int,
-    seconds: float,  # noqa: ANN001
+    seconds: float,
     real: list[np.ndarray],
     style: str = "",
 ) -> dict:

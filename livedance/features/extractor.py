@@ -165,7 +165,7 @@ def track_audio(
     hop = ex.hop
     n = samples.shape[0] // hop
 
-    def hops():  # noqa: ANN202
+    def hops():
         buf = np.zeros(hop, dtype=np.float32)
         for i in range(n + (1 if samples.shape[0] % hop else 0)):
             chunk = samples[i * hop : (i + 1) * hop]
@@ -188,7 +188,7 @@ def track_file(
 
     ex = FeatureExtractor(sample_rate, fps, tempo_min=tempo_min, tempo_max=tempo_max)
 
-    def hops():  # noqa: ANN202
+    def hops():
         with FileSource(path, sample_rate) as src:
             while (hop := src.read(ex.hop)) is not None:
                 yield hop
@@ -196,7 +196,7 @@ def track_file(
     return _track(ex, hops())
 
 
-def _track(ex: FeatureExtractor, hops) -> BeatReport:  # noqa: ANN001
+def _track(ex: FeatureExtractor, hops) -> BeatReport:
     beats, onsets, downbeats, positions = [], [], [], []
     for hop in hops:
         ex.process(hop)

@@ -124,7 +124,7 @@ def import_onnx(path: str | Path) -> tuple[FactConfig, dict[str, torch.Tensor], 
     path = Path(path)
     try:
         proto = onnx.load(str(path))
-    except Exception as exc:  # onnx raises DecodeError, OSError, ...
+    except Exception as exc:  # noqa: BLE001 - onnx raises DecodeError, OSError, ...
         raise InputError(f"{path}: not a readable ONNX model ({exc})") from None
     meta = {p.key: p.value for p in proto.metadata_props}
     info = read_metadata(meta, str(path))

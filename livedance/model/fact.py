@@ -177,10 +177,10 @@ class FactIO(nn.Module):
         for k, v in norm.items():
             self.register_buffer(k, torch.as_tensor(v, dtype=torch.float32).clone())
 
-    def frame(self, motion: torch.Tensor):  # noqa: ANN201
+    def frame(self, motion: torch.Tensor):
         return heading_frame(motion) if self.canonical else None
 
-    def inputs(self, motion: torch.Tensor, audio: torch.Tensor, fr) -> tuple:  # noqa: ANN001
+    def inputs(self, motion: torch.Tensor, audio: torch.Tensor, fr) -> tuple:
         if fr is not None:
             motion = change_frame(motion, *fr)
         return (
@@ -188,12 +188,12 @@ class FactIO(nn.Module):
             (audio - self.audio_mean) / self.audio_std,
         )
 
-    def targets(self, y: torch.Tensor, fr) -> torch.Tensor:  # noqa: ANN001
+    def targets(self, y: torch.Tensor, fr) -> torch.Tensor:
         if fr is not None:
             y = change_frame(y, *fr)
         return (y - self.motion_mean) / self.motion_std
 
-    def outputs(self, pred: torch.Tensor, fr) -> torch.Tensor:  # noqa: ANN001
+    def outputs(self, pred: torch.Tensor, fr) -> torch.Tensor:
         y = pred * self.motion_std + self.motion_mean
         return restore_frame(y, *fr) if fr is not None else y
 

@@ -118,7 +118,7 @@ class FactRuntime:
             self.session = ort.InferenceSession(
                 str(self.path), opts, providers=[PROVIDERS[provider]]
             )
-        except Exception as exc:  # onnxruntime raises its own untyped errors
+        except Exception as exc:  # noqa: BLE001 - onnxruntime raises its own untyped errors
             raise InputError(f"{self.path}: not a loadable ONNX model ({exc})") from None
         self.info = read_metadata(self.session.get_modelmeta().custom_metadata_map, str(self.path))
         cfg = self.info.config
@@ -148,7 +148,7 @@ class FactRuntime:
         rest[:, 3:] = np.tile(np.eye(3, dtype=np.float32).reshape(-1), 24)
         try:
             out = self.predict(rest, np.zeros((cfg.audio_frames, cfg.audio_dim), np.float32))
-        except Exception as exc:  # onnxruntime raises its own untyped errors
+        except Exception as exc:  # noqa: BLE001 - onnxruntime raises its own untyped errors
             raise InputError(f"{self.path}: the model fails on a test step ({exc})") from None
         if out.shape != (cfg.n_pred, cfg.motion_dim):
             raise InputError(

@@ -10,10 +10,15 @@ VRM table names the bones of the live `vmc` OSC profile.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from livedance.errors import InputError
 from livedance.motion.skeleton import SMPL_SKELETON, Skeleton
+
+if TYPE_CHECKING:
+    from livedance.motion.bvh import BvhMotion
 
 VRM_BONES = {
     "pelvis": "Hips",
@@ -85,7 +90,9 @@ def rig_skeleton(rig: str) -> tuple[Skeleton, np.ndarray]:
     return Skeleton(names, parents, np.asarray(sk.offsets)[kept]), np.array(kept)
 
 
-def rig_bvh(rotations: np.ndarray, trans: np.ndarray, fps: float, rig: str, unit: str = "cm"):  # noqa: ANN201 - BvhMotion
+def rig_bvh(
+    rotations: np.ndarray, trans: np.ndarray, fps: float, rig: str, unit: str = "cm"
+) -> BvhMotion:
     """SMPL local rotations (F, 24, 3, 3) and root translation (F, 3) as a BVH on `rig`."""
     from livedance.motion.bvh import bvh_from_rotations
 

@@ -21,7 +21,7 @@ class OscOutput:
         """Called by the audio thread for beats, onsets and levels as they are found."""
         self.osc.send_event(address, types, args)
 
-    def __call__(self, pose: Pose, engine) -> None:  # noqa: ANN001 - an Engine
+    def __call__(self, pose: Pose, engine) -> None:  # an Engine
         seconds = pose.frame / engine.fps
         tracking = not (pose.held or engine.controls.freeze)  # VMC's tracking flag
         if tracking != self._tracking:  # first pose and every change: receivers and takes

@@ -14,7 +14,7 @@ from livedance.motion.skeleton import SMPL_JOINT_NAMES
 FORMATS = (".bvh", ".npz", ".csv")
 
 
-def load_any(src: str | Path):  # noqa: ANN201 - (SmplMotion, positions or None, label)
+def load_any(src: str | Path):  # (SmplMotion, positions or None, label)
     p = Path(src)
     if p.is_dir():
         from livedance.record.session import open_session

@@ -204,7 +204,7 @@ class Recorder(Closing):
         assert take is not None  # the writer runs for an open take
         wav = stream = None
         try:
-            stream = open(take / "stream.ldr", "wb")  # noqa: SIM115
+            stream = open(take / "stream.ldr", "wb")
             stream.write(MAGIC)
             if self.record_audio:
                 wav = GrowingWav(take / "audio.wav", self.sample_rate, self.channels)
@@ -250,7 +250,7 @@ class Recorder(Closing):
                     pass
             self._q.clear()
 
-    def _drain(self, stream, wav) -> None:  # noqa: ANN001
+    def _drain(self, stream, wav) -> None:
         q = self._q
         out = []
         while q:

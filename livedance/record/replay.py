@@ -14,7 +14,7 @@ def replay(
     session: Session,
     osc,
     slot=None,
-    loop: bool = False,  # noqa: ANN001
+    loop: bool = False,
     t_from: float | None = None,
     t_to: float | None = None,
     stop: threading.Event | None = None,

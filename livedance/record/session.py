@@ -45,7 +45,7 @@ class Session:
             f"records, {d.seconds:.2f} s of audio clock); using what comes before"
         )
 
-    def motion(self):  # noqa: ANN201 - SmplMotion
+    def motion(self):  # SmplMotion
         """The dance as shown: one frame per output tick, local rotations and root."""
         from livedance.motion.motion import SmplMotion
         from livedance.motion.rotations import quaternion_to_matrix
@@ -74,7 +74,7 @@ def resolve_take(path: str | Path) -> Path:
     return takes[-1]
 
 
-def _event(rec) -> tuple | None:  # noqa: ANN001
+def _event(rec) -> tuple | None:
     """(address, types, args) of a recorded event, or None if it is not one (a wrong
     type or a missing field: the take is damaged there, the rest still replays)."""
     if not isinstance(rec, dict):
@@ -99,11 +99,11 @@ def _event(rec) -> tuple | None:  # noqa: ANN001
     return a, ty, tuple(v)
 
 
-def _number(x) -> bool:  # noqa: ANN001
+def _number(x) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and bool(np.isfinite(x))
 
 
-def _check_meta(meta, mp: Path) -> dict:  # noqa: ANN001
+def _check_meta(meta, mp: Path) -> dict:
     """session.json as read: a newer format is refused; a wrong-typed field is named,
     ignored, and its default used, so the poses still replay."""
     if not isinstance(meta, dict):
@@ -131,7 +131,7 @@ def _check_meta(meta, mp: Path) -> dict:  # noqa: ANN001
     return out
 
 
-def _control_ok(rec) -> bool:  # noqa: ANN001
+def _control_ok(rec) -> bool:
     """A control record as the recorder writes it: time, kind and name (value: any JSON)."""
     return (
         isinstance(rec, dict)

@@ -134,7 +134,7 @@ class StreamReader:
                 yield kind, rec
 
 
-def _decode(kind: int, payload: bytes):  # noqa: ANN202
+def _decode(kind: int, payload: bytes):
     if kind == POSE:
         frame, seconds, wall, phase = POSE_HEAD.unpack_from(payload)
         f = np.frombuffer(payload, np.float32, offset=POSE_HEAD.size)

@@ -13,7 +13,7 @@ class GrowingWav:
     def __init__(self, path: str | Path, sample_rate: int, channels: int = 1) -> None:
         self.path = Path(path)
         self.sample_rate, self.channels = int(sample_rate), int(channels)
-        self.f = open(self.path, "wb")  # noqa: SIM115 - kept open while recording
+        self.f = open(self.path, "wb")  # kept open while recording
         self.frames = 0
         self.f.write(self._header(0))
 

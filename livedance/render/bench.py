@@ -14,7 +14,7 @@ from livedance.render.budget import STEP, FrameBudget
 TARGET_FPS = 60.0
 
 
-def _timed(off, joints: np.ndarray, frames: int, scale: float, start: int = 0) -> list[float]:  # noqa: ANN001
+def _timed(off, joints: np.ndarray, frames: int, scale: float, start: int = 0) -> list[float]:
     """Frame times (ms, each to completion, as a display would need it) at `scale`."""
     from livedance.render.stage import StageFrame
 
@@ -33,7 +33,7 @@ def _timed(off, joints: np.ndarray, frames: int, scale: float, start: int = 0) -
     return times
 
 
-def run_bench(frames: int = 240, sizes=((1280, 720), (1920, 1080))) -> dict:  # noqa: ANN001
+def run_bench(frames: int = 240, sizes=((1280, 720), (1920, 1080))) -> dict:
     from livedance.model.defaults import load_seed
     from livedance.motion.motion import SmplMotion
     from livedance.render.offscreen import OffscreenStage

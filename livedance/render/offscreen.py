@@ -34,10 +34,10 @@ class OffscreenStage:
         self,
         size=(1280, 720),
         settings: StageSettings | None = None,
-        ctx=None,  # noqa: ANN001
+        ctx=None,
         shader_dir=None,
         samples: int | None = None,
-    ) -> None:  # noqa: ANN001
+    ) -> None:
         self.ctx = ctx or egl_context()
         self.size = (int(size[0]), int(size[1]))
         self.stage = StageRenderer(
@@ -86,7 +86,7 @@ def render_motion_frames(
     joints: np.ndarray,
     fps: float,
     size,
-    settings: StageSettings,  # noqa: ANN001
+    settings: StageSettings,
     beats: np.ndarray | None = None,
     warmup: bool = True,
 ):
@@ -116,7 +116,7 @@ def write_video(
     fps: float,
     out: str | Path,
     size,
-    settings: StageSettings,  # noqa: ANN001
+    settings: StageSettings,
     music: str | Path | None = None,
     beats: np.ndarray | None = None,
 ) -> str:
@@ -181,7 +181,7 @@ def contact_sheet(
     tile=(360, 270),
     cols: int = 4,
     labels: list[str] | None = None,
-) -> np.ndarray:  # noqa: ANN001
+) -> np.ndarray:
     """One RGB image of the poses at `frames` of `joints` (T, 24, 3), `cols` tiles a row,
     each drawn after the camera has followed the dance for the half second before it."""
     from PIL import Image, ImageDraw

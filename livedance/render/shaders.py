@@ -73,7 +73,7 @@ def _stage_source(text: str, stage: str) -> str:
     return f"#version 330 core\n#define {stage}\n#line 1 0\n{text}"
 
 
-def format_error(files, stage: str, message: str) -> str:  # noqa: ANN001
+def format_error(files, stage: str, message: str) -> str:
     files = files if isinstance(files, list) else [Path(files)]
     lines = []
     for raw in str(message).splitlines():
@@ -87,7 +87,7 @@ def format_error(files, stage: str, message: str) -> str:  # noqa: ANN001
     return "\n".join(lines) or f"{files[0]}: {stage}: does not compile"
 
 
-def compile_program(ctx, path: Path):  # noqa: ANN001 - moderngl.Context
+def compile_program(ctx, path: Path):  # moderngl.Context
     """(program, the files it was built from)."""
     import moderngl
 
@@ -136,7 +136,7 @@ class ShaderLibrary:
     """Programs by name (`body` -> shaders/body.glsl). `reload_changed()` recompiles files
     whose mtime changed and keeps the old program (logging file:line) if the new one fails."""
 
-    def __init__(self, ctx, directory: Path | str | None = None) -> None:  # noqa: ANN001
+    def __init__(self, ctx, directory: Path | str | None = None) -> None:
         self.ctx = ctx
         self.directory = Path(directory) if directory else SHADER_DIR
         self._programs: dict[str, _Entry] = {}

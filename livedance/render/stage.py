@@ -22,13 +22,13 @@ GL_CLIP_DISTANCE0 = 0x3000
 SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software")
 
 
-def is_software(ctx) -> bool:  # noqa: ANN001
+def is_software(ctx) -> bool:
     """Whether the context rasterises on the CPU (Mesa llvmpipe and kin)."""
     name = ctx.info.get("GL_RENDERER", "").lower()
     return any(s in name for s in SOFTWARE_RENDERERS)
 
 
-def default_samples(ctx) -> int:  # noqa: ANN001
+def default_samples(ctx) -> int:
     """4x MSAA on a GPU. On a software rasteriser (Mesa llvmpipe) 4x MSAA costs 3x the frame
     time at 1080p (measured 92 -> 29 FPS), so there the body's silhouette and the grid are
     anti-aliased in their shaders instead."""
@@ -65,7 +65,7 @@ class StageSettings:
     keystone: list[float] = field(default_factory=lambda: list(IDENTITY))
 
     @classmethod
-    def from_config(cls, r, **override) -> StageSettings:  # noqa: ANN001 - RenderConfig
+    def from_config(cls, r, **override) -> StageSettings:  # RenderConfig
         """From the config's [render] section; keyword arguments replace fields."""
         values = dict(
             theme=r.theme,
@@ -80,20 +80,20 @@ class StageSettings:
         return cls(**values)
 
 
-def _set(prog, name: str, value) -> None:  # noqa: ANN001
+def _set(prog, name: str, value) -> None:
     # A uniform an edited shader no longer uses is optimised away: skip it, do not fail.
     u = prog.get(name, None)
     if u is not None:
         u.value = value
 
 
-def _write(prog, name: str, data: bytes) -> None:  # noqa: ANN001
+def _write(prog, name: str, data: bytes) -> None:
     u = prog.get(name, None)
     if u is not None:
         u.write(data)
 
 
-def _stage_uniforms(prog, view_proj: bytes, warp: bytes, dimmer: float) -> None:  # noqa: ANN001
+def _stage_uniforms(prog, view_proj: bytes, warp: bytes, dimmer: float) -> None:
     """What every program including stage.glsl takes: camera, keystone warp, dimmer."""
     _write(prog, "u_view_proj", view_proj)
     _write(prog, "u_warp", warp)
@@ -105,10 +105,10 @@ class StageRenderer:
         self,
         ctx,
         size: tuple[int, int],
-        settings: StageSettings | None = None,  # noqa: ANN001
+        settings: StageSettings | None = None,
         shader_dir=None,
         samples: int | None = None,
-    ) -> None:  # noqa: ANN001
+    ) -> None:
         import moderngl
 
         self.ctx = ctx
@@ -260,10 +260,10 @@ class StageRenderer:
         frame: StageFrame,
         target,
         size: tuple[int, int],
-        scale: float,  # noqa: ANN001
+        scale: float,
         dt: float | None = None,
         finish=None,
-    ) -> None:  # noqa: ANN001
+    ) -> None:
         """Render `frame` at `scale` x `size` pixels and stretch it over `target` (`size`
         pixels, e.g. the window): the frame budget's dynamic resolution. The HUD is drawn
         at full resolution after the stretch, so its text stays sharp. `finish` (a
@@ -315,7 +315,7 @@ class StageRenderer:
         self,
         frame: StageFrame,
         target,
-        dt: float | None = None,  # noqa: ANN001
+        dt: float | None = None,
         hud: bool = True,
     ) -> None:
         """Render `frame` into `target` (a moderngl Framebuffer the size of the renderer)."""
@@ -454,7 +454,7 @@ class StageRenderer:
                 k += 1
         self._font = (tex, table, cw / ch)
 
-    def _draw_hud(self, frame: StageFrame, target, size: tuple[int, int]) -> None:  # noqa: ANN001
+    def _draw_hud(self, frame: StageFrame, target, size: tuple[int, int]) -> None:
         if self._font is None:
             self._load_font()
         assert self._font is not None

@@ -44,7 +44,7 @@ def load_state(path: Path | None = None) -> dict:
         return {}
 
 
-def save_state(keystone, monitor: str, path: Path | None = None) -> Path:  # noqa: ANN001
+def save_state(keystone, monitor: str, path: Path | None = None) -> Path:
     path = path or state_path()
     corners = ", ".join(f"{x:.5f}" for x in check_corners(keystone))
     text = (

@@ -51,7 +51,7 @@ class PoseSlot:
         self.held = self.overruns = 0
         self.strained = False
 
-    def __call__(self, pose, engine) -> None:  # noqa: ANN001 - Pose, Engine
+    def __call__(self, pose, engine) -> None:  # Pose, Engine
         self.held = engine.stats.held_frames
         self.overruns = engine.stats.model_overruns
         self.strained = engine.strained()
@@ -136,7 +136,7 @@ def _dim(settings: StageSettings, step: float) -> float:
     return round(min(1.0, max(0.0, settings.dimmer + step)), 3)
 
 
-def _gl_finish(glfw):  # noqa: ANN001, ANN202 - a callable or None
+def _gl_finish(glfw):  # a callable or None
     """glFinish as a ctypes call (which releases the interpreter lock while the GPU, or a
     CPU rasteriser, works), from the current context; None if it cannot be had."""
     import ctypes
@@ -148,7 +148,7 @@ def _gl_finish(glfw):  # noqa: ANN001, ANN202 - a callable or None
     return ctypes.CFUNCTYPE(None)(addr) if addr else None
 
 
-def _lower_priority():  # noqa: ANN202 - a restore function or None
+def _lower_priority():  # a restore function or None
     """Nice 10 for the calling thread (Linux: per thread), so the engine's threads win the
     CPU from a software-rasterising window; returns how to undo it where allowed."""
     if not hasattr(os, "setpriority"):
@@ -175,15 +175,15 @@ class StageWindow(Closing):
         self,
         settings: StageSettings,
         size=(1280, 720),
-        monitor: str = "",  # noqa: ANN001
+        monitor: str = "",
         fullscreen: bool = False,
         shader_dir: str | None = None,
         samples: int | None = None,
         show=None,
-        title: str = "livedance",  # noqa: ANN001
+        title: str = "livedance",
         save_state_to=None,
         max_fps: float = 0.0,
-        scale: float = 0.0,  # noqa: ANN001
+        scale: float = 0.0,
         min_scale: float = 0.5,
     ) -> None:
         import glfw
@@ -276,7 +276,7 @@ class StageWindow(Closing):
         "NUMPAD_SUBTRACT": ("dimmer", lambda s: _dim(s, -0.1)),
     }
 
-    def _on_key(self, key, action, modifiers) -> None:  # noqa: ANN001
+    def _on_key(self, key, action, modifiers) -> None:
         k = self.win.keys
         if action != k.ACTION_PRESS:
             return
@@ -313,7 +313,7 @@ class StageWindow(Closing):
                         self._do(lambda w=what, v=v: show.set(w, v))
                     break
 
-    def _do(self, change) -> None:  # noqa: ANN001
+    def _do(self, change) -> None:
         try:
             change()
         except ValueError as exc:  # e.g. a keystone corner pushed past its range

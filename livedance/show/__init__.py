@@ -84,7 +84,7 @@ def stage_settings(cfg: Config):
     ), saved.get("monitor", r.monitor)
 
 
-def open_window(cfg: Config, settings, monitor: str, show):  # noqa: ANN001
+def open_window(cfg: Config, settings, monitor: str, show):
     """The projection window, or None with a message saying why not (no display)."""
     from livedance.render.window import StageWindow, display_available
 
@@ -276,7 +276,7 @@ def perform(
     stack: ExitStack,
     win,
     slot,
-    stop: threading.Event,  # noqa: ANN001
+    stop: threading.Event,
     work: Callable[[], None],
     on_stop: Callable[[], None] | None = None,
     name: str = "livedance-worker",
@@ -303,7 +303,7 @@ def with_window(
     slot,
     stop: threading.Event,
     work,
-    on_close=None,  # noqa: ANN001
+    on_close=None,
     name: str = "livedance-worker",
 ) -> None:
     """Run `work` on a thread while the window draws `slot` on this one (GL lives on the
@@ -332,7 +332,7 @@ def with_window(
         raise failed[0]
 
 
-def _status_line(eng, stop: threading.Event) -> None:  # noqa: ANN001
+def _status_line(eng, stop: threading.Event) -> None:
     last_t, last_ticks = time.monotonic(), 0
     tty = sys.stderr.isatty()
     while not stop.wait(1.0):
@@ -355,7 +355,7 @@ def run_replay(
     cfg,
     path,
     targets: list[str],
-    loop: bool = False,  # noqa: ANN001
+    loop: bool = False,
     t_from: float | None = None,
     t_to: float | None = None,
     window: bool | None = None,

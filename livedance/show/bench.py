@@ -131,7 +131,7 @@ def _measure(
     every,
     click,
     rng,
-    threads=1,  # noqa: ANN001
+    threads=1,
     spin=False,
     stride_min=2,
 ) -> dict:

@@ -115,7 +115,7 @@ def load_checkpoint(path: str | Path) -> dict:
         raise InputError(f"{path}: no such checkpoint")
     try:
         ck = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as exc:  # torch raises many kinds for a damaged file
+    except Exception as exc:  # noqa: BLE001 - torch raises many kinds for a damaged file
         raise InputError(f"{path}: not a readable livedance checkpoint ({exc})") from None
     if not isinstance(ck, dict) or "model" not in ck or "config" not in ck:
         raise InputError(f"{path}: not a livedance checkpoint (no model/config)")

@@ -23,7 +23,7 @@ for _n, _t in (("float", float), ("int", int)):  # madmom 0.16.1 predates their 
 import madmom.features.downbeats as _db  # noqa: E402
 
 
-def _asarray(a, *args, **kw):  # noqa: ANN001, ANN002, ANN003, ANN202
+def _asarray(a, *args, **kw):
     # 0.16.1 stacks (path, log-probability) pairs, ragged since numpy 1.24
     if isinstance(a, list) and a and isinstance(a[0], tuple):
         return np.asarray(a, dtype=object)
