@@ -1,4 +1,5 @@
-"""Helpers every test module may use: run the CLI, wait for something observable."""
+"""Helpers every test module may use: the CLI's command line, run it, wait for something
+observable."""
 
 from __future__ import annotations
 
@@ -9,13 +10,19 @@ import time
 from collections.abc import Callable
 
 
+def livedance_cmd(*args: object) -> list[str]:
+    """The command line of `livedance ARGS...` run by this interpreter (for Popen, a show
+    that runs beside the test)."""
+    return [sys.executable, "-m", "livedance", *map(str, args)]
+
+
 def run_cli(
     *args: object, check: bool = True, env: dict | None = None, timeout: float = 300
 ) -> subprocess.CompletedProcess:
     """`livedance ARGS...` in a subprocess (this interpreter), output captured; with
     `check`, a non-zero exit fails the test with the command's stderr."""
     proc = subprocess.run(
-        [sys.executable, "-m", "livedance", *map(str, args)],
+        livedance_cmd(*args),
         capture_output=True,
         text=True,
         timeout=timeout,

@@ -5,7 +5,7 @@ import time
 
 import link as ableton_link
 import pytest
-from helpers import wait_until
+from helpers import livedance_cmd, wait_until
 
 from livedance.control.link import LinkTempo
 
@@ -78,15 +78,11 @@ def test_publish_leads_the_session_tempo_from_the_tracker(peer):
 
 def test_a_show_follows_a_link_session_and_falls_back_when_it_ends(peer, tiny_model):
     import subprocess
-    import sys
 
     from udp_peer import UdpPeer
 
     osc = UdpPeer()
-    args = [
-        sys.executable,
-        "-m",
-        "livedance",
+    args = livedance_cmd(
         "run",
         "--input",
         "demo:house",
@@ -101,7 +97,7 @@ def test_a_show_follows_a_link_session_and_falls_back_when_it_ends(peer, tiny_mo
         "osc.control_port=0",
         "--set",
         'tempo.source="link"',
-    ]
+    )
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert wait_until(

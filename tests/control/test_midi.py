@@ -5,13 +5,12 @@ bad ports and mapping files give clear errors."""
 
 import os
 import subprocess
-import sys
 import time
 
 import mido
 import numpy as np
 import pytest
-from helpers import wait_until
+from helpers import livedance_cmd, wait_until
 from udp_peer import UdpPeer
 
 from livedance.control.mapping import load_mapping
@@ -29,10 +28,7 @@ def show(jack_server, tiny_model, tmp_path):
     port_name = f"ldtest{os.getpid()}"
     out = b.open_output(port_name, virtual=True)
     osc = UdpPeer()
-    args = [
-        sys.executable,
-        "-m",
-        "livedance",
+    args = livedance_cmd(
         "run",
         "--input",
         "demo:house",
@@ -52,7 +48,7 @@ def show(jack_server, tiny_model, tmp_path):
         'midi.api="UNIX_JACK"',
         "--set",
         "midi.clock=true",
-    ]
+    )
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     state = {"out": out, "osc": osc, "proc": proc, "name": port_name, "backend": b}
     try:
@@ -146,10 +142,7 @@ def test_midi_learn_binds_and_saves(jack_server, tmp_path):
     try:
         mapping = tmp_path / "m.toml"
         proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "livedance",
+            livedance_cmd(
                 "midi",
                 "learn",
                 "dimmer",
@@ -161,7 +154,7 @@ def test_midi_learn_binds_and_saves(jack_server, tmp_path):
                 "30",
                 "--set",
                 'midi.api="UNIX_JACK"',
-            ],
+            ),
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
@@ -187,17 +180,14 @@ def test_unknown_port_lists_ports_and_devices_lists_midi(jack_server, tiny_model
     out = b.open_output(name, virtual=True)
     try:
         r = subprocess.run(
-            [sys.executable, "-m", "livedance", "devices", "--set", 'midi.api="UNIX_JACK"'],
+            livedance_cmd("devices", "--set", 'midi.api="UNIX_JACK"'),
             capture_output=True,
             text=True,
             timeout=60,
         )
         assert r.returncode == 0 and "MIDI inputs:" in r.stdout and name in r.stdout
         r = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "livedance",
+            livedance_cmd(
                 "run",
                 "--input",
                 "demo",
@@ -212,7 +202,7 @@ def test_unknown_port_lists_ports_and_devices_lists_midi(jack_server, tiny_model
                 'midi.api="UNIX_JACK"',
                 "--set",
                 "osc.control_port=0",
-            ],
+            ),
             capture_output=True,
             text=True,
             timeout=60,

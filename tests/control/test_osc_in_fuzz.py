@@ -8,11 +8,11 @@ import os
 import socket
 import struct
 import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
+from helpers import livedance_cmd
 
 from livedance.osc.parse import OscParseError, parse_datagram
 
@@ -93,10 +93,7 @@ def test_attacked_control_port_leaves_the_show_running(tiny_model, tmp_path):
     )
     duration = 8.0
     show = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "livedance",
+        livedance_cmd(
             "run",
             "--input",
             "demo:house",
@@ -112,7 +109,7 @@ def test_attacked_control_port_leaves_the_show_running(tiny_model, tmp_path):
             f"127.0.0.1:{out_port}/core",
             "--set",
             f"osc.control_port={ctl_port}",
-        ],
+        ),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

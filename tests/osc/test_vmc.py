@@ -7,6 +7,7 @@ import subprocess
 import time
 
 import numpy as np
+from helpers import livedance_cmd
 
 from livedance.motion.kinematics import forward_kinematics
 from livedance.motion.rotations import axis_angle_to_matrix, matrix_to_quaternion
@@ -137,7 +138,6 @@ def test_vmc_frames_carry_every_bone_in_unity_frame_and_fit_a_datagram():
 
 
 def test_vmc_stream_from_a_show_is_read_by_oscdump(tiny_model, tmp_path):
-    import sys
 
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))
@@ -148,10 +148,7 @@ def test_vmc_stream_from_a_show_is_read_by_oscdump(tiny_model, tmp_path):
     try:
         time.sleep(0.3)
         proc = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "livedance",
+            livedance_cmd(
                 "run",
                 "--input",
                 "demo",
@@ -165,7 +162,7 @@ def test_vmc_stream_from_a_show_is_read_by_oscdump(tiny_model, tmp_path):
                 f"127.0.0.1:{port}/vmc",
                 "--set",
                 "osc.control_port=0",
-            ],
+            ),
             capture_output=True,
             text=True,
             timeout=120,

@@ -11,12 +11,12 @@ import signal
 import socket
 import struct
 import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
 import soundfile as sf
+from helpers import livedance_cmd
 from udp_peer import UdpPeer
 from x_screen import dancer_on_screen
 
@@ -47,7 +47,7 @@ def core_messages(datagrams: list[bytes]) -> list[tuple[str, list]]:
 
 def livedance(*args, **kw):
     return subprocess.Popen(
-        [sys.executable, "-m", "livedance", *map(str, args)],
+        livedance_cmd(*map(str, args)),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -157,7 +157,7 @@ def test_sigkill_loses_under_a_second_and_the_take_still_replays(tiny_model, tmp
     audio, sr = sf.read(take / "audio.wav", dtype="float32")
     assert abs(len(audio) / sr - s.poses[-1].seconds) < 1.0
     out = subprocess.run(
-        [sys.executable, "-m", "livedance", "export-motion", take, "--out", tmp_path / "k.bvh"],
+        livedance_cmd("export-motion", take, "--out", tmp_path / "k.bvh"),
         capture_output=True,
         text=True,
     )
@@ -285,15 +285,12 @@ def test_export_motion_formats(tiny_model, tmp_path):
     n = len(s.poses)
     for ext in ("bvh", "npz", "csv"):
         r = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "livedance",
+            livedance_cmd(
                 "export-motion",
                 tmp_path / "e",
                 "--out",
                 tmp_path / f"m.{ext}",
-            ],
+            ),
             capture_output=True,
             text=True,
         )
@@ -317,15 +314,12 @@ def test_export_motion_formats(tiny_model, tmp_path):
     back = load_motion(tmp_path / "m.bvh").joints()
     assert np.abs(back - s.positions()).max() < 1e-3
     bad = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "livedance",
+        livedance_cmd(
             "export-motion",
             tmp_path / "e",
             "--out",
             tmp_path / "m.fbx",
-        ],
+        ),
         capture_output=True,
         text=True,
     )

@@ -7,12 +7,12 @@ import json
 import os
 import shutil
 import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
 import soundfile as sf
+from helpers import livedance_cmd
 from helpers import run_cli as run
 from PIL import Image
 from x_screen import dancer_on_screen
@@ -118,10 +118,7 @@ def test_bench_render_json():
 def test_real_window_under_xvfb_shows_the_dancer(tiny_model, x_display, tmp_path):
     env = dict(os.environ, DISPLAY=x_display, XDG_CONFIG_HOME=str(tmp_path))
     proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "livedance",
+        livedance_cmd(
             "demo",
             "--model",
             str(tiny_model),
@@ -132,7 +129,7 @@ def test_real_window_under_xvfb_shows_the_dancer(tiny_model, x_display, tmp_path
             "osc.control_port=0",
             "--osc",
             "127.0.0.1:9479",
-        ],
+        ),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -192,10 +189,7 @@ def test_sigterm_with_the_window_open_stops_cleanly(tiny_model, x_display, tmp_p
 
     env = dict(os.environ, DISPLAY=x_display, XDG_CONFIG_HOME=str(tmp_path))
     proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "livedance",
+        livedance_cmd(
             "demo",
             "--model",
             str(tiny_model),
@@ -206,7 +200,7 @@ def test_sigterm_with_the_window_open_stops_cleanly(tiny_model, x_display, tmp_p
             "osc.control_port=0",
             "--osc",
             "127.0.0.1:9480",
-        ],
+        ),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -231,10 +225,7 @@ def test_keys_edit_and_save_the_keystone_and_escape_closes(tiny_model, x_display
     assert shutil.which("xdotool"), "xdotool is not installed (apt install xdotool; .ci/run)"
     env = dict(os.environ, DISPLAY=x_display, XDG_CONFIG_HOME=str(tmp_path))
     proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "livedance",
+        livedance_cmd(
             "demo",
             "--model",
             str(tiny_model),
@@ -247,7 +238,7 @@ def test_keys_edit_and_save_the_keystone_and_escape_closes(tiny_model, x_display
             "127.0.0.1:9482",
             "--record",
             str(tmp_path / "rec"),
-        ],
+        ),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
