@@ -233,12 +233,20 @@ def long_run(
 ) -> dict:
     from livedance.audio.demo import DemoTrack
 
-    audio, _ = DemoTrack("house", seed=1090, bpm=122).render(seconds + 1)
+    track = DemoTrack("house", seed=1090, bpm=122)
+    audio, _ = track.render(seconds + 1)
     take = _live(rt, audio, seed, seeds, int(seconds * FPS), stride, style=style)
     j = take.positions
     sp = _speed(j)
     win = 10 * FPS
     windows = [float(sp[i : i + win].mean()) for i in range(0, len(sp) - win + 1, win)]
+    # The track has a drumless 8-bar breakdown every 32 bars, which the dance may take
+    # calmly (the energy section): a window mostly in one is counted apart.
+    bar_s = 4 * 60.0 / track.bpm
+    t_bar = (np.arange(len(sp)) / FPS / bar_s).astype(int)
+    in_brk = np.array([track.section(b) == "breakdown" for b in range(t_bar[-1] + 1)])[t_bar]
+    brk = [bool(in_brk[i : i + win].mean() > 0.5) for i in range(0, len(sp) - win + 1, win)]
+    outside = [w for w, b in zip(windows, brk, strict=True) if not b]
     minute = min(60 * FPS, len(j) // 2)
     real_speed = float(np.mean([_speed(r).mean() for r in real]))
     parents = np.array(SMPL_PARENTS[1:])
@@ -256,6 +264,9 @@ def long_run(
         "speed_per_10s": [round(w, 3) for w in windows],
         "speed_min_10s": round(min(windows), 3) if windows else 0.0,
         "windows_below_0.5": int(sum(w < 0.5 for w in windows)),
+        "breakdown_windows": [i for i, b in enumerate(brk) if b],
+        "speed_min_10s_outside_breakdowns": round(min(outside), 3) if outside else 0.0,
+        "windows_below_0.5_outside_breakdowns": int(sum(w < 0.5 for w in outside)),
         "speed_first_minute": round(float(sp[:minute].mean()), 3),
         "speed_last_minute": round(float(sp[-minute:].mean()), 3),
         "speed_real_dance": round(real_speed, 3),
