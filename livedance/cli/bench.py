@@ -54,6 +54,7 @@ def bench_engine(args: argparse.Namespace) -> int:
         cfg.model.threads,
         cfg.model.spin,
         cfg.model.stride_min,
+        cfg.engine.groove,
     )
     return _print(args, res, format_bench)
 

@@ -79,6 +79,7 @@ def realtime(
     threads: int = 1,
     spin: bool = False,
     stride_min: int = 2,
+    groove: float = 0.4,
 ) -> dict:
     from pythonosc.dispatcher import Dispatcher
     from pythonosc.osc_server import ThreadingOSCUDPServer
@@ -111,7 +112,19 @@ def realtime(
     clicks: list[float] = []
     try:
         return _measure(
-            model, seconds, stride, onsets, rx, clicks, every, click, rng, threads, spin, stride_min
+            model,
+            seconds,
+            stride,
+            onsets,
+            rx,
+            clicks,
+            every,
+            click,
+            rng,
+            threads,
+            spin,
+            stride_min,
+            groove,
         )
     finally:
         rx.shutdown()
@@ -134,6 +147,7 @@ def _measure(
     threads=1,
     spin=False,
     stride_min=2,
+    groove=0.4,
 ) -> dict:
     import jack
 
@@ -173,6 +187,7 @@ def _measure(
         stride_min=stride_min,
         input_latency_s=0.0,
     )
+    eng.controls.groove = groove  # the beat accent hurries the motion clock between beats
     rss0, cpu0, wall0 = _rss_mb(), _cpu_s(), time.monotonic()
     result: dict = {}
     try:
@@ -214,6 +229,7 @@ def _measure(
             "held_percent": round(100.0 * st.held_frames / max(st.ticks, 1), 3),
             "stride": eng.stride_now(),
             "stride_mode": "auto" if stride == 0 else "fixed",
+            "groove": groove,
             "stride_changes": eng.tuner.changes,
             "revivals": int(st.revivals),
             "model_step_ms": {"p50": _pct(st.step_ms, 50), "p99": _pct(st.step_ms, 99)},
@@ -236,9 +252,10 @@ def run_bench(
     threads: int = 1,
     spin: bool = False,
     stride_min: int = 2,
+    groove: float = 0.4,
 ) -> dict:
     return {
-        "realtime": realtime(model, seconds, stride, threads, spin, stride_min),
+        "realtime": realtime(model, seconds, stride, threads, spin, stride_min, groove),
         "offline": {"fps": offline_fps(model, min(seconds, 30.0), stride, threads, spin)},
         "runtime": {"threads": threads, "spin": spin},
     }
