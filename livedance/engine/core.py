@@ -27,6 +27,13 @@ from livedance.motion.vector import from_motion_vector, to_motion_vector
 
 log = logging.getLogger(__name__)
 EXPLODE = 1e3  # |value| beyond this in a motion vector is a broken prediction
+# The fastest a joint may turn and the root may travel in one frame (60 FPS) as shown:
+# 0.19 % of the CMU dance capture's joint-frames turn faster, 0.1 % of its root steps
+# are longer. A predicted rotation near the 9-number output's singular set can flip by
+# up to 180 degrees in one frame, and a predicted root can jump 0.7 m: both played as
+# pops (and were most of the foot skating measured: PFC 3.5x real dance's -> 1.3x).
+MAX_TURN_DEG = 20.0
+MAX_STEP_M = 0.06
 
 
 @dataclass
@@ -51,6 +58,8 @@ class MotionState:
         self.history = self.seed.copy()  # committed frames c-M+1 .. c
         self.c = -1  # frame index of the last committed frame
         self.tentative = np.zeros((0, cfg.motion_dim), np.float32)  # frames c+1 ..
+        # (c, committed frames) as they were before a crossfaded re-seed, for the display
+        self._shown: tuple[int, np.ndarray] | None = None
         self.steps = 0
         self.reseeds = 0
         self.last_vec = self.history[-1].copy()
@@ -67,14 +76,22 @@ class MotionState:
 
     def reseed(self, seed: np.ndarray | None = None, crossfade: bool = False) -> None:
         """Restart from a seed motion, placed where the dancer stands now and turned to
-        face where the dancer faces. `crossfade` keeps the forecast being shown, so the
-        next step's prediction (from the seed) blends into it instead of cutting."""
+        face where the dancer faces. `crossfade` keeps the motion being shown: the
+        committed frames not yet played stay as they were (the seed becomes the model's
+        input window only), and the next step's prediction (from the seed) blends into
+        the forecast instead of cutting. Without it the seed shows at once (a broken
+        prediction: nothing worth keeping)."""
         s = np.array(seed[-self.m :] if seed is not None else self.seed, dtype=np.float32)
         here = self.history[-1]
         if np.isfinite(here).all():
             s = align_to(s, here)
+        keep = crossfade and np.isfinite(self.history).all() and np.isfinite(self.tentative).all()
+        # The committed frames up to c, as they were: the display may still be playing
+        # them (the clock is between c - stride and c), and the seed's own past frames
+        # would show as a jump of up to a metre.
+        self._shown = (self.c, self.history) if keep else None
         self.history = s
-        if not crossfade or not np.isfinite(self.tentative).all():
+        if not keep:
             self.tentative = self.tentative[:0]
         self.reseeds += 1
 
@@ -103,6 +120,7 @@ class MotionState:
             blend = (1 - w) * self.tentative[:overlap] + w * pred[:overlap]
             t2, r2 = from_motion_vector(blend)
             pred[:overlap] = to_motion_vector(t2, r2)
+        pred = limit_motion(pred, self.vector_at(self.c)[0])  # from the frame shown at c
         k = self.stride
         self.history = np.concatenate([self.history[k:], pred[:k]])
         self.tentative = pred[k:]
@@ -152,6 +170,10 @@ class MotionState:
 
     def vector_at(self, frame: int) -> tuple[np.ndarray, bool]:
         """The motion vector for `frame` and whether it had to be held."""
+        shown = self._shown
+        if shown is not None and frame <= shown[0]:  # committed before a re-seed
+            c0, old = shown
+            return old[max(len(old) - 1 - (c0 - frame), 0)], False
         if frame <= self.c:
             i = self.m - 1 - (self.c - frame)
             return self.history[max(i, 0)], False
@@ -160,6 +182,39 @@ class MotionState:
             return self.tentative[j], False
         last = self.tentative[-1] if len(self.tentative) else self.history[-1]
         return last, True
+
+
+def limit_motion(pred: np.ndarray, last: np.ndarray) -> np.ndarray:
+    """`pred` (N, 219) following the frame `last`, with no joint turning more than
+    MAX_TURN_DEG in a frame (a faster turn is followed at that rate: a flip becomes a
+    quick turn, a one-frame flip is mostly ignored) and no horizontal root step over
+    MAX_STEP_M (the excess is taken off that frame and every later one: a jump of the
+    root is an error about where the dancer stands, not a move, so it is dropped)."""
+    trans, rots = from_motion_vector(pred, project=False)
+    t0, r0 = from_motion_vector(last[None], project=False)
+    steps = np.diff(np.concatenate([t0, trans]), axis=0)
+    h = np.linalg.norm(steps[:, [0, 2]], axis=1)
+    over = h > MAX_STEP_M
+    if over.any():
+        excess = np.where(over, 1.0 - MAX_STEP_M / np.maximum(h, 1e-9), 0.0)[:, None]
+        trans = trans.copy()
+        trans[:, [0, 2]] -= np.cumsum(excess * steps[:, [0, 2]], axis=0)
+    q = matrix_to_quaternion(rots)
+    prev = matrix_to_quaternion(r0[0])
+    cap = np.radians(MAX_TURN_DEG)
+    changed = over.any()
+    for i in range(len(q)):
+        dot = np.abs(np.sum(prev * q[i], axis=-1))
+        angle = 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
+        fast = angle > cap
+        if fast.any():
+            frac = np.where(fast, cap / np.maximum(angle, 1e-9), 1.0)
+            q[i] = slerp(prev, q[i], frac)
+            changed = True
+        prev = q[i]
+    if not changed:
+        return pred
+    return to_motion_vector(trans, quaternion_to_matrix(q)).astype(np.float32)
 
 
 def smooth_frames(pred: np.ndarray, last: np.ndarray) -> np.ndarray:

@@ -1,0 +1,73 @@
+"""What the audience sees stays continuous: a re-seed crossfades instead of cutting to the
+seed's own past, and a predicted flip or root jump is limited to a plausible turn or step."""
+
+import numpy as np
+
+from livedance.engine.core import MAX_STEP_M, MAX_TURN_DEG, MotionState, limit_motion
+from livedance.model.defaults import load_seed, seed_names
+from livedance.model.runtime import FactRuntime
+from livedance.motion.rotations import axis_angle_to_matrix
+from livedance.motion.vector import from_motion_vector, to_motion_vector
+
+
+def _turns_deg(vec: np.ndarray) -> np.ndarray:
+    _, r = from_motion_vector(vec, project=False)
+    rel = np.einsum("tjba,tjbc->tjac", r[:-1], r[1:])
+    tr = np.clip((np.trace(rel, axis1=-2, axis2=-1) - 1) / 2, -1, 1)
+    return np.degrees(np.arccos(tr))
+
+
+def _walk(n: int = 20) -> np.ndarray:
+    """A root walking 1 m/s along x, turning 2 degrees a frame about y."""
+    angles = np.zeros((n + 1, 24, 3))
+    angles[:, 0, 1] = np.radians(2.0) * np.arange(n + 1)
+    trans = np.stack([np.arange(n + 1) / 60.0, np.full(n + 1, 0.9), np.zeros(n + 1)], 1)
+    return to_motion_vector(trans, axis_angle_to_matrix(angles)).astype(np.float32)
+
+
+def test_ordinary_motion_passes_unchanged():
+    v = _walk()
+    assert limit_motion(v[1:], v[0]) is not None
+    assert np.array_equal(limit_motion(v[1:], v[0]), v[1:])
+
+
+def test_a_flip_becomes_a_quick_turn_and_a_root_jump_is_dropped():
+    v = _walk()
+    trans, rots = from_motion_vector(v)
+    flip = axis_angle_to_matrix(np.array([0.0, np.pi * 0.9, 0.0]))
+    rots[8:, 0] = flip @ rots[8:, 0]  # the pelvis turns 162 degrees at frame 8, and stays
+    rots[12, 5] = axis_angle_to_matrix(np.array([np.pi * 0.8, 0.0, 0.0]))  # a one-frame knee flip
+    trans[5:, 0] += 0.7  # the root jumps 0.7 m at frame 5
+    bad = to_motion_vector(trans, rots).astype(np.float32)
+    out = limit_motion(bad[1:], bad[0])
+    seq = np.concatenate([bad[:1], out])
+    assert _turns_deg(seq).max() <= MAX_TURN_DEG + 0.1
+    t_out, r_out = from_motion_vector(seq, project=False)
+    steps = np.linalg.norm(np.diff(t_out[:, [0, 2]], axis=0), axis=1)
+    assert steps.max() <= MAX_STEP_M + 1e-6
+    # the motion after the jump keeps its own steps (the jump is dropped, not smeared)
+    assert np.allclose(np.diff(t_out[6:, 0]), np.diff(trans[6:, 0]), atol=1e-5)
+    # the lasting turn is followed: within ceil(162 / 20) = 9 frames of it, the pelvis is there
+    _, r_bad = from_motion_vector(bad, project=False)
+    gap = np.einsum("ba,bc->ac", r_out[-1, 0], r_bad[-1, 0])
+    assert np.degrees(np.arccos(np.clip((np.trace(gap) - 1) / 2, -1, 1))) < 1.0
+
+
+def test_a_crossfaded_reseed_keeps_the_frames_being_shown(tiny_model):
+    rt = FactRuntime(tiny_model)
+    names = seed_names()
+    st = MotionState(rt, load_seed(names[0]), stride=4)
+    music = np.zeros((rt.config.audio_frames, rt.config.audio_dim), np.float32)
+    for f in range(0, 12, 4):
+        st.step(music, max(f, st.c))
+    shown = [st.vector_at(f)[0].copy() for f in range(st.c - 3, st.c + 3)]
+    st.reseed(load_seed(names[-1]), crossfade=True)
+    after = [st.vector_at(f)[0] for f in range(st.c - 3, st.c + 3)]
+    for a, b in zip(shown, after, strict=True):  # what plays next is what was to play
+        assert np.array_equal(a, b)
+    c0 = st.c
+    st.step(music, c0)
+    # the first new frame follows the frame shown before it, not the seed's pose
+    pair = np.stack([st.vector_at(c0)[0], st.vector_at(c0 + 1)[0]])
+    assert np.array_equal(pair[0], shown[3])
+    assert _turns_deg(pair).max() <= MAX_TURN_DEG + 0.1
