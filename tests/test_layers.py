@@ -12,6 +12,7 @@ PKG = Path(__file__).resolve().parents[1] / "livedance"
 RANK = {
     "errors": 0,
     "resource": 0,
+    "progress": 0,
     "config": 1,
     "audio": 2,
     "features": 3,

@@ -21,6 +21,7 @@ from livedance.errors import (
     LivedanceError,
     UsageError,
 )
+from livedance.progress import say
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -119,6 +120,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     else:
         seed = load_seed(args.seed)
     if args.paper_loop:
+        say(f"render: the paper's loop on {args.music}")
         motion, how = _render_paper_loop(args, model, seed)
     else:  # the live engine's own path, offline: what the show plays
         from livedance.engine.offline import play
@@ -128,6 +130,7 @@ def cmd_render(args: argparse.Namespace) -> int:
             conf.model.stride = args.stride
         eng, osc = build_engine(conf, f"file:{args.music}", model, [], realtime=False, seed=seed)
         osc.close()
+        say(f"render: dancing to {args.music} as the live engine would")
         take = play(eng, None if args.duration is None else int(args.duration * cfg.fps))
         if not len(take.positions):
             raise InputError(f"{args.music}: holds no audio to dance to")
@@ -149,6 +152,7 @@ def cmd_render(args: argparse.Namespace) -> int:
         from livedance.render.offscreen import parse_size, write_video
 
         beats = track_audio(read_audio(args.music, 48000), 48000, cfg.fps).beats
+        say(f"render: drawing {len(motion)} frames to {args.video}")
         print(
             write_video(
                 motion.joints().astype("float32"),

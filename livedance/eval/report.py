@@ -22,6 +22,7 @@ import numpy as np
 from livedance.eval.metrics import beat_align, evaluate, foot_skating, motion_beats
 from livedance.motion.motion import SmplMotion
 from livedance.motion.skeleton import SMPL_PARENTS
+from livedance.progress import say
 
 FPS = 60
 SR = 48000
@@ -175,6 +176,7 @@ def dancer_report(
             rel = b - w.music_start
             warped.append(w.motion.joints())
             warped_beats.append(rel[(rel >= 0) & (rel < w.motion.duration)])
+    say(f"bench dancer: stride {stride}, {len(music)} pieces of {seconds:.0f} s; baselines")
     rows["real dance, unrelated music (random)"] = _row(rnd, real, rnd_beats)
     rows["real dance warped to the music (ceiling)"] = _row(warped, real, warped_beats)
     frozen = SmplMotion.from_vector(np.repeat(seed[-1:], frames, 0), FPS).joints()
@@ -185,6 +187,7 @@ def dancer_report(
             [_live(un, a, seed, seeds, frames, stride).positions for _, a, _ in music], real, beats
         )
     styles = rt.styles or [""]
+    say("bench dancer: the paper's loop, then the live engine")
     rows["ours, the paper's loop (stride 1, no beat sync, no leash)"] = _row(
         [_paper_loop(rt, a, seed, frames) for _, a, _ in music], real, beats
     )
@@ -211,11 +214,15 @@ def dancer_report(
         "real_dance_clips": len(real),
         "table": rows,
     }
+    say(f"bench dancer: the {'1' if quick else '10'}-minute run")
     out["long_run"] = long_run(rt, seed, seeds, real, stride, 60.0 if quick else 600.0, styles[0])
+    say("bench dancer: tempo cuts and a ramp")
     out["tempo"] = tempo_following(
         rt, seed, seeds, stride, 12.0 if quick else 24.0, styles[0], quick
     )
+    say("bench dancer: breakdowns and drops")
     out["energy"] = energy_following(rt, seed, seeds, stride, styles[0], quick, sheet)
+    say("bench dancer: the same seed on different music")
     out["music_following"] = music_following(
         rt, seed, seeds, stride, 20.0 if quick else 40.0, real, styles[0]
     )

@@ -18,6 +18,7 @@ import numpy as np
 
 from livedance.audio.demo import DemoTrack
 from livedance.features.extractor import FeatureExtractor, track_audio
+from livedance.progress import say
 
 SR = 48000
 
@@ -268,6 +269,7 @@ def run_bench(
     }
     result: dict = {"feature_us_per_frame": feature_cost_us(8.0 if quick else 20.0), "tracker": {}}
     for tname, fn in trackers.items():
+        say(f"bench features: {tname} over {len(clips)} clips")
         per_clip: dict[str, dict] = {}
         tempo_only: dict[str, dict] = {}
         for clip in clips:

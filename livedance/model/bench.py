@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from livedance.progress import say
+
 
 def _time(fn, reps: int, warmup: int = 2) -> dict[str, float]:
     for _ in range(warmup):
@@ -87,6 +89,7 @@ def run_bench(presets: list[str] | None = None, quick: bool = False) -> dict:
     out = {}
     for name in presets:
         reps = 5 if name == "paper" else (10 if quick else 60)
+        say(f"bench model: preset {name}")
         out[name] = bench_preset(name, reps)
     return {"presets": out}
 

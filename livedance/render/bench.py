@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 
+from livedance.progress import say
 from livedance.render.budget import STEP, FrameBudget
 
 TARGET_FPS = 60.0
@@ -49,6 +50,7 @@ def run_bench(frames: int = 240, sizes=((1280, 720), (1920, 1080))) -> dict:
         "auto_scale": {},
     }
     for w, h in sizes:
+        say(f"bench render: {w}x{h}")
         off = OffscreenStage((w, h), StageSettings())
         out["renderer"] = off.ctx.info["GL_RENDERER"]
         _timed(off, joints, 20, 1.0)  # warm up: shader JIT, buffers

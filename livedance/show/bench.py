@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from livedance.progress import say
+
 
 def _rss_mb() -> float:
     with open("/proc/self/status") as fh:
@@ -254,8 +256,11 @@ def run_bench(
     stride_min: int = 2,
     groove: float = 0.4,
 ) -> dict:
+    say(f"bench engine: {seconds:g} s in real time on a JACK client")
+    rt = realtime(model, seconds, stride, threads, spin, stride_min, groove)
+    say("bench engine: offline, as fast as possible")
     return {
-        "realtime": realtime(model, seconds, stride, threads, spin, stride_min, groove),
+        "realtime": rt,
         "offline": {"fps": offline_fps(model, min(seconds, 30.0), stride, threads, spin)},
         "runtime": {"threads": threads, "spin": spin},
     }

@@ -33,6 +33,7 @@ import numpy as np
 
 from livedance.motion.kinematic import beat_align, motion_beats
 from livedance.motion.motion import SmplMotion
+from livedance.progress import say
 
 log = logging.getLogger(__name__)
 
@@ -212,7 +213,8 @@ def build_pairs(
     val_names: list[str] = []
     pairs = 0
     report: dict[str, list[float]] = {"warped_beat_align": [], "random_beat_align": []}
-    for mname, motion in sorted(motions.items()):
+    for n, (mname, motion) in enumerate(sorted(motions.items())):
+        say(f"pairs: {mname} ({n + 1} of {len(motions)}) onto the music")
         is_val = mname in val_motions
         pool = val_music if is_val else train_music
         picks = rng.choice(len(pool), size=min(per_motion, len(pool)), replace=False)
