@@ -405,7 +405,8 @@ class BeatSync:
     tempo change moves the level or the rate within a bar or two.
 
     Groove: on top of that rate, the motion clock slows into each beat and hurries between
-    (rate x (1 - groove cos(2 pi phase)), which averages to 1 over a beat), so the shown
+    (rate x (1 - depth cos(2 pi phase)), which averages to 1 over a beat; depth is groove,
+    up to 1.5 times it for an accent slower than 30 frames), so the shown
     motion's speed dips on the beat, as a dancer hits the beat: a kinematic beat lands on
     it whatever the model's own timing. Above HALF_TIME_BPM the accent falls on every
     other beat (half-time, the way drum & bass is danced). groove 0 leaves the model's
@@ -434,6 +435,7 @@ class BeatSync:
         self.half_time = False
         self._acc_phase = 0.0  # accent phase (0..1) of the current frame
         self._acc_step = 0.0  # accent phase per frame
+        self._depth = groove  # the accent's depth now (deeper for a slow accent)
         self.kbeats: np.ndarray = np.empty(0)
         self.k_period = 0.0  # the dance's own kinematic beat period (motion frames), 0: unknown
         self.level = 1.0
@@ -537,7 +539,12 @@ class BeatSync:
         per = 2.0 if self.half_time else 1.0  # beats per accent
         self._acc_phase = ((max(beat, 0) % 2) + phase) / 2.0 if self.half_time else phase
         self._acc_step = bpm / (60.0 * self.fps * per)
-        return 1.0 - self.groove * float(np.cos(2.0 * np.pi * self._acc_phase))
+        # A slow accent (long period) must dip deeper to stay the clearest dip in the
+        # shown speed: the model's own dips come every 30-40 frames and would otherwise
+        # add kinematic beats between the accents (measured: 84 BPM danced at 1.19x).
+        period = 1.0 / max(self._acc_step, 1e-9)
+        self._depth = min(0.8, self.groove * float(np.clip(period / 30.0, 1.0, 1.5)))
+        return 1.0 - self._depth * float(np.cos(2.0 * np.pi * self._acc_phase))
 
     def ahead(self, frames: int) -> float:
         """The motion time `frames` audio frames from now at the rates to come (latency
@@ -553,4 +560,4 @@ class BeatSync:
             if abs(d) > 1e-9
             else frames * np.cos(th)
         )
-        return self.m + self.rate * float(frames - self.groove * s)
+        return self.m + self.rate * float(frames - self._depth * s)

@@ -31,6 +31,14 @@ def test_groove_slows_on_the_beat_and_keeps_the_dance_tempo():
     assert np.allclose(flat, 1.0)
 
 
+def test_a_slow_accent_dips_deeper():
+    """At 84 BPM (43 frames a beat) the accent dips 1.43x deeper than at 120 BPM, so it
+    stays the clearest dip in the shown speed; the dance still keeps its tempo."""
+    steps = _clock(BeatSync(60.0, groove=0.4), 84.0, 20 * 43)[100:]
+    assert abs(steps.mean() - 1.0) < 0.01
+    assert 0.40 < steps.min() < 0.47 and steps.max() > 1.5
+
+
 def test_groove_accents_every_other_beat_above_half_time_tempo_with_hysteresis():
     sync = BeatSync(60.0, groove=0.4)
     steps = _clock(sync, 160.0, 20 * 45)[90:]  # 22.5 frames a beat
