@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pytest
 
+from livedance.audio.device import jack_server_running
+
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -45,17 +47,6 @@ def _isolated_home(tmp_path_factory: pytest.TempPathFactory) -> None:
     os.environ["HOME"] = str(tmp_path_factory.mktemp("home"))
 
 
-def _jack_up(server: str) -> bool:
-    env = dict(os.environ, JACK_DEFAULT_SERVER=server)
-    try:
-        out = subprocess.run(
-            ["jack_wait", "-c"], env=env, capture_output=True, text=True, timeout=5
-        ).stdout
-        return out.strip() == "running"  # it exits 0 and prints "not running" otherwise
-    except (OSError, subprocess.TimeoutExpired):
-        return False
-
-
 @pytest.fixture(scope="session")
 def jack_server() -> str:
     """A running JACK dummy server (a real, clocked audio device): the one .ci/services.sh
@@ -63,7 +54,7 @@ def jack_server() -> str:
     child process), so the server may stop before we exit."""
     assert shutil.which("jackd"), "jackd is not installed (apt install jackd2; see .ci/run)"
     server = os.environ.get("JACK_DEFAULT_SERVER") or os.environ.get("LIVEDANCE_JACK_SERVER")
-    if server and _jack_up(server):
+    if server and jack_server_running(server):
         os.environ["JACK_DEFAULT_SERVER"] = server
         yield server
         return
@@ -95,7 +86,7 @@ def _start_service(cmd: list[str], is_up, what: str) -> subprocess.Popen:
 def start_jackd(server: str) -> subprocess.Popen:
     return _start_service(
         ["jackd", "-n", server, "--no-realtime", "-d", "dummy", "-r", "48000", "-p", "256"],
-        lambda: _jack_up(server),
+        lambda: jack_server_running(server),
         f"jackd -n {server}",
     )
 

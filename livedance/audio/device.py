@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import logging
 import multiprocessing as mp
+import os
+import subprocess
 import threading
 import time
 from dataclasses import dataclass
@@ -326,3 +328,16 @@ class DeviceSource(AudioSource):
                 return True
             else:
                 time.sleep(0.001)
+
+
+def jack_server_running(server: str) -> bool:
+    """Whether the JACK server named `server` runs (asked with jack_wait; False where JACK's
+    tools are not installed)."""
+    env = dict(os.environ, JACK_DEFAULT_SERVER=server)
+    try:
+        out = subprocess.run(
+            ["jack_wait", "-c"], env=env, capture_output=True, text=True, timeout=5
+        ).stdout
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    return out.strip() == "running"  # it exits 0 and prints "not running" otherwise

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from livedance.audio.device import jack_server_running
 from livedance.progress import say
 
 
@@ -68,12 +69,6 @@ def offline_fps(
         return round(n / (time.perf_counter() - t0), 1)
 
 
-def _jack_up(server: str) -> bool:
-    env = dict(os.environ, JACK_DEFAULT_SERVER=server)
-    out = subprocess.run(["jack_wait", "-c"], env=env, capture_output=True, text=True).stdout
-    return out.strip() == "running"  # it exits 0 and prints "not running" otherwise
-
-
 def realtime(
     model: Path,
     seconds: float = 30.0,
@@ -88,7 +83,7 @@ def realtime(
 
     server = os.environ.get("JACK_DEFAULT_SERVER", "")
     jackd = None
-    if not server or not _jack_up(server):
+    if not server or not jack_server_running(server):
         if not shutil.which("jackd"):
             return {"error": "no JACK server and no jackd to start (apt install jackd2)"}
         server = "livedance_bench"
@@ -98,7 +93,7 @@ def realtime(
             stderr=subprocess.DEVNULL,
         )
         for _ in range(100):
-            if _jack_up(server):
+            if jack_server_running(server):
                 break
             time.sleep(0.1)
     os.environ["JACK_DEFAULT_SERVER"] = server
