@@ -8,6 +8,10 @@ from typing import Any
 import numpy as np
 
 from livedance.errors import InputError
+from livedance.model.runtime import read_metadata
+from livedance.motion.bvh import read_bvh
+from livedance.motion.files import load_motion
+from livedance.motion.retarget import BUILTIN_MAPS, detect_map
 
 AUDIO_EXTS = (".wav", ".flac", ".ogg", ".mp3", ".aif", ".aiff")
 
@@ -44,8 +48,6 @@ def _motion_stats(joints: np.ndarray) -> dict[str, Any]:
 
 
 def _describe_smpl(path: Path) -> dict[str, Any]:
-    from livedance.motion.files import load_motion
-
     m = load_motion(path)
     return {
         "file": str(path),
@@ -60,9 +62,6 @@ def _describe_smpl(path: Path) -> dict[str, Any]:
 
 
 def _describe_bvh(path: Path) -> dict[str, Any]:
-    from livedance.motion.bvh import read_bvh
-    from livedance.motion.retarget import BUILTIN_MAPS, detect_map
-
     b = read_bvh(path)
     found = detect_map(b.skeleton)
     name = next((k for k, v in BUILTIN_MAPS.items() if v is found), None)
@@ -117,8 +116,6 @@ def _describe_onnx(path: Path) -> dict[str, Any]:
     }
     custom = dict(meta.custom_metadata_map)
     if "livedance_format" in custom:
-        from livedance.model.runtime import read_metadata
-
         info = read_metadata(custom, str(path))
         cfg = info.config
         out.update(

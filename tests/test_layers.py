@@ -82,3 +82,38 @@ def test_no_two_packages_import_each_other():
             edges[a].add(b)
     cycles = sorted(f"{a} <-> {b}" for a in edges for b in edges[a] if a in edges.get(b, ()))
     assert not cycles, cycles
+
+
+# The modules whose import loads torch: the only ones imported inside functions, so the
+# live engine and the CLI start without it.
+TORCH_MODULES = {"livedance.model.export", "livedance.model.fact", "livedance.train.loop"}
+
+
+def test_function_local_imports_are_for_torch_only():
+    """The import graph is at the top of each module, where it can be read; a function
+    imports a livedance module only where that module loads torch."""
+    hidden = []
+    for f in sorted(PKG.rglob("*.py")):
+        tree = ast.parse(f.read_text())
+        for fn in ast.walk(tree):
+            if not isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            for node in ast.walk(fn):
+                if (
+                    isinstance(node, ast.ImportFrom)
+                    and node.module
+                    and node.module.startswith("livedance")
+                    and node.module not in TORCH_MODULES
+                ):
+                    hidden.append(f"{f.relative_to(PKG.parent)}:{node.lineno} {node.module}")
+    assert not hidden, "\n".join(hidden)
+
+
+def test_the_cli_starts_without_torch_or_device_libraries():
+    import subprocess
+    import sys
+
+    heavy = ["torch", "onnxruntime", "moderngl", "glfw", "sounddevice", "jack", "rtmidi"]
+    code = f"import sys, livedance.cli; print(','.join(m for m in {heavy!r} if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""

@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from livedance.audio.ring import RingBuffer
+
 
 def _devices(sd: Any) -> list[dict]:
     apis = sd.query_hostapis()
@@ -63,7 +65,6 @@ def capture_main(
     shm = shared_memory.SharedMemory(name=shm_name)
     counter = np.ndarray((2,), dtype=np.int64, buffer=shm.buf, offset=0)
     buf = np.ndarray((capacity, channels), dtype=np.float32, buffer=shm.buf, offset=16)
-    from livedance.audio.ring import RingBuffer
 
     ring = RingBuffer(capacity, channels, buffer=buf, counter=counter[:1])
     try:

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from livedance.audio import capture
 from livedance.audio.ring import RingBuffer
 from livedance.audio.source import AudioSource, Pacer
 from livedance.errors import LivedanceError
@@ -47,8 +48,6 @@ class InputDevice:
 
 
 def _ask_child(target, args: tuple, timeout: float) -> tuple[str, Any]:
-    from livedance.audio import capture
-
     parent, child = _CTX.Pipe()
     proc = _CTX.Process(target=getattr(capture, target), args=(child, *args), daemon=True)
     proc.start()
@@ -118,8 +117,6 @@ class _Capture:
     def __init__(
         self, dev: InputDevice, channels: int, sample_rate: int, block_size: int, capacity: int
     ) -> None:
-        from livedance.audio import capture
-
         self.shm = shared_memory.SharedMemory(create=True, size=16 + capacity * channels * 4)
         counter = np.ndarray((2,), dtype=np.int64, buffer=self.shm.buf, offset=0)
         counter[:] = 0

@@ -9,6 +9,12 @@ from pathlib import Path
 
 from livedance.cli.common import add_config_args, default_data_dir, load_cli_config
 from livedance.errors import EXIT_OK, InputError
+from livedance.eval.report import dancer_report, format_report
+from livedance.features import bench as features_bench
+from livedance.model import bench as model_bench
+from livedance.model.defaults import default_model_path
+from livedance.render import bench as render_bench
+from livedance.show import bench as engine_bench
 
 
 def _print(args: argparse.Namespace, res: dict, fmt) -> int:
@@ -17,8 +23,6 @@ def _print(args: argparse.Namespace, res: dict, fmt) -> int:
 
 
 def bench_features(args: argparse.Namespace) -> int:
-    from livedance.features.bench import format_bench, run_bench
-
     data = default_data_dir()
     music = Path(args.music) if args.music else (data / "music" if data else None)
     refs = (
@@ -30,24 +34,21 @@ def bench_features(args: argparse.Namespace) -> int:
         raise InputError(f"--references {refs}: no such folder")
     return _print(
         args,
-        run_bench(music, quick=args.quick, refs_dir=refs if refs.is_dir() else None),
-        format_bench,
+        features_bench.run_bench(music, quick=args.quick, refs_dir=refs if refs.is_dir() else None),
+        features_bench.format_bench,
     )
 
 
 def bench_model(args: argparse.Namespace) -> int:
-    from livedance.model.bench import format_bench, run_bench
-
-    return _print(args, run_bench(args.preset or None, quick=args.quick), format_bench)
+    return _print(
+        args, model_bench.run_bench(args.preset or None, quick=args.quick), model_bench.format_bench
+    )
 
 
 def bench_engine(args: argparse.Namespace) -> int:
-    from livedance.model.defaults import default_model_path
-    from livedance.show.bench import format_bench, run_bench
-
     cfg = load_cli_config(args)
     stride = cfg.model.stride if args.stride is None else args.stride
-    res = run_bench(
+    res = engine_bench.run_bench(
         Path(args.model) if args.model else default_model_path(),
         args.seconds,
         stride,
@@ -56,19 +57,16 @@ def bench_engine(args: argparse.Namespace) -> int:
         cfg.model.stride_min,
         cfg.engine.groove,
     )
-    return _print(args, res, format_bench)
+    return _print(args, res, engine_bench.format_bench)
 
 
 def bench_render(args: argparse.Namespace) -> int:
-    from livedance.render.bench import format_bench, run_bench
-
-    return _print(args, run_bench(frames=60 if args.quick else 240), format_bench)
+    return _print(
+        args, render_bench.run_bench(frames=60 if args.quick else 240), render_bench.format_bench
+    )
 
 
 def bench_dancer(args: argparse.Namespace) -> int:
-    from livedance.eval.report import dancer_report, format_report
-    from livedance.model.defaults import default_model_path
-
     data = default_data_dir()
     motion = (
         Path(args.motion) if args.motion else (data / "motion" / "cmu_subject05" if data else None)

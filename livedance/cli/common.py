@@ -8,6 +8,10 @@ import argparse
 from collections.abc import Sequence
 from pathlib import Path
 
+from livedance.config import apply_overrides, load_config
+from livedance.errors import ConfigError
+from livedance.render.keystone import check_corners
+
 
 def add_config_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
@@ -34,9 +38,6 @@ def add_look_args(p: argparse.ArgumentParser) -> None:
 
 def load_cli_config(args: argparse.Namespace, flag_overrides: Sequence[str] = ()):
     """Config from --config, then --set, then the subcommand's own flags (last wins)."""
-    from livedance.config import apply_overrides, load_config
-    from livedance.errors import ConfigError
-    from livedance.render.keystone import check_corners
 
     cfg = load_config(args.config)
     cfg = apply_overrides(cfg, list(args.overrides) + list(flag_overrides))

@@ -7,21 +7,28 @@ import argparse
 import json
 from pathlib import Path
 
+from livedance.audio.device import list_input_devices
 from livedance.cli.common import (
     add_config_args,
     load_cli_config,
     rate_override,
 )
+from livedance.control.mapping import (
+    DEFAULT_MAPPING,
+    load_mapping,
+    mapping_path,
+    save_mapping,
+    user_mapping_path,
+)
+from livedance.control.midi import learn, list_ports
 from livedance.errors import (
     EXIT_OK,
     InputError,
 )
+from livedance.features.extractor import extract_features, track_file
 
 
 def cmd_devices(args: argparse.Namespace) -> int:
-    from livedance.audio.device import list_input_devices
-    from livedance.control.midi import list_ports
-
     devices = list_input_devices()
     cfg = load_cli_config(args)
     try:
@@ -45,15 +52,6 @@ def cmd_devices(args: argparse.Namespace) -> int:
 
 
 def cmd_midi(args: argparse.Namespace) -> int:
-    from livedance.control.mapping import (
-        DEFAULT_MAPPING,
-        load_mapping,
-        mapping_path,
-        save_mapping,
-        user_mapping_path,
-    )
-    from livedance.control.midi import learn
-
     cfg = load_cli_config(args)
     port = args.port or cfg.midi.input
     if not port:
@@ -75,8 +73,6 @@ def cmd_midi(args: argparse.Namespace) -> int:
 def cmd_features(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from livedance.features.extractor import extract_features
-
     cfg = load_cli_config(args, rate_override(args))
     feats = extract_features(
         args.file,
@@ -94,8 +90,6 @@ def cmd_features(args: argparse.Namespace) -> int:
 
 
 def cmd_beats(args: argparse.Namespace) -> int:
-    from livedance.features.extractor import track_file
-
     cfg = load_cli_config(args, rate_override(args))
     rep = track_file(
         args.file,

@@ -12,10 +12,13 @@ from livedance.errors import (
     InputError,
     UsageError,
 )
+from livedance.eval.run import run_eval
+from livedance.model.config import load_model_config
+from livedance.motion.files import load_motion
+from livedance.train.pairing import build_pairs, demo_tracks, file_track
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from livedance.model.config import load_model_config
     from livedance.train.loop import TrainOptions, train
 
     if not args.config and not args.init and not args.resume:
@@ -49,9 +52,6 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_pairs(args: argparse.Namespace) -> int:
-    from livedance.motion.files import load_motion
-    from livedance.train.pairing import build_pairs, demo_tracks, file_track
-
     motion_files = sorted(
         p for p in Path(args.motion).iterdir() if p.suffix.lower() in (".bvh", ".npz", ".pkl")
     )
@@ -106,8 +106,6 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    from livedance.eval.run import run_eval
-
     res = run_eval(args.generated, args.real, args.music)
     if args.json:
         print(json.dumps(res))

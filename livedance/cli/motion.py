@@ -12,12 +12,14 @@ from livedance.errors import (
     LivedanceError,
     UsageError,
 )
+from livedance.info import describe_file, format_info
+from livedance.model.defaults import DEFAULT_SEED, seed_names
+from livedance.motion.files import MOTION_OUTPUTS, load_motion, save_motion
+from livedance.motion.retarget import BUILTIN_MAPS, load_joint_map
+from livedance.record.export import export_motion
 
 
 def cmd_convert(args: argparse.Namespace) -> int:
-    from livedance.motion.files import MOTION_OUTPUTS, load_motion, save_motion
-    from livedance.motion.retarget import BUILTIN_MAPS, load_joint_map
-
     joint_map = None
     if args.map:
         joint_map = BUILTIN_MAPS.get(args.map) or load_joint_map(args.map)
@@ -45,11 +47,7 @@ def cmd_convert(args: argparse.Namespace) -> int:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
-    from livedance.info import describe_file, format_info
-
     if args.seeds:
-        from livedance.model.defaults import DEFAULT_SEED, seed_names
-
         for name in seed_names():
             print(name + (" (default)" if name == DEFAULT_SEED else ""))
         return EXIT_OK
@@ -65,8 +63,6 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def cmd_export_motion(args: argparse.Namespace) -> int:
-    from livedance.record.export import export_motion
-
     print(export_motion(args.source, args.out, args.skeleton))
     return EXIT_OK
 

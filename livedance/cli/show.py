@@ -10,23 +10,34 @@ from pathlib import Path
 
 import numpy as np
 
+from livedance.audio.filesource import read_audio
 from livedance.cli.common import (
     add_config_args,
     add_look_args,
     load_cli_config,
 )
+from livedance.config import to_toml
+from livedance.engine.offline import play
 from livedance.errors import (
     EXIT_OK,
     InputError,
     LivedanceError,
     UsageError,
 )
+from livedance.features.extractor import extract_features, track_audio
+from livedance.model.defaults import default_model_path, load_seed
+from livedance.model.generate import generate, neutral_seed
+from livedance.model.runtime import FactRuntime
+from livedance.motion.files import load_motion, save_motion
+from livedance.motion.motion import SmplMotion
 from livedance.progress import say
+from livedance.render.offscreen import parse_size, render_motion_frames, save_png, write_video
+from livedance.render.stage import StageSettings
+from livedance.render.themes import theme
+from livedance.show import build_engine, run_replay, run_show
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from livedance.show import run_show
-
     flags = []
     if args.stride:
         flags.append(f"model.stride={args.stride}")
@@ -70,8 +81,6 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from livedance.show import run_replay
-
     cfg = load_cli_config(args)
     window = False if args.no_window else None
     res = run_replay(
@@ -92,11 +101,6 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    from livedance.model.defaults import default_model_path, load_seed
-    from livedance.model.generate import neutral_seed
-    from livedance.model.runtime import FactRuntime
-    from livedance.motion.files import load_motion, save_motion
-
     if not args.out and not args.video:
         raise LivedanceError("give --out MOTION and/or --video OUT")
     if args.duration is not None and not args.duration > 0:
@@ -123,9 +127,6 @@ def cmd_render(args: argparse.Namespace) -> int:
         say(f"render: the paper's loop on {args.music}")
         motion, how = _render_paper_loop(args, model, seed)
     else:  # the live engine's own path, offline: what the show plays
-        from livedance.engine.offline import play
-        from livedance.show import build_engine
-
         if args.stride:
             conf.model.stride = args.stride
         eng, osc = build_engine(conf, f"file:{args.music}", model, [], realtime=False, seed=seed)
@@ -147,10 +148,6 @@ def cmd_render(args: argparse.Namespace) -> int:
             f"at {cfg.fps} fps, {how}"
         )
     if args.video:
-        from livedance.audio.filesource import read_audio
-        from livedance.features.extractor import track_audio
-        from livedance.render.offscreen import parse_size, write_video
-
         beats = track_audio(read_audio(args.music, 48000), 48000, cfg.fps).beats
         say(f"render: drawing {len(motion)} frames to {args.video}")
         print(
@@ -170,10 +167,6 @@ def cmd_render(args: argparse.Namespace) -> int:
 def _render_paper_loop(args: argparse.Namespace, model: str | Path, seed):
     """The paper's autoregressive loop (research): stride 1 unless --stride, no beat sync,
     no leash, the chosen alignment."""
-    from livedance.features.extractor import extract_features
-    from livedance.model.generate import generate
-    from livedance.model.runtime import FactRuntime
-    from livedance.motion.motion import SmplMotion
 
     rt = FactRuntime(model)
     cfg = rt.config
@@ -192,9 +185,6 @@ def _render_paper_loop(args: argparse.Namespace, model: str | Path, seed):
 
 
 def _render_settings(args: argparse.Namespace):
-    from livedance.render.stage import StageSettings
-    from livedance.render.themes import theme
-
     r = load_cli_config(args).render
     try:
         settings = StageSettings.from_config(
@@ -207,9 +197,6 @@ def _render_settings(args: argparse.Namespace):
 
 
 def cmd_snapshot(args: argparse.Namespace) -> int:
-    from livedance.motion.files import load_motion
-    from livedance.render.offscreen import parse_size, render_motion_frames, save_png
-
     size = parse_size(args.size)
     settings = _render_settings(args)
     joints = load_motion(args.motion).joints().astype("float32")
@@ -228,8 +215,6 @@ def cmd_snapshot(args: argparse.Namespace) -> int:
 
 
 def cmd_config(args: argparse.Namespace) -> int:
-    from livedance.config import to_toml
-
     print(to_toml(load_cli_config(args)), end="")
     return EXIT_OK
 

@@ -16,7 +16,8 @@ import threading
 import time
 from typing import Any
 
-from livedance.control.mapping import Mapping
+from livedance.control.mapping import CC_PARAMS, CcBinding, Mapping, NoteBinding
+from livedance.control.params import ACTIONS, PARAMS
 from livedance.errors import InputError
 from livedance.resource import Closing
 
@@ -226,8 +227,6 @@ def learn(
 ) -> tuple[Mapping, str]:
     """Wait for the first CC (target is a parameter) or note-on (an action) on the port
     and bind it; returns the updated mapping and a description."""
-    from livedance.control.mapping import CC_PARAMS, CcBinding, NoteBinding
-    from livedance.control.params import ACTIONS, PARAMS
 
     if target not in CC_PARAMS and target not in ACTIONS:
         raise InputError(

@@ -19,6 +19,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from livedance.render.camera import PRESETS
+from livedance.render.keystone import check_corners
+from livedance.render.themes import THEMES
+
 log = logging.getLogger(__name__)
 
 
@@ -89,9 +93,6 @@ class ShowControl:
         max_stride: int = 20,
         styles: list[str] | None = None,
     ) -> None:
-        from livedance.render.camera import PRESETS
-        from livedance.render.themes import THEMES
-
         self.controls = controls
         self.stage = stage  # StageSettings or None (headless)
         self.seeds = list(seeds or [])
@@ -161,8 +162,6 @@ class ShowControl:
         elif s is None:
             log.debug("%s: no stage (headless), ignored", name)
         elif name in ("keystone_x", "keystone_y"):
-            from livedance.render.keystone import check_corners
-
             k = list(s.keystone)
             k[2 * self.keystone_corner + (name == "keystone_y")] = v
             s.keystone = list(check_corners(k))
@@ -172,8 +171,6 @@ class ShowControl:
         return v
 
     def set_keystone(self, corners: Any) -> None:
-        from livedance.render.keystone import check_corners
-
         k = list(check_corners(corners))
         if self.stage is not None:
             self.stage.keystone = k

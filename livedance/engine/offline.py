@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from livedance.audio.source import ArraySource
 from livedance.engine.core import Pose
 from livedance.engine.runner import Engine
 from livedance.motion.motion import SmplMotion
@@ -68,7 +69,6 @@ def dance(
 ) -> Take:
     """The engine's dance to `audio` (mono samples), offline; `groove` None: the
     controls' default."""
-    from livedance.audio.source import ArraySource
 
     eng = Engine(
         ArraySource(audio, sample_rate), runtime, seed, [], fps=fps, stride=stride, seeds=seeds

@@ -19,10 +19,23 @@ from pathlib import Path
 
 import numpy as np
 
+from livedance.audio.demo import DemoTrack
+from livedance.audio.filesource import read_audio
+from livedance.config import ModelConfig
+from livedance.engine.offline import dance
+from livedance.engine.runner import live_stride as stride_here
 from livedance.eval.metrics import beat_align, evaluate, foot_skating, motion_beats
+from livedance.features.extractor import FeatureExtractor, track_audio
+from livedance.model.defaults import load_seed, seed_names
+from livedance.model.generate import generate
+from livedance.model.runtime import FactRuntime
+from livedance.motion.files import load_motion
 from livedance.motion.motion import SmplMotion
 from livedance.motion.skeleton import SMPL_PARENTS
 from livedance.progress import say
+from livedance.render.offscreen import contact_sheet, save_png
+from livedance.render.stage import StageSettings
+from livedance.train.pairing import warp_to_music
 
 FPS = 60
 SR = 48000
@@ -44,9 +57,6 @@ def _speed(j: np.ndarray) -> np.ndarray:
 
 
 def _paper_loop(rt, audio: np.ndarray, seed: np.ndarray, frames: int) -> np.ndarray:
-    from livedance.features.extractor import FeatureExtractor
-    from livedance.model.generate import generate
-
     ex = FeatureExtractor(SR, FPS)
     hop = ex.hop
     feats = np.array(
@@ -67,8 +77,6 @@ def _live(
     beat_sync: bool = True,
     style: str = "",
 ):
-    from livedance.engine.offline import dance
-
     if style:
         rt.set_style(style)
     return dance(
@@ -106,8 +114,6 @@ def _row(gen: list[np.ndarray], real: list[np.ndarray], beats: list[np.ndarray])
 
 
 def _real_dance(motion_dirs: list[Path]) -> dict[str, SmplMotion]:
-    from livedance.motion.files import load_motion
-
     clips = {}
     for d in motion_dirs:
         for p in sorted(d.glob("*.bvh")):
@@ -127,18 +133,9 @@ def dancer_report(
 ) -> dict:
     import tempfile
 
-    from livedance.audio.demo import DemoTrack
-    from livedance.features.extractor import track_audio
-    from livedance.model.defaults import load_seed, seed_names
-    from livedance.model.runtime import FactRuntime
-    from livedance.train.pairing import warp_to_music
-
     rt = FactRuntime(model)
     cfg = rt.config
     if not live_stride:  # as the show would start on this machine (its warm-up)
-        from livedance.config import ModelConfig
-        from livedance.engine.runner import live_stride as stride_here
-
         live_stride = stride_here(
             rt, load_seed()[-cfg.motion_frames :], lo=ModelConfig().stride_min
         )
@@ -156,8 +153,6 @@ def dancer_report(
         music.append((f"demo-{genre}", audio, bt))
     vibe = music_dir / "Kevin_MacLeod_-_Vibe_Ace.ogg" if music_dir else None
     if vibe is not None and vibe.exists() and not quick:
-        from livedance.audio.filesource import read_audio
-
         audio = read_audio(vibe, SR)
         music.append(("vibe_ace", audio, np.asarray(track_audio(audio).beats)))
     frames = int(seconds * FPS)
@@ -238,8 +233,6 @@ def long_run(
     seconds: float,
     style: str = "",
 ) -> dict:
-    from livedance.audio.demo import DemoTrack
-
     track = DemoTrack("house", seed=1090, bpm=122)
     audio, _ = track.render(seconds + 1)
     take = _live(rt, audio, seed, seeds, int(seconds * FPS), stride, style=style)
@@ -296,7 +289,6 @@ def long_run(
 
 def tempo_set(piece_s: float, quick: bool = False):
     """Demo music with hard tempo cuts and a ramp: (audio, beats in s, [(start, end, name)])."""
-    from livedance.audio.demo import DemoTrack
 
     parts = TEMPO_SET[:3] if quick else TEMPO_SET
     audio, beats, spans, t = [], [], [], 0.0
@@ -371,7 +363,6 @@ def energy_following(
     """Demo tracks with an 8-bar drumless breakdown and the drop after it: the dance's
     speed in the drop over its speed in the breakdown (the first bar of each, a
     transition, left out)."""
-    from livedance.audio.demo import DemoTrack
 
     out = []
     tracks = [("house", 120.0), ("techno", 128.0)][: 1 if quick else 2]
@@ -408,8 +399,6 @@ def energy_following(
 def write_sheet(joints: np.ndarray, bar: float, path: Path) -> Path:
     """Eight moments of a take: four of the main part, two of the breakdown, two of the
     drop, labelled."""
-    from livedance.render.offscreen import contact_sheet, save_png
-    from livedance.render.stage import StageSettings
 
     times = [10, 14, 18, 22, 27, 30, 34, 38]
     sections = ["main"] * 4 + ["breakdown"] * 2 + ["drop"] * 2
@@ -435,8 +424,6 @@ def music_following(
     real: list[np.ndarray],
     style: str = "",
 ) -> dict:
-    from livedance.audio.demo import DemoTrack
-
     frames = int(seconds * FPS)
     a1, b1 = DemoTrack("house", seed=1070, bpm=100).render(seconds + 1)
     a3, _ = DemoTrack("breakbeat", seed=1071, bpm=100).render(seconds + 1)

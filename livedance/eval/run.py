@@ -8,9 +8,12 @@ from pathlib import Path
 
 import numpy as np
 
+from livedance.audio.filesource import read_audio
 from livedance.errors import InputError
 from livedance.eval.metrics import evaluate
+from livedance.features.extractor import track_audio
 from livedance.motion.files import MOTION_INPUTS, load_motion
+from livedance.train.data import AUDIO_EXTS
 
 FPS = 60.0
 
@@ -28,9 +31,6 @@ def music_beat_frames(music: Path, stem: str) -> np.ndarray | None:
     beats_file = music / f"{stem}.beats.json"
     if beats_file.exists():
         return np.asarray(json.loads(beats_file.read_text())["beats"]) * FPS
-    from livedance.audio.filesource import read_audio
-    from livedance.features.extractor import track_audio
-    from livedance.train.data import AUDIO_EXTS
 
     for ext in AUDIO_EXTS:
         f = music / f"{stem}{ext}"

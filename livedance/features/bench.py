@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from livedance.audio.demo import DemoTrack
+from livedance.audio.filesource import read_audio
 from livedance.features.extractor import FeatureExtractor, track_audio
 from livedance.progress import say
 
@@ -85,8 +86,6 @@ def demo_clips(quick: bool = False) -> list[Clip]:
 
 
 def shared_clips(music_dir: Path) -> list[Clip]:
-    from livedance.audio.filesource import read_audio
-
     clips = []
     kick = music_dir / "808kick120bpm.mp3"
     if kick.exists():
@@ -165,8 +164,6 @@ def real_music(music_dir: Path, refs_dir: Path) -> dict:
     reference bars (where reviewed), the tempo per 10 s, for this tracker, plain aubio,
     librosa and madmom's online tracker (its beats precomputed: madmom is not a
     dependency); and the means."""
-    from livedance.audio.filesource import read_audio
-    from livedance.features.extractor import track_audio
 
     songs: dict = {}
     for name, fname in REAL_SONGS.items():
@@ -214,7 +211,6 @@ def real_music(music_dir: Path, refs_dir: Path) -> dict:
 
 def demo_downbeats(quick: bool = False) -> dict:
     """Downbeat F of this tracker on demo tracks (bars of 4 from t = 0)."""
-    from livedance.features.extractor import track_audio
 
     specs = [
         ("house", 1000),

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from livedance.audio.filesource import FileSource
 from livedance.features.bars import BarTracker
 from livedance.features.beats import BeatState, BeatTracker
 from livedance.features.spectral import N_MFCC, SpectralFrontEnd
@@ -134,7 +135,6 @@ def extract_features(
     tempo_max: float = 180.0,
 ) -> np.ndarray:
     """Offline: the (T, 35) features of a whole file, by the streaming code."""
-    from livedance.audio.filesource import FileSource
 
     ex = FeatureExtractor(sample_rate, fps, tempo_min=tempo_min, tempo_max=tempo_max)
     frames = []
@@ -184,7 +184,6 @@ def track_file(
     tempo_max: float = 180.0,
 ) -> BeatReport:
     """`track_audio` over a file, streamed: memory stays flat in the file's length."""
-    from livedance.audio.filesource import FileSource
 
     ex = FeatureExtractor(sample_rate, fps, tempo_min=tempo_min, tempo_max=tempo_max)
 

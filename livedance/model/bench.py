@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from livedance.model.config import load_model_config
+from livedance.model.runtime import FactRuntime
 from livedance.progress import say
 
 
@@ -31,10 +33,8 @@ def _time(fn, reps: int, warmup: int = 2) -> dict[str, float]:
 def bench_preset(name: str, reps: int) -> dict:
     import torch
 
-    from livedance.model.config import load_model_config
     from livedance.model.export import export_onnx, identity_norm
     from livedance.model.fact import FACT, FactIO
-    from livedance.model.runtime import FactRuntime
 
     torch.manual_seed(0)
     cfg = load_model_config(name)

@@ -14,9 +14,10 @@ from typing import Any
 import numpy as np
 import torch
 
+from livedance.errors import InputError
 from livedance.model.config import FactConfig
 from livedance.model.fact import FACT, FactIO
-from livedance.model.runtime import FORMAT_VERSION
+from livedance.model.runtime import FORMAT_VERSION, read_metadata
 
 
 def identity_norm(cfg: FactConfig) -> dict[str, np.ndarray]:
@@ -117,9 +118,6 @@ def import_onnx(path: str | Path) -> tuple[FactConfig, dict[str, torch.Tensor], 
     MatMul -> motion.blocks.0.attn.qkv.weight, transposed)."""
     import onnx
     from onnx import numpy_helper
-
-    from livedance.errors import InputError
-    from livedance.model.runtime import read_metadata
 
     path = Path(path)
     try:

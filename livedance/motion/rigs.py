@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from livedance.errors import InputError
+from livedance.motion.bvh import bvh_from_rotations
 from livedance.motion.skeleton import SMPL_SKELETON, Skeleton
 
 if TYPE_CHECKING:
@@ -94,7 +95,6 @@ def rig_bvh(
     rotations: np.ndarray, trans: np.ndarray, fps: float, rig: str, unit: str = "cm"
 ) -> BvhMotion:
     """SMPL local rotations (F, 24, 3, 3) and root translation (F, 3) as a BVH on `rig`."""
-    from livedance.motion.bvh import bvh_from_rotations
 
     skel, kept = rig_skeleton(rig)
     return bvh_from_rotations(skel, np.asarray(rotations)[:, kept], trans, 1.0 / fps, unit=unit)

@@ -30,7 +30,7 @@ import struct
 import numpy as np
 
 from livedance.motion.rigs import VRM_BONES
-from livedance.motion.skeleton import SMPL_JOINT_NAMES
+from livedance.motion.skeleton import SMPL_JOINT_NAMES, SMPL_SKELETON
 
 MAX_DATAGRAM = 1472
 IMMEDIATE = b"\x00\x00\x00\x00\x00\x00\x00\x01"
@@ -182,7 +182,6 @@ class PoseEncoder:
     def _vmc_setup(self, idx: dict[str, int]) -> None:
         """VMC: flat = [seconds, root pos (3), root quat (4), then per bone local pos (3)
         and quat (4)]; bundle 0 opens with OK and T and the root."""
-        from livedance.motion.skeleton import SMPL_SKELETON
 
         names = list(VMC_BONES)
         self._vmc_joints = np.array([idx[n] for n in names], np.intp)

@@ -9,7 +9,11 @@ from pathlib import Path
 import numpy as np
 
 from livedance.errors import InputError
+from livedance.motion.bvh import write_bvh
+from livedance.motion.files import load_motion, save_motion
+from livedance.motion.rigs import RIGS, rig_bvh
 from livedance.motion.skeleton import SMPL_JOINT_NAMES
+from livedance.record.session import open_session
 
 FORMATS = (".bvh", ".npz", ".csv")
 
@@ -17,11 +21,8 @@ FORMATS = (".bvh", ".npz", ".csv")
 def load_any(src: str | Path):  # (SmplMotion, positions or None, label)
     p = Path(src)
     if p.is_dir():
-        from livedance.record.session import open_session
-
         s = open_session(p)
         return s.motion(), s.positions(), str(s.path), s.describe_damage()
-    from livedance.motion.files import load_motion
 
     return load_motion(p), None, str(p), None
 
@@ -37,9 +38,6 @@ def write_csv(positions: np.ndarray, fps: float, out: Path) -> None:
 def export_motion(src: str | Path, out: str | Path, skeleton: str = "smpl") -> str:
     """Write `src` (a take, a recording folder's newest take, or a motion file) to `out`;
     BVH on `skeleton` (smpl, mixamo, vrm: motion/rigs.py)."""
-    from livedance.motion.bvh import write_bvh
-    from livedance.motion.files import save_motion
-    from livedance.motion.rigs import RIGS, rig_bvh
 
     out = Path(out)
     ext = out.suffix.lower()

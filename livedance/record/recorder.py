@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from livedance import __version__
 from livedance.config import write_text_atomic
 from livedance.record.stream import (
     CONTROL,
@@ -317,6 +318,4 @@ def _plain(v: Any) -> Any:
 
 
 def _version() -> str:
-    from livedance import __version__
-
     return __version__

@@ -8,6 +8,7 @@ import threading
 import time
 
 from livedance.record.session import Session
+from livedance.render.stage import StageFrame
 
 
 def replay(
@@ -22,7 +23,6 @@ def replay(
 ) -> int:
     """Send the take; returns the number of pose frames sent. `t_from`/`t_to` are seconds
     from the start of the take (wall clock of the recording)."""
-    from livedance.render.stage import StageFrame
 
     stop = stop or threading.Event()
     poses = session.poses

@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 
 from livedance.errors import InputError
+from livedance.motion.motion import SmplMotion
+from livedance.motion.rotations import quaternion_to_matrix
 from livedance.record.stream import CONTROL, EVENT, FEATURES, POSE, Damage, PoseRec, StreamReader
 
 log = logging.getLogger(__name__)
@@ -47,8 +49,6 @@ class Session:
 
     def motion(self):  # SmplMotion
         """The dance as shown: one frame per output tick, local rotations and root."""
-        from livedance.motion.motion import SmplMotion
-        from livedance.motion.rotations import quaternion_to_matrix
 
         if not self.poses:
             raise InputError(f"{self.path}: the take holds no poses")

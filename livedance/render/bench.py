@@ -9,15 +9,18 @@ import time
 
 import numpy as np
 
+from livedance.model.defaults import load_seed
+from livedance.motion.motion import SmplMotion
 from livedance.progress import say
 from livedance.render.budget import STEP, FrameBudget
+from livedance.render.offscreen import OffscreenStage
+from livedance.render.stage import StageFrame, StageSettings
 
 TARGET_FPS = 60.0
 
 
 def _timed(off, joints: np.ndarray, frames: int, scale: float, start: int = 0) -> list[float]:
     """Frame times (ms, each to completion, as a display would need it) at `scale`."""
-    from livedance.render.stage import StageFrame
 
     times = []
     for i in range(start, start + frames):
@@ -35,11 +38,6 @@ def _timed(off, joints: np.ndarray, frames: int, scale: float, start: int = 0) -
 
 
 def run_bench(frames: int = 240, sizes=((1280, 720), (1920, 1080))) -> dict:
-    from livedance.model.defaults import load_seed
-    from livedance.motion.motion import SmplMotion
-    from livedance.render.offscreen import OffscreenStage
-    from livedance.render.stage import StageSettings
-
     joints = SmplMotion.from_vector(load_seed("cmu05_02")).joints().astype(np.float32)
     out: dict = {
         "renderer": "",

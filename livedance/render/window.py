@@ -21,9 +21,11 @@ from typing import Any
 import numpy as np
 
 from livedance.errors import InputError
+from livedance.motion.skeleton import SMPL_SKELETON
 from livedance.render.budget import FrameBudget
 from livedance.render.keystone import IDENTITY
 from livedance.render.stage import StageFrame, StageRenderer, StageSettings, is_software
+from livedance.render.state import save_state
 from livedance.resource import Closing
 
 log = logging.getLogger(__name__)
@@ -31,7 +33,6 @@ log = logging.getLogger(__name__)
 
 def rest_pose() -> np.ndarray:
     """The SMPL rest pose standing on the floor: shown until the first pose arrives."""
-    from livedance.motion.skeleton import SMPL_SKELETON
 
     p = SMPL_SKELETON.rest_positions().astype(np.float32)
     p[:, 1] -= p[:, 1].min()
@@ -320,8 +321,6 @@ class StageWindow(Closing):
             log.warning("key ignored: %s", exc)
 
     def save(self) -> None:
-        from livedance.render.state import save_state
-
         path = save_state(self.settings.keystone, self.monitor_spec, self.save_state_to)
         log.info("stage calibration saved to %s", path)
 

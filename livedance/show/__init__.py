@@ -15,7 +15,26 @@ from pathlib import Path
 
 import numpy as np
 
-from livedance.config import Config
+from livedance.audio.select import open_source
+from livedance.config import Config, to_toml
+from livedance.control.link import LinkTempo
+from livedance.control.mapping import load_mapping, mapping_path
+from livedance.control.midi import MidiInput
+from livedance.control.osc_in import ControlServer
+from livedance.control.params import ShowControl
+from livedance.control.tempo import ExternalTempo
+from livedance.engine.runner import Controls, Engine
+from livedance.errors import ConfigError, InputError
+from livedance.model.defaults import DEFAULT_SEED, default_model_path, load_seed, seed_names
+from livedance.model.runtime import FactRuntime
+from livedance.osc.output import OscOutput
+from livedance.osc.sender import OscOut, parse_target
+from livedance.record.recorder import Recorder
+from livedance.record.replay import replay
+from livedance.record.session import open_session
+from livedance.render.stage import StageSettings
+from livedance.render.state import load_state
+from livedance.render.window import PoseSlot, StageWindow, display_available
 
 log = logging.getLogger(__name__)
 
@@ -28,13 +47,6 @@ def build_engine(
     realtime: bool = True,
     seed: np.ndarray | None = None,
 ):
-    from livedance.audio.select import open_source
-    from livedance.engine.runner import Engine
-    from livedance.model.defaults import DEFAULT_SEED, default_model_path, load_seed, seed_names
-    from livedance.model.runtime import FactRuntime
-    from livedance.osc.output import OscOutput
-    from livedance.osc.sender import OscOut, parse_target
-
     rt = FactRuntime(
         model or cfg.model.path or default_model_path(),
         cfg.model.provider,
@@ -43,8 +55,6 @@ def build_engine(
     )
     rt.check_features(cfg.features.fps)
     if cfg.model.style:
-        from livedance.errors import ConfigError, InputError
-
         try:
             rt.set_style(cfg.model.style)
         except InputError as exc:
@@ -53,8 +63,6 @@ def build_engine(
     if seed is None:
         seed = seeds.get(cfg.model.seed_motion or DEFAULT_SEED)
     if seed is None:
-        from livedance.errors import InputError
-
         raise InputError(
             f"[model] seed_motion {cfg.model.seed_motion!r}: no such seed; "
             f"seeds: {', '.join(seeds)}"
@@ -74,8 +82,6 @@ def build_engine(
 def stage_settings(cfg: Config):
     """The stage settings from [render], with the saved calibration (keystone, monitor)
     laid over them."""
-    from livedance.render.stage import StageSettings
-    from livedance.render.state import load_state
 
     r = cfg.render
     saved = load_state()
@@ -86,7 +92,6 @@ def stage_settings(cfg: Config):
 
 def open_window(cfg: Config, settings, monitor: str, show):
     """The projection window, or None with a message saying why not (no display)."""
-    from livedance.render.window import StageWindow, display_available
 
     why = display_available()
     if why is not None:
@@ -116,10 +121,6 @@ def run_show(
     quiet: bool = False,
     window: bool | None = None,
 ) -> dict:
-    from livedance.control.osc_in import ControlServer
-    from livedance.control.params import ShowControl
-    from livedance.control.tempo import ExternalTempo
-
     want_window = cfg.render.window if window is None else window
     eng, osc = build_engine(cfg, input_spec, model, targets)
     recorder = win = None
@@ -147,7 +148,6 @@ def run_show(
         )
         eng.tempo = show.tempo = ExternalTempo()  # tap tempo, MIDI clock
         if cfg.tempo.source == "link":
-            from livedance.control.link import LinkTempo
 
             def say(msg: str) -> None:
                 if not quiet:
@@ -167,9 +167,6 @@ def run_show(
                 + (" (and leads its tempo)" if cfg.tempo.link_publish else "")
             )
         if cfg.record.dir:
-            from livedance.config import to_toml
-            from livedance.record.recorder import Recorder
-
             recorder = stack.enter_context(
                 Recorder(
                     cfg.record.dir,
@@ -185,9 +182,6 @@ def run_show(
             show.recorder = recorder
             show.on_event = recorder.control
         if cfg.midi.input:
-            from livedance.control.mapping import load_mapping, mapping_path
-            from livedance.control.midi import MidiInput
-
             stack.enter_context(
                 MidiInput(
                     cfg.midi.input,
@@ -200,8 +194,6 @@ def run_show(
             )
         slot = None
         if want_window and (win := open_window(cfg, settings, monitor, show)) is not None:
-            from livedance.render.window import PoseSlot
-
             stack.enter_context(win)
             slot = PoseSlot()
             eng.outputs.append(slot)
@@ -216,8 +208,6 @@ def run_show(
                 ).start()
             )
         if recorder is not None and cfg.record.autostart and recorder.start() is None:
-            from livedance.errors import InputError
-
             raise InputError(f"--record: {recorder.error}")
         stop = threading.Event()
         if not quiet:
@@ -364,11 +354,6 @@ def run_replay(
     """`livedance replay`: open the take, send it over OSC and to the window (where a
     display exists), stop on Ctrl-C/SIGTERM, the window closing, or the end: the live
     show's harness (`perform`) with a recorded take for the engine."""
-    from livedance.control.params import ShowControl
-    from livedance.engine.runner import Controls
-    from livedance.osc.sender import OscOut, parse_target
-    from livedance.record.replay import replay
-    from livedance.record.session import open_session
 
     session = open_session(path)
     note = session.describe_damage()
@@ -386,8 +371,6 @@ def run_replay(
             and (win := open_window(cfg, settings, monitor, ShowControl(Controls(), settings)))
             is not None
         ):
-            from livedance.render.window import PoseSlot
-
             stack.enter_context(win)
             slot = PoseSlot()
         stop = threading.Event()

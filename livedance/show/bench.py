@@ -22,7 +22,14 @@ from pathlib import Path
 
 import numpy as np
 
-from livedance.audio.device import jack_server_running
+from livedance.audio.demo import DemoTrack
+from livedance.audio.device import DeviceSource, jack_server_running
+from livedance.audio.filesource import FileSource
+from livedance.engine.runner import Engine
+from livedance.model.defaults import load_seed
+from livedance.model.runtime import FactRuntime
+from livedance.osc.output import OscOutput
+from livedance.osc.sender import OscOut, parse_target
 from livedance.progress import say
 
 
@@ -47,12 +54,6 @@ def offline_fps(
     model: Path, seconds: float = 30.0, stride: int = 0, threads: int = 1, spin: bool = False
 ) -> float:
     import soundfile as sf
-
-    from livedance.audio.demo import DemoTrack
-    from livedance.audio.filesource import FileSource
-    from livedance.engine.runner import Engine
-    from livedance.model.defaults import load_seed
-    from livedance.model.runtime import FactRuntime
 
     with tempfile.TemporaryDirectory() as td:
         f = Path(td) / "music.wav"
@@ -147,13 +148,6 @@ def _measure(
     groove=0.4,
 ) -> dict:
     import jack
-
-    from livedance.audio.device import DeviceSource
-    from livedance.engine.runner import Engine
-    from livedance.model.defaults import load_seed
-    from livedance.model.runtime import FactRuntime
-    from livedance.osc.output import OscOutput
-    from livedance.osc.sender import OscOut, parse_target
 
     sr = 48000
     client = jack.Client("livedance_bench_clicks", no_start_server=True)

@@ -27,7 +27,9 @@ from livedance.errors import InputError
 from livedance.features.extractor import extract_features
 from livedance.model.config import FactConfig
 from livedance.model.window import audio_window
+from livedance.motion.aistpp import load_aistpp_pkl, load_split, music_id
 from livedance.motion.motion import SmplMotion
+from livedance.motion.npzfile import load_npz
 
 log = logging.getLogger(__name__)
 AUDIO_EXTS = (".wav", ".flac", ".ogg", ".mp3")
@@ -110,9 +112,6 @@ def load_pairs(
 def _load_pairs(
     data: Path, cfg: FactConfig, cache: Path | None, sample_rate: int, style: str = ""
 ) -> tuple[list[Pair], list[Pair]]:
-    from livedance.motion.aistpp import load_aistpp_pkl, load_split, music_id
-    from livedance.motion.npzfile import load_npz
-
     train: list[Pair] = []
     val: list[Pair] = []
     skipped: list[str] = []

@@ -31,8 +31,18 @@ from pathlib import Path
 
 import numpy as np
 
+from livedance.audio.demo import GENRES, DemoTrack
+from livedance.audio.filesource import read_audio
+from livedance.features.extractor import track_audio
 from livedance.motion.kinematic import beat_align, motion_beats
 from livedance.motion.motion import SmplMotion
+from livedance.motion.npzfile import save_npz
+from livedance.motion.rotations import (
+    matrix_to_quaternion,
+    project_to_so3,
+    quaternion_to_matrix,
+    slerp,
+)
 from livedance.progress import say
 
 log = logging.getLogger(__name__)
@@ -60,13 +70,6 @@ def follow_energy(motion: SmplMotion, rel_db: np.ndarray, calm: float) -> SmplMo
     """Calm the upper body where the music is quiet (see the module docstring).
     `rel_db` is per motion frame; `calm` the amplitude left at QUIET_DB below."""
     from scipy.ndimage import uniform_filter1d
-
-    from livedance.motion.rotations import (
-        matrix_to_quaternion,
-        project_to_so3,
-        quaternion_to_matrix,
-        slerp,
-    )
 
     if calm >= 1.0:
         return motion
@@ -163,8 +166,6 @@ class MusicTrack:
 
 
 def demo_tracks(seeds: list[int], seconds: float) -> list[MusicTrack]:
-    from livedance.audio.demo import GENRES, DemoTrack
-
     genres = sorted(GENRES)
     out = []
     for s in seeds:
@@ -177,9 +178,6 @@ def demo_tracks(seeds: list[int], seconds: float) -> list[MusicTrack]:
 
 
 def file_track(path: Path) -> MusicTrack:
-    from livedance.audio.filesource import read_audio
-    from livedance.features.extractor import track_audio
-
     audio = read_audio(path, 48000)
     return MusicTrack(path.stem, audio, np.asarray(track_audio(audio).beats))
 
@@ -198,8 +196,6 @@ def build_pairs(
     """Write the paired folder; return a summary with BeatAlign of warped vs random pairs.
     `calm` < 1 follows the music's energy (module docstring, step 4)."""
     import soundfile as sf
-
-    from livedance.motion.npzfile import save_npz
 
     rng = np.random.default_rng(seed)
     out.mkdir(parents=True, exist_ok=True)
