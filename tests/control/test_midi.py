@@ -21,6 +21,27 @@ def jack_backend():
     return mido.Backend("mido.backends.rtmidi/UNIX_JACK")
 
 
+def connected(port: str) -> bool:
+    """Whether something (the show's MIDI input) is connected to our JACK MIDI port."""
+    out = subprocess.run(["jack_lsp", "-c"], capture_output=True, text=True, timeout=5).stdout
+    lines = out.splitlines()
+    for i, line in enumerate(lines):
+        if not line.startswith(" ") and line.endswith(port):
+            return i + 1 < len(lines) and lines[i + 1].startswith(" ")
+    return False
+
+
+def turns_to(osc, since: float, rest: bool, timeout: float = 20.0) -> bool:
+    """Whether the left knee's rotations sent after `since` come to be all at rest (or
+    not at rest): the show has applied a control sent at `since`."""
+
+    def check() -> bool:
+        q = np.array(quats(osc, since)[-20:])
+        return len(q) == 20 and np.allclose(q, [0, 0, 0, 1], atol=1e-4) == rest
+
+    return wait_until(check, timeout)
+
+
 @pytest.fixture
 def show(jack_server, tiny_model, tmp_path):
     """A running show with MIDI in from a virtual JACK MIDI port the test owns."""
@@ -56,7 +77,7 @@ def show(jack_server, tiny_model, tmp_path):
             lambda: osc.messages(0, "/livedance/frame") or proc.poll() is not None, 60
         )
         assert proc.poll() is None, proc.communicate()[1]
-        time.sleep(1.0)  # the show's MIDI port connected
+        assert wait_until(lambda: connected(port_name), 20)  # the show's MIDI in is there
         yield state
     finally:
         proc.terminate()
@@ -78,23 +99,18 @@ def test_cc_sets_energy_and_note_freezes_seen_in_osc(show):
     out, osc = show["out"], show["osc"]
     t0 = time.monotonic()
     out.send(mido.Message("control_change", control=1, value=0))  # energy -> 0
-    time.sleep(1.0)
+    assert turns_to(osc, t0, rest=True)  # energy 0: every joint at rest
     t1 = time.monotonic()
-    assert wait_until(lambda: len(quats(osc, t1)) > 20, timeout=20)
-    q = np.array(quats(osc, t1))
-    assert np.allclose(q, [0, 0, 0, 1], atol=1e-4)  # energy 0: every joint at rest
     out.send(mido.Message("control_change", control=1, value=127))  # energy -> 2
-    time.sleep(1.0)
+    assert turns_to(osc, t1, rest=False)
     t2 = time.monotonic()
-    assert wait_until(lambda: len(quats(osc, t2)) > 20, timeout=20)
-    assert not np.allclose(np.array(quats(osc, t2)), [0, 0, 0, 1], atol=1e-3)
     out.send(mido.Message("note_on", note=37, velocity=100))  # freeze_toggle
-    time.sleep(1.0)
-    t3 = time.monotonic()
-    assert wait_until(lambda: len(osc.messages(t3, "/livedance/p1/pelvis/pos")) > 30, timeout=20)
-    frozen = np.array(osc.messages(t3, "/livedance/p1/pelvis/pos"))
-    assert np.ptp(frozen, axis=0).max() < 1e-6  # the pose holds
-    assert t0 < t3
+
+    def held() -> bool:  # the last 30 poses identical: the pose holds
+        pos = osc.messages(t2, "/livedance/p1/pelvis/pos")[-30:]
+        return len(pos) == 30 and np.ptp(np.array(pos), axis=0).max() < 1e-6
+
+    assert wait_until(held, 20)
 
 
 def test_midi_clock_sets_the_bpm(show):
@@ -124,15 +140,14 @@ def test_midi_clock_sets_the_bpm(show):
 def test_lost_port_is_reopened_by_name(show):
     b, osc = show["backend"], show["osc"]
     show["out"].close()  # the controller is unplugged
-    time.sleep(2.5)
+    t0 = time.monotonic()
+    assert wait_until(lambda: len(quats(osc, t0)) > 60, 20)  # a second of poses later
     assert show["proc"].poll() is None  # the show goes on
     show["out"] = b.open_output(show["name"], virtual=True)  # plugged back in
-    time.sleep(2.5)
-    show["out"].send(mido.Message("control_change", control=1, value=0))
-    time.sleep(1.0)
+    assert wait_until(lambda: connected(show["name"]), 20)  # reopened by name
     t1 = time.monotonic()
-    assert wait_until(lambda: len(quats(osc, t1)) > 20, timeout=20)
-    assert np.allclose(np.array(quats(osc, t1)), [0, 0, 0, 1], atol=1e-4)
+    show["out"].send(mido.Message("control_change", control=1, value=0))
+    assert turns_to(osc, t1, rest=True)
 
 
 def test_midi_learn_binds_and_saves(jack_server, tmp_path):
