@@ -35,6 +35,20 @@ def run_cli(
     return proc
 
 
+def udp_port_taken(port: int, host: str = "127.0.0.1") -> bool:
+    """Whether something (an OSC receiver started beside the test) has bound `port`."""
+    import socket
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.bind((host, port))
+    except OSError:
+        return True
+    finally:
+        s.close()
+    return False
+
+
 def wait_until(pred: Callable[[], object], timeout: float = 5.0, step: float = 0.02) -> bool:
     """Poll `pred` until it is true (returns True) or `timeout` seconds pass (False)."""
     t0 = time.monotonic()

@@ -4,6 +4,7 @@ import time
 
 import numpy as np
 import pytest
+from helpers import udp_port_taken, wait_until
 from pythonosc.osc_bundle import OscBundle
 
 from livedance.motion.skeleton import SMPL_JOINT_NAMES
@@ -77,7 +78,7 @@ def test_independent_receiver_oscdump_reads_the_stream():
     port = 9471
     proc = subprocess.Popen(["oscdump", "-L", str(port)], stdout=subprocess.PIPE, text=True)
     try:
-        time.sleep(0.5)
+        assert wait_until(lambda: udp_port_taken(port), 10)  # oscdump listens
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         for d in PoseEncoder("core").encode(7, 0.5, 0.25, POS, Q, TRANS):
             sock.sendto(d, ("127.0.0.1", port))

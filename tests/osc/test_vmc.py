@@ -4,10 +4,9 @@ written here from the protocol's spec (not from our encoder)."""
 import socket
 import struct
 import subprocess
-import time
 
 import numpy as np
-from helpers import livedance_cmd
+from helpers import livedance_cmd, udp_port_taken, wait_until
 
 from livedance.motion.kinematics import forward_kinematics
 from livedance.motion.rotations import axis_angle_to_matrix, matrix_to_quaternion
@@ -146,7 +145,7 @@ def test_vmc_stream_from_a_show_is_read_by_oscdump(tiny_model, tmp_path):
     log = (tmp_path / "dump.txt").open("w")
     dump = subprocess.Popen(["oscdump", "-L", str(port)], stdout=log, stderr=subprocess.DEVNULL)
     try:
-        time.sleep(0.3)
+        assert wait_until(lambda: udp_port_taken(port), 10)  # oscdump listens
         proc = subprocess.run(
             livedance_cmd(
                 "run",
@@ -169,7 +168,11 @@ def test_vmc_stream_from_a_show_is_read_by_oscdump(tiny_model, tmp_path):
         )
         assert proc.returncode == 0, proc.stderr
         ticks = int(proc.stdout.split("stopped after ")[1].split()[0])
-        time.sleep(0.3)
+
+        def oks() -> int:
+            return (tmp_path / "dump.txt").read_text().count(" /VMC/Ext/OK iiii ")
+
+        wait_until(lambda: oks() >= ticks, 5)  # oscdump has written what it received
     finally:
         dump.terminate()
         dump.wait(10)
