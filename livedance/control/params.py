@@ -12,6 +12,7 @@ keystone_corner.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
@@ -19,6 +20,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from livedance.config import EngineConfig, ModelConfig, OutputConfig, RenderConfig
 from livedance.render.camera import PRESETS
 from livedance.render.keystone import check_corners
 from livedance.render.themes import THEMES
@@ -35,28 +37,37 @@ class Param:
     doc: str = ""
 
 
+def setting(name: str, section: type, key: str | None = None) -> Param:
+    """The live parameter `name` for the config setting `section.key` (its name when not
+    given): kind, range and doc come from the config field, so the two cannot disagree."""
+    f = {x.name: x for x in dataclasses.fields(section)}[key or name]
+    kind = {"float": "float", "int": "int", "bool": "bool"}[str(f.type)]
+    lo, hi = f.metadata.get("range") or (0.0, 1.0)
+    return Param(name, kind, lo, hi, f.metadata.get("help", ""))
+
+
 PARAMS: dict[str, Param] = {
     p.name: p
     for p in (
-        Param("energy", "float", 0.0, 2.0, "motion energy (rotation scale from rest)"),
-        Param("groove", "float", 0.0, 0.8, "beat accent depth (0 = the model's own timing)"),
-        Param("latency_offset_ms", "float", -1000.0, 1000.0, "signed user latency offset"),
-        Param("stride", "int", 0, 20, "predicted frames kept per model step (0 = self-tuning)"),
+        setting("energy", EngineConfig),
+        setting("groove", EngineConfig),
+        setting("latency_offset_ms", EngineConfig),
+        setting("stride", ModelConfig),
         Param("freeze", "bool", doc="hold the current pose"),
         Param("seed", "choice", doc="named seed motion (switching reseeds)"),
         Param("style", "choice", doc="dance style of a styled model (switching crossfades)"),
         Param("camera", "choice", doc="camera preset"),
         Param("orbit", "float", -math.pi, math.pi, "extra camera azimuth (radians)"),
         Param("theme", "choice", doc="colour theme"),
-        Param("dimmer", "float", 0.0, 1.0, "master dimmer"),
+        setting("dimmer", RenderConfig),
         Param("blackout", "bool", doc="black output"),
         Param("hud", "bool", doc="heads-up display"),
-        Param("trail_length", "int", 0, 600, "motion trail length in frames (0 = off)"),
+        setting("trail_length", RenderConfig),
         Param("beat_accents", "bool", doc="flash and ring on beats"),
         Param("keystone_x", "float", -1.0, 2.0, "x of the selected keystone corner"),
         Param("smoothing", "bool", doc="One Euro pose smoothing on/off"),
-        Param("smoothing_min_cutoff", "float", 0.01, 60.0, "One Euro cutoff on slow motion (Hz)"),
-        Param("smoothing_beta", "float", 0.0, 100.0, "One Euro speed coefficient"),
+        setting("smoothing_min_cutoff", OutputConfig, "min_cutoff"),
+        setting("smoothing_beta", OutputConfig, "beta"),
         Param("keystone_y", "float", -1.0, 2.0, "y of the selected keystone corner"),
     )
 }
