@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from livedance.config import EngineConfig
 from livedance.motion.kinematics import forward_kinematics
 from livedance.motion.rotations import (
     matrix_to_euler,
@@ -425,7 +426,7 @@ class BeatSync:
         hi: float = 1.35,
         enabled: bool = True,
         ease: float = 0.25,
-        groove: float = 0.4,
+        groove: float = EngineConfig.groove,
     ) -> None:
         self.fps, self.lo, self.hi, self.enabled, self.ease = fps, lo, hi, enabled, ease
         self.groove = groove

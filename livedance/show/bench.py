@@ -25,6 +25,7 @@ import numpy as np
 from livedance.audio.demo import DemoTrack
 from livedance.audio.device import DeviceSource, jack_server_running
 from livedance.audio.filesource import FileSource
+from livedance.config import EngineConfig
 from livedance.engine.runner import Engine
 from livedance.model.defaults import load_seed
 from livedance.model.runtime import FactRuntime
@@ -77,7 +78,7 @@ def realtime(
     threads: int = 1,
     spin: bool = False,
     stride_min: int = 2,
-    groove: float = 0.4,
+    groove: float = EngineConfig.groove,
 ) -> dict:
     from pythonosc.dispatcher import Dispatcher
     from pythonosc.osc_server import ThreadingOSCUDPServer
@@ -145,7 +146,7 @@ def _measure(
     threads=1,
     spin=False,
     stride_min=2,
-    groove=0.4,
+    groove=EngineConfig.groove,
 ) -> dict:
     import jack
 
@@ -243,7 +244,7 @@ def run_bench(
     threads: int = 1,
     spin: bool = False,
     stride_min: int = 2,
-    groove: float = 0.4,
+    groove: float = EngineConfig.groove,
 ) -> dict:
     say(f"bench engine: {seconds:g} s in real time on a JACK client")
     rt = realtime(model, seconds, stride, threads, spin, stride_min, groove)
