@@ -298,9 +298,13 @@ class Reviver:
     (joints faster than `ceiling` m/s, or the pelvis outside `height` m) for half a
     second, at once. The engine re-seeds with a crossfade from the next named seed and
     counts it. The floor follows the music's level (MusicLevel): full from 0.75 of the
-    piece's loud level, none at 0.35 and below, so a breakdown may be danced calmly."""
+    piece's loud level, none at 0.35 and below, so a breakdown may be danced calmly. When
+    the music comes back from such a quiet part (a drop) and the body moves under
+    DROP_FLOOR times the floor, the re-seed is due on the next bar line at once: the drop
+    is danced from its first bars, not after two bars of a dancer still in the breakdown."""
 
     QUIET, LOUD = 0.35, 0.75  # music level (relative) where the floor is none / full
+    DROP_FLOOR = 2.0  # x floor: the speed a drop wants from its first bar
 
     def __init__(
         self,
@@ -318,6 +322,10 @@ class Reviver:
         self.urgent = False  # at the next step
         self.count = 0
         self.wild = 0  # how many of the re-seeds were for implausible motion
+        self.drops = 0  # how many were for a drop after a quiet part
+        self.reason = ""  # why the last re-seed fired: "wild", "drop" or "wound down"
+        self._quiet = False  # the music has been quiet since it was last loud
+        self._drop = False  # the due re-seed is a drop's
 
     def floor_at(self, level: float) -> float:
         """The speed floor for a music level (0..1 of the piece's loud level)."""
@@ -341,6 +349,12 @@ class Reviver:
         bar = 4 * 60.0 * self.fps / (bpm if bpm > 0 else 120.0)
         if self.low_frames >= self.bars * bar:
             self.due = True
+        if level <= self.QUIET:
+            self._quiet = True
+        elif level >= 0.5 * (self.QUIET + self.LOUD) and self._quiet:  # on its way back
+            self._quiet = False
+            if speed < self.DROP_FLOOR * self.floor:
+                self.due = self._drop = True
         lo, hi = self.height
         bad = speed > self.ceiling or not lo <= pelvis_y <= hi
         self.wild_frames = self.wild_frames + frames if bad else 0.0
@@ -352,8 +366,10 @@ class Reviver:
         down dancer on a bar line."""
         if not (self.urgent or (self.due and bar_line)):
             return False
+        self.reason = "wild" if self.urgent else "drop" if self._drop else "wound down"
         self.wild += self.urgent
-        self.due = self.urgent = False
+        self.drops += self.reason == "drop"
+        self.due = self.urgent = self._drop = False
         self.low_frames = self.wild_frames = 0.0
         self.count += 1
         return True
@@ -410,14 +426,19 @@ class BeatSync:
     up to 1.5 times it for an accent slower than 30 frames), so the shown
     motion's speed dips on the beat, as a dancer hits the beat: a kinematic beat lands on
     it whatever the model's own timing. Above HALF_TIME_BPM the accent falls on every
-    other beat (half-time, the way drum & bass is danced). groove 0 leaves the model's
-    timing to the loop above alone.
+    other beat (half-time, the way drum & bass is danced). The groove also evens out the
+    model's own speed contour (`_evening`: its dips played faster, its peaks slower, by
+    min(1, 1.5 groove)), so its own dips, every 30-40 frames whatever the tempo, do not
+    add kinematic beats between the accents. groove 0 leaves the model's timing to the
+    loop above alone.
 
     `advance` runs on the audio thread, `update_beats` after each model step; they share
     only `kbeats` and `k_period`, replaced whole (no locks)."""
 
     HALF_TIME_BPM = (135.0, 145.0)  # accent every other beat above 145, every beat below 135
     ACCENT_SLEW = 0.12  # the accent factor's largest change a frame (a phase jump eases in)
+    FLATTEN_PER_GROOVE = 1.5  # the model's own speed contour is evened by min(1, 1.5 groove)
+    FLATTEN_RANGE = (0.67, 1.5)  # the evening factor's bounds (a held pose is not sped up)
 
     def __init__(
         self,
@@ -438,6 +459,10 @@ class BeatSync:
         self._acc_step = 0.0  # accent phase per frame
         self._depth = groove  # the accent's depth now (deeper for a slow accent)
         self.kbeats: np.ndarray = np.empty(0)
+        # (first motion frame, the model's speed per frame from it, their mean): the
+        # contour the groove evens out; replaced whole after each step
+        self.contour: tuple[int, np.ndarray, float] = (0, np.ones(1), 1.0)
+        self.flat = 1.0  # the evening factor this frame
         self.k_period = 0.0  # the dance's own kinematic beat period (motion frames), 0: unknown
         self.level = 1.0
         self.level_changes = 0
@@ -463,6 +488,7 @@ class BeatSync:
         minima = minima[sm[minima] < 0.8 * peak] if len(minima) else minima
         # speed[k] is the motion between frames k and k+1: its time is k + 0.5
         kb = first + minima + 0.5
+        self.contour = (first, sm, float(sm.mean()))
         if len(kb) >= 3:  # the dance's own beat period, smoothed over steps
             iv = float(np.median(np.diff(kb)))
             if 6.0 <= iv <= 120.0:
@@ -514,7 +540,7 @@ class BeatSync:
             target = 1.0 + self._i
         else:
             self._choose_level(bpm)
-            m0, m1 = self.m, self.m + self.rate * self.accent
+            m0, m1 = self.m, self.m + self.rate * self.accent * self.flat
             crossed = self.kbeats[(self.kbeats > m0) & (self.kbeats <= m1)]
             if crossed.size:
                 ph = self.grid_phase(phase, beat)
@@ -527,11 +553,26 @@ class BeatSync:
         self.rate += (target - self.rate) * self.ease
         if on and self.groove > 0:
             want = self._groove(phase, bpm, beat)
+            self.flat = self._evening()
         else:
-            want, self._acc_step = 1.0, 0.0
+            want, self._acc_step, self.flat = 1.0, 0.0, 1.0
         self.accent += float(np.clip(want - self.accent, -self.ACCENT_SLEW, self.ACCENT_SLEW))
-        self.m += self.rate * self.accent
+        self.m += self.rate * self.accent * self.flat
         return self.m
+
+    def _evening(self) -> float:
+        """The factor that evens out the model's own speed contour at the motion time now:
+        played faster where its motion dips, slower where it peaks, (mean / speed)^a, so
+        the groove's dip on the beat is the one the audience sees (the model's own dips,
+        every 30-40 frames whatever the tempo, would add kinematic beats between). Its
+        mean over the motion is about 1: the dance keeps its tempo."""
+        a = min(1.0, self.FLATTEN_PER_GROOVE * self.groove)
+        first, sm, mean = self.contour
+        i = int(self.m - 0.5) - first
+        if a <= 0 or not 0 <= i < len(sm) or mean <= 1e-6:
+            return 1.0
+        lo, hi = self.FLATTEN_RANGE
+        return float(np.clip((mean / max(float(sm[i]), 1e-6)) ** a, lo, hi))
 
     def _groove(self, phase: float, bpm: float, beat: int) -> float:
         """The accent factor wanted this frame: lowest on the accented beat."""
@@ -552,7 +593,7 @@ class BeatSync:
         compensation: the pose for the sound the audience hears then): the loop's rate
         held, the groove's accent followed along its phase."""
         if frames <= 0 or self._acc_step == 0.0:
-            return self.m + frames * self.rate * self.accent
+            return self.m + frames * self.rate * self.accent * self.flat
         d = 2.0 * np.pi * self._acc_step
         th = 2.0 * np.pi * self._acc_phase
         # sum over i = 1..n of cos(th + i d), in closed form
@@ -561,4 +602,4 @@ class BeatSync:
             if abs(d) > 1e-9
             else frames * np.cos(th)
         )
-        return self.m + self.rate * float(frames - self._depth * s)
+        return self.m + self.rate * self.flat * float(frames - self._depth * s)

@@ -287,17 +287,18 @@ class Engine:
             seed = self.seeds.get(c.seed_name) if c.seed_name else None
             self.motion.reseed(seed, crossfade=True)
         bar_line, self._bar_line = self._bar_line, False
-        wild = self.reviver.urgent
         if self.reviver.fire(bar_line):
             names = sorted(self.seeds)
             seed = self.seeds[names[self.reviver.count % len(names)]] if names else None
             self.motion.reseed(seed, crossfade=True)
             self.stats.revivals += 1
+            why = {
+                "wild": "went wild (too fast, or off the floor)",
+                "drop": "was still calm when the music came back",
+            }
             log.info(
                 "re-seeded: the dance %s",
-                "went wild (too fast, or off the floor)"
-                if wild
-                else f"wound down for {self.reviver.bars:g} bars",
+                why.get(self.reviver.reason, f"wound down for {self.reviver.bars:g} bars"),
             )
 
     def beat_phase(self) -> float:

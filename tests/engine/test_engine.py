@@ -392,6 +392,35 @@ def test_a_calm_dancer_in_a_breakdown_is_not_reseeded_but_a_calm_dancer_in_the_d
     assert np.isfinite(lvl.relative)
 
 
+def test_a_dancer_still_calm_when_the_drop_comes_is_reseeded_on_its_first_bar_line():
+    """After the breakdown the guard does not wait two bars of a slow dance at the full
+    floor: a body moving under twice the floor when the music comes back is re-seeded on
+    the drop's first bar line (once); a dancer already moving is left alone."""
+    from livedance.audio.demo import DemoTrack
+    from livedance.engine.core import MusicLevel, Reviver
+    from livedance.features.extractor import FeatureExtractor
+
+    tr = DemoTrack("house", seed=1300, bpm=120.0)
+    audio, _ = tr.render(36 * 2.0)
+    hop = tr.sample_rate // 60
+    fired: dict[float, list] = {}
+    for speed in (0.3, 0.8):  # above the floor (0.25) but calm / dancing
+        ex = FeatureExtractor(tr.sample_rate, 60)
+        lvl, r = MusicLevel(60.0), Reviver(60.0)
+        fired[speed] = []
+        for i in range(len(audio) // hop):
+            ex.process(audio[i * hop : (i + 1) * hop])
+            lvl.update(ex.info.rms)
+            if i % 4 == 0:
+                r.update(speed, 120.0, 4, level=lvl.relative)
+                if r.fire(bar_line=i % 120 == 0):  # a bar is 2 s
+                    fired[speed].append((i / 120, r.reason))
+    # bars 24-31 are the breakdown; the drop starts at bar 32: its first bar line after
+    # the music is back is bar 33
+    assert fired[0.3] == [(33.0, "drop")], fired
+    assert fired[0.8] == [], fired
+
+
 def test_stride_tuner_picks_the_smallest_affordable_stride_with_hysteresis():
     from livedance.engine.stride import StrideTuner
 

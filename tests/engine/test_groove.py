@@ -52,6 +52,33 @@ def test_groove_accents_every_other_beat_above_half_time_tempo_with_hysteresis()
     assert not sync.half_time
 
 
+def test_the_groove_evens_out_the_models_own_speed_contour():
+    """The model's own dips (here every 35 frames, against a beat of 30) are played
+    faster and its peaks slower, so the dip the audience sees is the groove's on the
+    beat; over the motion the clock still averages about 1x."""
+    sync = BeatSync(60.0, groove=0.4)
+    n = 2000
+    own = 1.0 + 0.5 * np.sin(2 * np.pi * np.arange(n) / 35.0)  # m/s, per motion frame
+    sync.contour = (0, own, float(own.mean()))
+    flat, speed = [], []
+    for f in range(1200):
+        sync.advance((f % 30) / 30, 120.0, f // 30)
+        i = int(sync.m - 0.5)
+        flat.append(sync.flat)
+        speed.append(own[i])
+    flat_a, speed_a = np.array(flat), np.array(speed)
+    assert np.corrcoef(flat_a, speed_a)[0, 1] < -0.9  # faster through dips, slower at peaks
+    shown = speed_a * flat_a  # the shown speed, the groove's accent aside
+    assert shown.std() / shown.mean() < 0.6 * speed_a.std() / speed_a.mean()
+    assert abs(sync.m / 1200 - 1.0) < 0.06  # about the dance's own tempo
+    lo, hi = BeatSync.FLATTEN_RANGE
+    assert lo <= flat_a.min() and flat_a.max() <= hi
+    off = BeatSync(60.0, groove=0.0)
+    off.contour = sync.contour
+    off.advance(0.5, 120.0, 0)
+    assert off.flat == 1.0  # groove 0: the model's timing is left alone
+
+
 def test_a_jump_in_the_beat_phase_eases_in():
     sync = BeatSync(60.0, groove=0.4)
     _clock(sync, 120.0, 120)
