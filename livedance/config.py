@@ -128,6 +128,13 @@ class EngineConfig:
         "model's own timing",
         range=(0.0, 0.8),
     )
+    vigour: float = _f(
+        1.0,
+        "how lively the dance is asked to be, for a model with a vigour input (a standard "
+        "score over its training windows: 0 typical, 1 livelier than five in six); a model "
+        "without one ignores it",
+        range=(-2.0, 3.0),
+    )
     stage_radius_m: float = _f(
         1.0,
         "stage leash: ease the dancer back when the root leaves this circle (m); 0 = off",

@@ -41,6 +41,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         speed_weight=args.speed_weight,
         snapshot_every=args.snapshot_every,
         init=args.init or "",
+        vigour=args.vigour,
+        warmup=args.warmup,
     )
     res = train(args.data, cfg, args.out, opts, quiet=args.quiet)
     print(
@@ -195,6 +197,13 @@ def register(sub) -> None:  # argparse's subparsers action
         type=int,
         default=0,
         help="also keep the weights of every Nth step in RUN/snapshots/",
+    )
+    p.add_argument("--warmup", type=int, default=500, help="steps of linear learning-rate warmup")
+    p.add_argument(
+        "--vigour",
+        action="store_true",
+        help="give the model a vigour input (how much the predicted window moves; trained "
+        "with the real continuation's, played with what the show asks for)",
     )
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_train)

@@ -30,6 +30,7 @@ def mapping_path(configured: str = "") -> Path:
 CC_PARAMS = (
     "energy",
     "groove",
+    "vigour",
     "latency_offset_ms",
     "stride",
     "orbit",

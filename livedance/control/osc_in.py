@@ -13,6 +13,7 @@ stage; anything else is logged and ignored.
 | /livedance/ctl/latency_offset_ms | f -1000..1000 | user latency offset |
 | /livedance/ctl/energy | f 0..2 | motion energy (rotation scale from rest) |
 | /livedance/ctl/groove | f 0..0.8 | beat accent depth (0 = the model's own timing) |
+| /livedance/ctl/vigour | f -2..3 | how lively a model with a vigour input is asked to dance |
 | /livedance/ctl/camera | s front/three_quarter/orbit/top | camera preset |
 | /livedance/ctl/orbit | f -3.14..3.14 | extra camera azimuth (radians) |
 | /livedance/ctl/theme | s name | colour theme |

@@ -2,12 +2,12 @@
 source (OSC control in, MIDI, the window's keys). A value is checked (type, range, choice)
 before it touches the engine or the stage; a bad one raises ValueError saying why.
 
-Parameters (continuous or chosen): energy, groove, latency_offset_ms, stride, freeze, seed, style,
-camera, orbit, theme, dimmer, blackout, hud, trail_length, beat_accents, keystone (8 floats)
-and keystone_x/keystone_y (the selected corner). Actions: reseed, freeze_toggle, next_seed,
-prev_seed, next_style, prev_style, blackout_toggle, record_toggle, record_start,
-record_stop, tap_tempo, tempo_auto (back to the audio tracker), next_camera, next_theme,
-keystone_corner.
+Parameters (continuous or chosen): energy, groove, vigour, latency_offset_ms, stride, freeze,
+seed, style, camera, orbit, theme, dimmer, blackout, hud, trail_length, beat_accents,
+keystone (8 floats) and keystone_x/keystone_y (the selected corner). Actions: reseed,
+freeze_toggle, next_seed, prev_seed, next_style, prev_style, blackout_toggle, record_toggle,
+record_start, record_stop, tap_tempo, tempo_auto (back to the audio tracker), next_camera,
+next_theme, keystone_corner.
 """
 
 from __future__ import annotations
@@ -51,6 +51,7 @@ PARAMS: dict[str, Param] = {
     for p in (
         setting("energy", EngineConfig),
         setting("groove", EngineConfig),
+        setting("vigour", EngineConfig),
         setting("latency_offset_ms", EngineConfig),
         setting("stride", ModelConfig),
         Param("freeze", "bool", doc="hold the current pose"),
@@ -159,6 +160,7 @@ class ShowControl:
         if name in (
             "energy",
             "groove",
+            "vigour",
             "latency_offset_ms",
             "stride",
             "freeze",

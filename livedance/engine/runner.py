@@ -51,6 +51,7 @@ class Controls:
     smoothing_min_cutoff: float = OutputConfig.min_cutoff
     smoothing_beta: float = OutputConfig.beta
     groove: float = EngineConfig.groove  # beat accent depth (engine/core.py BeatSync)
+    vigour: float = EngineConfig.vigour  # asked of a model with a vigour input
 
 
 @dataclass
@@ -196,6 +197,7 @@ class Engine:
         eng.tick_spin_s = e.tick_spin_ms / 1000.0
         c = eng.controls
         c.latency_offset_ms, c.energy, c.groove = e.latency_offset_ms, e.energy, e.groove
+        c.vigour = e.vigour
         c.style = runtime.style or ""
         c.smoothing = o.smoothing == "one_euro"
         c.smoothing_min_cutoff, c.smoothing_beta = o.min_cutoff, o.beta
@@ -275,6 +277,8 @@ class Engine:
     def _apply_controls(self) -> None:
         c = self.controls
         self.sync.groove = c.groove
+        if self.runtime.vigour is not None and c.vigour != self.runtime.vigour:
+            self.runtime.set_vigour(c.vigour)  # the next step asks for it
         self.motion.stride = self.stride_now()
         if c.style and c.style != self.runtime.style:
             try:

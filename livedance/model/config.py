@@ -53,6 +53,11 @@ class FactConfig:
     # Dance style labels the model is conditioned on (a learned embedding per label);
     # empty: no style input.
     styles: list = dataclasses.field(default_factory=list)
+    # A vigour input: how much the predicted window moves (a standard score of its log
+    # mean frame-to-frame change over the training windows; 0 = a typical window). Trained
+    # with the real continuation's value, played with what the show asks for, so a model
+    # running on its own calmer output is still asked for real dance's energy.
+    vigour: bool = False
 
     def __post_init__(self) -> None:
         self.validate()
@@ -96,7 +101,7 @@ class FactConfig:
         for key in ("motion_frames", "audio_frames", "n_pred"):
             if getattr(self, key) % k:
                 raise bad(key, f"{getattr(self, key)} is not a multiple of frames_per_token = {k}")
-        for key in ("canonical", "residual"):
+        for key in ("canonical", "residual", "vigour"):
             if not isinstance(getattr(self, key), bool):
                 raise bad(key, f"expected true or false, got {getattr(self, key)!r}")
         if not (

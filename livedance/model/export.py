@@ -66,13 +66,17 @@ def export_onnx(
     motion = torch.zeros(1, cfg.motion_frames, cfg.motion_dim)
     motion[:, :, 3:] = torch.eye(3).repeat(24, 1, 1).reshape(-1)  # rest pose: a real frame
     audio = torch.zeros(1, cfg.audio_frames, cfg.audio_dim)
-    args: tuple = (motion, audio)
+    kwargs: dict[str, torch.Tensor] = {}
     names = ["motion", "audio"]
     axes = {"motion": {0: "batch"}, "audio": {0: "batch"}, "pred": {0: "batch"}}
     if cfg.styles:  # style index per batch row
-        args += (torch.zeros(1, dtype=torch.long),)
-        names.append("style")
-        axes["style"] = {0: "batch"}
+        kwargs["style"] = torch.zeros(1, dtype=torch.long)
+    if cfg.vigour:  # vigour per batch row
+        kwargs["vigour"] = torch.zeros(1)
+    for name in kwargs:
+        names.append(name)
+        axes[name] = {0: "batch"}
+    args: tuple = (motion, audio, kwargs) if kwargs else (motion, audio)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".partial")  # never leave a half-written model behind
     with torch.no_grad(), warnings.catch_warnings():

@@ -16,6 +16,7 @@ canonical (translation- and heading-invariant) coordinates and normalisation.
 from __future__ import annotations
 
 import math
+import typing
 
 import torch
 from torch import nn
@@ -84,9 +85,12 @@ class FACT(nn.Module):
         self.motion = Encoder(cfg, cfg.motion_dim * k, cfg.motion_frames // k, cfg.motion_layers)
         self.audio = Encoder(cfg, cfg.audio_dim * k, cfg.audio_frames // k, cfg.audio_layers)
         self.style = nn.Embedding(len(cfg.styles), cfg.hidden) if cfg.styles else None
+        self.vigour = nn.Linear(1, cfg.hidden) if cfg.vigour else None
         self.cross = nn.ModuleList(Block(cfg) for _ in range(cfg.cross_layers))
         self.head = nn.Linear(cfg.hidden, cfg.motion_dim * k)
         self.apply(self._init)
+        if self.vigour is not None:  # starts without effect: a fine-tune begins as the old dance
+            nn.init.zeros_(self.vigour.weight)
 
     @staticmethod
     def _init(m: nn.Module) -> None:
@@ -100,10 +104,14 @@ class FACT(nn.Module):
             nn.init.normal_(m.weight, std=0.02)
 
     def forward(
-        self, motion: torch.Tensor, audio: torch.Tensor, style: torch.Tensor | None = None
+        self,
+        motion: torch.Tensor,
+        audio: torch.Tensor,
+        style: torch.Tensor | None = None,
+        vigour: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """(B, motion_frames, motion_dim), (B, audio_frames, audio_dim) [, (B,) style index]
-        -> (B, n_pred, motion_dim): the next n_pred frames (normalised units)."""
+        [, (B,) vigour] -> (B, n_pred, motion_dim): the next n_pred frames (normalised)."""
         cfg = self.cfg
         k = cfg.frames_per_token
         b = motion.shape[0]
@@ -118,6 +126,10 @@ class FACT(nn.Module):
             if style is None:
                 style = torch.zeros(b, dtype=torch.long, device=motion.device)
             x = x + self.style(style)[:, None]
+        if self.vigour is not None:
+            if vigour is None:
+                vigour = torch.zeros(b, device=motion.device)
+            x = x + self.vigour(vigour[:, None].to(x.dtype))[:, None]
         for blk in self.cross:
             x = blk(x)
         out = self.head(x[:, : cfg.n_pred // k]).reshape(b, cfg.n_pred, cfg.motion_dim)
@@ -159,6 +171,14 @@ def restore_frame(x: torch.Tensor, origin: torch.Tensor, rot: torch.Tensor) -> t
     return torch.cat([trans, root.reshape(*x.shape[:2], 9), x[..., 12:]], dim=-1)
 
 
+def log_motion(x: torch.Tensor, velocity_std: torch.Tensor) -> torch.Tensor:
+    """How much raw motion windows (B, T, 219) move: the log of their mean absolute
+    frame-to-frame change, each dimension in units of its own spread (dims that barely
+    move weigh like the median one), (B,)."""
+    vs = torch.maximum(velocity_std, velocity_std.median())
+    return torch.log((torch.diff(x, dim=1).abs() / vs).mean(dim=(1, 2)) + 1e-3)
+
+
 class FactIO(nn.Module):
     """Raw motion vectors and raw features in, raw motion vectors out: canonical frame
     (if the config asks), normalisation, FACT, and back. Training computes its loss in the
@@ -169,6 +189,7 @@ class FactIO(nn.Module):
     motion_std: torch.Tensor
     audio_mean: torch.Tensor
     audio_std: torch.Tensor
+    velocity_std: torch.Tensor
 
     def __init__(self, model: FACT, norm: dict) -> None:
         super().__init__()
@@ -197,9 +218,20 @@ class FactIO(nn.Module):
         y = pred * self.motion_std + self.motion_mean
         return restore_frame(y, *fr) if fr is not None else y
 
+    def vigour_of(self, x: torch.Tensor) -> torch.Tensor:
+        """The vigour (standard score) of raw motion windows (B, T, 219) against the
+        training windows' (`vigour_mean` / `vigour_std` of the normalisation)."""
+        z = log_motion(x, typing.cast(torch.Tensor, self.velocity_std))
+        mean = typing.cast(torch.Tensor, self.vigour_mean)
+        return (z - mean) / typing.cast(torch.Tensor, self.vigour_std)
+
     def forward(
-        self, motion: torch.Tensor, audio: torch.Tensor, style: torch.Tensor | None = None
+        self,
+        motion: torch.Tensor,
+        audio: torch.Tensor,
+        style: torch.Tensor | None = None,
+        vigour: torch.Tensor | None = None,
     ) -> torch.Tensor:
         fr = self.frame(motion)
         m, a = self.inputs(motion, audio, fr)
-        return self.outputs(self.model(m, a, style), fr)
+        return self.outputs(self.model(m, a, style, vigour), fr)

@@ -124,6 +124,7 @@ class FactRuntime:
         cfg = self.info.config
         shapes = {i.name: i.shape for i in self.session.get_inputs()}
         want = {"motion", "audio"} | ({"style"} if cfg.styles else set())
+        want |= {"vigour"} if cfg.vigour else set()
         if (
             set(shapes) != want
             or shapes["motion"][1:] != [cfg.motion_frames, cfg.motion_dim]
@@ -136,6 +137,7 @@ class FactRuntime:
             )
         self.provider = provider
         self._style = np.zeros(1, np.int64) if cfg.styles else None
+        self._vigour = np.zeros(1, np.float32) if cfg.vigour else None
         if check:
             self._check_outputs()
 
@@ -180,6 +182,17 @@ class FactRuntime:
         self._style = np.full(1, self.config.styles.index(name), np.int64)
 
     @property
+    def vigour(self) -> float | None:
+        """The vigour the model is asked for (None: a model without the input)."""
+        return float(self._vigour[0]) if self._vigour is not None else None
+
+    def set_vigour(self, z: float) -> None:
+        """Ask the following steps for vigour `z` (standard score over the training
+        windows: 0 typical, 1 livelier than five in six); ignored by a model without it."""
+        if self._vigour is not None and np.isfinite(z):
+            self._vigour = np.full(1, float(z), np.float32)
+
+    @property
     def config(self) -> FactConfig:
         return self.info.config
 
@@ -201,5 +214,7 @@ class FactRuntime:
         feed = {"motion": m, "audio": a}
         if self._style is not None:
             feed["style"] = np.repeat(self._style, len(m))
+        if self._vigour is not None:
+            feed["vigour"] = np.repeat(self._vigour, len(m))
         out = self.session.run(["pred"], feed)[0]
         return out[0] if single else out

@@ -34,7 +34,7 @@ import torch
 
 from livedance.errors import InputError
 from livedance.model.config import FactConfig
-from livedance.model.fact import FACT, FactIO, change_frame, heading_frame
+from livedance.model.fact import FACT, FactIO, change_frame, heading_frame, log_motion
 from livedance.train.data import WindowSampler, load_pairs
 
 
@@ -59,6 +59,7 @@ class TrainOptions:
     speed_weight: float = 0.0  # weight of the phase-free speed term (module docstring)
     snapshot_every: int = 0  # also keep the weights of every Nth step (snapshots/)
     init: str = ""  # fine-tune from this .onnx model or .pt checkpoint (weights, norm)
+    vigour: bool = False  # give the model a vigour input (FactConfig.vigour)
 
 
 def _dist() -> tuple[int, int, int]:
@@ -147,6 +148,20 @@ def normalization(sampler: WindowSampler, cfg: FactConfig, n: int = 4000) -> dic
     }
 
 
+def vigour_stats(sampler: WindowSampler, cfg: FactConfig, norm: dict, n: int = 2000) -> dict:
+    """`vigour_mean` / `vigour_std`: the spread of `log_motion` over `n` random training
+    continuations (the last input frame and the n_pred predicted ones)."""
+    m, _, _ = sampler.batch(n)
+    mf = cfg.motion_frames
+    z = log_motion(
+        torch.from_numpy(m[:, mf - 1 : mf + cfg.n_pred]), torch.as_tensor(norm["velocity_std"])
+    ).numpy()
+    return {
+        "vigour_mean": np.float32(z.mean()),
+        "vigour_std": np.float32(max(float(z.std()), 1e-3)),
+    }
+
+
 def project_rotations(x: torch.Tensor) -> torch.Tensor:
     """Motion vectors with each 3x3 block projected onto the nearest rotation (SVD,
     determinant fixed), as the runtime does before feeding frames back."""
@@ -174,12 +189,17 @@ def clip_loss(
     """The loss on one batch of clips (see the module docstring)."""
     cfg = io.model.cfg
     mf, n = cfg.motion_frames, cfg.n_pred
+
+    def vigour(r: int) -> torch.Tensor | None:  # the real continuation's, at step r
+        s = mf + r * stride
+        return io.vigour_of(m[:, s - 1 : s + n]) if cfg.vigour else None
+
     win = m[:, :mf]
     if rollout:
         with torch.no_grad():
             io.eval()
             for r in range(rollout):
-                pred = project_rotations(io(win, a[:, r], st)[:, :stride])
+                pred = project_rotations(io(win, a[:, r], st, vigour(r))[:, :stride])
                 win = torch.cat([win[:, stride:], pred], dim=1)
             io.train()
     fr = io.frame(win)
@@ -187,7 +207,7 @@ def clip_loss(
     if noise:
         sd = torch.rand(mi.shape[0], 1, 1, generator=gen, device=mi.device) * noise
         mi = mi + sd * torch.randn(mi.shape, generator=gen, device=mi.device)
-    out = io.model(mi, ai, st)
+    out = io.model(mi, ai, st, vigour(rollout))
     start = mf + rollout * stride
     y = io.targets(m[:, start : start + n], fr)
     loss = torch.mean((out - y) ** 2)
@@ -268,6 +288,8 @@ def train(
     elif opts.init:
         init = initial_weights(opts.init)
         cfg = init[0]
+    if cfg is not None and opts.vigour and not cfg.vigour:
+        cfg = FactConfig.from_dict(dict(cfg.to_dict(), vigour=True))
     if cfg is None:
         raise InputError(f"{out}: no model config (give a preset, or --init a model)")
     train_pairs, val_pairs = load_pairs(data, cfg, cache=out / "cache")
@@ -290,6 +312,8 @@ def train(
     norm = ck["norm"] if ck else init[2] if init else normalization(sampler, cfg)
     if "velocity_std" not in norm:  # a run begun before the velocity term was scaled
         norm = dict(norm, velocity_std=normalization(sampler, cfg)["velocity_std"])
+    if cfg.vigour and "vigour_mean" not in norm:
+        norm = dict(norm, **vigour_stats(sampler, cfg, norm))
     if main:
         out.mkdir(parents=True, exist_ok=True)
         (out / "config.toml").write_text(_config_toml(cfg))
@@ -306,7 +330,12 @@ def train(
         opt.load_state_dict(ck["optimizer"])
         step, best = int(ck["step"]), float(ck.get("best_val", float("inf")))
     elif init:
-        model.load_state_dict(_with_styles(init[1], init[0], cfg.styles, cfg.hidden))
+        sd = _with_styles(init[1], init[0], cfg.styles, cfg.hidden)
+        if cfg.vigour and "vigour.weight" not in sd:  # a new input starts without effect
+            sd = dict(
+                sd, **{k: v for k, v in model.state_dict().items() if k.startswith("vigour.")}
+            )
+        model.load_state_dict(sd)
     io = FactIO(model, norm).to(device)
     net: torch.nn.Module = io
     if world > 1:

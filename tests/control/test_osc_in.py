@@ -23,8 +23,10 @@ def test_controls_from_liblo_oscsend():
         oscsend(p, "/livedance/ctl/latency_offset_ms", "f", -25)
         oscsend(p, "/livedance/ctl/seed", "s", "cmu05_05")
         oscsend(p, "/livedance/ctl/groove", "f", 0.25)
-        assert wait_until(lambda: srv.applied == 6)
+        oscsend(p, "/livedance/ctl/vigour", "f", 1.5)
+        assert wait_until(lambda: srv.applied == 7)
         assert c.freeze and c.energy == 1.5 and c.stride == 8 and c.groove == 0.25
+        assert c.vigour == 1.5
         assert c.latency_offset_ms == -25.0 and c.seed_name == "cmu05_05" and c.reseed
         # Malformed, out of range and unknown messages are ignored (and counted).
         oscsend(p, "/livedance/ctl/stride", "i", 99)
@@ -33,9 +35,10 @@ def test_controls_from_liblo_oscsend():
         oscsend(p, "/livedance/ctl/explode", "i", 1)
         oscsend(p, "/elsewhere", "i", 1)
         oscsend(p, "/livedance/ctl/groove", "f", 2.0)
-        assert wait_until(lambda: srv.ignored == 6)
+        oscsend(p, "/livedance/ctl/vigour", "f", 9.0)
+        assert wait_until(lambda: srv.ignored == 7)
         assert c.stride == 8 and c.energy == 1.5 and c.seed_name == "cmu05_05"
-        assert c.groove == 0.25
+        assert c.groove == 0.25 and c.vigour == 1.5
     finally:
         srv.stop()
 

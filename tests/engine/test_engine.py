@@ -341,6 +341,33 @@ def test_unknown_style_is_a_clear_error_at_start_and_a_style_switch_changes_the_
     assert not np.allclose(runs["modern"], runs["salsa"])
 
 
+def test_the_vigour_control_reaches_a_model_with_a_vigour_input(tmp_path):
+    """The show's vigour (config, OSC, MIDI) is what the model is asked for at the next
+    step; a different vigour changes the dance."""
+    cfg = load_model_config("tiny")
+    cfg = type(cfg).from_dict(dict(cfg.to_dict(), vigour=True))
+    torch.manual_seed(4)
+    model = FACT(cfg).eval()
+    torch.nn.init.normal_(model.vigour.weight, std=0.5)  # trained weights are not zero
+    norm = dict(identity_norm(cfg), vigour_mean=np.float32(0), vigour_std=np.float32(1))
+    path = export_onnx(model, norm, tmp_path / "vigour.onnx")[0]
+    runs = {}
+    for z in (-1.0, 2.0):
+        eng = Engine(
+            DemoSource("house", seed=2, realtime=False, seconds=2),
+            FactRuntime(path),
+            load_seed(),
+            [],
+            stride=4,
+        )
+        eng.controls.vigour = z
+        poses = collect(eng)
+        eng.run_offline()
+        assert eng.runtime.vigour == z
+        runs[z] = np.array([p.positions for p in poses])
+    assert not np.allclose(runs[-1.0], runs[2.0])
+
+
 def test_a_dancer_gone_wild_is_reseeded_at_once():
     from livedance.engine.core import Reviver
 

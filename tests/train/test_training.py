@@ -156,6 +156,48 @@ def test_fine_tune_from_an_exported_model_starts_where_it_left_off(pairs_dir, tm
     assert tuned["best_val"] < fresh["best_val"]
 
 
+def test_a_vigour_input_is_trained_exported_and_asked_for_live(pairs_dir, tmp_path):
+    """`--vigour` on a fine-tune adds the input (without effect at first), with the
+    training windows' spread of motion in the normalisation; the exported model takes it
+    and the runtime's vigour changes the prediction; a model without it ignores it."""
+    import torch
+
+    from livedance.model.export import export_onnx
+    from livedance.model.fact import FactIO
+    from livedance.model.runtime import FactRuntime
+    from livedance.train.loop import model_from_checkpoint
+
+    cfg = load_model_config("tiny")
+    train(pairs_dir, cfg, tmp_path / "a", opts(steps=20), quiet=True)
+    ck = load_checkpoint(tmp_path / "a")
+    plain = export_onnx(model_from_checkpoint(ck), ck["norm"], tmp_path / "plain.onnx")[0]
+    train(
+        pairs_dir,
+        None,
+        tmp_path / "v",
+        opts(steps=40, init=str(tmp_path / "a" / "checkpoint.pt"), vigour=True, rollout=1),
+        quiet=True,
+    )
+    ck = load_checkpoint(tmp_path / "v")
+    assert ck["config"]["vigour"] and float(ck["norm"]["vigour_std"]) > 0
+    model = model_from_checkpoint(ck)
+    # The real continuations' vigour is about a standard score over training windows.
+    sampler = WindowSampler(load_pairs(pairs_dir, cfg)[0], cfg, seed=1)
+    m = torch.from_numpy(sampler.batch(64)[0])
+    z = FactIO(model, ck["norm"]).vigour_of(m[:, cfg.motion_frames - 1 :])
+    assert abs(float(z.mean())) < 1.0 and 0.3 < float(z.std()) < 3.0
+    path = export_onnx(model, ck["norm"], tmp_path / "v.onnx", int8=True)[1]
+    rt = FactRuntime(path)
+    x, music = m[0, : cfg.motion_frames].numpy(), sampler.batch(1)[1][0, 0]
+    assert rt.vigour == 0.0
+    a = rt.predict(x, music)
+    rt.set_vigour(2.0)
+    assert rt.vigour == 2.0 and not np.allclose(a, rt.predict(x, music))
+    old = FactRuntime(plain)
+    old.set_vigour(2.0)  # no such input: ignored
+    assert old.vigour is None and old.predict(x, music).shape == a.shape
+
+
 def test_seeded_runs_repeat(pairs_dir, tmp_path):
     cfg = load_model_config("tiny")
     a = train(pairs_dir, cfg, tmp_path / "a", opts(steps=30), quiet=True)["history"]
