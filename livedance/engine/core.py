@@ -12,6 +12,7 @@ NaN/inf or exploding values is dropped and the dancer is re-seeded.
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -568,7 +569,7 @@ class BeatSync:
         mean over the motion is about 1: the dance keeps its tempo."""
         a = min(1.0, self.FLATTEN_PER_GROOVE * self.groove)
         first, sm, mean = self.contour
-        i = int(self.m - 0.5) - first
+        i = math.floor(self.m) - first  # speed[k] is the motion from frame k to k + 1
         if a <= 0 or not 0 <= i < len(sm) or mean <= 1e-6:
             return 1.0
         lo, hi = self.FLATTEN_RANGE

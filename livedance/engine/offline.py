@@ -66,9 +66,10 @@ def dance(
     style: str = "",
     stage_radius_m: float = 1.0,
     groove: float | None = None,
+    vigour: float | None = None,
 ) -> Take:
-    """The engine's dance to `audio` (mono samples), offline; `groove` None: the
-    controls' default."""
+    """The engine's dance to `audio` (mono samples), offline; `groove` and `vigour` None:
+    the controls' defaults."""
 
     eng = Engine(
         ArraySource(audio, sample_rate), runtime, seed, [], fps=fps, stride=stride, seeds=seeds
@@ -78,4 +79,6 @@ def dance(
     eng.controls.style = style
     if groove is not None:
         eng.controls.groove = groove
+    if vigour is not None:
+        eng.controls.vigour = vigour
     return play(eng, frames)

@@ -63,7 +63,7 @@ def test_the_groove_evens_out_the_models_own_speed_contour():
     flat, speed = [], []
     for f in range(1200):
         sync.advance((f % 30) / 30, 120.0, f // 30)
-        i = int(sync.m - 0.5)
+        i = int(np.floor(sync.m))
         flat.append(sync.flat)
         speed.append(own[i])
     flat_a, speed_a = np.array(flat), np.array(speed)
