@@ -21,7 +21,7 @@ import numpy as np
 
 from livedance.audio.demo import DemoTrack
 from livedance.audio.filesource import read_audio
-from livedance.config import ModelConfig
+from livedance.config import EngineConfig, ModelConfig
 from livedance.engine.offline import dance
 from livedance.engine.runner import live_stride as stride_here
 from livedance.eval.metrics import beat_align, evaluate, foot_skating, motion_beats
@@ -205,6 +205,7 @@ def dancer_report(
         "seconds": seconds,
         "stride": stride,
         "styles": rt.styles,
+        "vigour": EngineConfig.vigour if rt.vigour is not None else None,
         "held_out_music": [n for n, _, _ in music],
         "real_dance_clips": len(real),
         "table": rows,
