@@ -37,6 +37,8 @@ from livedance.model.config import FactConfig
 from livedance.model.fact import FACT, FactIO, change_frame, heading_frame, log_motion
 from livedance.train.data import WindowSampler, load_pairs
 
+VIGOUR_LR = 20.0  # the vigour layer's learning rate over the base rate
+
 
 @dataclass
 class TrainOptions:
@@ -323,7 +325,16 @@ def train(
     gen = torch.Generator(device=device).manual_seed(opts.seed * 7919 + rank)
     rng = np.random.default_rng(opts.seed * 31 + rank + (ck["step"] if ck else 0))
     model = FACT(cfg).to(device)
-    opt = torch.optim.AdamW(model.parameters(), lr=opts.lr, weight_decay=opts.weight_decay)
+    # The vigour input is one number mapped onto every token: at the base rate its layer
+    # grows too slowly to matter within a fine-tune (measured: weights of norm 0.25 after
+    # 450 steps, predictions unchanged from z = -2 to 3), so it learns VIGOUR_LR times
+    # faster, without weight decay.
+    vig = [p for n, p in model.named_parameters() if n.startswith("vigour.")]
+    rest = [p for n, p in model.named_parameters() if not n.startswith("vigour.")]
+    groups = [{"params": rest, "lr_scale": 1.0}]
+    if vig:
+        groups.append({"params": vig, "lr_scale": VIGOUR_LR, "weight_decay": 0.0})
+    opt = torch.optim.AdamW(groups, lr=opts.lr, weight_decay=opts.weight_decay)
     step, best = 0, float("inf")
     if ck:
         model.load_state_dict(ck["model"])
@@ -349,7 +360,7 @@ def train(
     last_val = float("nan")
     while step < opts.steps:
         for g in opt.param_groups:
-            g["lr"] = _lr(step, opts)
+            g["lr"] = _lr(step, opts) * g.get("lr_scale", 1.0)
         r = int(rng.integers(0, opts.rollout + 1))
         m, a, st = (torch.from_numpy(x).to(device) for x in sampler.batch(opts.batch_size, r))
         net.train()
