@@ -323,7 +323,6 @@ class Reviver:
         self.urgent = False  # at the next step
         self.count = 0
         self.wild = 0  # how many of the re-seeds were for implausible motion
-        self.drops = 0  # how many were for a drop after a quiet part
         self.reason = ""  # why the last re-seed fired: "wild", "drop" or "wound down"
         self._quiet = False  # the music has been quiet since it was last loud
         self._drop = False  # the due re-seed is a drop's
@@ -369,7 +368,6 @@ class Reviver:
             return False
         self.reason = "wild" if self.urgent else "drop" if self._drop else "wound down"
         self.wild += self.urgent
-        self.drops += self.reason == "drop"
         self.due = self.urgent = self._drop = False
         self.low_frames = self.wild_frames = 0.0
         self.count += 1
@@ -573,7 +571,8 @@ class BeatSync:
         if a <= 0 or not 0 <= i < len(sm) or mean <= 1e-6:
             return 1.0
         lo, hi = self.FLATTEN_RANGE
-        return float(np.clip((mean / max(float(sm[i]), 1e-6)) ** a, lo, hi))
+        # builtins, not numpy: this runs on the audio thread every frame
+        return min(max((mean / max(float(sm[i]), 1e-6)) ** a, lo), hi)
 
     def _groove(self, phase: float, bpm: float, beat: int) -> float:
         """The accent factor wanted this frame: lowest on the accented beat."""

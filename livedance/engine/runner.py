@@ -36,6 +36,13 @@ from livedance.motion.rotations import matrix_to_euler, quaternion_to_matrix
 log = logging.getLogger(__name__)
 
 
+# Why the guard re-seeded (Reviver.reason), for the log; "wound down" says for how long.
+RESEED_WHY = {
+    "wild": "went wild (too fast, or off the floor)",
+    "drop": "was still calm when the music came back",
+}
+
+
 @dataclass
 class Controls:
     """What OSC/MIDI control can change while the show runs (values range-checked)."""
@@ -296,13 +303,9 @@ class Engine:
             seed = self.seeds[names[self.reviver.count % len(names)]] if names else None
             self.motion.reseed(seed, crossfade=True)
             self.stats.revivals += 1
-            why = {
-                "wild": "went wild (too fast, or off the floor)",
-                "drop": "was still calm when the music came back",
-            }
             log.info(
                 "re-seeded: the dance %s",
-                why.get(self.reviver.reason, f"wound down for {self.reviver.bars:g} bars"),
+                RESEED_WHY.get(self.reviver.reason, f"wound down for {self.reviver.bars:g} bars"),
             )
 
     def beat_phase(self) -> float:

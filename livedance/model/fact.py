@@ -16,7 +16,6 @@ canonical (translation- and heading-invariant) coordinates and normalisation.
 from __future__ import annotations
 
 import math
-import typing
 
 import torch
 from torch import nn
@@ -190,6 +189,8 @@ class FactIO(nn.Module):
     audio_mean: torch.Tensor
     audio_std: torch.Tensor
     velocity_std: torch.Tensor
+    vigour_mean: torch.Tensor  # (a model with a vigour input)
+    vigour_std: torch.Tensor
 
     def __init__(self, model: FACT, norm: dict) -> None:
         super().__init__()
@@ -221,9 +222,7 @@ class FactIO(nn.Module):
     def vigour_of(self, x: torch.Tensor) -> torch.Tensor:
         """The vigour (standard score) of raw motion windows (B, T, 219) against the
         training windows' (`vigour_mean` / `vigour_std` of the normalisation)."""
-        z = log_motion(x, typing.cast(torch.Tensor, self.velocity_std))
-        mean = typing.cast(torch.Tensor, self.vigour_mean)
-        return (z - mean) / typing.cast(torch.Tensor, self.vigour_std)
+        return (log_motion(x, self.velocity_std) - self.vigour_mean) / self.vigour_std
 
     def forward(
         self,

@@ -23,6 +23,23 @@ def collect(eng):
     return poses
 
 
+def offline_positions(path, **controls):
+    """Joint positions of a 2-s offline dance of `path` to demo house with `controls` set;
+    and the engine, to look at after."""
+    eng = Engine(
+        DemoSource("house", seed=2, realtime=False, seconds=2),
+        FactRuntime(path),
+        load_seed(),
+        [],
+        stride=4,
+    )
+    for k, v in controls.items():
+        setattr(eng.controls, k, v)
+    poses = collect(eng)
+    eng.run_offline()
+    return np.array([p.positions for p in poses]), eng
+
+
 def test_offline_run_one_pose_per_hop_and_deterministic(tiny_model):
     rt = FactRuntime(tiny_model)
     runs = []
@@ -325,19 +342,7 @@ def test_unknown_style_is_a_clear_error_at_start_and_a_style_switch_changes_the_
     eng, osc = build_engine(conf, "demo", str(path), [], realtime=False)
     osc.close()
     assert eng.runtime.style == "salsa" and eng.controls.style == "salsa"
-    runs = {}
-    for style in ("modern", "salsa"):
-        eng = Engine(
-            DemoSource("house", seed=2, realtime=False, seconds=2),
-            FactRuntime(path),
-            load_seed(),
-            [],
-            stride=4,
-        )
-        eng.controls.style = style
-        poses = collect(eng)
-        eng.run_offline()
-        runs[style] = np.array([p.positions for p in poses])
+    runs = {style: offline_positions(path, style=style)[0] for style in ("modern", "salsa")}
     assert not np.allclose(runs["modern"], runs["salsa"])
 
 
@@ -353,18 +358,8 @@ def test_the_vigour_control_reaches_a_model_with_a_vigour_input(tmp_path):
     path = export_onnx(model, norm, tmp_path / "vigour.onnx")[0]
     runs = {}
     for z in (-1.0, 2.0):
-        eng = Engine(
-            DemoSource("house", seed=2, realtime=False, seconds=2),
-            FactRuntime(path),
-            load_seed(),
-            [],
-            stride=4,
-        )
-        eng.controls.vigour = z
-        poses = collect(eng)
-        eng.run_offline()
+        runs[z], eng = offline_positions(path, vigour=z)
         assert eng.runtime.vigour == z
-        runs[z] = np.array([p.positions for p in poses])
     assert not np.allclose(runs[-1.0], runs[2.0])
 
 
