@@ -43,6 +43,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         init=args.init or "",
         vigour=args.vigour,
         warmup=args.warmup,
+        hypotheses=args.hypotheses,
     )
     res = train(args.data, cfg, args.out, opts, quiet=args.quiet)
     print(
@@ -204,6 +205,14 @@ def register(sub) -> None:  # argparse's subparsers action
         action="store_true",
         help="give the model a vigour input (how much the predicted window moves; trained "
         "with the real continuation's, played with what the show asks for)",
+    )
+    p.add_argument(
+        "--hypotheses",
+        type=int,
+        default=0,
+        metavar="H",
+        help="predict H futures per step, trained winner-takes-all (the show plays the one "
+        "whose vigour is nearest what it asks for); 0: the preset's or --init model's",
     )
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_train)

@@ -58,6 +58,11 @@ class FactConfig:
     # with the real continuation's value, played with what the show asks for, so a model
     # running on its own calmer output is still asked for real dance's energy.
     vigour: bool = False
+    # Hypotheses per step (winner-takes-all training): the head predicts this many futures
+    # and the loss trains only the nearest to the real one (mostly), so each stays a sharp
+    # dance instead of the average of the possible ones, which is a still one. The graph
+    # plays the hypothesis whose vigour is nearest the one asked for (a vigour input).
+    hypotheses: int = 1
 
     def __post_init__(self) -> None:
         self.validate()
@@ -76,6 +81,7 @@ class FactConfig:
             "motion_dim",
             "audio_dim",
             "fps",
+            "hypotheses",
         ):
             v = getattr(self, key)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
@@ -116,6 +122,12 @@ class FactConfig:
     @property
     def head_dim(self) -> int:
         return self.hidden // self.heads
+
+    @property
+    def takes_vigour(self) -> bool:
+        """Whether the model's graph has a vigour input (conditioning or the choice of
+        hypothesis)."""
+        return self.vigour or self.hypotheses > 1
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

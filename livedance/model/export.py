@@ -71,7 +71,7 @@ def export_onnx(
     axes = {"motion": {0: "batch"}, "audio": {0: "batch"}, "pred": {0: "batch"}}
     if cfg.styles:  # style index per batch row
         kwargs["style"] = torch.zeros(1, dtype=torch.long)
-    if cfg.vigour:  # vigour per batch row
+    if cfg.takes_vigour:  # vigour per batch row (conditioning or the choice of hypothesis)
         kwargs["vigour"] = torch.zeros(1)
     for name in kwargs:
         names.append(name)

@@ -86,7 +86,7 @@ class FACT(nn.Module):
         self.style = nn.Embedding(len(cfg.styles), cfg.hidden) if cfg.styles else None
         self.vigour = nn.Linear(1, cfg.hidden) if cfg.vigour else None
         self.cross = nn.ModuleList(Block(cfg) for _ in range(cfg.cross_layers))
-        self.head = nn.Linear(cfg.hidden, cfg.motion_dim * k)
+        self.head = nn.Linear(cfg.hidden, cfg.motion_dim * k * cfg.hypotheses)
         self.apply(self._init)
         if self.vigour is not None:  # starts without effect: a fine-tune begins as the old dance
             nn.init.zeros_(self.vigour.weight)
@@ -110,7 +110,8 @@ class FACT(nn.Module):
         vigour: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """(B, motion_frames, motion_dim), (B, audio_frames, audio_dim) [, (B,) style index]
-        [, (B,) vigour] -> (B, n_pred, motion_dim): the next n_pred frames (normalised)."""
+        [, (B,) vigour] -> (B, n_pred, motion_dim): the next n_pred frames (normalised);
+        with several hypotheses (B, hypotheses, n_pred, motion_dim)."""
         cfg = self.cfg
         k = cfg.frames_per_token
         b = motion.shape[0]
@@ -131,9 +132,15 @@ class FACT(nn.Module):
             x = x + self.vigour(vigour[:, None].to(x.dtype))[:, None]
         for blk in self.cross:
             x = blk(x)
-        out = self.head(x[:, : cfg.n_pred // k]).reshape(b, cfg.n_pred, cfg.motion_dim)
+        h, t = cfg.hypotheses, cfg.n_pred // k
+        out = self.head(x[:, :t])  # per token: hypotheses x frames_per_token x motion_dim
+        if h == 1:
+            out = out.reshape(b, cfg.n_pred, cfg.motion_dim)
+        else:
+            out = out.reshape(b, t, h, k, cfg.motion_dim).permute(0, 2, 1, 3, 4)
+            out = out.reshape(b, h, cfg.n_pred, cfg.motion_dim)
         if cfg.residual:
-            out = out + motion[:, -1:]
+            out = out + (motion[:, -1:] if h == 1 else motion[:, None, -1:])
         return out
 
     def num_params(self) -> int:
@@ -170,12 +177,17 @@ def restore_frame(x: torch.Tensor, origin: torch.Tensor, rot: torch.Tensor) -> t
     return torch.cat([trans, root.reshape(*x.shape[:2], 9), x[..., 12:]], dim=-1)
 
 
-def log_motion(x: torch.Tensor, velocity_std: torch.Tensor) -> torch.Tensor:
+def velocity_scale(velocity_std: torch.Tensor) -> torch.Tensor:
+    """Each dimension's unit of frame-to-frame change: its own spread, but no smaller than
+    the median one's (dims that barely move would otherwise weigh most)."""
+    return torch.maximum(velocity_std, velocity_std.median())
+
+
+def log_motion(x: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
     """How much raw motion windows (B, T, 219) move: the log of their mean absolute
-    frame-to-frame change, each dimension in units of its own spread (dims that barely
-    move weigh like the median one), (B,)."""
-    vs = torch.maximum(velocity_std, velocity_std.median())
-    return torch.log((torch.diff(x, dim=1).abs() / vs).mean(dim=(1, 2)) + 1e-3)
+    frame-to-frame change, each dimension in units of `velocity_scale`, (B,)."""
+    step = x[:, 1:] - x[:, :-1]  # not torch.diff: ONNX has no such operator
+    return torch.log((step.abs() / scale).mean(dim=(1, 2)) + 1e-3)
 
 
 class FactIO(nn.Module):
@@ -189,6 +201,7 @@ class FactIO(nn.Module):
     audio_mean: torch.Tensor
     audio_std: torch.Tensor
     velocity_std: torch.Tensor
+    velocity_scale: torch.Tensor  # (derived from velocity_std, not saved)
     vigour_mean: torch.Tensor  # (a model with a vigour input)
     vigour_std: torch.Tensor
 
@@ -198,6 +211,10 @@ class FactIO(nn.Module):
         self.canonical = model.cfg.canonical
         for k, v in norm.items():
             self.register_buffer(k, torch.as_tensor(v, dtype=torch.float32).clone())
+        if "velocity_std" in norm:  # a constant of the graph (ONNX has no median)
+            self.register_buffer(
+                "velocity_scale", velocity_scale(self.velocity_std), persistent=False
+            )
 
     def frame(self, motion: torch.Tensor):
         return heading_frame(motion) if self.canonical else None
@@ -222,7 +239,7 @@ class FactIO(nn.Module):
     def vigour_of(self, x: torch.Tensor) -> torch.Tensor:
         """The vigour (standard score) of raw motion windows (B, T, 219) against the
         training windows' (`vigour_mean` / `vigour_std` of the normalisation)."""
-        return (log_motion(x, self.velocity_std) - self.vigour_mean) / self.vigour_std
+        return (log_motion(x, self.velocity_scale) - self.vigour_mean) / self.vigour_std
 
     def forward(
         self,
@@ -233,4 +250,27 @@ class FactIO(nn.Module):
     ) -> torch.Tensor:
         fr = self.frame(motion)
         m, a = self.inputs(motion, audio, fr)
-        return self.outputs(self.model(m, a, style, vigour), fr)
+        out = self.model(m, a, style, vigour)
+        if self.model.cfg.hypotheses == 1:
+            return self.outputs(out, fr)
+        return self.choose(motion, self.all_outputs(out, fr), vigour)
+
+    def all_outputs(self, out: torch.Tensor, fr) -> torch.Tensor:
+        """`outputs` for every hypothesis: (B, H, n, D) normalised -> raw."""
+        b, h = out.shape[:2]
+        if fr is not None:
+            fr = tuple(x.repeat_interleave(h, dim=0) for x in fr)
+        return self.outputs(out.reshape(b * h, *out.shape[2:]), fr).reshape(out.shape)
+
+    def choose(
+        self, motion: torch.Tensor, hyps: torch.Tensor, vigour: torch.Tensor | None
+    ) -> torch.Tensor:
+        """The hypothesis (B, H, n, D) -> (B, n, D) whose vigour (joined to the last input
+        frame) is nearest the one asked for (0, a typical window, if none)."""
+        b, h, n, d = hyps.shape
+        last = motion[:, None, -1:].expand(b, h, 1, d)
+        joined = torch.cat([last, hyps], dim=2).reshape(b * h, n + 1, d)
+        z = self.vigour_of(joined).reshape(b, h)
+        want = torch.zeros(b, device=hyps.device) if vigour is None else vigour
+        pick = torch.argmin((z - want[:, None].to(z.dtype)).abs(), dim=1)
+        return hyps[torch.arange(b, device=hyps.device), pick]

@@ -124,7 +124,7 @@ class FactRuntime:
         cfg = self.info.config
         shapes = {i.name: i.shape for i in self.session.get_inputs()}
         want = {"motion", "audio"} | ({"style"} if cfg.styles else set())
-        want |= {"vigour"} if cfg.vigour else set()
+        want |= {"vigour"} if cfg.takes_vigour else set()
         if (
             set(shapes) != want
             or shapes["motion"][1:] != [cfg.motion_frames, cfg.motion_dim]
@@ -137,7 +137,7 @@ class FactRuntime:
             )
         self.provider = provider
         self._style = np.zeros(1, np.int64) if cfg.styles else None
-        self._vigour = np.zeros(1, np.float32) if cfg.vigour else None
+        self._vigour = np.zeros(1, np.float32) if cfg.takes_vigour else None
         if check:
             self._check_outputs()
 

@@ -34,10 +34,21 @@ import torch
 
 from livedance.errors import InputError
 from livedance.model.config import FactConfig
-from livedance.model.fact import FACT, FactIO, change_frame, heading_frame, log_motion
+from livedance.model.fact import (
+    FACT,
+    FactIO,
+    change_frame,
+    heading_frame,
+    log_motion,
+    velocity_scale,
+)
 from livedance.train.data import WindowSampler, load_pairs
 
 VIGOUR_LR = 20.0  # the vigour layer's learning rate over the base rate
+# Winner-takes-all, relaxed: the hypothesis nearest the real future takes 1 - WTA_EPS of
+# the loss, the others share WTA_EPS (so none is left untrained far from the data).
+WTA_EPS = 0.05
+HEAD_SPLIT_NOISE = 1e-3  # hypotheses copied from a one-future head start this far apart
 
 
 @dataclass
@@ -62,6 +73,7 @@ class TrainOptions:
     snapshot_every: int = 0  # also keep the weights of every Nth step (snapshots/)
     init: str = ""  # fine-tune from this .onnx model or .pt checkpoint (weights, norm)
     vigour: bool = False  # give the model a vigour input (FactConfig.vigour)
+    hypotheses: int = 0  # futures per step (FactConfig.hypotheses); 0: the config's
 
 
 def _dist() -> tuple[int, int, int]:
@@ -156,7 +168,8 @@ def vigour_stats(sampler: WindowSampler, cfg: FactConfig, norm: dict, n: int = 2
     m, _, _ = sampler.batch(n)
     mf = cfg.motion_frames
     z = log_motion(
-        torch.from_numpy(m[:, mf - 1 : mf + cfg.n_pred]), torch.as_tensor(norm["velocity_std"])
+        torch.from_numpy(m[:, mf - 1 : mf + cfg.n_pred]),
+        velocity_scale(torch.as_tensor(norm["velocity_std"])),
     ).numpy()
     return {
         "vigour_mean": np.float32(z.mean()),
@@ -194,7 +207,7 @@ def clip_loss(
 
     def vigour(r: int) -> torch.Tensor | None:  # the real continuation's, at step r
         s = mf + r * stride
-        return io.vigour_of(m[:, s - 1 : s + n]) if cfg.vigour else None
+        return io.vigour_of(m[:, s - 1 : s + n]) if cfg.takes_vigour else None
 
     win = m[:, :mf]
     if rollout:
@@ -210,25 +223,28 @@ def clip_loss(
         sd = torch.rand(mi.shape[0], 1, 1, generator=gen, device=mi.device) * noise
         mi = mi + sd * torch.randn(mi.shape, generator=gen, device=mi.device)
     out = io.model(mi, ai, st, vigour(rollout))
+    if cfg.hypotheses == 1:
+        out = out[:, None]
     start = mf + rollout * stride
-    y = io.targets(m[:, start : start + n], fr)
-    loss = torch.mean((out - y) ** 2)
+    y = io.targets(m[:, start : start + n], fr)[:, None]  # (B, 1, n, D) against (B, H, n, D)
+    per = torch.mean((out - y) ** 2, dim=(2, 3))  # per clip and hypothesis
     if velocity_weight or speed_weight:
-        last = io.targets(win[:, -1:], fr)  # the clean last input frame
-        v_out = torch.diff(torch.cat([last, out], 1), dim=1)
-        v_y = torch.diff(torch.cat([last, y], 1), dim=1)
+        last = io.targets(win[:, -1:], fr)[:, None]  # the clean last input frame
+        v_out = torch.diff(torch.cat([last.expand(-1, out.shape[1], -1, -1), out], 2), dim=2)
+        v_y = torch.diff(torch.cat([last, y], 2), dim=2)
         # In units of the data's own frame-to-frame spread: per-frame differences are
         # ~100x smaller than poses, so a term in pose units would weigh nothing.
         if hasattr(io, "velocity_std"):  # dims that barely move weigh like the median one
-            v_std = typing.cast(torch.Tensor, io.velocity_std)  # a buffer, where the norm has it
-            vs = torch.maximum(v_std, v_std.median())
+            vs = typing.cast(torch.Tensor, io.velocity_scale)  # a buffer, where the norm has it
             v_out, v_y = v_out * (io.motion_std / vs), v_y * (io.motion_std / vs)
         if velocity_weight:
-            loss = loss + velocity_weight * torch.mean((v_out - v_y) ** 2)
+            per = per + velocity_weight * torch.mean((v_out - v_y) ** 2, dim=(2, 3))
         if speed_weight:
-            sp = v_out.abs().mean(1) - v_y.abs().mean(1)  # per clip and dimension
-            loss = loss + speed_weight * torch.mean(sp**2)
-    return loss
+            sp = v_out.abs().mean(2) - v_y.abs().mean(2)  # per clip, hypothesis and dimension
+            per = per + speed_weight * torch.mean(sp**2, dim=2)
+    if per.shape[1] == 1:
+        return per.mean()
+    return ((1 - WTA_EPS) * per.min(dim=1).values + WTA_EPS * per.mean(dim=1)).mean()
 
 
 def _lr(step: int, opts: TrainOptions) -> float:
@@ -268,6 +284,19 @@ def _with_styles(sd: dict, cfg: FactConfig, styles: list[str], hidden: int) -> d
     return dict(sd, **{"style.weight": torch.stack(rows)})
 
 
+def _split_head(sd: dict, old: int, new: int, gen: torch.Generator) -> dict:
+    """The head of a model with `new` hypotheses from one with `old`: the first of the old
+    hypotheses copied `new` times, a little apart (HEAD_SPLIT_NOISE), so each starts as
+    the old dance and winner-takes-all can pull them to different futures."""
+    w, b = sd["head.weight"], sd["head.bias"]
+    w0, b0 = w[: w.shape[0] // old], b[: b.shape[0] // old]
+    noise = torch.randn((new,) + tuple(w0.shape), generator=gen, device=w0.device)
+    return {
+        "head.weight": (w0[None] + HEAD_SPLIT_NOISE * noise).reshape(-1, w0.shape[1]),
+        "head.bias": b0.repeat(new),
+    }
+
+
 def train(
     data: str | Path,
     cfg: FactConfig | None,
@@ -292,6 +321,9 @@ def train(
         cfg = init[0]
     if cfg is not None and opts.vigour and not cfg.vigour:
         cfg = FactConfig.from_dict(dict(cfg.to_dict(), vigour=True))
+    init_hypotheses = cfg.hypotheses if cfg is not None else 1
+    if cfg is not None and opts.hypotheses and not ck:
+        cfg = FactConfig.from_dict(dict(cfg.to_dict(), hypotheses=opts.hypotheses))
     if cfg is None:
         raise InputError(f"{out}: no model config (give a preset, or --init a model)")
     train_pairs, val_pairs = load_pairs(data, cfg, cache=out / "cache")
@@ -314,7 +346,7 @@ def train(
     norm = ck["norm"] if ck else init[2] if init else normalization(sampler, cfg)
     if "velocity_std" not in norm:  # a run begun before the velocity term was scaled
         norm = dict(norm, velocity_std=normalization(sampler, cfg)["velocity_std"])
-    if cfg.vigour and "vigour_mean" not in norm:
+    if cfg.takes_vigour and "vigour_mean" not in norm:
         norm = dict(norm, **vigour_stats(sampler, cfg, norm))
     if main:
         out.mkdir(parents=True, exist_ok=True)
@@ -346,6 +378,8 @@ def train(
             sd = dict(
                 sd, **{k: v for k, v in model.state_dict().items() if k.startswith("vigour.")}
             )
+        if cfg.hypotheses != init_hypotheses:
+            sd = dict(sd, **_split_head(sd, init_hypotheses, cfg.hypotheses, gen))
         model.load_state_dict(sd)
     io = FactIO(model, norm).to(device)
     net: torch.nn.Module = io

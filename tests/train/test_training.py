@@ -198,6 +198,65 @@ def test_a_vigour_input_is_trained_exported_and_asked_for_live(pairs_dir, tmp_pa
     assert old.vigour is None and old.predict(x, music).shape == a.shape
 
 
+def test_hypotheses_split_from_a_one_future_model_and_the_vigour_picks_one(pairs_dir, tmp_path):
+    """`--hypotheses 3` on a fine-tune copies the one-future head three times (each starts
+    as the old dance); winner-takes-all pulls them apart; the exported graph returns the
+    hypothesis whose vigour is nearest the one asked for, so the runtime's vigour chooses
+    between futures the model learnt."""
+    import torch
+
+    from livedance.model.export import export_onnx
+    from livedance.model.fact import FactIO
+    from livedance.model.runtime import FactRuntime
+    from livedance.train.loop import model_from_checkpoint
+
+    cfg = load_model_config("tiny")
+    train(pairs_dir, cfg, tmp_path / "a", opts(steps=20), quiet=True)
+    one = model_from_checkpoint(load_checkpoint(tmp_path / "a"))
+    init = str(tmp_path / "a" / "checkpoint.pt")
+    train(
+        pairs_dir,
+        None,
+        tmp_path / "h0",
+        opts(steps=1, lr=1e-9, init=init, hypotheses=3),
+        quiet=True,
+    )
+    sampler = WindowSampler(load_pairs(pairs_dir, cfg)[0], cfg, seed=1)
+    m, a, _ = (torch.from_numpy(v) for v in sampler.batch(4))
+    x, music = m[:, : cfg.motion_frames], a[:, 0]
+
+    def hyps(run):
+        ck = load_checkpoint(tmp_path / run)
+        io = FactIO(model_from_checkpoint(ck).eval(), ck["norm"])
+        with torch.no_grad():
+            mi, ai = io.inputs(x, music, None)
+            return io, io.all_outputs(io.model(mi, ai), None)
+
+    io, start = hyps("h0")
+    assert start.shape == (4, 3, cfg.n_pred, 219)
+    # each copy starts as the one-future model's prediction (up to the split noise)
+    with torch.no_grad():
+        mi, ai = io.inputs(x, music, None)
+        ref = io.outputs(one.eval()(mi, ai), None)
+    for h in range(3):
+        assert float((start[:, h] - ref).abs().max()) < 0.05
+    train(pairs_dir, None, tmp_path / "h", opts(steps=40, init=init, hypotheses=3), quiet=True)
+    io, after = hyps("h")
+    spread = float((after - after.mean(dim=1, keepdim=True)).abs().mean())
+    assert spread > 5 * float((start - start.mean(dim=1, keepdim=True)).abs().mean())
+    ck = load_checkpoint(tmp_path / "h")
+    path = export_onnx(model_from_checkpoint(ck), ck["norm"], tmp_path / "h.onnx", int8=True)[0]
+    rt = FactRuntime(path)
+    xs, ms = x[0].numpy(), music[0].numpy()
+    joined = torch.cat([x[:1, None, -1:].expand(1, 3, 1, 219), after[:1]], dim=2)[0]
+    z = io.vigour_of(joined).numpy()
+    for want in (float(z.min()) - 1, float(z.max()) + 1):
+        rt.set_vigour(want)
+        pick = int(np.argmin(np.abs(z - want)))
+        np.testing.assert_allclose(rt.predict(xs, ms), after[0, pick].numpy(), atol=1e-3)
+    assert int(np.argmin(z)) != int(np.argmax(z))
+
+
 def test_seeded_runs_repeat(pairs_dir, tmp_path):
     cfg = load_model_config("tiny")
     a = train(pairs_dir, cfg, tmp_path / "a", opts(steps=30), quiet=True)["history"]
