@@ -131,8 +131,8 @@ class EngineConfig:
     vigour: float = _f(
         1.0,
         "how lively the dance is asked to be, for a model with a vigour input (a standard "
-        "score over its training windows: 0 typical, 1 livelier than five in six); a model "
-        "without one ignores it",
+        "score over its training windows: 0 typical, 1 livelier than five in six; a model "
+        "with several hypotheses plays the one nearest it); a model without one ignores it",
         range=(-2.0, 3.0),
     )
     stage_radius_m: float = _f(
