@@ -21,12 +21,19 @@ from livedance.model.runtime import FORMAT_VERSION, read_metadata
 
 
 def identity_norm(cfg: FactConfig) -> dict[str, np.ndarray]:
-    return {
+    norm = {
         "motion_mean": np.zeros(cfg.motion_dim, np.float32),
         "motion_std": np.ones(cfg.motion_dim, np.float32),
         "audio_mean": np.zeros(cfg.audio_dim, np.float32),
         "audio_std": np.ones(cfg.audio_dim, np.float32),
     }
+    if cfg.takes_vigour:  # the vigour measure's units (the choice of hypothesis needs them)
+        norm |= {
+            "velocity_std": np.ones(cfg.motion_dim, np.float32),
+            "vigour_mean": np.float32(0.0),
+            "vigour_std": np.float32(1.0),
+        }
+    return norm
 
 
 def metadata(cfg: FactConfig, norm: dict[str, np.ndarray], extra: dict[str, Any]) -> dict:
@@ -82,6 +89,9 @@ def export_onnx(
     with torch.no_grad(), warnings.catch_warnings():
         # The tracer warns about unpacking q, k, v from a tensor; shapes are fixed here.
         warnings.simplefilter("ignore", torch.jit.TracerWarning)
+        # ... and that indexing by a tensor breaks for negative indices (the choice of
+        # hypothesis indexes by argmin: never negative).
+        warnings.filterwarnings("ignore", "Exporting aten::index operator", UserWarning)
         torch.onnx.export(
             wrapped,
             args,
