@@ -255,6 +255,13 @@ def test_hypotheses_split_from_a_one_future_model_and_the_vigour_picks_one(pairs
         pick = int(np.argmin(np.abs(z - want)))
         np.testing.assert_allclose(rt.predict(xs, ms), after[0, pick].numpy(), atol=1e-3)
     assert int(np.argmin(z)) != int(np.argmax(z))
+    # an untrained one (bench dancer's baseline row) exports with identity units
+    from livedance.model.export import identity_norm
+    from livedance.model.fact import FACT
+
+    raw = FACT(model_from_checkpoint(ck).cfg).eval()
+    path = export_onnx(raw, identity_norm(raw.cfg), tmp_path / "raw.onnx")[0]
+    assert FactRuntime(path).predict(xs, ms).shape == (cfg.n_pred, 219)
 
 
 def test_seeded_runs_repeat(pairs_dir, tmp_path):
