@@ -36,6 +36,11 @@ from livedance.motion.rotations import matrix_to_euler, quaternion_to_matrix
 log = logging.getLogger(__name__)
 
 
+# The vigour asked of the model falls by this much from the music's loud level to its quiet
+# one (Reviver.LOUD .. QUIET of MusicLevel): a breakdown is danced with the model's calmer
+# futures, the drop with its livelier ones (for a model with a vigour input).
+VIGOUR_SPAN = 2.0
+
 # Why the guard re-seeded (Reviver.reason), for the log; "wound down" says for how long.
 RESEED_WHY = {
     "wild": "went wild (too fast, or off the floor)",
@@ -284,8 +289,10 @@ class Engine:
     def _apply_controls(self) -> None:
         c = self.controls
         self.sync.groove = c.groove
-        if self.runtime.vigour is not None and c.vigour != self.runtime.vigour:
-            self.runtime.set_vigour(c.vigour)  # the next step asks for it
+        if self.runtime.vigour is not None:
+            v = self.vigour_now()
+            if abs(v - self.runtime.vigour) > 1e-3:
+                self.runtime.set_vigour(v)  # the next step asks for it
         self.motion.stride = self.stride_now()
         if c.style and c.style != self.runtime.style:
             try:
@@ -307,6 +314,14 @@ class Engine:
                 "re-seeded: the dance %s",
                 RESEED_WHY.get(self.reviver.reason, f"wound down for {self.reviver.bars:g} bars"),
             )
+
+    def vigour_now(self) -> float:
+        """The vigour asked of the model now: the control, lowered by up to VIGOUR_SPAN as
+        the music quietens (the music's level from the guard's loud level to its quiet
+        one), so the dance follows the music's energy through the model's own futures."""
+        q, loud = Reviver.QUIET, Reviver.LOUD
+        w = min(1.0, max(0.0, (self.music_level.relative - q) / (loud - q)))
+        return self.controls.vigour - VIGOUR_SPAN * (1.0 - w)
 
     def beat_phase(self) -> float:
         ext = self.tempo

@@ -359,8 +359,18 @@ def test_the_vigour_control_reaches_a_model_with_a_vigour_input(tmp_path):
     runs = {}
     for z in (-1.0, 2.0):
         runs[z], eng = offline_positions(path, vigour=z)
-        assert eng.runtime.vigour == z
+        assert eng.runtime.vigour == pytest.approx(eng.vigour_now(), abs=1e-3)
     assert not np.allclose(runs[-1.0], runs[2.0])
+    # The music's level lowers what is asked: the control in the loud body of a track,
+    # VIGOUR_SPAN less in a quiet breakdown, in between on the way.
+    from livedance.engine.runner import VIGOUR_SPAN
+
+    eng.controls.vigour = 1.0
+    for level, want in ((1.0, 1.0), (0.2, 1.0 - VIGOUR_SPAN), (0.55, 1.0 - VIGOUR_SPAN / 2)):
+        eng.music_level.now, eng.music_level.ref = level, 1.0
+        assert eng.vigour_now() == pytest.approx(want)
+        eng._apply_controls()
+        assert eng.runtime.vigour == pytest.approx(want)
 
 
 def test_a_dancer_gone_wild_is_reseeded_at_once():
