@@ -39,7 +39,7 @@ log = logging.getLogger(__name__)
 # The vigour asked of the model falls by this much from the music's loud level to its quiet
 # one (Reviver.LOUD .. QUIET of MusicLevel): a breakdown is danced with the model's calmer
 # futures, the drop with its livelier ones (for a model with a vigour input).
-VIGOUR_SPAN = 2.0
+VIGOUR_SPAN = 3.0
 
 # Why the guard re-seeded (Reviver.reason), for the log; "wound down" says for how long.
 RESEED_WHY = {
