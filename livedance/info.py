@@ -134,6 +134,8 @@ def _describe_onnx(path: Path) -> dict[str, Any]:
                     else ""
                 ),
                 "styles": ", ".join(cfg.styles) or "none",
+                "hypotheses": f"{cfg.hypotheses}"
+                + (" (the vigour input picks one)" if cfg.hypotheses > 1 else ""),
                 **{k: v for k, v in info.extra.items()},
             }
         )
