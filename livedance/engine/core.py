@@ -327,10 +327,14 @@ class Reviver:
         self._quiet = False  # the music has been quiet since it was last loud
         self._drop = False  # the due re-seed is a drop's
 
+    @classmethod
+    def loudness(cls, level: float) -> float:
+        """0 at or under the QUIET music level, 1 from the LOUD one, linear between."""
+        return min(1.0, max(0.0, (level - cls.QUIET) / (cls.LOUD - cls.QUIET)))
+
     def floor_at(self, level: float) -> float:
         """The speed floor for a music level (0..1 of the piece's loud level)."""
-        w = (level - self.QUIET) / (self.LOUD - self.QUIET)
-        return self.floor * float(min(1.0, max(0.0, w)))
+        return self.floor * self.loudness(level)
 
     def update(
         self, speed: float, bpm: float, frames: int, pelvis_y: float = 1.0, level: float = 1.0

@@ -319,8 +319,7 @@ class Engine:
         """The vigour asked of the model now: the control, lowered by up to VIGOUR_SPAN as
         the music quietens (the music's level from the guard's loud level to its quiet
         one), so the dance follows the music's energy through the model's own futures."""
-        q, loud = Reviver.QUIET, Reviver.LOUD
-        w = min(1.0, max(0.0, (self.music_level.relative - q) / (loud - q)))
+        w = Reviver.loudness(self.music_level.relative)
         return self.controls.vigour - VIGOUR_SPAN * (1.0 - w)
 
     def beat_phase(self) -> float:

@@ -25,7 +25,6 @@ import math
 import os
 import sys
 import time
-import typing
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -235,15 +234,14 @@ def clip_loss(
         # In units of the data's own frame-to-frame spread: per-frame differences are
         # ~100x smaller than poses, so a term in pose units would weigh nothing.
         if hasattr(io, "velocity_std"):  # dims that barely move weigh like the median one
-            vs = typing.cast(torch.Tensor, io.velocity_scale)  # a buffer, where the norm has it
+            vs = io.velocity_scale  # a buffer, where the norm has it
             v_out, v_y = v_out * (io.motion_std / vs), v_y * (io.motion_std / vs)
         if velocity_weight:
             per = per + velocity_weight * torch.mean((v_out - v_y) ** 2, dim=(2, 3))
         if speed_weight:
             sp = v_out.abs().mean(2) - v_y.abs().mean(2)  # per clip, hypothesis and dimension
             per = per + speed_weight * torch.mean(sp**2, dim=2)
-    if per.shape[1] == 1:
-        return per.mean()
+    # (one hypothesis: its min and mean are the same, so this is the plain mean)
     return ((1 - WTA_EPS) * per.min(dim=1).values + WTA_EPS * per.mean(dim=1)).mean()
 
 
