@@ -48,6 +48,10 @@ VIGOUR_LR = 20.0  # the vigour layer's learning rate over the base rate
 # the loss, the others share WTA_EPS (so none is left untrained far from the data).
 WTA_EPS = 0.05
 HEAD_SPLIT_NOISE = 1e-3  # hypotheses copied from a one-future head start this far apart
+# Fine-tuning onto new data: a dimension that spreads more than this many times wider in
+# the new data than in the init model's was near constant there (a joint the old dancer
+# held still): its input weights start at zero, not scaled up to match.
+RENORM_MAX = 4.0
 
 
 @dataclass
@@ -282,6 +286,36 @@ def _with_styles(sd: dict, cfg: FactConfig, styles: list[str], hidden: int) -> d
     return dict(sd, **{"style.weight": torch.stack(rows)})
 
 
+def _renormalised(sd: dict, cfg: FactConfig, old: dict, new: dict) -> dict:
+    """The init model's input embeddings and head re-expressed in the new data's
+    normalisation `new` (the old one: `old`), so the model computes what it did: an
+    input x_old = (s_new x_new + m_new - m_old) / s_old folds into the embedding's
+    weights and bias, an output into the head's. Dimensions that were near constant in
+    the old data (RENORM_MAX) lose their input weights instead: scaled up, their new
+    spread would swamp the rest of the token."""
+    out = {}
+    for enc, key in (("motion", "motion"), ("audio", "audio")):
+        so, sn = old[f"{key}_std"], new[f"{key}_std"]
+        mo, mn = old[f"{key}_mean"], new[f"{key}_mean"]
+        w, b = sd[f"{enc}.embed.weight"], sd[f"{enc}.embed.bias"]
+        reps = w.shape[1] // so.shape[0]  # frames per token
+        scale = torch.as_tensor(np.tile(sn / so, reps), dtype=w.dtype)
+        shift = torch.as_tensor(np.tile((mn - mo) / so, reps), dtype=w.dtype)
+        keep = (scale <= RENORM_MAX).to(w.dtype)
+        out[f"{enc}.embed.weight"] = w * (scale * keep)[None]
+        out[f"{enc}.embed.bias"] = b + w @ (shift * keep)
+    so, sn = old["motion_std"], new["motion_std"]
+    mo, mn = old["motion_mean"], new["motion_mean"]
+    w, b = sd["head.weight"], sd["head.bias"]
+    reps = w.shape[0] // so.shape[0]  # hypotheses x frames per token
+    ratio = torch.as_tensor(np.tile(so / sn, reps), dtype=w.dtype)
+    # A residual head predicts the change from the last input frame: only its scale moves.
+    shift = 0.0 if cfg.residual else torch.as_tensor(np.tile((mo - mn) / sn, reps), dtype=w.dtype)
+    out["head.weight"] = w * ratio[:, None]
+    out["head.bias"] = b * ratio + shift
+    return dict(sd, **out)
+
+
 def _split_head(sd: dict, old: int, new: int, gen: torch.Generator) -> dict:
     """The head of a model with `new` hypotheses from one with `old`: the first of the old
     hypotheses copied `new` times, a little apart (HEAD_SPLIT_NOISE), so each starts as
@@ -341,7 +375,9 @@ def train(
         max_rollout=opts.rollout,
         stride=stride,
     )
-    norm = ck["norm"] if ck else init[2] if init else normalization(sampler, cfg)
+    # A fine-tune normalises by its own data (the init model re-expressed in it, below):
+    # new data may move what the old held still.
+    norm = ck["norm"] if ck else normalization(sampler, cfg)
     if "velocity_std" not in norm:  # a run begun before the velocity term was scaled
         norm = dict(norm, velocity_std=normalization(sampler, cfg)["velocity_std"])
     if cfg.takes_vigour and "vigour_mean" not in norm:
@@ -372,6 +408,7 @@ def train(
         step, best = int(ck["step"]), float(ck.get("best_val", float("inf")))
     elif init:
         sd = _with_styles(init[1], init[0], cfg.styles, cfg.hidden)
+        sd = _renormalised(sd, cfg, init[2], norm)
         if cfg.vigour and "vigour.weight" not in sd:  # a new input starts without effect
             sd = dict(
                 sd, **{k: v for k, v in model.state_dict().items() if k.startswith("vigour.")}

@@ -145,15 +145,55 @@ def test_fine_tune_from_an_exported_model_starts_where_it_left_off(pairs_dir, tm
     np.testing.assert_allclose(ours, FactRuntime(fp32).predict(x, music), atol=1e-4)
     with pytest.raises(InputError, match="int8 model"):
         import_onnx(int8)
-    # Fine-tuning keeps the model's normalisation and learns on from its weights: the
-    # first validation is the exported model's, not a fresh one's.
+    # Fine-tuning normalises by its own data (as a fresh run does) and learns on from the
+    # model's weights: the first validation is the exported model's, not a fresh one's.
     fresh = train(pairs_dir, cfg, tmp_path / "fresh", opts(steps=10, val_every=10), quiet=True)
     tuned = train(
         pairs_dir, None, tmp_path / "ft", opts(steps=10, val_every=10, init=str(fp32)), quiet=True
     )
     ft = load_checkpoint(tmp_path / "ft")
-    np.testing.assert_array_equal(ft["norm"]["motion_std"], norm["motion_std"])
+    own = load_checkpoint(tmp_path / "fresh")["norm"]["motion_std"]
+    np.testing.assert_allclose(ft["norm"]["motion_std"], own, rtol=1e-6)
     assert tuned["best_val"] < fresh["best_val"]
+
+
+def test_a_fine_tune_re_expresses_the_model_in_its_data_normalisation(pairs_dir):
+    """New data normalised its own way: the renormalised model computes what the init
+    model did, and a dimension the old data held still loses its input weights."""
+    import torch
+
+    from livedance.model.fact import FACT, FactIO
+    from livedance.train.loop import RENORM_MAX, _renormalised
+
+    cfg = load_model_config("tiny")
+    torch.manual_seed(0)
+    model = FACT(cfg).eval()
+    pairs = load_pairs(pairs_dir, cfg)[0]
+    old = normalization(WindowSampler(pairs, cfg, seed=1), cfg)
+    rng = np.random.default_rng(0)
+    new = dict(old)
+    for key in ("motion", "audio"):
+        d = old[f"{key}_std"].shape[0]
+        new[f"{key}_std"] = (old[f"{key}_std"] * rng.uniform(0.5, 2.0, d)).astype(np.float32)
+        new[f"{key}_mean"] = (old[f"{key}_mean"] + old[f"{key}_std"] * rng.normal(0, 1, d)).astype(
+            np.float32
+        )
+    still = 7  # a dimension the old data barely moved spreads widely in the new
+    new["motion_std"][still] = old["motion_std"][still] * 2 * RENORM_MAX
+    m2 = FACT(cfg).eval()
+    m2.load_state_dict(_renormalised(model.state_dict(), cfg, old, new))
+    m, a, _ = WindowSampler(pairs, cfg, seed=2).batch(4)
+    x = torch.from_numpy(m[:, : cfg.motion_frames]).clone()
+    x[..., still] = float(old["motion_mean"][still])  # held still, as the old data had it
+    music = torch.from_numpy(a[:, 0])
+    with torch.no_grad():
+        before = FactIO(model, old)(x, music)
+        after = FactIO(m2, new)(x, music)
+        np.testing.assert_allclose(after.numpy(), before.numpy(), atol=2e-4)
+        x[..., still] += 5 * float(new["motion_std"][still])
+        np.testing.assert_allclose(FactIO(m2, new)(x, music).numpy(), after.numpy(), atol=1e-5)
+        # ... where the plain model reads the same move as a huge input
+        assert float((FactIO(model, old)(x, music) - before).abs().max()) > 1e-2
 
 
 def test_a_vigour_input_is_trained_exported_and_asked_for_live(pairs_dir, tmp_path):
