@@ -3,16 +3,16 @@
 Two parts, both fed by onset functions of the spectral front end:
 
 - Tempo: every `TEMPO_EVERY` frames, the autocorrelation of the last 5 s of the full-band
-  onset function is scored at each candidate tempo in the dance range, counting the beat
-  lag, its 2- and 4-beat multiples (4/4 metre: a 2/3-tempo or off-beat period scores low
-  there) and its subdivision (binary, or ternary for a triplet/swing feel, at a discount:
-  a 3+3+2 syncopation must not pass for triplets of a 4/3 tempo) under a broad log-tempo
-  prior centred on 120 BPM. The estimates feed a causal Viterbi over tempo: a tempo's
-  path may drift a little per estimate (a ramp) or jump anywhere at a cost, and the
-  reported tempo changes level only once its path has trailed the best one by a margin.
-  A song whose evidence wavers between 88, 118 and 176 BPM from bar to bar so holds one
-  level; a cut to a new track, whose old tempo's evidence is gone, re-locks in seconds.
-  A re-lock resets the phase.
+  onset function (weighted toward its last 1.5 s) is scored at each candidate tempo in the
+  dance range, counting the beat lag, its 2- and 4-beat multiples (4/4 metre: a 2/3-tempo
+  or off-beat period scores low there) and its subdivision (binary, or ternary for a
+  triplet/swing feel, at a discount: a 3+3+2 syncopation must not pass for triplets of a
+  4/3 tempo) under a broad log-tempo prior centred on 120 BPM. The estimates feed a causal
+  Viterbi over tempo: a tempo's path may drift a little per estimate (a ramp) or jump
+  anywhere at a cost, and the reported tempo changes level only once its path has trailed
+  the best one by a margin. A song whose evidence wavers between 88, 118 and 176 BPM from
+  bar to bar so holds one level; a cut to a new track, whose old tempo's evidence is gone,
+  re-locks in seconds. A re-lock resets the phase.
 - Phase: a beat clock advances by 1/period each frame. The kick-band and snare-band onset
   functions are each accumulated into a histogram over the clock's phase; the beat-phase
   histogram combines them, each band weighed by how clearly it accents one phase (in one
@@ -32,6 +32,7 @@ import numpy as np
 
 TEMPO_EVERY = 10  # frames between tempo estimates
 ACF_SECONDS = 5.0
+RECENCY_S = 1.5  # time constant of the tempo window's weighting toward recent onsets
 JUMP_COST = 4.0  # tempo path: evidence (in best-estimate units) a change of level needs
 SWITCH_MARGIN = 2.0  # ... and by how much the current tempo's path must trail the best
 DRIFT_BINS = 4  # tempo path: bins a tempo may drift per estimate (1 BPM)
@@ -82,6 +83,8 @@ class BeatTracker:
         self.delay_frames = delay_s * fps
         self.n_hist = int(ACF_SECONDS * fps)
         self._env = np.zeros(self.n_hist)  # full-band onset, newest last
+        self._recency = np.exp(-np.arange(self.n_hist)[::-1] / (RECENCY_S * fps))
+        self._ww: tuple[int, np.ndarray] = (0, np.zeros(0))  # (n, the weights' ACF)
         self._benv = np.zeros(self.n_hist)  # beat-weighted onset (normalised)
         self._bands = np.zeros((2, self.n_hist))  # kick and snare bands (normalised)
         self._level_mid = 1e-6
@@ -117,13 +120,21 @@ class BeatTracker:
         n = min(self._frame, self.n_hist, int(seconds * self.fps))
         x = self._env[-n:] - self._env[-n:].mean()
         nfft = 1 << int(np.ceil(np.log2(2 * n)))
-        power = np.abs(np.fft.rfft(x, nfft)) ** 2
+        # Recent onsets weigh more (RECENCY_S): after a cut the new track's evidence
+        # outweighs the old one's within about a second and a half, not half the window.
+        w = self._recency[-n:]
+        power = np.abs(np.fft.rfft(x * w, nfft)) ** 2
         # Zero-padding the power spectrum 4x gives the autocorrelation at quarter-frame
         # lags, band-limited: linear interpolation between whole frames would pull every
         # tempo towards periods of a whole number of frames.
         up = ACF_UPSAMPLE
         acf = np.fft.irfft(power, nfft * up)[: n * up] * up
-        acf = acf / np.maximum(n - np.arange(n * up) / up, 1)  # unbiased: no decay with lag
+        # Unbiased: divided by the weights' own autocorrelation, so no decay with lag
+        # (the same for every estimate once the window is full: kept).
+        if self._ww[0] != n:
+            ww = np.fft.irfft(np.abs(np.fft.rfft(w, nfft)) ** 2, nfft * up)[: n * up] * up
+            self._ww = (n, np.maximum(ww, 0.05 * ww[0]))
+        acf = acf / self._ww[1]
         if acf[0] <= 1e-12:
             return np.zeros_like(self.bpms)
         acf = acf / acf[0]

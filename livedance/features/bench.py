@@ -231,6 +231,69 @@ def demo_downbeats(quick: bool = False) -> dict:
     return {"clips": out, "mean_F": round(float(np.mean(list(out.values()))), 4)}
 
 
+# DJ cuts from one track to the next (genre, BPM), 16 s each, with seeds no tuning used.
+CUT_SET = (
+    ("house", 84.0),
+    ("techno", 128.0),
+    ("breakbeat", 174.0),
+    ("funk", 100.0),
+    ("disco", 150.0),
+    ("boom_bap", 92.0),
+    ("house", 124.0),
+    ("techno", 140.0),
+    ("breakbeat", 110.0),
+)
+LOCK_TOLERANCE = 0.04  # the tracker's tempo within 4 % of 1/2, 1 or 2x the new track's
+
+
+def relock_times(quick: bool = False, piece_s: float = 16.0) -> dict:
+    """After each cut of CUT_SET: how long (s, and bars of the new track) until the
+    tracker's tempo is the new track's (at 1/2, 1 or 2x) and stays so to the next cut."""
+    parts, spans, t = [], [], 0.0
+    for k, (genre, bpm) in enumerate(CUT_SET[:4] if quick else CUT_SET):
+        tr = DemoTrack(genre, seed=1400 + k, bpm=bpm, breakdowns=False, intro=False, sample_rate=SR)
+        a, _ = tr.render(piece_s)
+        parts.append(a[: int(piece_s * SR)])
+        spans.append((t, bpm, genre))
+        t += piece_s
+    audio = np.concatenate(parts)
+    ex = FeatureExtractor(SR)
+    hop = ex.hop
+    n = len(audio) // hop
+    bpm = np.empty(n)
+    for i in range(n):
+        ex.process(audio[i * hop : (i + 1) * hop])
+        bpm[i] = ex.beat.bpm
+    fps = SR / hop
+    times = np.arange(1, n + 1) / fps
+    cuts = []
+    for t0, b, genre in spans[1:]:
+        seg = (times > t0) & (times <= t0 + piece_s)
+        err = np.min([np.abs(np.log(np.maximum(bpm[seg], 1.0) / (b * m))) for m in (0.5, 1, 2)], 0)
+        off = np.flatnonzero(err > LOCK_TOLERANCE)
+        never = len(off) and off[-1] == seg.sum() - 1
+        lock = None if never else float((off[-1] + 1) / fps if len(off) else 0.0)
+        cuts.append(
+            {
+                "to": f"{genre} {b:.0f} BPM",
+                "lock_s": None if lock is None else round(lock, 2),
+                "lock_bars": None if lock is None else round(lock * b / 240.0, 2),
+            }
+        )
+    locked = [c["lock_bars"] for c in cuts if c["lock_bars"] is not None]
+    return {
+        "cuts": cuts,
+        "unlocked": len(cuts) - len(locked),
+        "median_lock_s": round(
+            float(np.median([c["lock_s"] for c in cuts if c["lock_s"] is not None])), 2
+        )
+        if locked
+        else None,
+        "max_lock_bars": round(max(locked), 2) if locked else None,
+        "within_two_bars": int(sum(x <= 2.0 for x in locked)),
+    }
+
+
 def _tempo(beats: np.ndarray) -> float:
     return round(float(60.0 / np.median(np.diff(beats))), 2) if len(beats) > 2 else 0.0
 
@@ -258,8 +321,15 @@ def run_bench(
     clips = demo_clips(quick)
     if music_dir is not None:
         clips += shared_clips(music_dir)
+    locks: list[int] = []  # tempo locks per clip, ours
+
+    def ours(clip_audio: np.ndarray) -> np.ndarray:
+        rep = track_audio(clip_audio, SR)
+        locks.append(rep.tempo_locks)
+        return np.array(rep.beats)
+
     trackers: dict[str, Callable[[np.ndarray], np.ndarray | None]] = {
-        "livedance": lambda a: np.array(track_audio(a, SR).beats),
+        "livedance": ours,
         "aubio": aubio_beats,
         "librosa": librosa_beats,
     }
@@ -286,6 +356,16 @@ def run_bench(
             "tempo_only": tempo_only,
         }
     result["downbeats_demo"] = demo_downbeats(quick)
+    say("bench features: re-locking after DJ cuts")
+    result["relock"] = relock_times(quick)
+    # A steady clip (one track, one tempo) locks once: any further re-lock is a false cut.
+    steady = [
+        n
+        for c, n in zip(clips, locks, strict=True)
+        if c.beats is not None and not c.name.startswith(("tempo_ramp", "new_track"))
+    ]
+    result["relock"]["false_relocks_steady_clips"] = int(sum(max(n - 1, 0) for n in steady))
+    result["relock"]["steady_clips"] = len(steady)
     if music_dir is not None and refs_dir is not None and not quick:
         result["real_music"] = real_music(music_dir, refs_dir)
     return result
@@ -331,6 +411,22 @@ def format_bench(res: dict) -> str:
             "downbeat F on demo tracks: "
             + "  ".join(f"{k} {v:.2f}" for k, v in db["clips"].items())
             + f"  (mean {db['mean_F']:.3f})",
+        ]
+    rl = res.get("relock")
+    if rl:
+        lines += [
+            "",
+            "re-lock after a cut (s / bars of the new track): "
+            + "  ".join(
+                f"{c['to']} {c['lock_s']} / {c['lock_bars']}"
+                if c["lock_s"] is not None
+                else f"{c['to']} never"
+                for c in rl["cuts"]
+            ),
+            f"within two bars: {rl['within_two_bars']} of {len(rl['cuts'])}, "
+            f"median {rl['median_lock_s']} s, slowest {rl['max_lock_bars']} bars; "
+            f"false re-locks on {rl['steady_clips']} steady clips: "
+            f"{rl['false_relocks_steady_clips']}",
         ]
     real = res.get("real_music")
     if real:

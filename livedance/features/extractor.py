@@ -151,6 +151,7 @@ class BeatReport:
     onsets: list[float]
     downbeats: list[float] = field(default_factory=list)
     beats_in_bar: list[int] = field(default_factory=list)  # per beat: 1..meter, 0 unknown
+    tempo_locks: int = 0  # the first tempo lock and every re-lock after it
 
 
 def track_audio(
@@ -207,4 +208,4 @@ def _track(ex: FeatureExtractor, hops) -> BeatReport:
                 downbeats.append(st.beat_time)
         if ex.info.onset:
             onsets.append(ex.info.onset_time)
-    return BeatReport(ex.beat.bpm, beats, onsets, downbeats, positions)
+    return BeatReport(ex.beat.bpm, beats, onsets, downbeats, positions, ex.tracker.relocks)

@@ -84,3 +84,15 @@ def test_state_phase_confidence_and_next_beat_prediction():
         nxt = ref[ref > now]
         errs.append(abs(pred - nxt[0]) if len(nxt) else 0.0)
     assert np.median(errs) < 0.02 and np.percentile(errs, 95) < 0.05
+
+
+def test_a_dj_cut_re_locks_within_two_bars_and_a_steady_track_locks_once():
+    from livedance.features.bench import relock_times
+
+    rl = relock_times(quick=True)  # cuts to techno 128, breakbeat 174 and funk 100 BPM
+    assert rl["unlocked"] == 0
+    assert rl["max_lock_bars"] <= 2.0, rl["cuts"]
+    # ... and faster tempo evidence does not cut a steady syncopated track
+    for genre, seed in (("breakbeat", 45), ("disco", 46)):
+        audio, _ = DemoTrack(genre, seed=seed).render(40)
+        assert track_audio(audio).tempo_locks == 1, genre
