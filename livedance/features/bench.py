@@ -244,6 +244,7 @@ CUT_SET = (
     ("breakbeat", 110.0),
 )
 LOCK_TOLERANCE = 0.04  # the tracker's tempo within 4 % of 1/2, 1 or 2x the new track's
+LEVELS = (0.5, 1.0, 2.0)
 
 
 def relock_times(quick: bool = False, piece_s: float = 16.0) -> dict:
@@ -260,37 +261,36 @@ def relock_times(quick: bool = False, piece_s: float = 16.0) -> dict:
     ex = FeatureExtractor(SR)
     hop = ex.hop
     n = len(audio) // hop
-    bpm = np.empty(n)
+    tempo = np.empty(n)
     for i in range(n):
         ex.process(audio[i * hop : (i + 1) * hop])
-        bpm[i] = ex.beat.bpm
+        tempo[i] = ex.beat.bpm
     fps = SR / hop
     times = np.arange(1, n + 1) / fps
-    cuts = []
+    cuts: list[dict] = []
+    locks: list[tuple[float, float]] = []  # (s, bars) of each cut that re-locked
     for t0, b, genre in spans[1:]:
         seg = (times > t0) & (times <= t0 + piece_s)
-        err = np.min([np.abs(np.log(np.maximum(bpm[seg], 1.0) / (b * m))) for m in (0.5, 1, 2)], 0)
+        err = np.min([np.abs(np.log(np.maximum(tempo[seg], 1.0) / (b * m))) for m in LEVELS], 0)
         off = np.flatnonzero(err > LOCK_TOLERANCE)
-        never = len(off) and off[-1] == seg.sum() - 1
-        lock = None if never else float((off[-1] + 1) / fps if len(off) else 0.0)
+        if len(off) and off[-1] == seg.sum() - 1:  # still off at the next cut
+            cuts.append({"to": f"{genre} {b:.0f} BPM", "lock_s": None, "lock_bars": None})
+            continue
+        lock = float((off[-1] + 1) / fps) if len(off) else 0.0
+        locks.append((lock, lock * b / 240.0))
         cuts.append(
             {
                 "to": f"{genre} {b:.0f} BPM",
-                "lock_s": None if lock is None else round(lock, 2),
-                "lock_bars": None if lock is None else round(lock * b / 240.0, 2),
+                "lock_s": round(lock, 2),
+                "lock_bars": round(locks[-1][1], 2),
             }
         )
-    locked = [c["lock_bars"] for c in cuts if c["lock_bars"] is not None]
     return {
         "cuts": cuts,
-        "unlocked": len(cuts) - len(locked),
-        "median_lock_s": round(
-            float(np.median([c["lock_s"] for c in cuts if c["lock_s"] is not None])), 2
-        )
-        if locked
-        else None,
-        "max_lock_bars": round(max(locked), 2) if locked else None,
-        "within_two_bars": int(sum(x <= 2.0 for x in locked)),
+        "unlocked": len(cuts) - len(locks),
+        "median_lock_s": round(float(np.median([s for s, _ in locks])), 2) if locks else None,
+        "max_lock_bars": round(max(bars for _, bars in locks), 2) if locks else None,
+        "within_two_bars": int(sum(bars <= 2.0 for _, bars in locks)),
     }
 
 

@@ -310,7 +310,7 @@ def _renormalised(sd: dict, cfg: FactConfig, old: dict, new: dict) -> dict:
     reps = w.shape[0] // so.shape[0]  # hypotheses x frames per token
     ratio = torch.as_tensor(np.tile(so / sn, reps), dtype=w.dtype)
     # A residual head predicts the change from the last input frame: only its scale moves.
-    shift = 0.0 if cfg.residual else torch.as_tensor(np.tile((mo - mn) / sn, reps), dtype=w.dtype)
+    shift = torch.as_tensor(np.tile((mo - mn) / sn, reps), dtype=w.dtype) * (not cfg.residual)
     out["head.weight"] = w * ratio[:, None]
     out["head.bias"] = b * ratio + shift
     return dict(sd, **out)
