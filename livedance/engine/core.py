@@ -295,7 +295,8 @@ class MusicLevel:
 class Reviver:
     """The runtime guard against a dancer who winds down or goes wild (the second line of
     defence; the model is trained against both): when the motion's speed stays under
-    `floor` for `bars` bars, a re-seed is due on the next bar line; when it is implausible
+    `floor` for `bars` bars, or over `top` (a runaway: faster than any captured dance
+    keeps up), a re-seed is due on the next bar line; when it is implausible
     (joints faster than `ceiling` m/s, or the pelvis outside `height` m) for half a
     second, at once. The engine re-seeds with a crossfade from the next named seed and
     counts it. The floor follows the music's level (MusicLevel): full from 0.75 of the
@@ -314,16 +315,19 @@ class Reviver:
         bars: float = 2.0,
         ceiling: float = 4.0,
         height: tuple[float, float] = (0.25, 1.6),
+        top: float = 2.5,
     ) -> None:
         self.fps, self.floor, self.bars = fps, floor, bars
-        self.ceiling, self.height = ceiling, height
+        self.ceiling, self.height, self.top = ceiling, height, top
         self.low_frames = 0.0
+        self.high_frames = 0.0  # ... over `top`
         self.wild_frames = 0.0
         self.due = False  # on the next bar line
         self.urgent = False  # at the next step
         self.count = 0
         self.wild = 0  # how many of the re-seeds were for implausible motion
-        self.reason = ""  # why the last re-seed fired: "wild", "drop" or "wound down"
+        self.reason = ""  # why the last re-seed fired: "wild", "drop", "ran away", "wound down"
+        self._runaway = False  # the due re-seed is a runaway's
         self._quiet = False  # the music has been quiet since it was last loud
         self._drop = False  # the due re-seed is a drop's
 
@@ -350,9 +354,16 @@ class Reviver:
             if speed < self.floor_at(level)
             else max(0.0, self.low_frames - 2 * frames)
         )
+        self.high_frames = (
+            self.high_frames + frames
+            if speed > self.top
+            else max(0.0, self.high_frames - 2 * frames)
+        )
         bar = 4 * 60.0 * self.fps / (bpm if bpm > 0 else 120.0)
         if self.low_frames >= self.bars * bar:
             self.due = True
+        if self.high_frames >= self.bars * bar:
+            self.due = self._runaway = True
         if level <= self.QUIET:
             self._quiet = True
         elif level >= 0.5 * (self.QUIET + self.LOUD) and self._quiet:  # on its way back
@@ -370,10 +381,18 @@ class Reviver:
         down dancer on a bar line."""
         if not (self.urgent or (self.due and bar_line)):
             return False
-        self.reason = "wild" if self.urgent else "drop" if self._drop else "wound down"
+        self.reason = (
+            "wild"
+            if self.urgent
+            else "drop"
+            if self._drop
+            else "ran away"
+            if self._runaway
+            else "wound down"
+        )
         self.wild += self.urgent
-        self.due = self.urgent = self._drop = False
-        self.low_frames = self.wild_frames = 0.0
+        self.due = self.urgent = self._drop = self._runaway = False
+        self.low_frames = self.wild_frames = self.high_frames = 0.0
         self.count += 1
         return True
 

@@ -390,6 +390,24 @@ def test_a_dancer_gone_wild_is_reseeded_at_once():
     assert not r.fire(bar_line=True)
 
 
+def test_a_dancer_who_runs_away_is_reseeded_on_a_bar_line():
+    from livedance.engine.core import Reviver
+
+    r = Reviver(60.0)
+    bar = 120  # frames at 120 BPM
+    for _ in range(bar // 4):  # a bar at 3 m/s, then one at 1 m/s: a burst, not a runaway
+        r.update(3.0, 120.0, 4)
+    for _ in range(bar // 4):
+        r.update(1.0, 120.0, 4)
+    assert not r.fire(bar_line=True)
+    for _ in range(2 * bar // 4):  # two bars over `top`
+        r.update(3.0, 120.0, 4)
+    assert not r.fire(bar_line=False)  # waits for the bar line
+    assert r.fire(bar_line=True) and r.reason == "ran away" and r.wild == 0
+    r.update(1.0, 120.0, 4)
+    assert not r.fire(bar_line=True)
+
+
 def test_a_calm_dancer_in_a_breakdown_is_not_reseeded_but_a_calm_dancer_in_the_drop_is():
     """The guard's floor follows the music's level: on the demo house track's drumless
     breakdown (RMS ~0.23 of the body) a slow dance is the music's, not a dancer who gave
