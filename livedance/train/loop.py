@@ -294,16 +294,16 @@ def _renormalised(sd: dict, cfg: FactConfig, old: dict, new: dict) -> dict:
     the old data (RENORM_MAX) lose their input weights instead: scaled up, their new
     spread would swamp the rest of the token."""
     out = {}
-    for enc, key in (("motion", "motion"), ("audio", "audio")):
+    for key in ("motion", "audio"):
         so, sn = old[f"{key}_std"], new[f"{key}_std"]
         mo, mn = old[f"{key}_mean"], new[f"{key}_mean"]
-        w, b = sd[f"{enc}.embed.weight"], sd[f"{enc}.embed.bias"]
+        w, b = sd[f"{key}.embed.weight"], sd[f"{key}.embed.bias"]
         reps = w.shape[1] // so.shape[0]  # frames per token
         scale = torch.as_tensor(np.tile(sn / so, reps), dtype=w.dtype)
         shift = torch.as_tensor(np.tile((mn - mo) / so, reps), dtype=w.dtype)
         keep = (scale <= RENORM_MAX).to(w.dtype)
-        out[f"{enc}.embed.weight"] = w * (scale * keep)[None]
-        out[f"{enc}.embed.bias"] = b + w @ (shift * keep)
+        out[f"{key}.embed.weight"] = w * (scale * keep)[None]
+        out[f"{key}.embed.bias"] = b + w @ (shift * keep)
     so, sn = old["motion_std"], new["motion_std"]
     mo, mn = old["motion_mean"], new["motion_mean"]
     w, b = sd["head.weight"], sd["head.bias"]
