@@ -45,7 +45,7 @@ VIGOUR_SPAN = 3.0
 RESEED_WHY = {
     "wild": "went wild (too fast, or off the floor)",
     "drop": "was still calm when the music came back",
-    "ran away": "ran away (faster than any captured dance, for two bars)",
+    "ran away": "ran away (faster than any captured dance keeps up)",
 }
 
 
