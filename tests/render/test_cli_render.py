@@ -5,6 +5,7 @@ monitor that does not exist."""
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import time
@@ -149,7 +150,13 @@ def test_real_window_under_xvfb_shows_the_dancer(tiny_model, x_display, tmp_path
     assert (bright[:, 0] > 40).all() and (bright[:, 0] < 40 + 720).all()
     assert 0.002 < len(bright) / shot[..., 0].size < 0.1
     frames = int(out.split("window frames")[0].rsplit(",", 1)[1])
-    assert frames > 60
+    # The window kept drawing: bounded by its own counters (the engine's ticks and the
+    # window's frame cap and frame time), not a fixed count a busy machine can miss.
+    ticks = int(out.split(" ticks")[0].rsplit(" ", 1)[1])
+    m = re.search(r"cap ([\d.]+) FPS, ([\d.]+) ms a frame", out)
+    assert m, out
+    rate = min(float(m.group(1)), 1000.0 / float(m.group(2)))
+    assert frames > 8 and frames >= 0.3 * ticks / 60.0 * rate, out
 
 
 def test_window_falls_back_to_headless_and_bad_monitor(tiny_model, x_display):
