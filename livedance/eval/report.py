@@ -10,7 +10,8 @@ for FID: every CMU dance clip at hand (subject 05 and the salsa).
 Sections: the paper's table (BeatAlign, FID, Dist) per style; a 10-minute run (speed per
 10 s window, freezing, drift, feet, foot skating against real dance's, re-seeds); tempo
 following over cuts and a ramp (84-174 BPM); energy (drop vs breakdown speed); the beat
-against a half-beat shift; and a contact sheet PNG of one take.
+against a half-beat shift; one model step from real windows (does the forecast continue
+from the last frame, and does it move?); and a contact sheet PNG of one take.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from livedance.features.extractor import FeatureExtractor, track_audio
 from livedance.model.defaults import load_seed, seed_names
 from livedance.model.generate import generate
 from livedance.model.runtime import FactRuntime
+from livedance.model.window import audio_window
 from livedance.motion.files import load_motion
 from livedance.motion.motion import SmplMotion
 from livedance.motion.skeleton import SMPL_PARENTS
@@ -56,14 +58,18 @@ def _speed(j: np.ndarray) -> np.ndarray:
     return np.linalg.norm(np.diff(j, axis=0), axis=-1).mean(axis=-1) * FPS
 
 
-def _paper_loop(rt, audio: np.ndarray, seed: np.ndarray, frames: int) -> np.ndarray:
+def _features(audio: np.ndarray) -> np.ndarray:
+    """The live extractor's features of a whole piece, one row per motion frame."""
     ex = FeatureExtractor(SR, FPS)
     hop = ex.hop
-    feats = np.array(
+    return np.array(
         [ex.process(audio[i : i + hop]).copy() for i in range(0, len(audio) - hop + 1, hop)],
         np.float32,
     )
-    vec = generate(rt, feats, seed, frames, stride=1)
+
+
+def _paper_loop(rt, audio: np.ndarray, seed: np.ndarray, frames: int) -> np.ndarray:
+    vec = generate(rt, _features(audio), seed, frames, stride=1)
     return SmplMotion.from_vector(vec, FPS).joints()
 
 
@@ -218,6 +224,8 @@ def dancer_report(
     )
     say("bench dancer: breakdowns and drops")
     out["energy"] = energy_following(rt, seed, seeds, stride, styles[0], quick, sheet)
+    say("bench dancer: one step from real windows")
+    out["one_step"] = one_step(rt, {k: clips[k] for k in HELD_OUT if k in clips}, music)
     say("bench dancer: the same seed on different music")
     out["music_following"] = music_following(
         rt, seed, seeds, stride, 20.0 if quick else 40.0, real, styles[0]
@@ -285,6 +293,60 @@ def long_run(
         "PFC_over_real": round(pfc / max(pfc_real, 1e-9), 3),
         "nan": bool(~np.isfinite(j).all()),
         "bone_length_max_std_m": round(float(bones.std(axis=0).max()), 6),
+    }
+
+
+def _body(vec: np.ndarray) -> np.ndarray:
+    """Joint positions with the root's horizontal place taken out (the body's own pose)."""
+    j = SmplMotion.from_vector(vec, FPS).joints()
+    j[:, :, [0, 2]] -= j[:, :1, [0, 2]]
+    return j
+
+
+def one_step(
+    rt, clips: dict[str, SmplMotion], music: list, windows: int = 12, vigour: float | None = None
+) -> dict:
+    """One model step from real held-out windows (the music a held-out piece): how far the
+    first predicted frame lands from the last input frame against the real next frame's
+    step, how much the forecast itself moves against the real continuation, and its pose
+    error against simply holding the last frame (cm per joint, the body's own pose). A
+    model whose forecasts jump and then hold gets its live motion from the engine's
+    crossfades between forecasts, not from the forecasts."""
+    cfg = rt.config
+    mf, n = cfg.motion_frames, cfg.n_pred
+    if rt.vigour is not None:
+        rt.set_vigour(EngineConfig.vigour if vigour is None else vigour)
+    feats = [_features(a) for _, a, _ in music]
+    rng = np.random.default_rng(7)
+    rows: dict[str, list] = {k: [] for k in ("jump", "step", "fc", "real", "err", "hold")}
+    for k, (name, m) in enumerate(clips.items()):
+        style = "salsa" if name[:2] in ("60", "61") else "modern"
+        if rt.styles:
+            rt.set_style(style if style in rt.styles else rt.styles[0])
+        vec = m.vector().astype(np.float32)
+        f = feats[k % len(feats)]
+        hi = min(len(vec), len(f)) - n
+        if hi <= mf:
+            continue
+        for end in rng.integers(mf, hi, windows):
+            win, fut = vec[end - mf : end], vec[end : end + n]
+            pred = rt.predict(win, audio_window(f, int(end) - 1, cfg))
+            jl, jp, jr = _body(win[-1:])[0], _body(pred), _body(fut)
+            rows["jump"].append(np.linalg.norm(jp[0] - jl, axis=-1).mean())
+            rows["step"].append(np.linalg.norm(jr[0] - jl, axis=-1).mean())
+            rows["fc"].append(_speed(jp).mean())
+            rows["real"].append(_speed(jr).mean())
+            rows["err"].append(np.linalg.norm(jp - jr, axis=-1).mean())
+            rows["hold"].append(np.linalg.norm(jl[None] - jr, axis=-1).mean())
+    med = {k: float(np.median(v)) if v else float("nan") for k, v in rows.items()}
+    return {
+        "windows": len(rows["jump"]),
+        "first_frame_jump_cm": round(100 * med["jump"], 2),
+        "real_frame_step_cm": round(100 * med["step"], 2),
+        "forecast_speed_m_s": round(med["fc"], 3),
+        "real_continuation_speed_m_s": round(med["real"], 3),
+        "pose_error_cm": round(100 * med["err"], 2),
+        "hold_last_frame_error_cm": round(100 * med["hold"], 2),
     }
 
 
@@ -494,4 +556,6 @@ def format_report(r: dict) -> str:
         "",
         "music following: " + ", ".join(f"{k} {v}" for k, v in r["music_following"].items()),
     ]
+    if "one_step" in r:
+        lines.append("one step: " + ", ".join(f"{k} {v}" for k, v in r["one_step"].items()))
     return "\n".join(lines)

@@ -20,3 +20,25 @@ def test_long_run_tells_breakdown_windows_from_the_rest(tiny_model):
     assert r["speed_min_10s_outside_breakdowns"] == round(min(outside), 3)
     assert r["windows_below_0.5_outside_breakdowns"] == sum(w < 0.5 for w in outside)
     assert len(r["speed_per_10s"]) == 6 and not r["nan"]
+
+
+def test_one_step_measures_the_forecast_against_the_real_continuation(tiny_model):
+    """A clip rising at a steady 0.6 m/s (1 cm a frame): the real figures are exact, the
+    model's are finite, and holding the last frame is off by the mean of 1..n_pred cm."""
+    from livedance.audio.demo import DemoTrack
+    from livedance.eval.report import one_step
+    from livedance.motion.motion import SmplMotion
+
+    rt = FactRuntime(tiny_model)
+    cfg = rt.config
+    t = 3 * cfg.motion_frames
+    rots = np.broadcast_to(np.eye(3), (t, 24, 3, 3)).copy()
+    trans = np.zeros((t, 3))
+    trans[:, 1] = 0.9 + np.arange(t) * 0.01
+    audio, beats = DemoTrack("house", seed=1050, bpm=124).render(t / 60 + 1)
+    r = one_step(rt, {"05_99": SmplMotion(rots, trans, 60.0)}, [("house", audio, beats)], 5)
+    assert r["windows"] == 5
+    assert r["real_frame_step_cm"] == 1.0
+    assert r["real_continuation_speed_m_s"] == 0.6
+    assert r["hold_last_frame_error_cm"] == round((cfg.n_pred + 1) / 2, 2)
+    assert all(np.isfinite(r[k]) for k in ("first_frame_jump_cm", "pose_error_cm"))
