@@ -44,6 +44,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         vigour=args.vigour,
         warmup=args.warmup,
         hypotheses=args.hypotheses,
+        residual=args.residual,
     )
     res = train(args.data, cfg, args.out, opts, quiet=args.quiet)
     print(
@@ -213,6 +214,12 @@ def register(sub) -> None:  # argparse's subparsers action
         metavar="H",
         help="predict H futures per step, trained winner-takes-all (the show plays the one "
         "whose vigour is nearest what it asks for); 0: the preset's or --init model's",
+    )
+    p.add_argument(
+        "--residual",
+        action="store_true",
+        help="predict changes from the last input frame (FactConfig.residual); from an "
+        "--init model with absolute output, its head starts again at 'hold the last frame'",
     )
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_train)

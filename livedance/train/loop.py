@@ -77,6 +77,7 @@ class TrainOptions:
     init: str = ""  # fine-tune from this .onnx model or .pt checkpoint (weights, norm)
     vigour: bool = False  # give the model a vigour input (FactConfig.vigour)
     hypotheses: int = 0  # futures per step (FactConfig.hypotheses); 0: the config's
+    residual: bool = False  # predict changes from the last input frame (FactConfig.residual)
 
 
 def _dist() -> tuple[int, int, int]:
@@ -316,6 +317,16 @@ def _renormalised(sd: dict, cfg: FactConfig, old: dict, new: dict) -> dict:
     return dict(sd, **out)
 
 
+def _hold_head(sd: dict, gen: torch.Generator) -> dict:
+    """A residual head for a model whose head predicted absolute poses: the old head's
+    output means nothing as a change, so it starts at "hold the last frame" (zero bias),
+    its weights a little apart (HEAD_SPLIT_NOISE) so the hypotheses can separate; the
+    encoders and the cross-modal layers keep what they learned."""
+    w, b = sd["head.weight"], sd["head.bias"]
+    noise = torch.randn(tuple(w.shape), generator=gen, device=w.device)
+    return {"head.weight": HEAD_SPLIT_NOISE * noise.to(w.dtype), "head.bias": torch.zeros_like(b)}
+
+
 def _split_head(sd: dict, old: int, new: int, gen: torch.Generator) -> dict:
     """The head of a model with `new` hypotheses from one with `old`: the first of the old
     hypotheses copied `new` times, a little apart (HEAD_SPLIT_NOISE), so each starts as
@@ -354,6 +365,9 @@ def train(
     if cfg is not None and opts.vigour and not cfg.vigour:
         cfg = FactConfig.from_dict(dict(cfg.to_dict(), vigour=True))
     init_hypotheses = cfg.hypotheses if cfg is not None else 1
+    init_residual = cfg.residual if cfg is not None else False
+    if cfg is not None and opts.residual and not ck:
+        cfg = FactConfig.from_dict(dict(cfg.to_dict(), residual=True))
     if cfg is not None and opts.hypotheses and not ck:
         cfg = FactConfig.from_dict(dict(cfg.to_dict(), hypotheses=opts.hypotheses))
     if cfg is None:
@@ -415,6 +429,8 @@ def train(
             )
         if cfg.hypotheses != init_hypotheses:
             sd = dict(sd, **_split_head(sd, init_hypotheses, cfg.hypotheses, gen))
+        if cfg.residual and not init_residual:
+            sd = dict(sd, **_hold_head(sd, gen))
         model.load_state_dict(sd)
     io = FactIO(model, norm).to(device)
     net: torch.nn.Module = io

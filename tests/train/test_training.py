@@ -304,6 +304,54 @@ def test_hypotheses_split_from_a_one_future_model_and_the_vigour_picks_one(pairs
     assert FactRuntime(path).predict(xs, ms).shape == (cfg.n_pred, 219)
 
 
+def test_a_residual_fine_tune_starts_by_holding_the_last_frame(pairs_dir, tmp_path):
+    """`--residual` on a fine-tune of an absolute-output model: the head starts again at
+    "hold the last input frame" (the encoders kept), training moves it off that, and the
+    exported graph continues from the last frame it is given."""
+    import torch
+
+    from livedance.model.export import export_onnx
+    from livedance.model.fact import FactIO
+    from livedance.model.runtime import FactRuntime
+    from livedance.train.loop import model_from_checkpoint
+
+    cfg = load_model_config("tiny")
+    train(pairs_dir, cfg, tmp_path / "a", opts(steps=20), quiet=True)
+    init = str(tmp_path / "a" / "checkpoint.pt")
+    absolute = load_checkpoint(tmp_path / "a")
+    train(
+        pairs_dir,
+        None,
+        tmp_path / "r0",
+        opts(steps=1, lr=1e-9, init=init, residual=True),
+        quiet=True,
+    )
+    ck = load_checkpoint(tmp_path / "r0")
+    assert ck["config"]["residual"] and not absolute["config"]["residual"]
+    w = "cross.0.mlp.0.weight"  # the cross-modal layers are the init's
+    torch.testing.assert_close(ck["model"][w], absolute["model"][w], atol=1e-6, rtol=0)
+    sampler = WindowSampler(load_pairs(pairs_dir, cfg)[0], cfg, seed=1)
+    m, a, _ = (torch.from_numpy(v) for v in sampler.batch(4))
+    x, music = m[:, : cfg.motion_frames], a[:, 0]
+
+    def predict(run):
+        ck = load_checkpoint(tmp_path / run)
+        io = FactIO(model_from_checkpoint(ck).eval(), ck["norm"])
+        with torch.no_grad():
+            return ck, io(x, music)
+
+    ck, start = predict("r0")
+    hold = x[:, -1:].expand_as(start)
+    assert float((start - hold).abs().mean()) < 5e-3  # (the split noise's size)
+    train(pairs_dir, None, tmp_path / "r", opts(steps=30, init=init, residual=True), quiet=True)
+    ck, after = predict("r")
+    assert float((after - hold).abs().mean()) > 10 * float((start - hold).abs().mean())
+    path = export_onnx(model_from_checkpoint(ck), ck["norm"], tmp_path / "r.onnx")[0]
+    np.testing.assert_allclose(
+        FactRuntime(path).predict(x[0].numpy(), music[0].numpy()), after[0].numpy(), atol=1e-3
+    )
+
+
 def test_seeded_runs_repeat(pairs_dir, tmp_path):
     cfg = load_model_config("tiny")
     a = train(pairs_dir, cfg, tmp_path / "a", opts(steps=30), quiet=True)["history"]
