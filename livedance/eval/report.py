@@ -266,10 +266,15 @@ def long_run(
     pfc = float(
         np.mean([foot_skating(j[i : i + win], FPS) for i in range(0, len(j) - win + 1, win)])
     )
+    body = j.copy()  # the body's own motion: the root's horizontal path taken out
+    body[:, :, [0, 2]] -= body[:, :1, [0, 2]]
+    travel = np.linalg.norm(np.diff(j[:, 0, [0, 2]], axis=0), axis=-1) * FPS
     return {
         "seconds": seconds,
         "stride": take.stride,
         "speed_mean": round(float(sp.mean()), 3),
+        "body_speed_mean": round(float(_speed(body).mean()), 3),
+        "root_travel_speed_mean": round(float(travel.mean()), 3),
         "speed_per_10s": [round(w, 3) for w in windows],
         "speed_min_10s": round(min(windows), 3) if windows else 0.0,
         "windows_below_0.5": int(sum(w < 0.5 for w in windows)),

@@ -20,6 +20,8 @@ def test_long_run_tells_breakdown_windows_from_the_rest(tiny_model):
     assert r["speed_min_10s_outside_breakdowns"] == round(min(outside), 3)
     assert r["windows_below_0.5_outside_breakdowns"] == sum(w < 0.5 for w in outside)
     assert len(r["speed_per_10s"]) == 6 and not r["nan"]
+    # the body's own motion and the root's travel are each part of the whole speed
+    assert 0 < r["body_speed_mean"] <= r["speed_mean"] + r["root_travel_speed_mean"] + 1e-3
 
 
 def test_one_step_measures_the_forecast_against_the_real_continuation(tiny_model):
