@@ -45,6 +45,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         warmup=args.warmup,
         hypotheses=args.hypotheses,
         residual=args.residual,
+        head_from=args.head_from,
     )
     res = train(args.data, cfg, args.out, opts, quiet=args.quiet)
     print(
@@ -220,6 +221,14 @@ def register(sub) -> None:  # argparse's subparsers action
         action="store_true",
         help="predict changes from the last input frame (FactConfig.residual); from an "
         "--init model with absolute output, its head starts again at 'hold the last frame'",
+    )
+    p.add_argument(
+        "--head-from",
+        choices=("first", "last"),
+        default="",
+        help="the output positions the head reads: the paper's first ones (the oldest motion "
+        "frames') or the last motion frames' (FactConfig.head_from); default: the preset's "
+        "or --init model's",
     )
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_train)

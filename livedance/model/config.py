@@ -17,6 +17,7 @@ from livedance.errors import ConfigError
 
 ALIGNMENTS = ("paper", "causal")
 ATTENTION_SCALES = ("hidden", "head")
+HEAD_FROM = ("first", "last")
 
 
 @dataclass
@@ -63,6 +64,11 @@ class FactConfig:
     # dance instead of the average of the possible ones, which is a still one. The graph
     # plays the hypothesis whose vigour is nearest the one asked for (a vigour input).
     hypotheses: int = 1
+    # Which output positions the head reads: "first", the paper's (the first n_pred
+    # positions of the cross-modal output, those of the oldest motion frames), or "last",
+    # those of the newest motion frames, whose tokens carry the pose the forecast must
+    # continue from.
+    head_from: str = "first"
 
     def __post_init__(self) -> None:
         self.validate()
@@ -116,6 +122,10 @@ class FactConfig:
             and len(set(self.styles)) == len(self.styles)
         ):
             raise bad("styles", f"expected a list of distinct non-empty names, got {self.styles!r}")
+        if self.head_from not in HEAD_FROM:
+            raise bad("head_from", f"expected one of {HEAD_FROM}, got {self.head_from!r}")
+        if self.head_from == "last" and self.n_pred > self.motion_frames:
+            raise bad("n_pred", "head_from = 'last' reads motion positions: at most motion_frames")
         if self.alignment not in ALIGNMENTS:
             raise bad("alignment", f"expected one of {ALIGNMENTS}, got {self.alignment!r}")
 

@@ -133,7 +133,8 @@ class FACT(nn.Module):
         for blk in self.cross:
             x = blk(x)
         h, t = cfg.hypotheses, cfg.n_pred // k
-        out = self.head(x[:, :t])  # per token: hypotheses x frames_per_token x motion_dim
+        t0 = cfg.motion_frames // k - t if cfg.head_from == "last" else 0
+        out = self.head(x[:, t0 : t0 + t])  # per token: hypotheses x frames_per_token x dim
         if h == 1:
             out = out.reshape(b, cfg.n_pred, cfg.motion_dim)
         else:

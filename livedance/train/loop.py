@@ -78,6 +78,7 @@ class TrainOptions:
     vigour: bool = False  # give the model a vigour input (FactConfig.vigour)
     hypotheses: int = 0  # futures per step (FactConfig.hypotheses); 0: the config's
     residual: bool = False  # predict changes from the last input frame (FactConfig.residual)
+    head_from: str = ""  # the output positions the head reads (FactConfig.head_from); "": as is
 
 
 def _dist() -> tuple[int, int, int]:
@@ -368,6 +369,8 @@ def train(
     init_residual = cfg.residual if cfg is not None else False
     if cfg is not None and opts.residual and not ck:
         cfg = FactConfig.from_dict(dict(cfg.to_dict(), residual=True))
+    if cfg is not None and opts.head_from and not ck:
+        cfg = FactConfig.from_dict(dict(cfg.to_dict(), head_from=opts.head_from))
     if cfg is not None and opts.hypotheses and not ck:
         cfg = FactConfig.from_dict(dict(cfg.to_dict(), hypotheses=opts.hypotheses))
     if cfg is None:

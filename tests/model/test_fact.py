@@ -60,6 +60,27 @@ def test_forward_shapes_and_attention_scale_option():
     assert not torch.allclose(m(x, a2)[:, 0], y[:, 0])
 
 
+def test_head_from_reads_the_newest_or_the_oldest_motion_positions():
+    """With no attention between tokens, each output position is its own frame's: the
+    paper's head ("first") hears only the oldest frames, head_from = "last" only the
+    newest, whose pose the forecast continues from."""
+    torch.manual_seed(0)
+    base = dict(load_model_config("tiny").to_dict(), motion_layers=0, cross_layers=0)
+    x = torch.randn(1, base["motion_frames"], 219)
+    a = torch.randn(1, base["audio_frames"], 35)
+    old, new = x.clone(), x.clone()
+    old[:, 0] += 5.0  # the oldest frame
+    new[:, -1] += 5.0  # the newest
+    for head_from, hears, deaf in (("first", old, new), ("last", new, old)):
+        m = FACT(FactConfig.from_dict(dict(base, head_from=head_from))).eval()
+        with torch.no_grad():
+            y = m(x, a)
+            assert not torch.allclose(m(hears, a), y)
+            assert torch.equal(m(deaf, a), y)
+    with pytest.raises(ConfigError, match="head_from: expected one of"):
+        FactConfig.from_dict(dict(base, head_from="middle"))
+
+
 def test_bad_model_configs(tmp_path):
     with pytest.raises(ConfigError, match="heads: 3 does not divide hidden = 32"):
         FactConfig.from_dict(dict(load_model_config("tiny").to_dict(), heads=3))
