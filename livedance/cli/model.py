@@ -46,6 +46,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         hypotheses=args.hypotheses,
         residual=args.residual,
         head_from=args.head_from,
+        anchor=args.anchor,
     )
     res = train(args.data, cfg, args.out, opts, quiet=args.quiet)
     print(
@@ -229,6 +230,12 @@ def register(sub) -> None:  # argparse's subparsers action
         help="the output positions the head reads: the paper's first ones (the oldest motion "
         "frames') or the last motion frames' (FactConfig.head_from); default: the preset's "
         "or --init model's",
+    )
+    p.add_argument(
+        "--anchor",
+        action="store_true",
+        help="learn a gain per predicted frame and dimension on the last input frame "
+        "(FactConfig.anchor; on a fine-tune it starts at 0, the old dance)",
     )
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_train)

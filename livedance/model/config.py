@@ -69,6 +69,11 @@ class FactConfig:
     # those of the newest motion frames, whose tokens carry the pose the forecast must
     # continue from.
     head_from: str = "first"
+    # A learned gain per predicted frame and dimension on the last input frame, added to
+    # the head's output (normalised units): 0 is the absolute prediction, 1 a change from
+    # the last frame. Training sets each between, so a forecast can continue from the
+    # input early on and keep an absolute anchor (against drift) later.
+    anchor: bool = False
 
     def __post_init__(self) -> None:
         self.validate()
@@ -113,7 +118,7 @@ class FactConfig:
         for key in ("motion_frames", "audio_frames", "n_pred"):
             if getattr(self, key) % k:
                 raise bad(key, f"{getattr(self, key)} is not a multiple of frames_per_token = {k}")
-        for key in ("canonical", "residual", "vigour"):
+        for key in ("canonical", "residual", "vigour", "anchor"):
             if not isinstance(getattr(self, key), bool):
                 raise bad(key, f"expected true or false, got {getattr(self, key)!r}")
         if not (
@@ -122,6 +127,8 @@ class FactConfig:
             and len(set(self.styles)) == len(self.styles)
         ):
             raise bad("styles", f"expected a list of distinct non-empty names, got {self.styles!r}")
+        if self.anchor and self.residual:
+            raise bad("anchor", "a residual model already adds the last frame")
         if self.head_from not in HEAD_FROM:
             raise bad("head_from", f"expected one of {HEAD_FROM}, got {self.head_from!r}")
         if self.head_from == "last" and self.n_pred > self.motion_frames:

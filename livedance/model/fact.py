@@ -87,6 +87,8 @@ class FACT(nn.Module):
         self.vigour = nn.Linear(1, cfg.hidden) if cfg.vigour else None
         self.cross = nn.ModuleList(Block(cfg) for _ in range(cfg.cross_layers))
         self.head = nn.Linear(cfg.hidden, cfg.motion_dim * k * cfg.hypotheses)
+        # (starts at 0, the absolute prediction: a fine-tune begins as the old dance)
+        self.anchor = nn.Parameter(torch.zeros(cfg.n_pred, cfg.motion_dim)) if cfg.anchor else None
         self.apply(self._init)
         if self.vigour is not None:  # starts without effect: a fine-tune begins as the old dance
             nn.init.zeros_(self.vigour.weight)
@@ -142,6 +144,9 @@ class FACT(nn.Module):
             out = out.reshape(b, h, cfg.n_pred, cfg.motion_dim)
         if cfg.residual:
             out = out + (motion[:, -1:] if h == 1 else motion[:, None, -1:])
+        if self.anchor is not None:
+            last = motion[:, -1:] * self.anchor  # (B, n_pred, motion_dim)
+            out = out + (last if h == 1 else last[:, None])
         return out
 
     def num_params(self) -> int:

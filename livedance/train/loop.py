@@ -44,6 +44,7 @@ from livedance.model.fact import (
 from livedance.train.data import WindowSampler, load_pairs
 
 VIGOUR_LR = 20.0  # the vigour layer's learning rate over the base rate
+ANCHOR_LR = 50.0  # the anchor gains' over the base rate (0 to 1 in ~100 Adam steps)
 # Winner-takes-all, relaxed: the hypothesis nearest the real future takes 1 - WTA_EPS of
 # the loss, the others share WTA_EPS (so none is left untrained far from the data).
 WTA_EPS = 0.05
@@ -79,6 +80,7 @@ class TrainOptions:
     hypotheses: int = 0  # futures per step (FactConfig.hypotheses); 0: the config's
     residual: bool = False  # predict changes from the last input frame (FactConfig.residual)
     head_from: str = ""  # the output positions the head reads (FactConfig.head_from); "": as is
+    anchor: bool = False  # learn a gain on the last input frame (FactConfig.anchor)
 
 
 def _dist() -> tuple[int, int, int]:
@@ -315,6 +317,11 @@ def _renormalised(sd: dict, cfg: FactConfig, old: dict, new: dict) -> dict:
     shift = torch.as_tensor(np.tile((mo - mn) / sn, reps), dtype=w.dtype) * (not cfg.residual)
     out["head.weight"] = w * ratio[:, None]
     out["head.bias"] = b * ratio + shift
+    if "anchor" in sd:  # its term A (x - mean) moves by A (m_new - m_old): per frame, so
+        # the head's bias (one per token's frame slot) takes its mean over the forecast
+        a = sd["anchor"]
+        d = torch.as_tensor((mn - mo) / sn, dtype=a.dtype)
+        out["head.bias"] = out["head.bias"] + torch.tile((a * d).mean(0), (reps,))
     return dict(sd, **out)
 
 
@@ -369,6 +376,8 @@ def train(
     init_residual = cfg.residual if cfg is not None else False
     if cfg is not None and opts.residual and not ck:
         cfg = FactConfig.from_dict(dict(cfg.to_dict(), residual=True))
+    if cfg is not None and opts.anchor and not ck:
+        cfg = FactConfig.from_dict(dict(cfg.to_dict(), anchor=True))
     if cfg is not None and opts.head_from and not ck:
         cfg = FactConfig.from_dict(dict(cfg.to_dict(), head_from=opts.head_from))
     if cfg is not None and opts.hypotheses and not ck:
@@ -413,10 +422,13 @@ def train(
     # 450 steps, predictions unchanged from z = -2 to 3), so it learns VIGOUR_LR times
     # faster, without weight decay.
     vig = [p for n, p in model.named_parameters() if n.startswith("vigour.")]
-    rest = [p for n, p in model.named_parameters() if not n.startswith("vigour.")]
+    anc = [p for n, p in model.named_parameters() if n == "anchor"]
+    rest = [p for n, p in model.named_parameters() if not n.startswith("vigour.") and n != "anchor"]
     groups = [{"params": rest, "lr_scale": 1.0}]
     if vig:
         groups.append({"params": vig, "lr_scale": VIGOUR_LR, "weight_decay": 0.0})
+    if anc:  # one gain per frame and dimension: at the base rate it would hardly move
+        groups.append({"params": anc, "lr_scale": ANCHOR_LR, "weight_decay": 0.0})
     opt = torch.optim.AdamW(groups, lr=opts.lr, weight_decay=opts.weight_decay)
     step, best = 0, float("inf")
     if ck:
@@ -434,6 +446,8 @@ def train(
             sd = dict(sd, **_split_head(sd, init_hypotheses, cfg.hypotheses, gen))
         if cfg.residual and not init_residual:
             sd = dict(sd, **_hold_head(sd, gen))
+        if cfg.anchor and "anchor" not in sd:  # a new anchor starts without effect
+            sd = dict(sd, anchor=model.state_dict()["anchor"])
         model.load_state_dict(sd)
     io = FactIO(model, norm).to(device)
     net: torch.nn.Module = io

@@ -352,6 +352,49 @@ def test_a_residual_fine_tune_starts_by_holding_the_last_frame(pairs_dir, tmp_pa
     )
 
 
+def test_an_anchor_fine_tune_starts_as_the_old_dance_and_learns_its_gains(pairs_dir, tmp_path):
+    """`--anchor` adds a gain per predicted frame and dimension on the last input frame:
+    0 at the start (the fine-tune predicts what the init model did), moved by training
+    (at ANCHOR_LR), and exported in the graph."""
+    import torch
+
+    from livedance.model.export import export_onnx, import_onnx
+    from livedance.model.fact import FactIO
+    from livedance.model.runtime import FactRuntime
+    from livedance.train.loop import model_from_checkpoint
+
+    cfg = load_model_config("tiny")
+    train(pairs_dir, cfg, tmp_path / "a", opts(steps=20), quiet=True)
+    init = str(tmp_path / "a" / "checkpoint.pt")
+    train(
+        pairs_dir, None, tmp_path / "n0", opts(steps=1, lr=1e-9, init=init, anchor=True), quiet=True
+    )
+    sampler = WindowSampler(load_pairs(pairs_dir, cfg)[0], cfg, seed=1)
+    m, a, _ = (torch.from_numpy(v) for v in sampler.batch(4))
+    x, music = m[:, : cfg.motion_frames], a[:, 0]
+
+    def predict(run):
+        ck = load_checkpoint(tmp_path / run)
+        io = FactIO(model_from_checkpoint(ck).eval(), ck["norm"])
+        with torch.no_grad():
+            return ck, io(x, music)
+
+    _, ref = predict("a")
+    ck, start = predict("n0")
+    assert ck["config"]["anchor"] and float(ck["model"]["anchor"].abs().max()) < 1e-6
+    torch.testing.assert_close(start, ref, atol=1e-4, rtol=0)
+    train(pairs_dir, None, tmp_path / "n", opts(steps=30, init=init, anchor=True), quiet=True)
+    ck, after = predict("n")
+    assert float(ck["model"]["anchor"].abs().mean()) > 0.05
+    path = export_onnx(model_from_checkpoint(ck), ck["norm"], tmp_path / "n.onnx")[0]
+    np.testing.assert_allclose(
+        FactRuntime(path).predict(x[0].numpy(), music[0].numpy()), after[0].numpy(), atol=1e-3
+    )
+    back = import_onnx(path)  # a fine-tune of the export starts from its gains
+    assert back[0].anchor
+    torch.testing.assert_close(back[1]["anchor"], ck["model"]["anchor"])
+
+
 def test_seeded_runs_repeat(pairs_dir, tmp_path):
     cfg = load_model_config("tiny")
     a = train(pairs_dir, cfg, tmp_path / "a", opts(steps=30), quiet=True)["history"]
