@@ -68,6 +68,19 @@ def _features(audio: np.ndarray) -> np.ndarray:
     )
 
 
+def _body_only(j: np.ndarray) -> np.ndarray:
+    """Joint positions (T, 24, 3) with the root's horizontal place taken out: the body's
+    own pose (drift across the floor is not dancing)."""
+    j = j.copy()
+    j[:, :, [0, 2]] -= j[:, :1, [0, 2]]
+    return j
+
+
+def _body(vec: np.ndarray) -> np.ndarray:
+    """The body's own pose (`_body_only`) of raw motion vectors."""
+    return _body_only(SmplMotion.from_vector(vec, FPS).joints())
+
+
 def _paper_loop(rt, audio: np.ndarray, seed: np.ndarray, frames: int) -> np.ndarray:
     vec = generate(rt, _features(audio), seed, frames, stride=1)
     return SmplMotion.from_vector(vec, FPS).joints()
@@ -266,8 +279,7 @@ def long_run(
     pfc = float(
         np.mean([foot_skating(j[i : i + win], FPS) for i in range(0, len(j) - win + 1, win)])
     )
-    body = j.copy()  # the body's own motion: the root's horizontal path taken out
-    body[:, :, [0, 2]] -= body[:, :1, [0, 2]]
+    body = _body_only(j)
     travel = np.linalg.norm(np.diff(j[:, 0, [0, 2]], axis=0), axis=-1) * FPS
     return {
         "seconds": seconds,
@@ -299,13 +311,6 @@ def long_run(
         "nan": bool(~np.isfinite(j).all()),
         "bone_length_max_std_m": round(float(bones.std(axis=0).max()), 6),
     }
-
-
-def _body(vec: np.ndarray) -> np.ndarray:
-    """Joint positions with the root's horizontal place taken out (the body's own pose)."""
-    j = SmplMotion.from_vector(vec, FPS).joints()
-    j[:, :, [0, 2]] -= j[:, :1, [0, 2]]
-    return j
 
 
 def one_step(

@@ -374,14 +374,20 @@ def train(
         cfg = FactConfig.from_dict(dict(cfg.to_dict(), vigour=True))
     init_hypotheses = cfg.hypotheses if cfg is not None else 1
     init_residual = cfg.residual if cfg is not None else False
-    if cfg is not None and opts.residual and not ck:
-        cfg = FactConfig.from_dict(dict(cfg.to_dict(), residual=True))
-    if cfg is not None and opts.anchor and not ck:
-        cfg = FactConfig.from_dict(dict(cfg.to_dict(), anchor=True))
-    if cfg is not None and opts.head_from and not ck:
-        cfg = FactConfig.from_dict(dict(cfg.to_dict(), head_from=opts.head_from))
-    if cfg is not None and opts.hypotheses and not ck:
-        cfg = FactConfig.from_dict(dict(cfg.to_dict(), hypotheses=opts.hypotheses))
+    # A fresh run or fine-tune takes the options' architecture changes (a resumed run keeps
+    # its checkpoint's); an option left at its default changes nothing.
+    changes = {
+        k: v
+        for k, v in (
+            ("residual", opts.residual),
+            ("anchor", opts.anchor),
+            ("head_from", opts.head_from),
+            ("hypotheses", opts.hypotheses),
+        )
+        if v
+    }
+    if cfg is not None and changes and not ck:
+        cfg = FactConfig.from_dict(dict(cfg.to_dict(), **changes))
     if cfg is None:
         raise InputError(f"{out}: no model config (give a preset, or --init a model)")
     train_pairs, val_pairs = load_pairs(data, cfg, cache=out / "cache")

@@ -304,16 +304,45 @@ def test_hypotheses_split_from_a_one_future_model_and_the_vigour_picks_one(pairs
     assert FactRuntime(path).predict(xs, ms).shape == (cfg.n_pred, 219)
 
 
+def _predictor(pairs_dir, cfg, root):
+    """Four training windows (motion, music) and a function: run name -> (checkpoint, its
+    predictions for them)."""
+    import torch
+
+    from livedance.model.fact import FactIO
+    from livedance.train.loop import model_from_checkpoint
+
+    sampler = WindowSampler(load_pairs(pairs_dir, cfg)[0], cfg, seed=1)
+    m, a, _ = (torch.from_numpy(v) for v in sampler.batch(4))
+    x, music = m[:, : cfg.motion_frames], a[:, 0]
+
+    def predict(run):
+        ck = load_checkpoint(root / run)
+        io = FactIO(model_from_checkpoint(ck).eval(), ck["norm"])
+        with torch.no_grad():
+            return ck, io(x, music)
+
+    return x, music, predict
+
+
+def _exports_as(ck, torch_pred, x, music, path):
+    """Export the checkpoint; its graph predicts what torch did (first window)."""
+    from livedance.model.export import export_onnx
+    from livedance.model.runtime import FactRuntime
+    from livedance.train.loop import model_from_checkpoint
+
+    path = export_onnx(model_from_checkpoint(ck), ck["norm"], path)[0]
+    np.testing.assert_allclose(
+        FactRuntime(path).predict(x[0].numpy(), music[0].numpy()), torch_pred[0].numpy(), atol=1e-3
+    )
+    return path
+
+
 def test_a_residual_fine_tune_starts_by_holding_the_last_frame(pairs_dir, tmp_path):
     """`--residual` on a fine-tune of an absolute-output model: the head starts again at
     "hold the last input frame" (the encoders kept), training moves it off that, and the
     exported graph continues from the last frame it is given."""
     import torch
-
-    from livedance.model.export import export_onnx
-    from livedance.model.fact import FactIO
-    from livedance.model.runtime import FactRuntime
-    from livedance.train.loop import model_from_checkpoint
 
     cfg = load_model_config("tiny")
     train(pairs_dir, cfg, tmp_path / "a", opts(steps=20), quiet=True)
@@ -330,15 +359,7 @@ def test_a_residual_fine_tune_starts_by_holding_the_last_frame(pairs_dir, tmp_pa
     assert ck["config"]["residual"] and not absolute["config"]["residual"]
     w = "cross.0.mlp.0.weight"  # the cross-modal layers are the init's
     torch.testing.assert_close(ck["model"][w], absolute["model"][w], atol=1e-6, rtol=0)
-    sampler = WindowSampler(load_pairs(pairs_dir, cfg)[0], cfg, seed=1)
-    m, a, _ = (torch.from_numpy(v) for v in sampler.batch(4))
-    x, music = m[:, : cfg.motion_frames], a[:, 0]
-
-    def predict(run):
-        ck = load_checkpoint(tmp_path / run)
-        io = FactIO(model_from_checkpoint(ck).eval(), ck["norm"])
-        with torch.no_grad():
-            return ck, io(x, music)
+    x, music, predict = _predictor(pairs_dir, cfg, tmp_path)
 
     ck, start = predict("r0")
     hold = x[:, -1:].expand_as(start)
@@ -346,10 +367,7 @@ def test_a_residual_fine_tune_starts_by_holding_the_last_frame(pairs_dir, tmp_pa
     train(pairs_dir, None, tmp_path / "r", opts(steps=30, init=init, residual=True), quiet=True)
     ck, after = predict("r")
     assert float((after - hold).abs().mean()) > 10 * float((start - hold).abs().mean())
-    path = export_onnx(model_from_checkpoint(ck), ck["norm"], tmp_path / "r.onnx")[0]
-    np.testing.assert_allclose(
-        FactRuntime(path).predict(x[0].numpy(), music[0].numpy()), after[0].numpy(), atol=1e-3
-    )
+    _exports_as(ck, after, x, music, tmp_path / "r.onnx")
 
 
 def test_an_anchor_fine_tune_starts_as_the_old_dance_and_learns_its_gains(pairs_dir, tmp_path):
@@ -358,10 +376,7 @@ def test_an_anchor_fine_tune_starts_as_the_old_dance_and_learns_its_gains(pairs_
     (at ANCHOR_LR), and exported in the graph."""
     import torch
 
-    from livedance.model.export import export_onnx, import_onnx
-    from livedance.model.fact import FactIO
-    from livedance.model.runtime import FactRuntime
-    from livedance.train.loop import model_from_checkpoint
+    from livedance.model.export import import_onnx
 
     cfg = load_model_config("tiny")
     train(pairs_dir, cfg, tmp_path / "a", opts(steps=20), quiet=True)
@@ -369,15 +384,7 @@ def test_an_anchor_fine_tune_starts_as_the_old_dance_and_learns_its_gains(pairs_
     train(
         pairs_dir, None, tmp_path / "n0", opts(steps=1, lr=1e-9, init=init, anchor=True), quiet=True
     )
-    sampler = WindowSampler(load_pairs(pairs_dir, cfg)[0], cfg, seed=1)
-    m, a, _ = (torch.from_numpy(v) for v in sampler.batch(4))
-    x, music = m[:, : cfg.motion_frames], a[:, 0]
-
-    def predict(run):
-        ck = load_checkpoint(tmp_path / run)
-        io = FactIO(model_from_checkpoint(ck).eval(), ck["norm"])
-        with torch.no_grad():
-            return ck, io(x, music)
+    x, music, predict = _predictor(pairs_dir, cfg, tmp_path)
 
     _, ref = predict("a")
     ck, start = predict("n0")
@@ -386,10 +393,7 @@ def test_an_anchor_fine_tune_starts_as_the_old_dance_and_learns_its_gains(pairs_
     train(pairs_dir, None, tmp_path / "n", opts(steps=30, init=init, anchor=True), quiet=True)
     ck, after = predict("n")
     assert float(ck["model"]["anchor"].abs().mean()) > 0.05
-    path = export_onnx(model_from_checkpoint(ck), ck["norm"], tmp_path / "n.onnx")[0]
-    np.testing.assert_allclose(
-        FactRuntime(path).predict(x[0].numpy(), music[0].numpy()), after[0].numpy(), atol=1e-3
-    )
+    path = _exports_as(ck, after, x, music, tmp_path / "n.onnx")
     back = import_onnx(path)  # a fine-tune of the export starts from its gains
     assert back[0].anchor
     torch.testing.assert_close(back[1]["anchor"], ck["model"]["anchor"])
