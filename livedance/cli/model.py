@@ -47,6 +47,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         residual=args.residual,
         head_from=args.head_from,
         anchor=args.anchor,
+        anchor_pose_only=args.anchor_pose_only,
     )
     res = train(args.data, cfg, args.out, opts, quiet=args.quiet)
     print(
@@ -236,6 +237,13 @@ def register(sub) -> None:  # argparse's subparsers action
         action="store_true",
         help="learn a gain per predicted frame and dimension on the last input frame "
         "(FactConfig.anchor; on a fine-tune it starts at 0, the old dance)",
+    )
+    p.add_argument(
+        "--anchor-pose-only",
+        action="store_true",
+        help="like --anchor, on the joint rotations only: the root translation stays an "
+        "absolute prediction (FactConfig.anchor_root = false; from an anchored --init "
+        "model, its root gains are dropped)",
     )
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_train)

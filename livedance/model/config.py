@@ -74,6 +74,11 @@ class FactConfig:
     # the last frame. Training sets each between, so a forecast can continue from the
     # input early on and keep an absolute anchor (against drift) later.
     anchor: bool = False
+    # Whether the root translation (the first ROOT_DIMS of the motion vector) has anchor
+    # gains too. Without them it is predicted absolutely: a gain on the root's position
+    # carries its velocity from one step to the next, and the dancer travels (measured:
+    # 1.5 m/s of root travel over ten minutes with gains of 0.45).
+    anchor_root: bool = True
 
     def __post_init__(self) -> None:
         self.validate()
@@ -118,7 +123,7 @@ class FactConfig:
         for key in ("motion_frames", "audio_frames", "n_pred"):
             if getattr(self, key) % k:
                 raise bad(key, f"{getattr(self, key)} is not a multiple of frames_per_token = {k}")
-        for key in ("canonical", "residual", "vigour", "anchor"):
+        for key in ("canonical", "residual", "vigour", "anchor", "anchor_root"):
             if not isinstance(getattr(self, key), bool):
                 raise bad(key, f"expected true or false, got {getattr(self, key)!r}")
         if not (

@@ -22,6 +22,8 @@ from torch import nn
 
 from livedance.model.config import FactConfig
 
+ROOT_DIMS = 3  # the motion vector's root translation comes first (motion/vector.py)
+
 
 class Attention(nn.Module):
     def __init__(self, cfg: FactConfig) -> None:
@@ -89,6 +91,11 @@ class FACT(nn.Module):
         self.head = nn.Linear(cfg.hidden, cfg.motion_dim * k * cfg.hypotheses)
         # (starts at 0, the absolute prediction: a fine-tune begins as the old dance)
         self.anchor = nn.Parameter(torch.zeros(cfg.n_pred, cfg.motion_dim)) if cfg.anchor else None
+        # which dimensions of the last frame the gains see (all, or all but the root's)
+        mask = torch.ones(cfg.motion_dim)
+        if not cfg.anchor_root:
+            mask[:ROOT_DIMS] = 0.0
+        self.register_buffer("anchor_mask", mask, persistent=False)
         self.apply(self._init)
         if self.vigour is not None:  # starts without effect: a fine-tune begins as the old dance
             nn.init.zeros_(self.vigour.weight)
@@ -145,7 +152,10 @@ class FACT(nn.Module):
         if cfg.residual:
             out = out + (motion[:, -1:] if h == 1 else motion[:, None, -1:])
         if self.anchor is not None:
-            last = motion[:, -1:] * self.anchor  # (B, n_pred, motion_dim)
+            last = motion[:, -1:]
+            if not cfg.anchor_root:  # (on the input: the gains stay one weight in the graph)
+                last = last * self.anchor_mask
+            last = last * self.anchor  # (B, n_pred, motion_dim)
             out = out + (last if h == 1 else last[:, None])
         return out
 

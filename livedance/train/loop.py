@@ -81,6 +81,7 @@ class TrainOptions:
     residual: bool = False  # predict changes from the last input frame (FactConfig.residual)
     head_from: str = ""  # the output positions the head reads (FactConfig.head_from); "": as is
     anchor: bool = False  # learn a gain on the last input frame (FactConfig.anchor)
+    anchor_pose_only: bool = False  # ... on the joint rotations only (anchor_root = False)
 
 
 def _dist() -> tuple[int, int, int]:
@@ -386,6 +387,8 @@ def train(
         )
         if v
     }
+    if opts.anchor_pose_only:
+        changes.update(anchor=True, anchor_root=False)
     if cfg is not None and changes and not ck:
         cfg = FactConfig.from_dict(dict(cfg.to_dict(), **changes))
     if cfg is None:
@@ -443,6 +446,8 @@ def train(
         step, best = int(ck["step"]), float(ck.get("best_val", float("inf")))
     elif init:
         sd = _with_styles(init[1], init[0], cfg.styles, cfg.hidden)
+        if "anchor" in sd and not cfg.anchor_root:  # the root's gains no longer act
+            sd = dict(sd, anchor=sd["anchor"] * model.anchor_mask.to(sd["anchor"].device))
         sd = _renormalised(sd, cfg, init[2], norm)
         if cfg.vigour and "vigour.weight" not in sd:  # a new input starts without effect
             sd = dict(

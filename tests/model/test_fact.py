@@ -81,6 +81,27 @@ def test_head_from_reads_the_newest_or_the_oldest_motion_positions():
         FactConfig.from_dict(dict(base, head_from="middle"))
 
 
+def test_the_anchor_adds_its_gain_on_the_last_frame_and_can_leave_the_root_out():
+    """Output = head + gain x last input frame, per frame and dimension; with anchor_root
+    false the root translation (the first 3 dimensions) takes no gain, whatever it is."""
+    torch.manual_seed(0)
+    base = dict(load_model_config("tiny").to_dict(), anchor=True)
+    x = torch.randn(2, base["motion_frames"], 219)
+    a = torch.randn(2, base["audio_frames"], 35)
+    for root in (True, False):
+        m = FACT(FactConfig.from_dict(dict(base, anchor_root=root))).eval()
+        with torch.no_grad():
+            y0 = m(x, a)
+            m.anchor.fill_(0.5)
+            dy = m(x, a) - y0
+        want = 0.5 * x[:, -1:].expand_as(dy).clone()
+        if not root:
+            want[..., :3] = 0.0
+        torch.testing.assert_close(dy, want)
+    with pytest.raises(ConfigError, match="anchor_root: expected true or false"):
+        FactConfig.from_dict(dict(base, anchor_root="no"))
+
+
 def test_bad_model_configs(tmp_path):
     with pytest.raises(ConfigError, match="heads: 3 does not divide hidden = 32"):
         FactConfig.from_dict(dict(load_model_config("tiny").to_dict(), heads=3))

@@ -373,7 +373,7 @@ def test_a_residual_fine_tune_starts_by_holding_the_last_frame(pairs_dir, tmp_pa
 def test_an_anchor_fine_tune_starts_as_the_old_dance_and_learns_its_gains(pairs_dir, tmp_path):
     """`--anchor` adds a gain per predicted frame and dimension on the last input frame:
     0 at the start (the fine-tune predicts what the init model did), moved by training
-    (at ANCHOR_LR), and exported in the graph."""
+    (at ANCHOR_LR), and exported in the graph; `--anchor-pose-only` leaves the root out."""
     import torch
 
     from livedance.model.export import import_onnx
@@ -397,6 +397,24 @@ def test_an_anchor_fine_tune_starts_as_the_old_dance_and_learns_its_gains(pairs_
     back = import_onnx(path)  # a fine-tune of the export starts from its gains
     assert back[0].anchor
     torch.testing.assert_close(back[1]["anchor"], ck["model"]["anchor"])
+
+    # --anchor-pose-only from the anchored model: the root translation's gains are dropped
+    # and stay 0 (the root is predicted absolutely); the rotations' train on from theirs.
+    assert float(ck["model"]["anchor"][:, :3].abs().mean()) > 0.05
+    init = str(tmp_path / "n" / "checkpoint.pt")
+    train(
+        pairs_dir,
+        None,
+        tmp_path / "p",
+        opts(steps=10, init=init, anchor_pose_only=True),
+        quiet=True,
+    )
+    ckp, pose = predict("p")
+    assert ckp["config"]["anchor"] and not ckp["config"]["anchor_root"]
+    assert float(ckp["model"]["anchor"][:, :3].abs().max()) == 0.0
+    assert float((ckp["model"]["anchor"][:, 3:] - ck["model"]["anchor"][:, 3:]).abs().max()) > 0
+    back = import_onnx(_exports_as(ckp, pose, x, music, tmp_path / "p.onnx"))
+    assert back[0].anchor and not back[0].anchor_root
 
 
 def test_seeded_runs_repeat(pairs_dir, tmp_path):
