@@ -95,6 +95,7 @@ class FACT(nn.Module):
         mask = torch.ones(cfg.motion_dim)
         if not cfg.anchor_root:
             mask[:ROOT_DIMS] = 0.0
+        self.anchor_mask: torch.Tensor
         self.register_buffer("anchor_mask", mask, persistent=False)
         self.apply(self._init)
         if self.vigour is not None:  # starts without effect: a fine-tune begins as the old dance
