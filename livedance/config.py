@@ -135,6 +135,13 @@ class EngineConfig:
         "with several hypotheses plays the one nearest it); a model without one ignores it",
         range=(-2.0, 3.0),
     )
+    crossfade_frames: int = _f(
+        10,
+        "each model step's forecast takes over from the one before within this many frames "
+        "(whatever the stride); 0 = across all the frames they share (the old, stride-"
+        "dependent blend: averages ~n_pred/stride forecasts, a calmer dance)",
+        range=(0, 60),
+    )
     stage_radius_m: float = _f(
         1.0,
         "stage leash: ease the dancer back when the root leaves this circle (m); 0 = off",

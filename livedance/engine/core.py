@@ -5,8 +5,11 @@ Frame f of the engine is audio hop f. A model step runs when the committed motio
 reached the current audio frame c: with the music window ending at c (the causal
 alignment the model was trained with) it predicts frames c+1..c+N; the first K (the
 stride) are committed, the rest stay tentative. The next step's prediction is crossfaded
-into the tentative frames it overlaps, so stride > 1 shows no pops. A prediction with
-NaN/inf or exploding values is dropped and the dancer is re-seeded.
+into the tentative frames it overlaps, so stride > 1 shows no pops: it takes over
+within `crossfade_frames` frames whatever the stride. (A blend across the whole overlap
+made each shown frame the mean of ~n_pred/stride forecasts: the dance calmed with the
+stride a machine could afford, 0.27 m/s of body motion at stride 2, 0.44 at stride 8.)
+A prediction with NaN/inf or exploding values is dropped and the dancer is re-seeded.
 """
 
 from __future__ import annotations
@@ -56,6 +59,8 @@ class MotionState:
         self.m = cfg.motion_frames
         self.n = cfg.n_pred
         self.stride = stride
+        self.crossfade_frames = EngineConfig.crossfade_frames  # 0: across the whole overlap
+        self._slow_blend = False  # the next step blends across the whole overlap (re-seed)
         self.seed = np.asarray(seed[-self.m :], dtype=np.float32)
         self.history = self.seed.copy()  # committed frames c-M+1 .. c
         self.c = -1  # frame index of the last committed frame
@@ -95,6 +100,7 @@ class MotionState:
         self.history = s
         if not keep:
             self.tentative = self.tentative[:0]
+        self._slow_blend = keep  # a new dance comes in gently, not within a few frames
         self.reseeds += 1
 
     def needs_step(self, audio_frame: int) -> bool:
@@ -118,10 +124,14 @@ class MotionState:
             pred = continue_from(pred, self.history)
         overlap = min(len(self.tentative), self.n)
         if overlap:  # crossfade: frames already forecast move gradually to the new ones
-            w = (np.arange(1, overlap + 1) / (overlap + 1))[:, None].astype(np.float32)
+            span = overlap + 1
+            if self.crossfade_frames > 0 and not self._slow_blend:
+                span = min(span, self.crossfade_frames + 1)
+            w = np.minimum(np.arange(1, overlap + 1) / span, 1.0)[:, None].astype(np.float32)
             blend = (1 - w) * self.tentative[:overlap] + w * pred[:overlap]
             t2, r2 = from_motion_vector(blend)
             pred[:overlap] = to_motion_vector(t2, r2)
+        self._slow_blend = False
         pred = limit_motion(pred, self.vector_at(self.c)[0])  # from the frame shown at c
         k = self.stride
         self.history = np.concatenate([self.history[k:], pred[:k]])

@@ -205,6 +205,7 @@ class Engine:
             tempo_range=(cfg.features.tempo_min_bpm, cfg.features.tempo_max_bpm),
         )
         eng.leash.radius = e.stage_radius_m
+        eng.motion.crossfade_frames = e.crossfade_frames
         eng.sync.enabled = e.beat_sync
         eng.tick_priority = e.realtime_priority
         eng.tick_spin_s = e.tick_spin_ms / 1000.0

@@ -71,3 +71,48 @@ def test_a_crossfaded_reseed_keeps_the_frames_being_shown(tiny_model):
     pair = np.stack([st.vector_at(c0)[0], st.vector_at(c0 + 1)[0]])
     assert np.array_equal(pair[0], shown[3])
     assert _turns_deg(pair).max() <= MAX_TURN_DEG + 0.1
+
+
+class _StepAlong:
+    """A scripted stand-in for the model (so the blend's arithmetic can be checked to the
+    millimetre): each step forecasts the dancer standing still, 1 cm further along x than
+    the step before."""
+
+    def __init__(self, config) -> None:
+        self.config, self.steps = config, 0
+
+    def predict(self, history, music):
+        self.steps += 1
+        trans = np.tile([0.01 * self.steps, 0.9, 0.0], (self.config.n_pred, 1))
+        return to_motion_vector(trans, np.tile(np.eye(3), (self.config.n_pred, 24, 1, 1)))
+
+
+def test_each_forecast_takes_over_within_crossfade_frames_whatever_the_stride(tiny_model):
+    """The new forecast's weight on frame i ahead is i / (crossfade_frames + 1), full from
+    there on, at every stride; 0 blends across the whole overlap (i / (overlap + 1)); the
+    step after a crossfaded re-seed blends across the whole overlap too (a gentle cut)."""
+    cfg = FactRuntime(tiny_model).config
+    music = np.zeros((cfg.audio_frames, cfg.audio_dim), np.float32)
+    seed = to_motion_vector(
+        np.tile([0.0, 0.9, 0.0], (cfg.motion_frames, 1)),
+        np.tile(np.eye(3), (cfg.motion_frames, 24, 1, 1)),
+    ).astype(np.float32)
+    for stride, xf in ((2, 6), (4, 6), (2, 0)):
+        st = MotionState(_StepAlong(cfg), seed, stride=stride)
+        st.crossfade_frames = xf
+        st.step(music, 0)  # forecast 1: x = 1 cm
+        st.step(music, st.c)  # forecast 2: x = 2 cm, blended into what is left of 1
+        overlap = cfg.n_pred - stride
+        i = np.arange(1, overlap + 1)
+        w = np.minimum(i / (xf + 1), 1.0) if xf else i / (overlap + 1)
+        got = np.concatenate([st.history[-stride:, 0], st.tentative[:, 0]])
+        want = np.concatenate([0.01 + 0.01 * w, np.full(stride, 0.02)])
+        np.testing.assert_allclose(got, want, atol=1e-6, err_msg=f"stride {stride} xf {xf}")
+    st = MotionState(_StepAlong(cfg), seed, stride=2)
+    st.crossfade_frames = 6
+    st.step(music, 0)
+    st.reseed(seed, crossfade=True)
+    st.step(music, st.c)
+    overlap = cfg.n_pred - 2
+    w = np.arange(1, overlap + 1) / (overlap + 1)
+    np.testing.assert_allclose(st.history[-2:, 0], 0.01 + 0.01 * w[:2], atol=1e-6)
