@@ -100,7 +100,7 @@ class MotionState:
         self.history = s
         if not keep:
             self.tentative = self.tentative[:0]
-        self._slow_blend = keep  # a new dance comes in gently, not within a few frames
+        self._slow_blend = bool(keep)  # a new dance comes in gently, not within a few frames
         self.reseeds += 1
 
     def needs_step(self, audio_frame: int) -> bool:
