@@ -156,3 +156,18 @@ def test_engine_tracker_uses_the_configured_tempo_range(tiny_model):
     finally:
         osc.close()
         eng.source.stop()
+
+
+def test_engine_takes_the_configured_crossfade_length(tiny_model):
+    from livedance.show import build_engine
+
+    for value in (0, 16):
+        cfg = apply_overrides(Config(), [f"engine.crossfade_frames={value}"])
+        eng, osc = build_engine(cfg, "demo", str(tiny_model), [], realtime=False)
+        try:
+            assert eng.motion.crossfade_frames == value
+        finally:
+            osc.close()
+            eng.source.stop()
+    with pytest.raises(ConfigError, match="crossfade_frames"):
+        apply_overrides(Config(), ["engine.crossfade_frames=99"])
