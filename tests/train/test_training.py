@@ -261,9 +261,7 @@ def test_hypotheses_split_from_a_one_future_model_and_the_vigour_picks_one(pairs
         opts(steps=1, lr=1e-9, init=init, hypotheses=3),
         quiet=True,
     )
-    sampler = WindowSampler(load_pairs(pairs_dir, cfg)[0], cfg, seed=1)
-    m, a, _ = (torch.from_numpy(v) for v in sampler.batch(4))
-    x, music = m[:, : cfg.motion_frames], a[:, 0]
+    x, music, _ = _predictor(pairs_dir, cfg, tmp_path)  # (its windows; the outputs differ)
 
     def hyps(run):
         ck = load_checkpoint(tmp_path / run)
