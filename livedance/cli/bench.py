@@ -87,6 +87,7 @@ def bench_dancer(args: argparse.Namespace) -> int:
         quick=args.quick,
         salsa_dir=salsa,
         sheet=Path(args.sheet) if args.sheet else None,
+        style=args.style or "",
     )
     return _print(args, res, format_report)
 
@@ -190,6 +191,12 @@ def register(sub) -> None:  # argparse's subparsers action
         default=None,
         help="the stride the takes are played at (default: the one the live "
         "engine's warm-up picks on this machine, as a show would start)",
+    )
+    t.add_argument(
+        "--style",
+        metavar="NAME",
+        help="the style the long run, tempo, energy and music sections dance in "
+        "(default: the model's first)",
     )
     _music(t)
     t.set_defaults(func=bench_dancer)

@@ -23,6 +23,8 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     if not args.config and not args.init and not args.resume:
         raise UsageError("train: give --config (a new model) or --init (fine-tune one)")
+    if args.train_only and not (args.init or args.resume):
+        raise UsageError("train: --train-only adapts a model: give --init")
     cfg = load_model_config(args.config) if args.config else None
     opts = TrainOptions(
         steps=args.steps,
@@ -48,6 +50,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         head_from=args.head_from,
         anchor=args.anchor,
         anchor_pose_only=args.anchor_pose_only,
+        train_only=tuple(args.train_only or ()),
     )
     res = train(args.data, cfg, args.out, opts, quiet=args.quiet)
     print(
@@ -244,6 +247,14 @@ def register(sub) -> None:  # argparse's subparsers action
         help="like --anchor, on the joint rotations only: the root translation stays an "
         "absolute prediction (FactConfig.anchor_root = false; from an anchored --init "
         "model, its root gains are dropped)",
+    )
+    p.add_argument(
+        "--train-only",
+        nargs="+",
+        metavar="PARAM",
+        help="an adapter fine-tune from --init: only these parameters learn (names or "
+        "prefixes, e.g. style; style.NAME for one style's row), the rest and the init "
+        "model's vigour scale stay as they were",
     )
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_train)

@@ -149,11 +149,16 @@ def dancer_report(
     quick: bool = False,
     salsa_dir: Path | None = None,
     sheet: Path | None = None,
+    style: str = "",
 ) -> dict:
+    """The report; `style` is the one the long run, tempo, energy and music sections
+    dance in ("" = the model's first; the paper's table has a row per style)."""
     import tempfile
 
     rt = FactRuntime(model)
     cfg = rt.config
+    if style:
+        rt.set_style(style)  # (an unknown one is a clear error before any work)
     if not live_stride:  # as the show would start on this machine (its warm-up)
         live_stride = stride_here(
             rt, load_seed()[-cfg.motion_frames :], lo=ModelConfig().stride_min
@@ -201,13 +206,14 @@ def dancer_report(
             [_live(un, a, seed, seeds, frames, stride).positions for _, a, _ in music], real, beats
         )
     styles = rt.styles or [""]
+    main_style = style or styles[0]
     say("bench dancer: the paper's loop, then the live engine")
     rows["ours, the paper's loop (stride 1, no beat sync, no leash)"] = _row(
         [_paper_loop(rt, a, seed, frames) for _, a, _ in music], real, beats
     )
     rows[f"ours, stride {stride}, no beat sync"] = _row(
         [
-            _live(rt, a, seed, seeds, frames, stride, beat_sync=False, style=styles[0]).positions
+            _live(rt, a, seed, seeds, frames, stride, beat_sync=False, style=main_style).positions
             for _, a, _ in music
         ],
         real,
@@ -224,24 +230,26 @@ def dancer_report(
         "seconds": seconds,
         "stride": stride,
         "styles": rt.styles,
+        "style": main_style,
+        "crossfade_frames": EngineConfig.crossfade_frames,
         "vigour": EngineConfig.vigour if rt.vigour is not None else None,
         "held_out_music": [n for n, _, _ in music],
         "real_dance_clips": len(real),
         "table": rows,
     }
     say(f"bench dancer: the {'1' if quick else '10'}-minute run")
-    out["long_run"] = long_run(rt, seed, seeds, real, stride, 60.0 if quick else 600.0, styles[0])
+    out["long_run"] = long_run(rt, seed, seeds, real, stride, 60.0 if quick else 600.0, main_style)
     say("bench dancer: tempo cuts and a ramp")
     out["tempo"] = tempo_following(
-        rt, seed, seeds, stride, 12.0 if quick else 24.0, styles[0], quick
+        rt, seed, seeds, stride, 12.0 if quick else 24.0, main_style, quick
     )
     say("bench dancer: breakdowns and drops")
-    out["energy"] = energy_following(rt, seed, seeds, stride, styles[0], quick, sheet)
+    out["energy"] = energy_following(rt, seed, seeds, stride, main_style, quick, sheet)
     say("bench dancer: one step from real windows")
     out["one_step"] = one_step(rt, {k: clips[k] for k in HELD_OUT if k in clips}, music)
     say("bench dancer: the same seed on different music")
     out["music_following"] = music_following(
-        rt, seed, seeds, stride, 20.0 if quick else 40.0, real, styles[0]
+        rt, seed, seeds, stride, 20.0 if quick else 40.0, real, main_style
     )
     return out
 

@@ -43,6 +43,7 @@ from livedance.model.fact import (
 )
 from livedance.train.data import WindowSampler, load_pairs
 
+VIGOUR_KEYS = ("velocity_std", "vigour_mean", "vigour_std")  # the norm's vigour scale
 VIGOUR_LR = 20.0  # the vigour layer's learning rate over the base rate
 ANCHOR_LR = 50.0  # the anchor gains' over the base rate (0 to 1 in ~100 Adam steps)
 # Winner-takes-all, relaxed: the hypothesis nearest the real future takes 1 - WTA_EPS of
@@ -82,6 +83,9 @@ class TrainOptions:
     head_from: str = ""  # the output positions the head reads (FactConfig.head_from); "": as is
     anchor: bool = False  # learn a gain on the last input frame (FactConfig.anchor)
     anchor_pose_only: bool = False  # ... on the joint rotations only (anchor_root = False)
+    # An adapter fine-tune: only these parameters learn (names or prefixes, "style.NAME"
+    # for one style's row); the rest, and the init model's vigour scale, stay as they were.
+    train_only: tuple[str, ...] = ()
 
 
 def _dist() -> tuple[int, int, int]:
@@ -326,6 +330,44 @@ def _renormalised(sd: dict, cfg: FactConfig, old: dict, new: dict) -> dict:
     return dict(sd, **out)
 
 
+def _only(model: FACT, cfg: FactConfig, names: tuple[str, ...], groups: list[dict]) -> list:
+    """The optimiser's groups with only the parameters `names` picks (a name, or a prefix
+    ending at a dot; "style.NAME" is that style's row of the style embedding, the other
+    rows kept by zeroing their gradient); the rest are frozen. Without weight decay: a
+    kept row would decay."""
+    params = dict(model.named_parameters())
+    picked: set[str] = set()
+    rows: list[int] = []
+    whole_style = False
+    for name in names:
+        label = name.split(".", 1)[1] if name.startswith("style.") else ""
+        if label and label != "weight":
+            if label not in cfg.styles:
+                raise InputError(
+                    f"--train-only {name}: the run's styles are {', '.join(cfg.styles) or 'none'}"
+                )
+            rows.append(cfg.styles.index(label))
+            picked.add("style.weight")
+            continue
+        hit = {n for n in params if n == name or n.startswith(name.rstrip(".") + ".")}
+        if not hit:
+            raise InputError(f"--train-only {name}: the model has no such parameter")
+        picked |= hit
+        whole_style = whole_style or "style.weight" in hit
+    for n, p in params.items():
+        p.requires_grad_(n in picked)
+    if rows and not whole_style:
+        keep = torch.zeros(len(cfg.styles), 1)
+        keep[rows] = 1.0
+        params["style.weight"].register_hook(lambda g: g * keep.to(g.device, g.dtype))
+    out = []
+    for g in groups:
+        ps = [p for p in g["params"] if p.requires_grad]
+        if ps:
+            out.append(dict(g, params=ps, weight_decay=0.0))
+    return out
+
+
 def _hold_head(sd: dict, gen: torch.Generator) -> dict:
     """A residual head for a model whose head predicted absolute poses: the old head's
     output means nothing as a change, so it starts at "hold the last frame" (zero bias),
@@ -415,6 +457,9 @@ def train(
     norm = ck["norm"] if ck else normalization(sampler, cfg)
     if "velocity_std" not in norm:  # a run begun before the velocity term was scaled
         norm = dict(norm, velocity_std=normalization(sampler, cfg)["velocity_std"])
+    if init and opts.train_only:
+        # The frozen model chooses among its futures as it did: the same vigour scale.
+        norm = dict(norm, **{k: v for k, v in init[2].items() if k.startswith(VIGOUR_KEYS)})
     if cfg.takes_vigour and "vigour_mean" not in norm:
         norm = dict(norm, **vigour_stats(sampler, cfg, norm))
     if main:
@@ -438,6 +483,8 @@ def train(
         groups.append({"params": vig, "lr_scale": VIGOUR_LR, "weight_decay": 0.0})
     if anc:  # one gain per frame and dimension: at the base rate it would hardly move
         groups.append({"params": anc, "lr_scale": ANCHOR_LR, "weight_decay": 0.0})
+    if opts.train_only:
+        groups = _only(model, cfg, opts.train_only, groups)
     opt = torch.optim.AdamW(groups, lr=opts.lr, weight_decay=opts.weight_decay)
     step, best = 0, float("inf")
     if ck:

@@ -44,3 +44,15 @@ def test_one_step_measures_the_forecast_against_the_real_continuation(tiny_model
     assert r["real_continuation_speed_m_s"] == 0.6
     assert r["hold_last_frame_error_cm"] == round((cfg.n_pred + 1) / 2, 2)
     assert all(np.isfinite(r[k]) for k in ("first_frame_jump_cm", "pose_error_cm"))
+
+
+def test_the_report_refuses_a_style_the_model_does_not_know(tiny_model, tmp_path):
+    """`bench dancer --style NAME`: a name the model lacks is a clear error before any
+    take is danced (the default model has no styles; a styled one names its own)."""
+    import pytest
+
+    from livedance.errors import InputError
+    from livedance.eval.report import dancer_report
+
+    with pytest.raises(InputError, match="no styles \\(asked for 'salsa'\\)"):
+        dancer_report(tiny_model, tmp_path, None, live_stride=8, quick=True, style="salsa")

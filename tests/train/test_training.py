@@ -415,6 +415,39 @@ def test_an_anchor_fine_tune_starts_as_the_old_dance_and_learns_its_gains(pairs_
     assert back[0].anchor and not back[0].anchor_root
 
 
+def test_an_adapter_fine_tune_trains_one_style_and_keeps_the_old_dance(pairs_dir, tmp_path):
+    """`--train-only style.salsa` from a model without styles: only the salsa row of the
+    new style embedding learns; every other weight, the vigour scale that picks among the
+    hypotheses, and so the dance in the first style, are the init model's."""
+    import torch
+
+    cfg = load_model_config("tiny")
+    train(pairs_dir, cfg, tmp_path / "a", opts(steps=20, hypotheses=2), quiet=True)
+    init = load_checkpoint(tmp_path / "a")
+    data = tmp_path / "styled"
+    for style in ("modern", "salsa"):
+        shutil.copytree(pairs_dir, data / style)
+    only = ("style.salsa",)
+    path = str(tmp_path / "a" / "checkpoint.pt")
+    train(data, None, tmp_path / "s", opts(steps=20, init=path, train_only=only), quiet=True)
+    ck = load_checkpoint(tmp_path / "s")
+    assert ck["config"]["styles"] == ["modern", "salsa"]
+    rows = ck["model"]["style.weight"]
+    assert float(rows[0].abs().max()) == 0.0 and float(rows[1].abs().mean()) > 1e-3
+    for k in ("cross.0.mlp.0.weight", "motion.blocks.0.attn.qkv.weight", "audio.pos"):
+        torch.testing.assert_close(ck["model"][k], init["model"][k], atol=0, rtol=0)
+    for k in ("velocity_std", "vigour_mean", "vigour_std"):
+        np.testing.assert_array_equal(ck["norm"][k], init["norm"][k])
+    x, music, predict = _predictor(pairs_dir, cfg, tmp_path)
+    _, ref = predict("a")
+    _, modern = predict("s")  # (no style given: the first, modern)
+    torch.testing.assert_close(modern, ref, atol=1e-4, rtol=0)
+    with pytest.raises(InputError, match="styles are modern, salsa"):
+        train(data, None, tmp_path / "t", opts(steps=1, init=path, train_only=("style.tango",)))
+    with pytest.raises(InputError, match="no such parameter"):
+        train(data, None, tmp_path / "u", opts(steps=1, init=path, train_only=("wings",)))
+
+
 def test_seeded_runs_repeat(pairs_dir, tmp_path):
     cfg = load_model_config("tiny")
     a = train(pairs_dir, cfg, tmp_path / "a", opts(steps=30), quiet=True)["history"]
