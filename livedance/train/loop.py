@@ -459,7 +459,7 @@ def train(
         norm = dict(norm, velocity_std=normalization(sampler, cfg)["velocity_std"])
     if init and opts.train_only:
         # The frozen model chooses among its futures as it did: the same vigour scale.
-        norm = dict(norm, **{k: v for k, v in init[2].items() if k.startswith(VIGOUR_KEYS)})
+        norm = dict(norm, **{k: v for k, v in init[2].items() if k in VIGOUR_KEYS})
     if cfg.takes_vigour and "vigour_mean" not in norm:
         norm = dict(norm, **vigour_stats(sampler, cfg, norm))
     if main:
