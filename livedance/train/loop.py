@@ -330,15 +330,14 @@ def _renormalised(sd: dict, cfg: FactConfig, old: dict, new: dict) -> dict:
     return dict(sd, **out)
 
 
-def _only(model: FACT, cfg: FactConfig, names: tuple[str, ...], groups: list[dict]) -> list:
-    """The optimiser's groups with only the parameters `names` picks (a name, or a prefix
-    ending at a dot; "style.NAME" is that style's row of the style embedding, the other
-    rows kept by zeroing their gradient); the rest are frozen. Without weight decay: a
-    kept row would decay."""
-    params = dict(model.named_parameters())
+def _only_names(cfg: FactConfig, names: tuple[str, ...]) -> tuple[set[str], list[int]]:
+    """The parameters `--train-only names` picks (a name, or a prefix ending at a dot) and
+    the style rows it picks alone ("style.NAME"; [] where the whole embedding learns),
+    checked before any data work: the model's names come from a weightless copy."""
+    with torch.device("meta"):  # (draws no random numbers: the run's seeds are as before)
+        params = {n for n, _ in FACT(cfg).named_parameters()}
     picked: set[str] = set()
     rows: list[int] = []
-    whole_style = False
     for name in names:
         label = name.split(".", 1)[1] if name.startswith("style.") else ""
         if label and label != "weight":
@@ -347,19 +346,30 @@ def _only(model: FACT, cfg: FactConfig, names: tuple[str, ...], groups: list[dic
                     f"--train-only {name}: the run's styles are {', '.join(cfg.styles) or 'none'}"
                 )
             rows.append(cfg.styles.index(label))
-            picked.add("style.weight")
             continue
         hit = {n for n in params if n == name or n.startswith(name.rstrip(".") + ".")}
         if not hit:
             raise InputError(f"--train-only {name}: the model has no such parameter")
         picked |= hit
-        whole_style = whole_style or "style.weight" in hit
+    if "style.weight" in picked:
+        rows = []
+    elif rows:
+        picked.add("style.weight")
+    return picked, rows
+
+
+def _only(model: FACT, picked: set[str], rows: list[int], groups: list[dict]) -> list:
+    """The optimiser's groups with only the `picked` parameters (`_only_names`), the style
+    rows outside `rows` kept by zeroing their gradient; the rest frozen. Without weight
+    decay: a kept row would decay."""
+    params = dict(model.named_parameters())
     for n, p in params.items():
         p.requires_grad_(n in picked)
-    if rows and not whole_style:
-        keep = torch.zeros(len(cfg.styles), 1)
+    if rows:
+        w = params["style.weight"]
+        keep = torch.zeros(w.shape[0], 1)
         keep[rows] = 1.0
-        params["style.weight"].register_hook(lambda g: g * keep.to(g.device, g.dtype))
+        w.register_hook(lambda g: g * keep.to(g.device, g.dtype))
     out = []
     for g in groups:
         ps = [p for p in g["params"] if p.requires_grad]
@@ -444,6 +454,7 @@ def train(
         raise InputError(
             f"{data}: style {unknown[0]!r} is not one the run knows ({', '.join(cfg.styles)})"
         )
+    only = _only_names(cfg, opts.train_only) if opts.train_only else None
     stride = opts.rollout_stride or cfg.n_pred
     sampler = WindowSampler(
         train_pairs,
@@ -483,8 +494,8 @@ def train(
         groups.append({"params": vig, "lr_scale": VIGOUR_LR, "weight_decay": 0.0})
     if anc:  # one gain per frame and dimension: at the base rate it would hardly move
         groups.append({"params": anc, "lr_scale": ANCHOR_LR, "weight_decay": 0.0})
-    if opts.train_only:
-        groups = _only(model, cfg, opts.train_only, groups)
+    if only is not None:
+        groups = _only(model, *only, groups)
     opt = torch.optim.AdamW(groups, lr=opts.lr, weight_decay=opts.weight_decay)
     step, best = 0, float("inf")
     if ck:
