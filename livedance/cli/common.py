@@ -56,7 +56,7 @@ def rate_override(args: argparse.Namespace) -> list[str]:
 def default_data_dir() -> Path | None:
     """Real motion and music for the benchmarks when no folder is given: ../shared/data
     beside a checkout (the full set the published figures use), else the checkout's
-    committed test copy (tests/data/shared: the same music and subject 05, 6 s of salsa);
+    committed test copy (tests/data/shared: the same music and subject 05, 12 s of salsa);
     None for an installed package (then the command asks for the folder)."""
     checkout = Path(__file__).resolve().parents[2]
     for d in (checkout.parent / "shared" / "data", checkout / "tests" / "data" / "shared"):

@@ -200,3 +200,72 @@ def foot_skating(joints: np.ndarray, fps: float = 60.0) -> float:
     left = np.minimum(foot_v[:, 0], foot_v[:, 1])
     right = np.minimum(foot_v[:, 2], foot_v[:, 3])
     return float(np.mean(left * right * root_a))
+
+
+# What the paper's metrics cannot see and an audience sees first: a frame in which the
+# whole body jumps. A pop is a frame step whose mean joint speed is over POP_RATIO times
+# the median of the surrounding POP_WINDOW_S and over POP_MIN_SPEED (m/s): a fast move is
+# fast for several frames, a pop for one or two.
+POP_RATIO = 3.0
+POP_MIN_SPEED = 1.5
+POP_WINDOW_S = 0.5
+
+
+def frame_speed(joints: np.ndarray, fps: float = 60.0) -> np.ndarray:
+    """Mean joint speed (m/s) of each frame step of (T, J, 3) positions: (T - 1,)."""
+    j = np.asarray(joints, np.float64)
+    return np.linalg.norm(np.diff(j, axis=0), axis=-1).mean(axis=-1) * fps
+
+
+def pop_frames(joints: np.ndarray, fps: float = 60.0) -> np.ndarray:
+    """Indices of the frame steps that pop (step i moves frame i to frame i + 1)."""
+    s = frame_speed(joints, fps)
+    if len(s) < 3:
+        return np.zeros(0, int)
+    half = max(1, int(round(POP_WINDOW_S * fps / 2)))
+    pad = np.pad(s, half, mode="edge")
+    windows = np.lib.stride_tricks.sliding_window_view(pad, 2 * half + 1)
+    med = np.median(windows, axis=-1)
+    return np.flatnonzero((s > POP_RATIO * med) & (s > POP_MIN_SPEED))
+
+
+def smoothness(joints: np.ndarray, fps: float = 60.0) -> dict[str, float]:
+    """Pops per second, and the mean joint speed (m/s), acceleration (m/s^2) and jerk
+    (m/s^3) of (T, J, 3) positions."""
+    j = np.asarray(joints, np.float64)
+    if len(j) < 4:
+        return {"pops_per_s": 0.0, "speed": 0.0, "accel": 0.0, "jerk": 0.0, "seconds": 0.0}
+    d1 = np.diff(j, axis=0)
+    d2 = np.diff(d1, axis=0)
+    d3 = np.diff(d2, axis=0)
+    seconds = (len(j) - 1) / fps
+    return {
+        "pops_per_s": float(len(pop_frames(j, fps)) / seconds),
+        "speed": float(np.linalg.norm(d1, axis=-1).mean() * fps),
+        "accel": float(np.linalg.norm(d2, axis=-1).mean() * fps**2),
+        "jerk": float(np.linalg.norm(d3, axis=-1).mean() * fps**3),
+        "seconds": float(seconds),
+    }
+
+
+def smoothness_vs_real(
+    takes: list[np.ndarray], real: list[np.ndarray], fps: float = 60.0
+) -> dict[str, float]:
+    """`smoothness` of generated takes (the mean over takes, weighted by length) beside
+    real dance of the same style: pops per second, and speed, acceleration and jerk as
+    ratios to the real dance's."""
+
+    def pooled(clips: list[np.ndarray]) -> dict[str, float]:
+        rows = [smoothness(c, fps) for c in clips if len(c) >= 4]
+        w = np.array([r["seconds"] for r in rows])
+        if not rows or w.sum() <= 0:
+            return {"pops_per_s": 0.0, "speed": 0.0, "accel": 0.0, "jerk": 0.0}
+        return {k: float(np.sum([r[k] for r in rows] * w) / w.sum()) for k in rows[0] if k != "seconds"}
+
+    g, r = pooled(takes), pooled(real)
+    out = {f"{k}": round(v, 3) for k, v in g.items()}
+    out["pops_per_s_real"] = round(r["pops_per_s"], 3)
+    for k in ("speed", "accel", "jerk"):
+        out[f"{k}_real"] = round(r[k], 3)
+        out[f"{k}_over_real"] = round(g[k] / max(r[k], 1e-9), 3)
+    return out

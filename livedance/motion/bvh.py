@@ -22,6 +22,7 @@ from livedance.motion.skeleton import Skeleton
 
 _ROT = {"Xrotation": "X", "Yrotation": "Y", "Zrotation": "Z"}
 _POS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
+REST_JUMP_DEG = 20.0  # a rest frame before the capture jumps at least this far to frame 1
 UNIT_SCALE = {"m": 1.0, "cm": 100.0, "mm": 1000.0}
 
 
@@ -34,6 +35,7 @@ class BvhMotion:
     motion: np.ndarray
     frame_time: float
     end_sites: dict[int, np.ndarray] = field(default_factory=dict)
+    dropped_rest_frame: bool = False  # read_bvh found a rest pose before the motion
 
     @property
     def num_frames(self) -> int:
@@ -91,7 +93,9 @@ def _error(path: Path, line: int, msg: str) -> InputError:
     return InputError(f"{path}: line {line}: {msg}")
 
 
-def read_bvh(path: str | Path) -> BvhMotion:
+def read_bvh(path: str | Path, drop_rest_frame: bool = True) -> BvhMotion:
+    """A BVH file; a rest pose a conversion put before the motion (`rest_first_frame`) is
+    dropped unless `drop_rest_frame` is False."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8", errors="replace")
@@ -231,7 +235,36 @@ def read_bvh(path: str | Path) -> BvhMotion:
         skeleton = Skeleton(tuple(names), tuple(parents), np.array(offsets))
     except ValueError as exc:
         raise InputError(f"{path}: {exc}") from None
-    return BvhMotion(skeleton, channels, motion, frame_time, end_sites)
+    bvh = BvhMotion(skeleton, channels, motion, frame_time, end_sites)
+    if drop_rest_frame and rest_first_frame(bvh):
+        bvh.motion = bvh.motion[1:]
+        bvh.dropped_rest_frame = True
+    return bvh
+
+
+def _rot_columns(bvh: BvhMotion) -> np.ndarray:
+    cols, n = [], 0
+    for ch in bvh.channels:
+        cols += [n + i for i, c in enumerate(ch) if c in _ROT]
+        n += len(ch)
+    return np.array(cols, int)
+
+
+def rest_first_frame(bvh: BvhMotion) -> bool:
+    """Whether frame 0 is a rest (T-)pose put before the capture by a conversion, not part
+    of the motion: most of its rotation channels are exactly 0 and every one a whole
+    number of degrees, where the next frame's are not, and it jumps to that frame by
+    more than REST_JUMP_DEG in some channel (CMU subject 05's files all start so; a clip
+    whose first frame happens to rest is left alone unless it also jumps)."""
+    if bvh.num_frames < 3:
+        return False
+    cols = _rot_columns(bvh)
+    if not len(cols):
+        return False
+    r0, r1 = bvh.motion[0, cols], bvh.motion[1, cols]
+    rest_like = np.mean(r0 == 0.0) >= 0.75 and bool(np.all(r0 == np.round(r0)))
+    moving = np.mean(r1 == 0.0) < 0.5
+    return rest_like and moving and float(np.abs(r1 - r0).max()) > REST_JUMP_DEG
 
 
 def bvh_from_rotations(

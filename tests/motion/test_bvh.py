@@ -52,14 +52,36 @@ def test_written_bvh_dialect_and_independent_parser(tmp_path):
 def test_reader_fk_matches_independent_parser_on_cmu(cmu_bvh_files):
     f = cmu_bvh_files[3]
     ours = read_bvh(f)
+    assert ours.dropped_rest_frame  # subject 05's frame 0 is a T-pose: our frame k is its k+1
     pos, _ = ours.forward_kinematics()
     root = bvhio.readAsHierarchy(str(f))
     joints = {j.Name: j for j, _, _ in root.layout()}
     assert len(joints) == ours.skeleton.num_joints == 31
     for frame in (0, ours.num_frames // 2, ours.num_frames - 1):
-        root.loadPose(frame)
+        root.loadPose(frame + 1)
         ref = np.array([list(joints[n].PositionWorld) for n in ours.skeleton.names])
         assert np.abs(ref - pos[frame]).max() < 1e-3  # file units (~5.6 cm each)
+
+
+def test_a_rest_pose_before_the_capture_is_detected_and_dropped(
+    cmu_bvh_files, shared_data, tmp_path
+):
+    # Every subject-05 file starts with a one-frame T-pose (rotations whole degrees, mostly
+    # 0): dropped, and the clip then starts without the ~1 m jump of the hands.
+    for f in cmu_bvh_files:
+        raw, ours = read_bvh(f, drop_rest_frame=False), read_bvh(f)
+        assert ours.dropped_rest_frame and ours.num_frames == raw.num_frames - 1
+        assert np.array_equal(ours.motion, raw.motion[1:])
+    j = load_motion(cmu_bvh_files[3], fps=60.0).joints()
+    first = np.linalg.norm(j[1] - j[0], axis=-1).max()
+    assert first < 0.1, f"the first frame step still jumps {first:.2f} m"
+    # The salsa has no such frame, and a clip that merely starts still is kept whole.
+    salsa = shared_data / "motion" / "cmu_salsa" / "60_01.bvh"
+    assert not read_bvh(salsa).dropped_rest_frame
+    body = "0 0 0 0 0 0 0 0 0\n" * 2 + "1 2 3 30.5 -12.25 3.5 40.125 1.5 2.5\n"
+    still = GOOD.split("MOTION")[0] + "MOTION\nFrames: 3\nFrame Time: 0.01\n" + body
+    (tmp_path / "still.bvh").write_text(still)
+    assert not read_bvh(tmp_path / "still.bvh").dropped_rest_frame
 
 
 GOOD = """HIERARCHY
