@@ -136,10 +136,11 @@ class EngineConfig:
         range=(-2.0, 3.0),
     )
     crossfade_frames: int = _f(
-        10,
-        "each model step's forecast takes over from the one before within this many frames "
-        "(whatever the stride); 0 = across all the frames they share (the old, stride-"
-        "dependent blend: averages ~n_pred/stride forecasts, a calmer dance)",
+        20,
+        "each model step's forecast takes over from the pose being shown when it lands "
+        "(pose and velocity matched, a C1 cubic) within this many frames, whatever the "
+        "stride; shorter: livelier and jerkier, longer: smoother and calmer; 0 = "
+        "across the whole forecast",
         range=(0, 60),
     )
     stage_radius_m: float = _f(

@@ -51,7 +51,32 @@ class Pose:
     held: bool  # no forecast for this frame: the last available pose was held
 
 
+@dataclass
+class Forecast:
+    """A model step's forecast, not yet shown: frames start+1 .. start+n_pred, predicted
+    from the input window ending at frame `start` (what the display shows up to then)."""
+
+    start: int
+    frames: np.ndarray  # (n_pred, 219), rotations projected
+    window: np.ndarray  # (motion_frames, 219): the input it continues
+    slow: bool  # the first forecast after a crossfaded re-seed: a longer takeover
+
+
+KEEP_PAST = 64  # frames the timeline keeps before the committed frame (beat sync reads 60)
+
+
 class MotionState:
+    """The dance as the display reads it, and the model's input window.
+
+    The timeline (first frame, frames) holds the recent past and the forecast; it is
+    replaced whole, in one assignment, so the tick thread always reads one consistent
+    timeline while the model thread works on the next. A forecast predicted from the
+    window ending at frame `start` takes over from the frame being shown when it lands
+    (`land`), not from `start`: the frames shown until then stay as they were, and the
+    new forecast's difference from the shown motion (in pose and in velocity) decays to
+    nothing over the takeover (`takeover`). So a step that lands late, a clock that runs
+    fast, or a stride longer than the forecasts' overlap never makes the display jump."""
+
     def __init__(self, runtime, seed: np.ndarray, stride: int = 4) -> None:
         self.runtime = runtime
         cfg = runtime.config
@@ -59,17 +84,16 @@ class MotionState:
         self.m = cfg.motion_frames
         self.n = cfg.n_pred
         self.stride = stride
-        self.crossfade_frames = EngineConfig.crossfade_frames  # 0: across the whole overlap
-        self._slow_blend = False  # the next step blends across the whole overlap (re-seed)
+        self.crossfade_frames = EngineConfig.crossfade_frames  # the takeover's length
+        self._slow_blend = False  # the next forecast takes over slowly (after a re-seed)
+        self._seed_input = False  # the input window is a re-seed's, not the timeline's
         self.seed = np.asarray(seed[-self.m :], dtype=np.float32)
-        self.history = self.seed.copy()  # committed frames c-M+1 .. c
-        self.c = -1  # frame index of the last committed frame
-        self.tentative = np.zeros((0, cfg.motion_dim), np.float32)  # frames c+1 ..
-        # (c, committed frames) as they were before a crossfaded re-seed, for the display
-        self._shown: tuple[int, np.ndarray] | None = None
+        self.history = self.seed.copy()  # the model's input window: frames c-M+1 .. c
+        self.c = -1  # the last committed frame: the next forecast continues from here
+        self._tl: tuple[int, np.ndarray] = (self.c - self.m + 1, self.history.copy())
         self.steps = 0
         self.reseeds = 0
-        self.last_vec = self.history[-1].copy()
+        self.late_frames = 0  # frames forecasts landed after their start was shown, summed
         self.speed = 0.0  # mean joint speed of the frames committed lately (m/s, smoothed)
         self.pelvis_y = 1.0  # height of the last committed frame's pelvis (m)
 
@@ -81,64 +105,109 @@ class MotionState:
     def stride(self, k: int) -> None:
         self._stride = int(min(max(k, 1), self.runtime.config.n_pred))
 
+    @property
+    def tentative(self) -> np.ndarray:
+        """The forecast frames after the committed frame c."""
+        first, frames = self._tl
+        return frames[max(self.c + 1 - first, 0) :]
+
+    @property
+    def end(self) -> int:
+        """The last frame the timeline holds."""
+        first, frames = self._tl
+        return first + len(frames) - 1
+
     def reseed(self, seed: np.ndarray | None = None, crossfade: bool = False) -> None:
         """Restart from a seed motion, placed where the dancer stands now and turned to
-        face where the dancer faces. `crossfade` keeps the motion being shown: the
-        committed frames not yet played stay as they were (the seed becomes the model's
-        input window only), and the next step's prediction (from the seed) blends into
-        the forecast instead of cutting. Without it the seed shows at once (a broken
+        face where the dancer faces. `crossfade` keeps the motion being shown: the seed
+        becomes the model's input window only, and the next forecast (from the seed) takes
+        over from the shown motion slowly. Without it the seed shows at once (a broken
         prediction: nothing worth keeping)."""
         s = np.array(seed[-self.m :] if seed is not None else self.seed, dtype=np.float32)
         here = self.history[-1]
         if np.isfinite(here).all():
             s = align_to(s, here)
-        keep = crossfade and np.isfinite(self.history).all() and np.isfinite(self.tentative).all()
-        # The committed frames up to c, as they were: the display may still be playing
-        # them (the clock is between c - stride and c), and the seed's own past frames
-        # would show as a jump of up to a metre.
-        self._shown = (self.c, self.history) if keep else None
+        first, frames = self._tl
+        keep = crossfade and np.isfinite(frames).all()
         self.history = s
+        self._seed_input = bool(keep)
         if not keep:
-            self.tentative = self.tentative[:0]
-        self._slow_blend = bool(keep)  # a new dance comes in gently, not within a few frames
+            self._tl = (self.c - self.m + 1, s.copy())
+        self._slow_blend = bool(keep)
         self.reseeds += 1
 
-    def needs_step(self, audio_frame: int) -> bool:
-        return audio_frame >= self.c
+    def needs_step(self, lands_at: float) -> bool:
+        """Whether to ask for a forecast now, given the motion time the display will have
+        reached when it lands: it must land before the display leaves the committed
+        frames."""
+        return lands_at >= self.c
 
-    def step(self, music: np.ndarray, audio_frame: int) -> None:
-        """One model step with the music window ending at `audio_frame` (>= c)."""
-        if audio_frame > self.c:  # the model fell behind: jump the history to now
-            self._advance_to(audio_frame)
-        pred = self.runtime.predict(self.history, music)
+    def start_for(self, lands_at: float) -> int:
+        """The frame a forecast asked for now continues from: the committed frame, or the
+        frame the display will be at when it lands if that is later (a step that fell
+        behind: the frames until then are shown as they were forecast)."""
+        return max(self.c, int(math.floor(lands_at)))
+
+    def step(self, music: np.ndarray, start: int, shown_at: float | None = None) -> None:
+        """One model step, landing at once: `predict` then `land` (offline, and tests)."""
+        fc = self.predict(music, start)
+        if fc is not None:
+            self.land(fc, float(start) if shown_at is None else shown_at)
+
+    def predict(self, music: np.ndarray, start: int) -> Forecast | None:
+        """The forecast from the input window advanced to `start` (>= c); None if the model
+        broke (then the dancer was re-seeded)."""
+        self._advance_to(max(start, self.c))
+        window = self.history
+        self._seed_input = False  # taken: a re-seed from here on is the next one
+        pred = self.runtime.predict(window, music)
         if not np.isfinite(pred).all() or np.abs(pred).max() > EXPLODE:
             log.warning("model output was not finite or exploded; re-seeding")
             self.reseed()
-            self.c = audio_frame  # the seed stands for "now"; the next hop tries again
-            return
+            return None
         if self.cfg.frames_per_token > 1:  # tokens of several frames: smooth the seams
-            pred = smooth_frames(pred, self.history[-1])
+            pred = smooth_frames(pred, window[-1])
         trans, rots = from_motion_vector(pred)
         pred = to_motion_vector(trans, rots).astype(np.float32)
         if self.cfg.canonical:
-            pred = continue_from(pred, self.history)
-        overlap = min(len(self.tentative), self.n)
-        if overlap:  # crossfade: frames already forecast move gradually to the new ones
-            span = overlap + 1
-            if self.crossfade_frames > 0 and not self._slow_blend:
-                span = min(span, self.crossfade_frames + 1)
-            w = np.minimum(np.arange(1, overlap + 1) / span, 1.0)[:, None].astype(np.float32)
-            blend = (1 - w) * self.tentative[:overlap] + w * pred[:overlap]
-            t2, r2 = from_motion_vector(blend)
-            pred[:overlap] = to_motion_vector(t2, r2)
-        self._slow_blend = False
-        pred = limit_motion(pred, self.vector_at(self.c)[0])  # from the frame shown at c
-        k = self.stride
-        self.history = np.concatenate([self.history[k:], pred[:k]])
-        self.tentative = pred[k:]
-        self.c += k
+            pred = continue_from(pred, window)
+        slow, self._slow_blend = self._slow_blend, False
+        return Forecast(self.c, pred, window, slow)
+
+    def land(self, fc: Forecast, shown_at: float) -> None:
+        """Put a forecast on the timeline with the display at motion time `shown_at`: it
+        takes over from the first frame not yet shown (after floor(shown_at)), and the
+        committed frame moves `stride` frames past its start (or to the display)."""
+        first, frames = self._tl
+        s = max(fc.start + 1, int(math.floor(shown_at)) + 1)  # the first frame replaced
+        self.late_frames += s - fc.start - 1
+        s = min(s, fc.start + self.n)  # landed after its whole span: its last frame, held
+        new = fc.frames[s - fc.start - 1 :]
+        old_at = self._frame(s, first, frames)
+        old_prev = self._frame(s - 1, first, frames)
+        if s - 1 > self.end:
+            old_prev = old_at  # the display was holding: no velocity to carry on
+        span = self.crossfade_frames + 1 if self.crossfade_frames > 0 else self.n
+        if fc.slow:
+            span = max(2 * span, self.n)  # a new dance comes in gently
+        new = takeover(new, old_at, old_at - old_prev, span)
+        new = limit_motion(new, old_prev)
+        keep = frames[: max(s - first, 0)]
+        if len(keep) < s - first:  # the display ran past the old forecast: it held there
+            keep = np.concatenate([keep, np.repeat(keep[-1:], s - first - len(keep), 0)])
+        timeline = np.concatenate([keep, new])
+        c = max(fc.start + self.stride, s - 1)
+        # The model's next input: the window this forecast continued, then the frames
+        # committed after it as the display shows them.
+        committed = timeline[fc.start + 1 - first : c + 1 - first]
+        if not self._seed_input:  # (a re-seed since the step began keeps its window)
+            self.history = np.concatenate([fc.window, committed])[-self.m :]
+        cut = max(min(c, s - 1) - KEEP_PAST - first, 0)
+        self._tl = (first + cut, timeline[cut:])  # one assignment: the tick sees either
+        k = c - self.c
+        self.c = c
         self.steps += 1
-        self._track_speed(k)
+        self._track_speed(max(k, 1))
 
     def _track_speed(self, k: int) -> None:
         trans, rots = from_motion_vector(self.history[-k - 1 :], project=False)
@@ -152,25 +221,34 @@ class MotionState:
         self.pelvis_y = float(pos[-1, 0, 1])
 
     def _advance_to(self, frame: int) -> None:
-        """Commit tentative frames (or hold the last one) up to `frame`."""
+        """The input window moved on to `frame`: the timeline's frames up to there (the
+        last one held where it ends). A re-seed's window is placed there instead."""
         need = frame - self.c
-        take = self.tentative[:need]
-        if len(take) < need:
-            last = take[-1:] if len(take) else self.history[-1:]
-            take = np.concatenate([take, np.repeat(last, need - len(take), axis=0)])
-        self.history = np.concatenate([self.history, take])[-self.m :]
-        self.tentative = self.tentative[need:]
+        if need <= 0:
+            return
+        if self._seed_input:  # the seed stands for the dancer now, wherever that is
+            first, frames = self._tl
+            self.history = align_to(self.history, self._frame(frame, first, frames))
+        else:
+            first, frames = self._tl
+            take = np.stack([self._frame(f, first, frames) for f in range(self.c + 1, frame + 1)])
+            self.history = np.concatenate([self.history, take])[-self.m :]
         self.c = frame
+
+    @staticmethod
+    def _frame(f: int, first: int, frames: np.ndarray) -> np.ndarray:
+        return frames[min(max(f - first, 0), len(frames) - 1)]
 
     def vector_at_time(self, t: float) -> tuple[np.ndarray, bool, bool]:
         """The motion vector at fractional motion time `t` (linear between frames), whether
         it was held, and whether it is a blend (its rotations then need projecting)."""
+        tl = self._tl  # one read: the model thread may replace it meanwhile
         i0 = int(np.floor(t))
         w = t - i0
-        v0, held = self.vector_at(i0)
+        v0, held = self._at(tl, i0)
         if w < 1e-3:
             return v0, held, False
-        v1, held1 = self.vector_at(i0 + 1)
+        v1, held1 = self._at(tl, i0 + 1)
         if held1:
             return v0, held, False
         return (1.0 - w) * v0 + w * v1, held, True
@@ -178,22 +256,42 @@ class MotionState:
     def frames_around_now(self, back: int = 12) -> tuple[int, np.ndarray]:
         """(motion frame of the first row, the last `back` committed frames followed by the
         forecast): what beat sync looks at."""
-        return self.c - back + 1, np.concatenate([self.history[-back:], self.tentative])
+        first, frames = self._tl
+        i = max(self.c - back + 1 - first, 0)
+        return first + i, frames[i:]
 
     def vector_at(self, frame: int) -> tuple[np.ndarray, bool]:
         """The motion vector for `frame` and whether it had to be held."""
-        shown = self._shown
-        if shown is not None and frame <= shown[0]:  # committed before a re-seed
-            c0, old = shown
-            return old[max(len(old) - 1 - (c0 - frame), 0)], False
-        if frame <= self.c:
-            i = self.m - 1 - (self.c - frame)
-            return self.history[max(i, 0)], False
-        j = frame - self.c - 1
-        if j < len(self.tentative):
-            return self.tentative[j], False
-        last = self.tentative[-1] if len(self.tentative) else self.history[-1]
-        return last, True
+        return self._at(self._tl, frame)
+
+    @staticmethod
+    def _at(tl: tuple[int, np.ndarray], frame: int) -> tuple[np.ndarray, bool]:
+        first, frames = tl
+        i = frame - first
+        if i >= len(frames):
+            return frames[-1], True
+        return frames[max(i, 0)], False
+
+
+def takeover(new: np.ndarray, at: np.ndarray, vel: np.ndarray, span: int) -> np.ndarray:
+    """`new` (T, 219) frames from the frame where they take over from a motion that is at
+    `at` there, moving by `vel` a frame: the difference in pose and in velocity decays to
+    nothing over `span` frames along a cubic (C1: the display neither jumps nor jerks),
+    then `new` plays as it is. Rotations are re-projected where blended."""
+    if not len(new):
+        return new
+    d0 = at - new[0]
+    nv = new[1] - new[0] if len(new) > 1 else np.zeros_like(vel)
+    v0 = vel - nv  # per frame
+    n = min(len(new), span)
+    tau = np.arange(n, dtype=np.float32)[:, None] / span
+    h00 = 2 * tau**3 - 3 * tau**2 + 1  # cubic Hermite: value 1 -> 0, slope 0 at both ends
+    h10 = tau**3 - 2 * tau**2 + tau  # slope 1 -> 0 (in units of the span)
+    out = new.copy()
+    out[:n] = new[:n] + h00 * d0 + h10 * (v0 * span)
+    t2, r2 = from_motion_vector(out[:n])
+    out[:n] = to_motion_vector(t2, r2)
+    return out.astype(np.float32)
 
 
 def limit_motion(pred: np.ndarray, last: np.ndarray) -> np.ndarray:

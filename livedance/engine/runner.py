@@ -25,7 +25,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from livedance.config import Config, EngineConfig, OutputConfig
-from livedance.engine.core import BeatSync, MotionState, MusicLevel, Pose, Reviver, pose_from_vector
+from livedance.engine.core import (
+    BeatSync,
+    Forecast,
+    MotionState,
+    MusicLevel,
+    Pose,
+    Reviver,
+    pose_from_vector,
+)
 from livedance.engine.smoothing import PoseSmoother
 from livedance.engine.stride import OFFLINE_STRIDE, StrideTuner
 from livedance.features.extractor import FeatureExtractor
@@ -172,8 +180,12 @@ class Engine:
         self.tick_spin_s = 0.0015  # wait the last 1.5 ms of each tick period awake
         self.tick_priority = True  # try a real-time scheduling class for the tick thread
         self.audio_frame = -1
-        self._handoff: np.ndarray | None = None
-        self._handoff_frame = -1
+        # Offline: a step's forecast lands this many audio frames after it was asked for,
+        # as a live step lands after its compute time (0: at once).
+        self.step_latency_frames = 0
+        self.display_t = -1.0  # the motion time the display showed last (tick thread)
+        self._handoff: tuple[np.ndarray, int] | None = None  # (music window, start)
+        self._pending: tuple[Forecast | None, int] | None = None  # offline: (forecast, hop)
         self._wake = threading.Event()
         self._stop = threading.Event()
         self._frozen: Pose | None = None
@@ -364,7 +376,9 @@ class Engine:
         f = max(self.audio_frame + lat, 0)  # ticks before the first hop: frame 0, never -1
         if self.controls.freeze and self._frozen is not None:
             return self._frozen
-        vec, held, blend = self.motion.vector_at_time(self.sync.ahead(lat))
+        t = self.sync.ahead(lat)
+        self.display_t = t
+        vec, held, blend = self.motion.vector_at_time(t)
         if held:
             self.stats.held_frames += 1
         pose = pose_from_vector(
@@ -413,10 +427,41 @@ class Engine:
             except Exception:  # an output failing must not stop the show
                 log.exception("output %r failed", out)
 
-    def _model_step(self, window: np.ndarray, frame: int) -> None:
+    def lead_frames(self) -> int:
+        """Audio frames from asking the model for a forecast to its landing: offline the
+        step latency it plays with; live the recent steps' time (p95) and a frame."""
+        if self._offline:
+            return self.step_latency_frames
+        times = self.tuner.times
+        if not times:
+            return 1
+        return int(np.ceil(float(np.percentile(times, 95)) * self.fps / 1000.0)) + 1
+
+    def lands_at(self) -> float:
+        """The motion time the display will have reached when a forecast asked for now
+        lands (the look-ahead of the display plus the step's latency, at the clock's
+        rate): the model is asked early enough that the forecast is there in time."""
+        return self.sync.ahead(self.latency_frames() + self.lead_frames())
+
+    def _predict_step(self, window: np.ndarray, start: int) -> Forecast | None:
         t0 = time.perf_counter()
+        fc = None
         try:
-            self.motion.step(window, frame)
+            fc = self.motion.predict(window, start)
+        except Exception as exc:  # noqa: BLE001 - a failing step degrades, never stops
+            self._step_failed(exc)
+        dt = time.perf_counter() - t0
+        self.stats.step_ms.append(dt * 1000)
+        if not self._offline:
+            self.tuner.update(dt * 1000)
+        if dt > self.motion.stride / self.fps:
+            self.stats.model_overruns += 1
+        return fc
+
+    def _land_step(self, fc: Forecast | None, shown_at: float) -> None:
+        try:
+            if fc is not None:
+                self.motion.land(fc, shown_at)
             self.sync.update_beats(self.motion)
             self.reviver.update(
                 self.motion.speed,
@@ -426,18 +471,19 @@ class Engine:
                 self.music_level.relative,
             )
         except Exception as exc:  # noqa: BLE001 - a failing step degrades, never stops
-            self.stats.step_errors += 1
-            if self.stats.step_errors == 1 or self.stats.step_errors % 600 == 0:
-                log.warning(
-                    "model step failed (%d so far): %s; re-seeding", self.stats.step_errors, exc
-                )
-            self.motion.reseed()
-        dt = time.perf_counter() - t0
-        self.stats.step_ms.append(dt * 1000)
-        if not self._offline:
-            self.tuner.update(dt * 1000)
-        if dt > self.motion.stride / self.fps:
-            self.stats.model_overruns += 1
+            self._step_failed(exc)
+
+    def _step_failed(self, exc: Exception) -> None:
+        self.stats.step_errors += 1
+        if self.stats.step_errors == 1 or self.stats.step_errors % 600 == 0:
+            n = self.stats.step_errors
+            log.warning("model step failed (%d so far): %s; re-seeding", n, exc)
+        self.motion.reseed()
+
+    def _model_step(self, window: np.ndarray, start: int) -> None:
+        """One step that lands as soon as it is computed, with the display where it is."""
+        fc = self._predict_step(window, start)
+        self._land_step(fc, self.display_t)
 
     # -- offline: one thread, as fast as possible, deterministic --
     def run_offline(self, max_frames: int | None = None) -> int:
@@ -452,12 +498,28 @@ class Engine:
                     break
                 self._audio_step(block)
                 self._apply_controls()
-                if self.motion.needs_step(self.motion_frame):  # one try per hop
-                    self._model_step(self.ex.window.view(), self.motion_frame)
+                self._offline_step(n)
                 self.stats.ticks += 1
                 self._emit(self.pose_now())
                 n += 1
         return n
+
+    def _offline_step(self, hop: int) -> None:
+        """A forecast asked for at hop h lands at hop h + step_latency_frames, with the
+        display where it is then: the show's timing, deterministically."""
+        if self._pending is not None and hop >= self._pending[1]:
+            fc, self._pending = self._pending[0], None
+            self._land_step(fc, self.sync.ahead(self.latency_frames()))
+        if self._pending is not None:
+            return
+        at = self.lands_at()
+        if not self.motion.needs_step(at):  # one try per hop
+            return
+        fc = self._predict_step(self.ex.window.view(), self.motion.start_for(at))
+        if self.step_latency_frames <= 0:
+            self._land_step(fc, self.sync.ahead(self.latency_frames()))
+        else:
+            self._pending = (fc, hop + self.step_latency_frames)
 
     # -- real time: three threads --
     def run(self, duration: float | None = None) -> None:
@@ -496,20 +558,27 @@ class Engine:
                 self._stop.set()
                 break
             self._audio_step(block)
-            if self.motion.needs_step(self.motion_frame) and self._handoff is None:
-                self._handoff = self.ex.window.view().copy()
-                self._handoff_frame = self.motion_frame
-                self._wake.set()
+            if self._handoff is None:
+                at = self.lands_at()
+                if self.motion.needs_step(at):
+                    self._handoff = (self.ex.window.view().copy(), self.motion.start_for(at))
+                    self._wake.set()
 
     def _model_loop(self) -> None:
         while not self._stop.is_set():
             self._wake.wait(timeout=0.5)
             self._wake.clear()
-            window = self._handoff
-            if window is None:
+            handoff = self._handoff
+            if handoff is None:
                 continue
             self._apply_controls()
-            self._model_step(window, self._handoff_frame)
+            window, start = handoff
+            # The start was chosen for the committed frame when asked; controls (a stride,
+            # a re-seed) may have moved it since: never before the committed frame.
+            fc = self._predict_step(window, max(start, self.motion.c))
+            # It lands with the display where the tick last put it (the tick reads on
+            # from there: the takeover starts at the first frame not yet shown).
+            self._land_step(fc, self.display_t)
             self._handoff = None
 
     def _tick_loop(self, duration: float | None) -> None:

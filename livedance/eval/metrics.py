@@ -260,7 +260,8 @@ def smoothness_vs_real(
         w = np.array([r["seconds"] for r in rows])
         if not rows or w.sum() <= 0:
             return {"pops_per_s": 0.0, "speed": 0.0, "accel": 0.0, "jerk": 0.0}
-        return {k: float(np.sum([r[k] for r in rows] * w) / w.sum()) for k in rows[0] if k != "seconds"}
+        keys = [k for k in rows[0] if k != "seconds"]
+        return {k: float(np.sum(np.array([r[k] for r in rows]) * w) / w.sum()) for k in keys}
 
     g, r = pooled(takes), pooled(real)
     out = {f"{k}": round(v, 3) for k, v in g.items()}

@@ -87,32 +87,84 @@ class _StepAlong:
         return to_motion_vector(trans, np.tile(np.eye(3), (self.config.n_pred, 24, 1, 1)))
 
 
-def test_each_forecast_takes_over_within_crossfade_frames_whatever_the_stride(tiny_model):
-    """The new forecast's weight on frame i ahead is i / (crossfade_frames + 1), full from
-    there on, at every stride; 0 blends across the whole overlap (i / (overlap + 1)); the
-    step after a crossfaded re-seed blends across the whole overlap too (a gentle cut)."""
-    cfg = FactRuntime(tiny_model).config
-    music = np.zeros((cfg.audio_frames, cfg.audio_dim), np.float32)
-    seed = to_motion_vector(
+def _still_seed(cfg) -> np.ndarray:
+    return to_motion_vector(
         np.tile([0.0, 0.9, 0.0], (cfg.motion_frames, 1)),
         np.tile(np.eye(3), (cfg.motion_frames, 24, 1, 1)),
     ).astype(np.float32)
-    for stride, xf in ((2, 6), (4, 6), (2, 0)):
+
+
+def _shown_x(st: MotionState, frames) -> np.ndarray:
+    return np.array([st.vector_at(f)[0][0] for f in frames])
+
+
+def test_each_forecast_takes_over_within_crossfade_frames_whatever_the_stride(tiny_model):
+    """A forecast takes over from the frame after the one shown when it lands, along a
+    cubic that starts at the shown pose and velocity, and plays as predicted from
+    crossfade_frames + 1 frames on, at every stride (longer than the forecasts' overlap
+    too); the first after a crossfaded re-seed takes over across the whole forecast."""
+    cfg = FactRuntime(tiny_model).config
+    music = np.zeros((cfg.audio_frames, cfg.audio_dim), np.float32)
+    seed = _still_seed(cfg)
+    n = cfg.n_pred
+    for stride, xf in ((n // 2, 3), (n - 2, 6), (n, 6)):  # overlaps n/2, 2 and 0 frames
         st = MotionState(_StepAlong(cfg), seed, stride=stride)
         st.crossfade_frames = xf
-        st.step(music, 0)  # forecast 1: x = 1 cm
-        st.step(music, st.c)  # forecast 2: x = 2 cm, blended into what is left of 1
-        overlap = cfg.n_pred - stride
-        i = np.arange(1, overlap + 1)
-        w = np.minimum(i / (xf + 1), 1.0) if xf else i / (overlap + 1)
-        got = np.concatenate([st.history[-stride:, 0], st.tentative[:, 0]])
-        want = np.concatenate([0.01 + 0.01 * w, np.full(stride, 0.02)])
-        np.testing.assert_allclose(got, want, atol=1e-6, err_msg=f"stride {stride} xf {xf}")
+        st.step(music, 0)  # forecast 1: x = 1 cm from frame 1
+        c0 = st.c
+        before = _shown_x(st, range(c0 - 2, c0 + 1))
+        st.step(music, c0)  # forecast 2: x = 2 cm from c0 + 1, taking over from 1 cm
+        x = _shown_x(st, range(c0 - 2, c0 + cfg.n_pred + 1))
+        assert np.array_equal(x[:3], before), f"stride {stride}: shown frames changed"
+        np.testing.assert_allclose(x[3 + xf + 1 :], 0.02, atol=1e-6)
+        steps = np.diff(x)
+        assert (steps >= -1e-7).all(), "the takeover goes back and forth"
+        # C1: no frame moves more than the cubic's steepest step (1.5x a linear ramp's)
+        # beyond the velocity it took over with
+        assert steps[3:].max() <= 1.5 * 0.01 / (xf + 1) + steps[1] + 1e-6, f"stride {stride}"
     st = MotionState(_StepAlong(cfg), seed, stride=2)
     st.crossfade_frames = 6
     st.step(music, 0)
     st.reseed(seed, crossfade=True)
-    st.step(music, st.c)
-    overlap = cfg.n_pred - 2
-    w = np.arange(1, overlap + 1) / (overlap + 1)
-    np.testing.assert_allclose(st.history[-2:, 0], 0.01 + 0.01 * w[:2], atol=1e-6)
+    c0 = st.c
+    st.step(music, c0)
+    x = _shown_x(st, range(c0 + 1, c0 + cfg.n_pred + 3))
+    assert x[6 + 1] < 0.02 - 1e-4  # not yet taken over where an ordinary step would be
+    assert (np.diff(x[: cfg.n_pred]) >= -1e-7).all() and x[cfg.n_pred - 1] > x[6 + 1]
+
+
+def test_a_forecast_that_lands_late_takes_over_from_the_pose_being_shown(tiny_model):
+    """The display is already 7.4 frames past the forecast's start when it lands (a slow
+    step, a fast beat-sync clock): what was shown stays, and the next frame continues
+    from it instead of jumping most of the way to the new forecast."""
+    cfg = FactRuntime(tiny_model).config
+    music = np.zeros((cfg.audio_frames, cfg.audio_dim), np.float32)
+    st = MotionState(_StepAlong(cfg), _still_seed(cfg), stride=4)
+    st.crossfade_frames = 10
+    st.step(music, 0)
+    for _ in range(3):
+        st.step(music, st.c)  # settled on the old forecast's positions
+    c0 = st.c
+    before = _shown_x(st, range(c0, c0 + 9))
+    fc = st.predict(music, c0)
+    st.land(fc, c0 + 7.4)
+    after = _shown_x(st, range(c0, c0 + cfg.n_pred + 1))
+    np.testing.assert_array_equal(after[:8], before[:8])  # frames c0 .. c0 + 7: shown
+    assert st.late_frames == 7
+    jump = abs(after[8] - after[7])
+    assert jump < 0.2 * 0.01, f"the first frame after landing jumped {jump * 100:.2f} cm"
+    assert st.c >= c0 + 7  # the committed frame is never behind the display
+
+
+def test_a_forecast_that_lands_after_the_old_one_ran_out_continues_the_held_pose(tiny_model):
+    cfg = FactRuntime(tiny_model).config
+    music = np.zeros((cfg.audio_frames, cfg.audio_dim), np.float32)
+    st = MotionState(_StepAlong(cfg), _still_seed(cfg), stride=4)
+    st.step(music, 0)
+    c0 = st.c
+    held = st.vector_at(c0 + 40)
+    assert held[1]  # past the forecast: held
+    fc = st.predict(music, c0)
+    st.land(fc, c0 + 40.0)  # longer than its whole span: lands on its last frame
+    x = _shown_x(st, range(c0, c0 + 60))
+    assert np.isfinite(x).all() and np.abs(np.diff(x)).max() < 0.01

@@ -51,7 +51,7 @@ def test_offline_run_one_pose_per_hop_and_deterministic(tiny_model):
         assert eng.run_offline() == 180
         runs.append(np.array([p.positions for p in poses]))
         # Beat sync plays the motion at 0.8-1.25x: steps follow the motion clock.
-        assert eng.motion.steps >= eng.motion_frame // 4 and eng.stats.held_frames == 0
+        assert eng.motion.steps >= eng.motion_frame // 4 - 1 and eng.stats.held_frames == 0
         assert 0.8 * 179 - 2 <= eng.mtime <= 1.25 * 179 + 2
     assert np.array_equal(runs[0], runs[1])
     assert np.isfinite(runs[0]).all()
