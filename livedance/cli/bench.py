@@ -7,7 +7,13 @@ import argparse
 import json
 from pathlib import Path
 
-from livedance.cli.common import add_config_args, default_data_dir, load_cli_config
+from livedance.cli.common import (
+    add_config_args,
+    default_data_dir,
+    load_cli_config,
+    parse_step_latency,
+    step_latency_flag,
+)
 from livedance.errors import EXIT_OK, InputError
 from livedance.eval.report import dancer_report, format_report
 from livedance.features import bench as features_bench
@@ -88,6 +94,8 @@ def bench_dancer(args: argparse.Namespace) -> int:
         salsa_dir=salsa,
         sheet=Path(args.sheet) if args.sheet else None,
         style=args.style or "",
+        step_latency_ms=parse_step_latency(args.step_latency),
+        realtime=args.realtime,
     )
     return _print(args, res, format_report)
 
@@ -197,6 +205,13 @@ def register(sub) -> None:  # argparse's subparsers action
         metavar="NAME",
         help="the style the long run, tempo, energy and music sections dance in "
         "(default: the model's first)",
+    )
+    step_latency_flag(t)
+    t.add_argument(
+        "--realtime",
+        action="store_true",
+        help="also play the long run through the real-time engine (a file source at real "
+        "speed) and offline with its measured timing, and compare their smoothness",
     )
     _music(t)
     t.set_defaults(func=bench_dancer)

@@ -9,7 +9,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from livedance.config import apply_overrides, load_config
-from livedance.errors import ConfigError
+from livedance.errors import ConfigError, UsageError
 from livedance.render.keystone import check_corners
 
 
@@ -63,3 +63,27 @@ def default_data_dir() -> Path | None:
         if (d / "music").is_dir() and (d / "motion").is_dir():
             return d
     return None
+
+
+def step_latency_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--step-latency",
+        metavar="auto|MS",
+        default="auto",
+        help="offline takes play with the show's timing: each forecast lands this long "
+        "after it is asked for (auto: this machine's model step, timed before the run; "
+        "0: at once, as no show can)",
+    )
+
+
+def parse_step_latency(text: str | None) -> float | None:
+    """--step-latency: None for auto, else milliseconds (0 .. 1000)."""
+    if text is None or text == "auto":
+        return None
+    try:
+        ms = float(text)
+    except ValueError:
+        raise UsageError(f"--step-latency {text}: expected auto or milliseconds") from None
+    if not 0.0 <= ms <= 1000.0:
+        raise UsageError(f"--step-latency {text}: expected 0-1000 ms")
+    return ms

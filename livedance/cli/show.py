@@ -15,9 +15,12 @@ from livedance.cli.common import (
     add_config_args,
     add_look_args,
     load_cli_config,
+    parse_step_latency,
+    step_latency_flag,
 )
 from livedance.config import to_toml
-from livedance.engine.offline import play
+from livedance.engine.offline import latency_frames, play
+from livedance.engine.runner import live_stride, time_steps
 from livedance.errors import (
     EXIT_OK,
     InputError,
@@ -131,13 +134,21 @@ def cmd_render(args: argparse.Namespace) -> int:
             conf.model.stride = args.stride
         eng, osc = build_engine(conf, f"file:{args.music}", model, [], realtime=False, seed=seed)
         osc.close()
+        ms = parse_step_latency(args.step_latency)
+        if ms is None:  # auto: this machine's step, as the show would take it
+            ms = float(np.median(time_steps(eng.runtime, eng.motion.history)))
+        eng.step_latency_frames = latency_frames(ms, cfg.fps)
+        if not conf.model.stride:  # self-tuning: the stride the show starts with here
+            lo = conf.model.stride_min
+            eng.controls.stride = live_stride(eng.runtime, eng.motion.history, lo)
         say(f"render: dancing to {args.music} as the live engine would")
         take = play(eng, None if args.duration is None else int(args.duration * cfg.fps))
         if not len(take.positions):
             raise InputError(f"{args.music}: holds no audio to dance to")
         motion = take.motion()
         how = (
-            f"as played live: stride {take.stride}, beat sync "
+            f"as played live: stride {take.stride}, forecasts landing {ms:.0f} ms after "
+            f"they are asked for, beat sync "
             f"{'on' if conf.engine.beat_sync else 'off'}, stage leash "
             f"{conf.engine.stage_radius_m:g} m, {take.revivals} re-seeds"
         )
@@ -347,6 +358,7 @@ def register(sub) -> None:  # argparse's subparsers action
         default=0,
         help="predicted frames kept per step (default: as live; 1 with --paper-loop)",
     )
+    step_latency_flag(p)
     p.set_defaults(func=cmd_render)
 
     p = sub.add_parser(

@@ -28,6 +28,11 @@ class Take:
         return SmplMotion(quaternion_to_matrix(self.quats), self.trans, self.fps)
 
 
+def latency_frames(ms: float, fps: float) -> int:
+    """A step latency in audio frames (rounded up: a forecast is never usable early)."""
+    return int(np.ceil(ms * fps / 1000.0 - 1e-9)) if ms > 0 else 0
+
+
 def play(engine: Engine, frames: int | None = None) -> Take:
     """Run `engine` offline (its source as fast as possible) and keep every pose."""
     poses: list[Pose] = []
@@ -67,13 +72,16 @@ def dance(
     stage_radius_m: float = 1.0,
     groove: float | None = None,
     vigour: float | None = None,
+    step_latency_ms: float = 0.0,
 ) -> Take:
     """The engine's dance to `audio` (mono samples), offline; `groove` and `vigour` None:
-    the controls' defaults."""
+    the controls' defaults. Each forecast lands `step_latency_ms` after it is asked for,
+    as a live step lands after its compute time (0: at once)."""
 
     eng = Engine(
         ArraySource(audio, sample_rate), runtime, seed, [], fps=fps, stride=stride, seeds=seeds
     )
+    eng.step_latency_frames = latency_frames(step_latency_ms, fps)
     eng.sync.enabled = beat_sync
     eng.leash.radius = stage_radius_m
     eng.controls.style = style

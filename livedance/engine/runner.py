@@ -379,7 +379,7 @@ class Engine:
         t = self.sync.ahead(lat)
         self.display_t = t
         vec, held, blend = self.motion.vector_at_time(t)
-        if held:
+        if held and self.motion.steps:  # (before the first forecast lands, the seed stands)
             self.stats.held_frames += 1
         pose = pose_from_vector(
             vec, f, held, self.controls.energy, want_euler=self._want_euler, project=blend
@@ -429,9 +429,10 @@ class Engine:
 
     def lead_frames(self) -> int:
         """Audio frames from asking the model for a forecast to its landing: offline the
-        step latency it plays with; live the recent steps' time (p95) and a frame."""
+        step latency it plays with, live the recent steps' time (p95), and a frame of
+        margin (the clock's rate changes meanwhile)."""
         if self._offline:
-            return self.step_latency_frames
+            return self.step_latency_frames + 1 if self.step_latency_frames > 0 else 0
         times = self.tuner.times
         if not times:
             return 1

@@ -25,7 +25,14 @@ from livedance.audio.filesource import read_audio
 from livedance.config import EngineConfig, ModelConfig
 from livedance.engine.offline import dance
 from livedance.engine.runner import live_stride as stride_here
-from livedance.eval.metrics import beat_align, evaluate, foot_skating, motion_beats
+from livedance.engine.runner import time_steps
+from livedance.eval.metrics import (
+    beat_align,
+    evaluate,
+    foot_skating,
+    motion_beats,
+    smoothness_vs_real,
+)
 from livedance.features.extractor import FeatureExtractor, track_audio
 from livedance.model.defaults import load_seed, seed_names
 from livedance.model.generate import generate
@@ -51,6 +58,7 @@ TEMPO_SET = (
     ("boom_bap", 92.0, None),
 )
 LEVELS = (0.5, 1.0, 2.0)
+LONG_RUN_TRACK = ("house", 1090, 122.0)  # the long run's music: held out, with breakdowns
 
 
 def _speed(j: np.ndarray) -> np.ndarray:
@@ -109,7 +117,19 @@ def _live(
         beat_sync=beat_sync,
         frames=frames,
         style=style,
+        step_latency_ms=STEP_LATENCY_MS[0],
     )
+
+
+# The step latency offline takes play with (ms; set by dancer_report): a forecast lands
+# that long after it is asked for, as in the show.
+STEP_LATENCY_MS = [0.0]
+
+
+def step_latency_here(rt, seed: np.ndarray) -> float:
+    """This machine's model step now (ms, the median of a few timed alone): what `auto`
+    stands for."""
+    return float(np.median(time_steps(rt, seed[-rt.config.motion_frames :])))
 
 
 def _untrained(cfg, tmp: Path) -> Path:
@@ -122,14 +142,30 @@ def _untrained(cfg, tmp: Path) -> Path:
     return export_onnx(FACT(cfg).eval(), identity_norm(cfg), tmp / "untrained.onnx")[0]
 
 
-def _row(gen: list[np.ndarray], real: list[np.ndarray], beats: list[np.ndarray]) -> dict:
+SMOOTH_KEYS = ("pops_per_s", "speed_over_real", "accel_over_real", "jerk_over_real")
+
+
+def _row(
+    gen: list[np.ndarray],
+    real: list[np.ndarray],
+    beats: list[np.ndarray],
+    style_real: list[np.ndarray] | None = None,
+) -> dict:
+    """The paper's metrics against all real dance, and smoothness (pops per second; speed,
+    acceleration and jerk over real dance's) against `style_real`, the same style's."""
     r = evaluate(gen, real, FPS, [b * FPS for b in beats])
+    sm = smoothness_vs_real(gen, style_real if style_real else real, FPS)
     return {
         "BeatAlign_motion_to_music": round(r["BeatAlign"]["motion_to_music"], 4),
         "BeatAlign_music_to_motion": round(r["BeatAlign"]["music_to_motion"], 4),
         **{k: round(r[k], 3) for k in ("FID_k", "FID_g", "Dist_k", "Dist_g")},
         "speed_m_s": round(float(np.mean([_speed(j).mean() for j in gen])), 3),
+        **{k: sm[k] for k in SMOOTH_KEYS},
     }
+
+
+def _style_of(clip: str) -> str:
+    return "salsa" if clip[:2] in ("60", "61") else "modern"
 
 
 def _real_dance(motion_dirs: list[Path]) -> dict[str, SmplMotion]:
@@ -150,9 +186,14 @@ def dancer_report(
     salsa_dir: Path | None = None,
     sheet: Path | None = None,
     style: str = "",
+    step_latency_ms: float | None = None,
+    realtime: bool = False,
 ) -> dict:
     """The report; `style` is the one the long run, tempo, energy and music sections
-    dance in ("" = the model's first; the paper's table has a row per style)."""
+    dance in ("" = the model's first; the paper's table has a row per style). Every
+    offline take plays with the show's timing: a forecast lands `step_latency_ms` after
+    it is asked for (None: this machine's step, timed now). `realtime` also plays the
+    long run through the real-time engine and offline beside it (`realtime_long_run`)."""
     import tempfile
 
     rt = FactRuntime(model)
@@ -163,11 +204,18 @@ def dancer_report(
         live_stride = stride_here(
             rt, load_seed()[-cfg.motion_frames :], lo=ModelConfig().stride_min
         )
+    if step_latency_ms is None:
+        step_latency_ms = step_latency_here(rt, load_seed())
+    STEP_LATENCY_MS[0] = float(step_latency_ms)
     stride = live_stride
     seconds = 20.0 if quick else 60.0
     dirs = [motion_dir] + ([salsa_dir] if salsa_dir is not None and salsa_dir.is_dir() else [])
     clips = _real_dance(dirs)
     real = [m.joints() for m in clips.values()]
+    by_style = {
+        st: [m.joints() for k, m in clips.items() if _style_of(k) == st and k not in HELD_OUT]
+        for st in ("modern", "salsa")
+    }
     held_motion = [clips[k] for k in HELD_OUT if k in clips]
     music = []
     for k, (genre, bpm) in enumerate(
@@ -224,6 +272,7 @@ def dancer_report(
             [_live(rt, a, seed, seeds, frames, stride, style=style).positions for _, a, _ in music],
             real,
             beats,
+            by_style.get(style or "modern") or by_style["modern"],
         )
     out = {
         "model": str(model),
@@ -232,13 +281,22 @@ def dancer_report(
         "styles": rt.styles,
         "style": main_style,
         "crossfade_frames": EngineConfig.crossfade_frames,
+        "step_latency_ms": round(float(step_latency_ms), 1),
         "vigour": EngineConfig.vigour if rt.vigour is not None else None,
         "held_out_music": [n for n, _, _ in music],
         "real_dance_clips": len(real),
         "table": rows,
     }
     say(f"bench dancer: the {'1' if quick else '10'}-minute run")
-    out["long_run"] = long_run(rt, seed, seeds, real, stride, 60.0 if quick else 600.0, main_style)
+    main_real = by_style.get(main_style or "modern") or by_style["modern"]
+    out["long_run"] = long_run(
+        rt, seed, seeds, real, stride, 60.0 if quick else 600.0, main_style, main_real
+    )
+    if realtime:
+        say("bench dancer: the long run through the real-time engine, and offline beside it")
+        out["realtime"] = realtime_long_run(
+            model, 60.0 if quick else 600.0, main_style, main_real, stride
+        )
     say("bench dancer: tempo cuts and a ramp")
     out["tempo"] = tempo_following(
         rt, seed, seeds, stride, 12.0 if quick else 24.0, main_style, quick
@@ -262,8 +320,10 @@ def long_run(
     stride: int,
     seconds: float,
     style: str = "",
+    style_real: list[np.ndarray] | None = None,
 ) -> dict:
-    track = DemoTrack("house", seed=1090, bpm=122)
+    genre, track_seed, bpm = LONG_RUN_TRACK
+    track = DemoTrack(genre, seed=track_seed, bpm=bpm)
     audio, _ = track.render(seconds + 1)
     take = _live(rt, audio, seed, seeds, int(seconds * FPS), stride, style=style)
     j = take.positions
@@ -318,7 +378,57 @@ def long_run(
         "PFC_over_real": round(pfc / max(pfc_real, 1e-9), 3),
         "nan": bool(~np.isfinite(j).all()),
         "bone_length_max_std_m": round(float(bones.std(axis=0).max()), 6),
+        "smoothness": smoothness_vs_real([j], style_real or real, FPS),
     }
+
+
+def realtime_long_run(
+    model: str | Path,
+    seconds: float,
+    style: str,
+    style_real: list[np.ndarray],
+    stride: int,
+) -> dict:
+    """The long run's music through the show's own engine (`livedance run --input
+    file:...`, the config's defaults, the self-tuning stride) in real time, and the same
+    engine offline with forecasts landing after the live run's measured step (p50) at
+    the live run's median stride: their smoothness side by side, and how far apart."""
+    import tempfile
+
+    import soundfile as sf
+
+    from livedance.config import Config
+    from livedance.eval.showtake import play_show
+
+    genre, seed, bpm = LONG_RUN_TRACK
+    audio, _ = DemoTrack(genre, seed=seed, bpm=bpm).render(seconds + 1)
+    cfg = Config()
+    cfg.model.style = style if style else cfg.model.style
+    with tempfile.TemporaryDirectory() as td:
+        wav = Path(td) / "long_run.wav"
+        sf.write(wav, audio, SR)
+        live = play_show(cfg, wav, seconds, realtime=True, model=model)
+        cfg.model.stride = int(np.median(live.stride)) if live.stride else stride
+        off = play_show(
+            cfg, wav, seconds, realtime=False, model=model, step_latency_ms=live.step_ms_p50
+        )
+    res: dict[str, dict] = {}
+    for name, take in (("live", live), ("offline_live_timing", off)):
+        res[name] = {
+            **smoothness_vs_real([take.positions], style_real, FPS),
+            "stride_min_max": [min(take.stride), max(take.stride)] if take.stride else [],
+            "step_ms_p50": round(take.step_ms_p50, 1),
+            "held": take.held,
+            "dropped": take.dropped,
+            "late_frames": take.late_frames,
+            "revivals": take.revivals,
+        }
+    a, b = res["live"], res["offline_live_timing"]
+    res["offline_over_live"] = {
+        k: round(float(b[k]) / float(a[k]), 3) if a[k] else None
+        for k in ("pops_per_s", "speed", "accel", "jerk")
+    }
+    return res
 
 
 def one_step(
@@ -536,21 +646,28 @@ def format_report(r: dict) -> str:
         "Dist_k",
         "Dist_g",
         "speed_m_s",
+        *SMOOTH_KEYS,
     ]
-    head = "| | BeatAlign m->M | BeatAlign M->m | FID_k | FID_g | Dist_k | Dist_g | speed |"
+    head = (
+        "| | BeatAlign m->M | BeatAlign M->m | FID_k | FID_g | Dist_k | Dist_g | speed "
+        "| pops/s | speed/real | accel/real | jerk/real |"
+    )
     lines = [
-        f"{r['seconds']:.0f}-second takes as played live (stride {r['stride']}) on "
+        f"{r['seconds']:.0f}-second takes as played live (stride {r['stride']}, forecasts "
+        f"landing {r.get('step_latency_ms', 0)} ms after they are asked for) on "
         f"held-out music: {', '.join(r['held_out_music'])}",
         "",
         head,
-        "|---" * 8 + "|",
+        "|---" * (len(cols) + 1) + "|",
     ]
     for name, row in r["table"].items():
         lines.append(f"| {name} | " + " | ".join(f"{row[c]}" for c in cols) + " |")
     lr = r["long_run"]
     lines += [
         "",
-        "long run: " + ", ".join(f"{k} {v}" for k, v in lr.items() if k != "speed_per_10s"),
+        "long run: "
+        + ", ".join(f"{k} {v}" for k, v in lr.items() if k not in ("speed_per_10s", "smoothness")),
+        "long run smoothness: " + ", ".join(f"{k} {v}" for k, v in lr["smoothness"].items()),
         "speed per 10 s: " + " ".join(f"{v:.2f}" for v in lr["speed_per_10s"]),
         "",
         f"tempo following: locked in {r['tempo']['locked_fraction']:.0%} of 12-s "
@@ -574,6 +691,13 @@ def format_report(r: dict) -> str:
         "",
         "music following: " + ", ".join(f"{k} {v}" for k, v in r["music_following"].items()),
     ]
+    if "realtime" in r:
+        rt = r["realtime"]
+        for name in ("live", "offline_live_timing"):
+            lines.append(f"long run, {name}: " + ", ".join(f"{k} {v}" for k, v in rt[name].items()))
+        lines.append(
+            "offline / live: " + ", ".join(f"{k} {v}" for k, v in rt["offline_over_live"].items())
+        )
     if "one_step" in r:
         lines.append("one step: " + ", ".join(f"{k} {v}" for k, v in r["one_step"].items()))
     return "\n".join(lines)

@@ -168,3 +168,34 @@ def test_a_forecast_that_lands_after_the_old_one_ran_out_continues_the_held_pose
     st.land(fc, c0 + 40.0)  # longer than its whole span: lands on its last frame
     x = _shown_x(st, range(c0, c0 + 60))
     assert np.isfinite(x).all() and np.abs(np.diff(x)).max() < 0.01
+
+
+def test_the_shipped_dancer_does_not_pop_when_its_forecasts_land_late():
+    """The shipped model's forecasts start some 30 cm from the pose shown. Played offline
+    with the show's timing (each forecast lands 6 frames, 100 ms, after it is asked for)
+    at stride 8 with beat sync: asked early enough, every forecast lands in time; asked
+    at the last moment (as a step slower than measured would), each lands 6 frames late.
+    Either way no frame jumps (the old engine's pops moved the whole body 8-13 m/s in one
+    frame, 4-6 times a second), and nothing is held."""
+    from livedance.audio.demo import DemoSource
+    from livedance.engine.runner import Engine
+    from livedance.eval.metrics import frame_speed, pop_frames
+    from livedance.model.defaults import default_model_path
+
+    rt = FactRuntime(default_model_path())
+    for late in (False, True):
+        eng = Engine(
+            DemoSource("house", seed=7, realtime=False, seconds=12), rt, load_seed(), [], stride=8
+        )
+        eng.step_latency_frames = 6
+        if late:
+            eng.lead_frames = lambda: 0  # type: ignore[method-assign]
+        rows: list[np.ndarray] = []
+        eng.outputs.append(lambda pose, _e, keep=rows: keep.append(pose.positions.copy()))
+        eng.run_offline()
+        j = np.array(rows)[60:]
+        # (a fast move in a calm passage may count as a pop by the metric's 3x-median rule)
+        assert len(pop_frames(j)) <= 3, f"late={late}: pops at {pop_frames(j)}"
+        assert frame_speed(j).max() < 4.0, "the whole body jumped in a frame"
+        assert eng.stats.held_frames == 0
+        assert (eng.motion.late_frames > 5 * eng.motion.steps) == late
