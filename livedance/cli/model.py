@@ -129,6 +129,12 @@ def cmd_eval(args: argparse.Namespace) -> int:
             f"  BeatAlign motion->music {b['motion_to_music']:.3f}, "
             f"music->motion {b['music_to_motion']:.3f}"
         )
+    sm = res["smoothness"]
+    print(
+        f"  pops/s   {sm['pops_per_s']:.3f} (real {sm['pops_per_s_real']:.3f}); over real: "
+        f"speed {sm['speed_over_real']:.2f}x, acceleration {sm['accel_over_real']:.2f}x, "
+        f"jerk {sm['jerk_over_real']:.2f}x"
+    )
     return EXIT_OK
 
 

@@ -30,7 +30,9 @@ from livedance.eval.metrics import (
     beat_align,
     evaluate,
     foot_skating,
+    frame_speed,
     motion_beats,
+    pop_frames,
     smoothness_vs_real,
 )
 from livedance.features.extractor import FeatureExtractor, track_audio
@@ -293,9 +295,9 @@ def dancer_report(
         rt, seed, seeds, real, stride, 60.0 if quick else 600.0, main_style, main_real
     )
     if realtime:
-        say("bench dancer: the long run through the real-time engine, and offline beside it")
-        out["realtime"] = realtime_long_run(
-            model, 60.0 if quick else 600.0, main_style, main_real, stride
+        say("bench dancer: the long run and a DJ set through the real-time engine, and offline")
+        out["realtime"] = realtime_takes(
+            model, 60.0 if quick else 600.0, main_style, main_real, music_dir
         )
     say("bench dancer: tempo cuts and a ramp")
     out["tempo"] = tempo_following(
@@ -382,47 +384,93 @@ def long_run(
     }
 
 
-def realtime_long_run(
+def realtime_takes(
     model: str | Path,
     seconds: float,
     style: str,
     style_real: list[np.ndarray],
-    stride: int,
+    music_dir: Path | None,
 ) -> dict:
-    """The long run's music through the show's own engine (`livedance run --input
-    file:...`, the config's defaults, the self-tuning stride) in real time, and the same
-    engine offline with forecasts landing after the live run's measured step (p50) at
-    the live run's median stride: their smoothness side by side, and how far apart."""
+    """The long run's music, and a held-out DJ set (`showtake.held_out_set`), each
+    through the show's own engine (`livedance run --input file:...`: the config's
+    defaults, the self-tuning stride) in real time, and through the same engine offline
+    with forecasts landing after the live run's measured step (p50) at the live run's
+    median stride: smoothness and the beat side by side, and how far apart they are."""
     import tempfile
 
     import soundfile as sf
 
+    from livedance.eval.showtake import held_out_set
+
+    genre, seed, bpm = LONG_RUN_TRACK
+    audio, beats = DemoTrack(genre, seed=seed, bpm=bpm).render(seconds + 1)
+    set_audio, pieces, set_beats = held_out_set(music_dir)
+    out = {}
+    with tempfile.TemporaryDirectory() as td:
+        for name, a, b, secs in (
+            ("long_run", audio, beats, seconds),
+            ("dj_set", set_audio, set_beats, min(seconds, len(set_audio) / SR - 1)),
+        ):
+            wav = Path(td) / f"{name}.wav"
+            sf.write(wav, a, SR)
+            out[name] = _live_vs_offline(model, wav, secs, style, style_real, b)
+    out["dj_set"]["pieces"] = pieces
+    return out
+
+
+def _take_figures(take, style_real: list[np.ndarray], beats: np.ndarray) -> dict:
+    j = take.positions
+    kb = motion_beats(j)
+    b = beats[beats < len(j) / FPS] * FPS
+    half = 0.5 * float(np.median(np.diff(b))) if len(b) > 2 else 0.0
+    own, shifted = beat_align(kb, b, FPS), beat_align(kb, b + half, FPS)
+    seg = 12.0
+    locked, segs = 0, 0
+    kbs = kb / FPS
+    for t0 in np.arange(0.0, len(j) / FPS - seg + 1e-6, seg):
+        m = beats[(beats >= t0) & (beats < t0 + seg)]
+        k = kbs[(kbs >= t0) & (kbs < t0 + seg)]
+        mr, kr = _rate(m), _rate(k)
+        ratio = kr / mr if mr > 0 else 0.0
+        locked += any(abs(ratio / lv - 1.0) <= 0.10 for lv in LEVELS)
+        segs += 1
+    return {
+        **smoothness_vs_real([j], style_real, FPS),
+        "BeatAlign": round(own, 4),
+        "BeatAlign_half_beat_shifted": round(shifted, 4),
+        "tempo_locked_fraction": round(locked / max(segs, 1), 3),
+        "stride_min_max": [min(take.stride), max(take.stride)] if take.stride else [],
+        "step_ms_p50": round(take.step_ms_p50, 1),
+        "held": take.held,
+        "dropped": take.dropped,
+        "late_frames": take.late_frames,
+        "revivals": take.revivals,
+    }
+
+
+def _live_vs_offline(
+    model: str | Path,
+    wav: Path,
+    seconds: float,
+    style: str,
+    style_real: list[np.ndarray],
+    beats: np.ndarray,
+) -> dict:
     from livedance.config import Config
     from livedance.eval.showtake import play_show
 
-    genre, seed, bpm = LONG_RUN_TRACK
-    audio, _ = DemoTrack(genre, seed=seed, bpm=bpm).render(seconds + 1)
     cfg = Config()
-    cfg.model.style = style if style else cfg.model.style
-    with tempfile.TemporaryDirectory() as td:
-        wav = Path(td) / "long_run.wav"
-        sf.write(wav, audio, SR)
-        live = play_show(cfg, wav, seconds, realtime=True, model=model)
-        cfg.model.stride = int(np.median(live.stride)) if live.stride else stride
-        off = play_show(
-            cfg, wav, seconds, realtime=False, model=model, step_latency_ms=live.step_ms_p50
-        )
-    res: dict[str, dict] = {}
-    for name, take in (("live", live), ("offline_live_timing", off)):
-        res[name] = {
-            **smoothness_vs_real([take.positions], style_real, FPS),
-            "stride_min_max": [min(take.stride), max(take.stride)] if take.stride else [],
-            "step_ms_p50": round(take.step_ms_p50, 1),
-            "held": take.held,
-            "dropped": take.dropped,
-            "late_frames": take.late_frames,
-            "revivals": take.revivals,
-        }
+    if style:
+        cfg.model.style = style
+    live = play_show(cfg, wav, seconds, realtime=True, model=model)
+    cfg.model.stride = int(np.median(live.stride)) if live.stride else 0
+    off = play_show(
+        cfg, wav, seconds, realtime=False, model=model, step_latency_ms=live.step_ms_p50
+    )
+    res = {
+        "live": _take_figures(live, style_real, beats),
+        "offline_live_timing": _take_figures(off, style_real, beats),
+    }
     a, b = res["live"], res["offline_live_timing"]
     res["offline_over_live"] = {
         k: round(float(b[k]) / float(a[k]), 3) if a[k] else None
@@ -587,16 +635,28 @@ def energy_following(
     return res
 
 
-def write_sheet(joints: np.ndarray, bar: float, path: Path) -> Path:
-    """Eight moments of a take: four of the main part, two of the breakdown, two of the
-    drop, labelled."""
-
+def sheet_frames(joints: np.ndarray, bar: float) -> tuple[list[int], list[str]]:
+    """The contact sheet's eight moments: four of the main part, two of the breakdown,
+    two of the drop, labelled; where the take pops, the worst pop (the frame after the
+    jump) takes the last panel, marked."""
     times = [10, 14, 18, 22, 27, 30, 34, 38]
     sections = ["main"] * 4 + ["breakdown"] * 2 + ["drop"] * 2
     frames = [min(int(b * bar * FPS), len(joints) - 1) for b in times]
     labels = [
         f"{f / FPS:5.1f} s  bar {b}  {s}" for f, b, s in zip(frames, times, sections, strict=True)
     ]
+    pops = pop_frames(joints, FPS)
+    if len(pops):
+        sp = frame_speed(joints, FPS)
+        worst = int(pops[np.argmax(sp[pops])])
+        frames[-1] = worst + 1
+        labels[-1] = f"POP {(worst + 1) / FPS:5.1f} s  {sp[worst]:.1f} m/s  ({len(pops)} pops)"
+    return frames, labels
+
+
+def write_sheet(joints: np.ndarray, bar: float, path: Path) -> Path:
+    """The take's contact sheet (`sheet_frames`) as a PNG."""
+    frames, labels = sheet_frames(joints, bar)
     img = contact_sheet(
         joints, FPS, frames, StageSettings(camera="front", hud=False), labels=labels
     )
@@ -691,13 +751,12 @@ def format_report(r: dict) -> str:
         "",
         "music following: " + ", ".join(f"{k} {v}" for k, v in r["music_following"].items()),
     ]
-    if "realtime" in r:
-        rt = r["realtime"]
+    for take, res in r.get("realtime", {}).items():
+        lines.append("")
         for name in ("live", "offline_live_timing"):
-            lines.append(f"long run, {name}: " + ", ".join(f"{k} {v}" for k, v in rt[name].items()))
-        lines.append(
-            "offline / live: " + ", ".join(f"{k} {v}" for k, v in rt["offline_over_live"].items())
-        )
+            lines.append(f"{take}, {name}: " + ", ".join(f"{k} {v}" for k, v in res[name].items()))
+        over = res["offline_over_live"]
+        lines.append(f"{take}, offline / live: " + ", ".join(f"{k} {v}" for k, v in over.items()))
     if "one_step" in r:
         lines.append("one step: " + ", ".join(f"{k} {v}" for k, v in r["one_step"].items()))
     return "\n".join(lines)

@@ -10,7 +10,7 @@ import numpy as np
 
 from livedance.audio.filesource import read_audio
 from livedance.errors import InputError
-from livedance.eval.metrics import evaluate
+from livedance.eval.metrics import evaluate, smoothness_vs_real
 from livedance.features.extractor import track_audio
 from livedance.motion.files import MOTION_INPUTS, load_motion
 from livedance.train.data import AUDIO_EXTS
@@ -50,4 +50,8 @@ def run_eval(generated: str | Path, real: str | Path, music: str | Path | None =
                 f"{music}: no music or NAME.beats.json matches the generated "
                 f"files ({', '.join(list(gen)[:3])}...)"
             )
-    return evaluate(list(gen.values()), list(ref.values()), FPS, beats)
+    res = evaluate(list(gen.values()), list(ref.values()), FPS, beats)
+    # What the audience sees first: pops per second, and speed, acceleration and jerk as
+    # ratios to the real set's (give a real set of the generated dance's style).
+    res["smoothness"] = smoothness_vs_real(list(gen.values()), list(ref.values()), FPS)
+    return res

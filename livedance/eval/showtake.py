@@ -30,30 +30,41 @@ class ShowTake:
     revivals: int
 
 
-def held_out_set(music_dir: Path | None, piece_s: float = 20.0) -> tuple[np.ndarray, list[str]]:
+def held_out_set(
+    music_dir: Path | None, piece_s: float = 20.0
+) -> tuple[np.ndarray, list[tuple[float, str]], np.ndarray]:
     """A DJ set of music no shipped model trained on, cut hard from piece to piece:
-    demo tracks with held-out seeds at 84-138 BPM (one with its breakdown), and "Vibe Ace"
-    and the Brahms where the music folder has them. Mono float32 at 48 kHz."""
-    parts: list[tuple[str, np.ndarray]] = []
+    demo tracks with held-out seeds at 84-138 BPM (the first from 4 bars before its
+    breakdown into the drop), and "Vibe Ace" where the music folder has it. Mono float32
+    at 48 kHz, the (start s, name) of each piece, and the beat times (s): the demo
+    tracks' own, the live tracker's offline for a file."""
+    from livedance.features.extractor import track_audio
+
     demo = [("house", 84.0, True), ("techno", 138.0, False), ("funk", 100.0, False)]
     demo += [("disco", 118.0, False), ("boom_bap", 92.0, False)]
-    files = ["Kevin_MacLeod_-_Vibe_Ace.ogg"]
+    pieces: list[tuple[str, np.ndarray, np.ndarray]] = []
     for k, (genre, bpm, brk) in enumerate(demo):
         tr = DemoTrack(genre, seed=1400 + k, bpm=bpm, breakdowns=brk, intro=False)
         bar = 4 * 60.0 / bpm
         if brk:  # from 4 bars before the breakdown (bar 24) into the drop
-            a, _ = tr.render(36 * bar)
-            a = a[int(20 * bar * SR) :]
+            a, b = tr.render(36 * bar)
+            t0 = 20 * bar
         else:
-            a, _ = tr.render(piece_s)
-        parts.append((f"demo-{genre} {bpm:.0f} BPM", a[: int(max(piece_s, len(a) / SR) * SR)]))
-        if k == 1 and music_dir is not None:
-            for f in files:
-                p = Path(music_dir) / f
-                if p.exists():
-                    a = read_audio(p, SR)
-                    parts.append((p.stem, a[int(10 * SR) : int((10 + piece_s) * SR)]))
-    return np.concatenate([a for _, a in parts]).astype(np.float32), [n for n, _ in parts]
+            a, b = tr.render(piece_s)
+            t0 = 0.0
+        a = a[int(t0 * SR) :]
+        pieces.append((f"demo-{genre} {bpm:.0f} BPM", a, b[b >= t0] - t0))
+        vibe = Path(music_dir) / "Kevin_MacLeod_-_Vibe_Ace.ogg" if music_dir else None
+        if k == 1 and vibe is not None and vibe.exists():
+            a = read_audio(vibe, SR)[int(10 * SR) : int((10 + piece_s) * SR)]
+            pieces.append((vibe.stem, a, np.asarray(track_audio(a).beats)))
+    t, names, beats = 0.0, [], []
+    for name, a, b in pieces:
+        names.append((round(t, 2), name))
+        beats.append(b[b < len(a) / SR] + t)
+        t += len(a) / SR
+    audio = np.concatenate([a for _, a, _ in pieces]).astype(np.float32)
+    return audio, names, np.concatenate(beats)
 
 
 def play_show(

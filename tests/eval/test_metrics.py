@@ -8,6 +8,9 @@ from livedance.eval.metrics import (
     geometric_features,
     kinetic_features,
     motion_beats,
+    pop_frames,
+    smoothness,
+    smoothness_vs_real,
 )
 from livedance.motion.files import load_motion
 
@@ -60,3 +63,50 @@ def test_beat_align_own_beats_beat_shifted_beats(real_joints):
     assert res["BeatAlign"]["motion_to_music"] == pytest.approx(1.0)
     res2 = evaluate([j], real_joints, music_beats=[kb + 10.0])
     assert res2["BeatAlign"]["music_to_motion"] < res["BeatAlign"]["music_to_motion"]
+
+
+def test_a_one_frame_jump_is_a_pop_and_real_dance_has_none(real_joints):
+    # real modern dance: hardly a frame moves that much faster than the half second
+    # around it (one in these 8 clips, a sudden start from stillness)
+    pops = sum(len(pop_frames(j)) for j in real_joints)
+    assert pops / (sum(len(j) for j in real_joints) / 60) < 0.05
+    j = real_joints[0].copy()
+    j[100:] += np.array([0.15, 0.0, 0.0])  # the whole body jumps 15 cm in one frame
+    assert list(pop_frames(j)) == [99]
+    # a fast move that lasts (a quick step over 20 frames) is not a pop
+    k = real_joints[0].copy()
+    k[100:120] += np.linspace(0, 0.15, 20)[:, None, None] * np.array([1.0, 0.0, 0.0])
+    k[120:] += np.array([0.15, 0.0, 0.0])
+    assert len(pop_frames(k)) == 0
+    r = smoothness_vs_real([j], real_joints)
+    assert r["pops_per_s"] == pytest.approx(1 / ((len(j) - 1) / 60), abs=1e-3)
+    assert r["pops_per_s_real"] < 0.05
+    own = smoothness_vs_real([j], real_joints[:1])  # against the same clip without the jump
+    assert own["accel_over_real"] > 1.0 and own["speed_over_real"] > 1.0
+
+
+def test_smoothness_measures_speed_acceleration_and_jerk():
+    t = np.arange(241) / 60.0
+    joints = np.zeros((241, 24, 3))
+    joints[:, :, 0] = 0.1 * np.sin(2 * np.pi * t)[:, None]  # 1 Hz, 10 cm amplitude
+    s = smoothness(joints)
+    w = 2 * np.pi
+    # means of |v|, |a|, |j| of A sin(wt): 2/pi A w^n (within the discretisation)
+    assert s["speed"] == pytest.approx(2 / np.pi * 0.1 * w, rel=0.01)
+    assert s["accel"] == pytest.approx(2 / np.pi * 0.1 * w**2, rel=0.02)
+    assert s["jerk"] == pytest.approx(2 / np.pi * 0.1 * w**3, rel=0.03)
+    assert s["pops_per_s"] == 0.0
+
+
+def test_the_contact_sheet_marks_the_worst_pop():
+    from livedance.eval.report import sheet_frames
+
+    t = np.arange(40 * 120) / 60.0
+    j = np.zeros((len(t), 24, 3))
+    j[:, :, 0] = 0.2 * np.sin(2 * np.pi * t)[:, None]  # a smooth 1 Hz sway
+    frames, labels = sheet_frames(j, 2.0)
+    assert not any(lab.startswith("POP") for lab in labels)
+    j = j.copy()
+    j[1000:] += np.array([0.2, 0.0, 0.0])
+    frames, labels = sheet_frames(j, 2.0)
+    assert frames[-1] == 1000 and labels[-1].startswith("POP  16.7 s")
