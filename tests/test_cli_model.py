@@ -85,13 +85,18 @@ def test_render_plays_what_the_live_engine_plays(trained, tmp_path):
     music = tmp_path / "m.wav"
     sf.write(music, DemoTrack("funk", seed=4, bpm=104).render(6.0)[0], 48000)
     out = tmp_path / "dance.npz"
-    proc = run("render", music, "--model", trained / "model.onnx", "--out", out)
-    assert "as played live: stride 4, beat sync on" in proc.stdout
+    proc = run(
+        "render", music, "--model", trained / "model.onnx", "--out", out, "--stride", "4",
+        "--step-latency", "50",
+    )  # fmt: skip
+    assert "as played live: stride 4, forecasts landing 50 ms" in proc.stdout
+    assert "beat sync on" in proc.stdout
     rendered = load_npz(out).joints()
-    eng, osc = build_engine(
-        Config(), f"file:{music}", str(trained / "model.onnx"), [], realtime=False
-    )
+    cfg = Config()
+    cfg.model.stride = 4
+    eng, osc = build_engine(cfg, f"file:{music}", str(trained / "model.onnx"), [], realtime=False)
     osc.close()
+    eng.step_latency_frames = 3  # 50 ms at 60 FPS, rounded up
     live = play(eng).positions
     assert rendered.shape == live.shape == (360, 24, 3)
     assert np.abs(rendered - live).max() < 1e-3

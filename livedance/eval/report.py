@@ -22,7 +22,7 @@ import numpy as np
 
 from livedance.audio.demo import DemoTrack
 from livedance.audio.filesource import read_audio
-from livedance.config import EngineConfig, ModelConfig
+from livedance.config import Config, EngineConfig, ModelConfig
 from livedance.engine.offline import dance
 from livedance.engine.runner import live_stride as stride_here
 from livedance.engine.runner import time_steps
@@ -35,6 +35,7 @@ from livedance.eval.metrics import (
     pop_frames,
     smoothness_vs_real,
 )
+from livedance.eval.showtake import held_out_set, play_show
 from livedance.features.extractor import FeatureExtractor, track_audio
 from livedance.model.defaults import load_seed, seed_names
 from livedance.model.generate import generate
@@ -400,8 +401,6 @@ def realtime_takes(
 
     import soundfile as sf
 
-    from livedance.eval.showtake import held_out_set
-
     genre, seed, bpm = LONG_RUN_TRACK
     audio, beats = DemoTrack(genre, seed=seed, bpm=bpm).render(seconds + 1)
     set_audio, pieces, set_beats = held_out_set(music_dir)
@@ -456,9 +455,6 @@ def _live_vs_offline(
     style_real: list[np.ndarray],
     beats: np.ndarray,
 ) -> dict:
-    from livedance.config import Config
-    from livedance.eval.showtake import play_show
-
     cfg = Config()
     if style:
         cfg.model.style = style

@@ -13,6 +13,8 @@ import numpy as np
 from livedance.audio.demo import DemoTrack
 from livedance.audio.filesource import read_audio
 from livedance.config import Config
+from livedance.features.extractor import track_audio
+from livedance.show import build_engine
 
 SR = 48000
 
@@ -38,8 +40,6 @@ def held_out_set(
     breakdown into the drop), and "Vibe Ace" where the music folder has it. Mono float32
     at 48 kHz, the (start s, name) of each piece, and the beat times (s): the demo
     tracks' own, the live tracker's offline for a file."""
-    from livedance.features.extractor import track_audio
-
     demo = [("house", 84.0, True), ("techno", 138.0, False), ("funk", 100.0, False)]
     demo += [("disco", 118.0, False), ("boom_bap", 92.0, False)]
     pieces: list[tuple[str, np.ndarray, np.ndarray]] = []
@@ -78,8 +78,6 @@ def play_show(
     """The show's engine (`livedance run --input file:WAV`) on `wav`: in real time, or
     offline as fast as possible with forecasts landing `step_latency_ms` after they are
     asked for. Every pose the outputs get is kept."""
-    from livedance.show import build_engine
-
     eng, osc = build_engine(cfg, f"file:{wav}", model, [], realtime=realtime)
     rows: list[np.ndarray] = []
     strides: list[int] = []
