@@ -179,6 +179,16 @@ def test_bad_values_are_clear_errors_not_tracebacks(tmp_path, cmu_bvh_files):
         assert "Traceback" not in proc.stderr
 
 
+@pytest.mark.parametrize("duration", ["nan", "-5", "0", "inf"])
+def test_show_duration_must_be_positive_and_finite(duration):
+    # nan never stopped the show; -5 and 0 ran one tick. Refused before anything starts.
+    for command in ("run", "demo"):
+        proc = run(command, "--no-window", "-q", "--duration", duration, check=False, timeout=60)
+        assert proc.returncode == 2, (command, duration, proc.stderr[-500:])
+        assert f"--duration {duration}: expected a positive, finite number" in proc.stderr
+        assert "Traceback" not in proc.stderr
+
+
 def test_info_without_a_file_is_a_command_line_error():
     proc = run("info", check=False)
     assert proc.returncode == 2 and "give FILE" in proc.stderr

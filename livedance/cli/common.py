@@ -5,6 +5,7 @@ a checkout keeps real motion and music for the benchmarks."""
 from __future__ import annotations
 
 import argparse
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -74,6 +75,13 @@ def step_latency_flag(p: argparse.ArgumentParser) -> None:
         "after it is asked for (auto: this machine's model step, timed before the run; "
         "0: at once, as no show can)",
     )
+
+
+def check_duration(seconds: float | None, flag: str = "--duration") -> None:
+    """A --duration must be a positive, finite number of seconds (nan never ends a show, 0
+    or a negative one would run a tick): refuse anything else as a usage error."""
+    if seconds is not None and not (0.0 < seconds < math.inf):
+        raise UsageError(f"{flag} {seconds:g}: expected a positive, finite number of seconds")
 
 
 def parse_step_latency(text: str | None) -> float | None:

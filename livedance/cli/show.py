@@ -14,6 +14,7 @@ from livedance.audio.filesource import read_audio
 from livedance.cli.common import (
     add_config_args,
     add_look_args,
+    check_duration,
     load_cli_config,
     parse_step_latency,
     step_latency_flag,
@@ -41,6 +42,7 @@ from livedance.show import build_engine, run_replay, run_show
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    check_duration(args.duration)
     flags = []
     if args.stride:
         flags.append(f"model.stride={args.stride}")
@@ -106,8 +108,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
 def cmd_render(args: argparse.Namespace) -> int:
     if not args.out and not args.video:
         raise LivedanceError("give --out MOTION and/or --video OUT")
-    if args.duration is not None and not args.duration > 0:
-        raise UsageError(f"--duration {args.duration}: expected a positive number of seconds")
+    check_duration(args.duration)
     if args.video and str(args.video).lower().endswith(".mp4"):
         import shutil
 
