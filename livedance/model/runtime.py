@@ -14,6 +14,7 @@ import numpy as np
 
 from livedance.errors import InputError, LivedanceError
 from livedance.model.config import FactConfig
+from livedance.motion.vector import MOTION_DIM
 
 FORMAT_VERSION = 1
 PROVIDERS = {
@@ -48,7 +49,50 @@ class ModelInfo:
     extra: dict[str, Any]
 
 
+# The longest window (motion, music or forecast) a model file may declare: a minute at
+# 60 FPS. A window is allocated before the first step; a crafted file asks for millions.
+MAX_WINDOW_FRAMES = 3600
+NORM_KEYS = {
+    "motion_mean": "motion_dim",
+    "motion_std": "motion_dim",
+    "audio_mean": "audio_dim",
+    "audio_std": "audio_dim",
+}
+
+
+def _json_field(meta: dict[str, str], key: str, where: str, default: str | None = None) -> dict:
+    """Metadata field `key` of a model file: a JSON object, or InputError naming it."""
+    text = meta.get(key, default)
+    if text is None:
+        raise InputError(f"{where}: damaged livedance metadata (no {key!r} field)")
+    try:
+        value = json.loads(text)
+    except (ValueError, RecursionError):
+        raise InputError(f"{where}: metadata {key!r} is not valid JSON") from None
+    if not isinstance(value, dict):
+        raise InputError(
+            f"{where}: metadata {key!r} is a JSON {type(value).__name__}, expected an object"
+        )
+    return value
+
+
+def _norm_array(key: str, value: Any, where: str) -> np.ndarray:
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+    ok |= isinstance(value, list) and all(
+        isinstance(x, (int, float)) and not isinstance(x, bool) for x in value
+    )
+    arr = np.asarray(value, dtype=np.float32) if ok else None
+    if arr is None or not np.isfinite(arr).all():
+        raise InputError(
+            f"{where}: metadata 'normalization' {key!r}: expected a finite number or a list "
+            "of finite numbers"
+        )
+    return arr
+
+
 def read_metadata(meta: dict[str, str], where: str) -> ModelInfo:
+    """The livedance metadata of a model file, every field checked: InputError naming the
+    file and the field for anything damaged, wrong-typed or out of range."""
     if "livedance_format" not in meta:
         raise InputError(f"{where}: not a livedance model (no livedance_format metadata)")
     try:
@@ -62,14 +106,34 @@ def read_metadata(meta: dict[str, str], where: str) -> ModelInfo:
             f"{where}: model format {version} is newer than this livedance "
             f"reads ({FORMAT_VERSION}); upgrade livedance"
         )
+    config = _json_field(meta, "config", where)
     try:
-        cfg = FactConfig.from_dict(json.loads(meta["config"]), where)
-        norm = {
-            k: np.asarray(v, dtype=np.float32) for k, v in json.loads(meta["normalization"]).items()
-        }
-        extra = json.loads(meta.get("extra", "{}"))
-    except (KeyError, ValueError, TypeError) as exc:
-        raise InputError(f"{where}: damaged livedance metadata ({exc})") from None
+        cfg = FactConfig.from_dict(config, f"{where}: metadata 'config'")
+    except ValueError as exc:  # ConfigError: a model file's, so bad input here
+        raise InputError(str(exc)) from None
+    except TypeError as exc:
+        raise InputError(f"{where}: metadata 'config': {exc}") from None
+    for key in ("motion_frames", "audio_frames", "n_pred"):
+        if getattr(cfg, key) > MAX_WINDOW_FRAMES:
+            raise InputError(
+                f"{where}: metadata 'config' {key} = {getattr(cfg, key)}: at most "
+                f"{MAX_WINDOW_FRAMES} frames"
+            )
+    if cfg.motion_dim != MOTION_DIM:
+        raise InputError(
+            f"{where}: metadata 'config' motion_dim = {cfg.motion_dim}: livedance plays "
+            f"{MOTION_DIM}-dim SMPL motion vectors"
+        )
+    raw = _json_field(meta, "normalization", where)
+    norm = {k: _norm_array(k, v, where) for k, v in raw.items()}
+    for key, dim in NORM_KEYS.items():
+        want = getattr(cfg, dim)
+        if key not in norm or norm[key].shape != (want,):
+            raise InputError(
+                f"{where}: metadata 'normalization' {key!r}: expected {want} numbers "
+                f"({dim}), got {'none' if key not in norm else norm[key].size}"
+            )
+    extra = _json_field(meta, "extra", where, default="{}")
     return ModelInfo(cfg, norm, version, extra)
 
 
