@@ -29,7 +29,7 @@ from livedance.errors import (
     UsageError,
 )
 from livedance.features.extractor import extract_features, track_audio
-from livedance.model.defaults import default_model_path, load_seed
+from livedance.model.defaults import DEFAULT_SEED, default_model_path, fit_seed, load_seed
 from livedance.model.generate import generate, neutral_seed
 from livedance.model.runtime import FactRuntime
 from livedance.motion.files import load_motion, save_motion
@@ -127,6 +127,13 @@ def cmd_render(args: argparse.Namespace) -> int:
         seed = neutral_seed(cfg.motion_frames)
     else:
         seed = load_seed(args.seed)
+    what = args.seed_motion or f"seed {args.seed or DEFAULT_SEED}"
+    seed, held = fit_seed(seed, cfg.motion_frames, what)
+    if held and args.paper_loop:  # (the live engine's path says so itself)
+        say(
+            f"render: the seed is shorter than the model's {cfg.motion_frames}-frame motion "
+            "window: it starts with its first pose held"
+        )
     if args.paper_loop:
         say(f"render: the paper's loop on {args.music}")
         motion, how = _render_paper_loop(args, model, seed)

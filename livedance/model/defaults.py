@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from livedance.errors import InputError
+from livedance.motion.vector import MOTION_DIM
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 DEFAULT_MODEL = DATA / "default.onnx"
@@ -34,6 +35,24 @@ def seed_names() -> list[str]:
         return []
     with np.load(SEEDS) as d:
         return sorted(d.files)
+
+
+def fit_seed(seed: np.ndarray, frames: int, what: str) -> tuple[np.ndarray, bool]:
+    """A seed motion for a model whose motion window is `frames` long: (frames at least
+    `frames` long, whether it was extended). A shorter seed is extended by holding its
+    first pose before it (the window the model reads then starts standing); a seed that
+    is not (T >= 1, 219) finite motion vectors is refused, naming `what`."""
+    seed = np.asarray(seed)
+    if seed.ndim != 2 or seed.shape[1] != MOTION_DIM or len(seed) < 1:
+        raise InputError(
+            f"{what}: expected (frames, {MOTION_DIM}) motion vectors, got shape {seed.shape}"
+        )
+    if not np.isfinite(seed).all():
+        raise InputError(f"{what}: holds NaN or infinite values")
+    if len(seed) >= frames:
+        return seed, False
+    hold = np.repeat(seed[:1], frames - len(seed), axis=0)
+    return np.concatenate([hold, seed]).astype(seed.dtype, copy=False), True
 
 
 def load_seed(name: str | None = None) -> np.ndarray:

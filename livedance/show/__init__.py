@@ -25,7 +25,13 @@ from livedance.control.params import ShowControl
 from livedance.control.tempo import ExternalTempo
 from livedance.engine.runner import Controls, Engine
 from livedance.errors import ConfigError, InputError
-from livedance.model.defaults import DEFAULT_SEED, default_model_path, load_seed, seed_names
+from livedance.model.defaults import (
+    DEFAULT_SEED,
+    default_model_path,
+    fit_seed,
+    load_seed,
+    seed_names,
+)
 from livedance.model.runtime import FactRuntime
 from livedance.osc.output import OscOutput
 from livedance.osc.sender import OscOut, parse_target
@@ -63,9 +69,22 @@ def build_engine(
     if seed is None:
         seed = seeds.get(cfg.model.seed_motion or DEFAULT_SEED)
     if seed is None:
-        raise InputError(
+        raise ConfigError(
             f"[model] seed_motion {cfg.model.seed_motion!r}: no such seed; "
             f"seeds: {', '.join(seeds)}"
+        )
+    # A model whose motion window is longer than the seeds (they are 120 frames) is fed
+    # each seed after a hold of its first pose, not a window it cannot take.
+    frames = rt.config.motion_frames
+    seed, held = fit_seed(seed, frames, "the seed motion")
+    for name in seeds:
+        seeds[name], was_held = fit_seed(seeds[name], frames, f"seed {name!r}")
+        held |= was_held
+    if held:
+        log.warning(
+            "the model's motion window is %d frames, longer than the seed motion: "
+            "the seed starts with its first pose held",
+            frames,
         )
     source = open_source(
         input_spec,
