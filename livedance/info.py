@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from livedance.audio.filesource import unreadable_audio
 from livedance.errors import InputError
 from livedance.model.runtime import read_metadata
 from livedance.motion.bvh import read_bvh
@@ -87,7 +88,7 @@ def _describe_audio(path: Path) -> dict[str, Any]:
     try:
         info = sf.info(str(path))
     except (RuntimeError, sf.LibsndfileError) as exc:
-        raise InputError(f"{path}: not a readable audio file ({exc})") from None
+        raise unreadable_audio(path, exc) from None
     return {
         "file": str(path),
         "kind": "audio",

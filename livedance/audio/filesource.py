@@ -17,6 +17,18 @@ log = logging.getLogger(__name__)
 CHUNK_SECONDS = 0.5
 
 
+def unreadable_audio(path: str | Path, exc: Exception) -> InputError:
+    """The error for a file libsndfile cannot open: what it says, short, without its own
+    prefix, and never "File does not exist" for a file that does (libsndfile says that of
+    data it takes for a broken MP3)."""
+    path = Path(path)
+    reason = str(getattr(exc, "error_string", "") or exc).strip()
+    reason = reason.removeprefix(f"Error opening {str(path)!r}: ")
+    if "does not exist" in reason and path.is_file():
+        reason = "unrecognised or damaged data"
+    return InputError(f"{path}: not a readable audio file ({reason[:200]})")
+
+
 def open_sound_file(path: str | Path):
     """A soundfile.SoundFile, or an InputError naming the file and what is wrong."""
     import soundfile as sf
@@ -27,10 +39,7 @@ def open_sound_file(path: str | Path):
     try:
         f = sf.SoundFile(str(path))
     except (sf.LibsndfileError, RuntimeError, TypeError) as exc:
-        raise InputError(
-            f"{path}: not a readable audio file (formats: "
-            f"{', '.join(sorted(sf.available_formats()))}): {exc}"
-        ) from None
+        raise unreadable_audio(path, exc) from None
     if f.samplerate < 4000 or f.samplerate > 768000 or f.channels <= 0:
         f.close()
         raise InputError(

@@ -6,6 +6,7 @@ import soundfile as sf
 
 from livedance.audio.filesource import FileSource, read_audio
 from livedance.errors import InputError
+from livedance.info import describe_file
 
 
 def drain(src, hop=800):
@@ -115,3 +116,17 @@ def test_unsupported_and_missing_files_are_clear_errors(tmp_path):
         FileSource(f)
     with pytest.raises(InputError, match="no such file"):
         FileSource(tmp_path / "gone.wav")
+
+
+def test_garbage_that_looks_like_mp3_is_not_called_missing(tmp_path):
+    # libsndfile says "File does not exist" of this (it takes it for a broken MP3).
+    f = tmp_path / "garbage.wav"
+    f.write_bytes(b"\xff\xfb" + np.random.default_rng(2).bytes(3000))
+    with pytest.raises(sf.LibsndfileError, match="does not exist"):
+        sf.SoundFile(str(f))
+    for open_it in (FileSource, describe_file):
+        with pytest.raises(InputError) as exc:
+            open_it(f)
+        msg = str(exc.value)
+        assert msg.startswith(f"{f}: not a readable audio file (")
+        assert "exist" not in msg and "Error opening" not in msg and len(msg) < 300
