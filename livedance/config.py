@@ -67,7 +67,9 @@ class AudioConfig:
     file: str = _f("", 'audio file for source = "file"')
     sample_rate: int = _f(48000, "engine sample rate (Hz)", range=(16000, 192000))
     block_size: int = _f(256, "audio callback block size (frames)", range=(16, 8192))
-    channels: list[int] = _f([], "input channels to mix to mono (1-based); empty = all")
+    channels: list[int] = _f(
+        [], "input channels to mix to mono (1-based); empty = all", range=(1, 1024)
+    )
     realtime: bool = _f(True, "pace file sources by the audio clock (false = as fast as possible)")
 
 

@@ -171,3 +171,14 @@ def test_engine_takes_the_configured_crossfade_length(tiny_model):
             eng.source.stop()
     with pytest.raises(ConfigError, match="crossfade_frames"):
         apply_overrides(Config(), ["engine.crossfade_frames=99"])
+
+
+def test_audio_channels_are_checked_with_the_config(tmp_path):
+    # [0, -3] used to pass and fail later, when a source opened.
+    for bad, got in (("[0, -3]", "got 0"), ("[1, -3]", "got -3"), ("[2000]", "got 2000")):
+        with pytest.raises(ConfigError, match=f"channels: expected a list of integers.*{got}"):
+            apply_overrides(Config(), [f"audio.channels={bad}"])
+    (tmp_path / "c.toml").write_text("[audio]\nchannels = [0, -3]\n")
+    with pytest.raises(ConfigError, match=r"c.toml: \[audio\] channels"):
+        load_config(tmp_path / "c.toml")
+    assert apply_overrides(Config(), ["audio.channels=[1, 2]"]).audio.channels == [1, 2]
