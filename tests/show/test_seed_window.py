@@ -48,8 +48,12 @@ def test_fit_seed_holds_the_first_pose_and_refuses_what_is_not_motion():
 
 
 def test_a_model_with_a_longer_window_than_the_seeds_plays(long_window_model, tmp_path):
-    eng, _ = build_engine(Config(), "demo", str(long_window_model), [], realtime=False)
-    assert all(len(s) >= 240 for s in eng.seeds.values())
+    eng, osc = build_engine(Config(), "demo", str(long_window_model), [], realtime=False)
+    try:
+        assert all(len(s) >= 240 for s in eng.seeds.values())
+    finally:
+        osc.close()
+        eng.source.stop()
     music = tmp_path / "m.wav"
     sf.write(music, DemoTrack("disco", seed=0, bpm=120).render(3.0)[0], 48000)
     for extra in ([], ["--paper-loop"]):
