@@ -38,12 +38,17 @@ def replay(
 
     def note(ev: tuple) -> None:
         nonlocal bpm, bar, tracking
+        # The event was checked on load (types match values, numbers finite); a crafted
+        # one may still be short or carry a string where a number belongs: it is sent
+        # as recorded and leaves the window's beat display as it was.
+        args = [x if not isinstance(x, str) else None for x in ev[2]]
         if ev[0] == "/livedance/beat":
-            bpm = float(ev[2][1])
-            if len(ev[2]) > 2:  # takes before bar tracking have no beat-in-bar
-                bar = int(ev[2][2])
-        elif ev[0] == "/livedance/tracking" and ev[2]:
-            tracking = bool(ev[2][0])
+            if len(args) > 1 and args[1] is not None:
+                bpm = float(args[1])
+            if len(args) > 2 and args[2] is not None:  # older takes have no beat-in-bar
+                bar = int(args[2])
+        elif ev[0] == "/livedance/tracking" and args and args[0] is not None:
+            tracking = bool(args[0])
 
     while idx and not stop.is_set():
         for ev in session.pre_events if idx[0] == 0 else ():

@@ -16,6 +16,9 @@ from livedance.motion.rotations import quaternion_to_matrix
 from livedance.record.stream import CONTROL, EVENT, FEATURES, POSE, Damage, PoseRec, StreamReader
 
 log = logging.getLogger(__name__)
+# A quaternion shorter than this is no rotation (a zero written by a broken pose): it would
+# normalise to NaN.
+MIN_QUAT_NORM = 1e-6
 
 
 @dataclass
@@ -29,6 +32,7 @@ class Session:
     features: list[tuple[int, np.ndarray]] = field(default_factory=list)
     damage: Damage | None = None
     skipped: dict[str, int] = field(default_factory=dict)  # records left out, by kind
+    repaired: list[int] = field(default_factory=list)  # frames whose zero quaternions were held
 
     @property
     def fps(self) -> float:
@@ -88,15 +92,31 @@ def _event(rec) -> tuple | None:
         and set(ty) <= set("ifs")
     ):
         return None
+    if not (a.startswith("/") and _utf8(a)):
+        return None
     for t, x in zip(ty, v, strict=True):
-        ok = (
-            isinstance(x, str)
-            if t == "s"
-            else (isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x))
-        )
+        if t == "s":
+            ok = isinstance(x, str) and _utf8(x)
+        elif t == "i":  # an OSC int32
+            ok = _number(x) and INT32[0] <= x <= INT32[1]
+        else:  # an OSC float32
+            ok = _number(x) and abs(x) <= FLOAT32_MAX
         if not ok:
             return None
     return a, ty, tuple(v)
+
+
+INT32 = (-(1 << 31), (1 << 31) - 1)
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
+def _utf8(text: str) -> bool:
+    """Whether `text` encodes as UTF-8 (JSON allows lone surrogates, OSC does not)."""
+    try:
+        text.encode()
+    except UnicodeEncodeError:
+        return False
+    return True
 
 
 def _number(x) -> bool:
@@ -149,17 +169,28 @@ def open_session(path: str | Path) -> Session:
         meta = json.loads(mp.read_text())
     except FileNotFoundError:
         log.warning("%s: missing; assuming 60 fps", mp)
+    except UnicodeDecodeError as exc:
+        log.warning("%s: not UTF-8 text (byte %d); assuming 60 fps", mp, exc.start)
     except (OSError, json.JSONDecodeError) as exc:
         log.warning("%s: unreadable (%s); assuming 60 fps", mp, exc)
+    except RecursionError:
+        log.warning("%s: nested too deeply; assuming 60 fps", mp)
     meta = _check_meta(meta, mp)
     s = Session(take, meta)
     reader = StreamReader(take / "stream.ldr")
     skipped = {"non-finite poses": 0, "malformed events": 0, "malformed control records": 0}
+    held: list[int] = []  # frames whose zero quaternions took the last good pose's rotations
+    good_quats = np.tile(np.array([0, 0, 0, 1], np.float32), (24, 1))
     for kind, rec in reader:
         if kind == POSE:
             if not all(np.isfinite(a).all() for a in (rec.positions, rec.quats, rec.trans)):
                 skipped["non-finite poses"] += 1  # never sent on, never written to a BVH
                 continue
+            zero = np.linalg.norm(rec.quats.astype(np.float64), axis=-1) < MIN_QUAT_NORM
+            if zero.any():  # no rotation: hold the last good one (identity before any)
+                rec.quats = np.where(zero[:, None], good_quats, rec.quats)
+                held.append(rec.frame)
+            good_quats = rec.quats
             s.poses.append(rec)
             s.events.append([])
         elif kind == EVENT:
@@ -178,6 +209,15 @@ def open_session(path: str | Path) -> Session:
     for what, n in skipped.items():
         if n:
             log.warning("%s: skipped %d %s", take, n, what)
+    if held:
+        log.warning(
+            "%s: %d poses (the first at frame %d) hold a zero quaternion; they keep the "
+            "last good pose's rotation there",
+            take,
+            len(held),
+            held[0],
+        )
+    s.repaired = held
     s.skipped = {k: v for k, v in skipped.items() if v}
     s.damage = reader.damage
     if s.damage is not None:

@@ -16,6 +16,7 @@ kind and payload). Kinds:
 from __future__ import annotations
 
 import json
+import math
 import struct
 import zlib
 from collections.abc import Iterator
@@ -31,6 +32,10 @@ POSE, EVENT, CONTROL, FEATURES = 1, 2, 3, 4
 POSE_HEAD = struct.Struct("<qddf")
 POSE_FLOATS = 72 + 96 + 3 + 72
 MAX_RECORD = 1 << 20
+# A pose's frame goes out as an OSC int32; its wall time (seconds since the take started)
+# paces replay: a take is shorter than this.
+FRAME_RANGE = (-(1 << 31), (1 << 31) - 1)
+MAX_WALL_S = 1e6
 
 
 def pose_record(
@@ -123,6 +128,9 @@ class StreamReader:
             payload = data[pos + HEAD.size : end]
             try:
                 rec = _decode(kind, payload)
+            except RecursionError:
+                self.damage = Damage(pos, n, last_t, f"record of kind {kind} is nested too deeply")
+                return
             except (ValueError, struct.error, json.JSONDecodeError) as exc:
                 self.damage = Damage(pos, n, last_t, f"bad record of kind {kind}: {exc}")
                 return
@@ -140,6 +148,12 @@ def _decode(kind: int, payload: bytes):
         f = np.frombuffer(payload, np.float32, offset=POSE_HEAD.size)
         if f.size != POSE_FLOATS:
             raise ValueError(f"pose record holds {f.size} floats, expected {POSE_FLOATS}")
+        if not FRAME_RANGE[0] <= frame <= FRAME_RANGE[1]:
+            raise ValueError(f"pose frame {frame} is out of range (an OSC int32)")
+        if not all(math.isfinite(x) for x in (seconds, wall, phase)):
+            raise ValueError(f"pose times {seconds:g} / {wall:g} / {phase:g} are not finite")
+        if not 0.0 <= wall <= MAX_WALL_S:
+            raise ValueError(f"pose wall time {wall:g} s is out of range (0 to {MAX_WALL_S:g})")
         return PoseRec(
             frame,
             seconds,
