@@ -24,6 +24,14 @@ _ROT = {"Xrotation": "X", "Yrotation": "Y", "Zrotation": "Z"}
 _POS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
 REST_JUMP_DEG = 20.0  # a rest frame before the capture jumps at least this far to frame 1
 UNIT_SCALE = {"m": 1.0, "cm": 100.0, "mm": 1000.0}
+# What a BVH file may declare, checked before the work it sizes (a crafted 5 KB file can
+# otherwise ask for gigabytes): joints, channels per joint, frames, values in the motion
+# table (frames x channels), and the frame time (100 kHz to one frame in 10 s).
+MAX_JOINTS = 1000
+MAX_JOINT_CHANNELS = 6
+MAX_FRAMES = 1_000_000
+MAX_VALUES = 20_000_000
+FRAME_TIME_RANGE = (1e-5, 10.0)
 
 
 @dataclass
@@ -135,6 +143,8 @@ def read_bvh(path: str | Path, drop_rest_frame: bool = True) -> BvhMotion:
                 )
             if stack and stack[-1] == -2:
                 raise _error(path, ln, "JOINT inside an End Site")
+            if len(names) >= MAX_JOINTS:
+                raise _error(path, ln, f"more than {MAX_JOINTS} joints")
             names.append(" ".join(tok[1:]))
             parents.append(stack[-1] if stack else -1)
             offsets.append([0.0, 0.0, 0.0])
@@ -178,6 +188,8 @@ def read_bvh(path: str | Path, drop_rest_frame: bool = True) -> BvhMotion:
             chans = tuple(tok[2:])
             if len(chans) != n:
                 raise _error(path, ln, f"CHANNELS says {n} but lists {len(chans)}")
+            if n > MAX_JOINT_CHANNELS:
+                raise _error(path, ln, f"{n} CHANNELS; a joint has at most {MAX_JOINT_CHANNELS}")
             bad = [c for c in chans if c not in _ROT and c not in _POS]
             if bad:
                 raise _error(path, ln, f"unknown channel {bad[0]!r}")
@@ -185,7 +197,7 @@ def read_bvh(path: str | Path, drop_rest_frame: bool = True) -> BvhMotion:
         elif key == "MOTION":
             break
         else:
-            raise _error(path, ln, f"unexpected {key!r} in HIERARCHY")
+            raise _error(path, ln, f"unexpected {key[:40]!r} in HIERARCHY")
     else:
         raise InputError(f"{path}: no MOTION section (file truncated?)")
     if stack:
@@ -209,7 +221,21 @@ def read_bvh(path: str | Path, drop_rest_frame: bool = True) -> BvhMotion:
         raise _error(path, i, "Frames/Frame Time is not a number") from None
     if n_frames < 0 or not np.isfinite(frame_time) or frame_time <= 0:
         raise _error(path, i, f"bad Frames ({n_frames}) or Frame Time ({frame_time})")
+    if not FRAME_TIME_RANGE[0] <= frame_time <= FRAME_TIME_RANGE[1]:
+        raise _error(
+            path,
+            i,
+            f"Frame Time {frame_time:g} s is out of range "
+            f"({FRAME_TIME_RANGE[0]:g} to {FRAME_TIME_RANGE[1]:g} s)",
+        )
     n_chan = sum(len(c) for c in channels)
+    if n_frames > MAX_FRAMES or n_frames * n_chan > MAX_VALUES:
+        raise _error(
+            path,
+            i,
+            f"{n_frames} frames of {n_chan} channels: at most {MAX_FRAMES} frames and "
+            f"{MAX_VALUES} values",
+        )
     rows = [ln for ln in lines[i:] if ln.strip()]
     if len(rows) < n_frames:
         raise InputError(

@@ -92,8 +92,18 @@ DAZ_MAP: dict[str, str] = {
 IDENTITY_MAP: dict[str, str] = {n: n for n in SMPL_JOINT_NAMES}
 
 BUILTIN_MAPS: dict[str, dict[str, str]] = {"cmu": CMU_MAP, "daz": DAZ_MAP, "smpl": IDENTITY_MAP}
+
+
 # A partial map must name at least these: the limbs' IK chains, the pelvis (root) and the
 # size measure (legs).
+def _some(names: Sequence[str], n: int = 12) -> str:
+    """The first `n` names (each cut to 40 characters) for a message that stays short."""
+    shown = ", ".join(x if len(x) <= 40 else x[:37] + "..." for x in names[:n])
+    return shown + (f", ... ({len(names)} joints)" if len(names) > n else "")
+
+
+# The longest clip a retarget makes: an hour at 60 FPS (about 400 MB of rotations).
+MAX_OUTPUT_FRAMES = 216_000
 REQUIRED_JOINTS = (
     "pelvis",
     "left_hip",
@@ -171,7 +181,7 @@ def _validate(joint_map: Mapping[str, str], source: Skeleton, where: str) -> lis
         if src not in source.names:
             raise InputError(
                 f"{where}: joint map sends {smpl_name!r} to {src!r}, which the "
-                f"source skeleton does not have (it has {', '.join(source.names)})"
+                f"source skeleton does not have (it has {_some(source.names)})"
             )
         idx.append(source.names.index(src))
     return idx
@@ -254,12 +264,18 @@ def retarget_bvh(
 ) -> SmplMotion:
     """Retarget a BVH clip onto SMPL; `joint_map` defaults to a detected built-in map.
     `ik` solves the limbs so end effectors follow the source (see module docstring)."""
+    n_out = int((bvh.num_frames - 1) * bvh.frame_time * fps) + 1
+    if n_out > MAX_OUTPUT_FRAMES:  # before the work: a crafted Frame Time asks for millions
+        raise InputError(
+            f"{where}: {bvh.num_frames} frames at {bvh.fps:g} fps make {n_out} frames at "
+            f"{fps:g} fps; at most {MAX_OUTPUT_FRAMES} ({MAX_OUTPUT_FRAMES / fps / 60:.0f} min)"
+        )
     if joint_map is None:
         joint_map = detect_map(bvh.skeleton)
         if joint_map is None:
             raise InputError(
                 f"{where}: no built-in joint map fits this skeleton (joints: "
-                f"{', '.join(bvh.skeleton.names)}); give one with --map FILE"
+                f"{_some(bvh.skeleton.names)}); give one with --map FILE"
             )
     raw_idx = _validate(joint_map, bvh.skeleton, where)
     idx = _filled(raw_idx)

@@ -150,3 +150,61 @@ def test_truncated_cmu_file_is_reported(tmp_path, cmu_bvh_files):
     f.write_bytes(data[: len(data) // 2])
     with pytest.raises(InputError, match="truncated|values, expected"):
         read_bvh(f)
+
+
+def _run_cli(*args):
+    from helpers import run_cli
+
+    return run_cli(*args, check=False, timeout=60)
+
+
+def test_a_frame_time_that_would_make_gigabytes_is_refused_before_the_work(tmp_path):
+    # 2 frames at Frame Time 100000 made convert resample to 12 million frames (3 GB).
+    f = tmp_path / "slow.bvh"
+    f.write_text(GOOD.replace("Frame Time: 0.01", "Frame Time: 100000"))
+    with pytest.raises(InputError, match=r"slow.bvh: line \d+: Frame Time 100000 s is out of"):
+        read_bvh(f)
+    proc = _run_cli("convert", f, "--out", tmp_path / "out", "-q")
+    assert proc.returncode == 3 and "Frame Time 100000 s" in proc.stderr
+    assert "Traceback" not in proc.stderr and len(proc.stderr) < 500
+
+
+def test_the_output_length_is_bounded_before_retargeting(tmp_path):
+    from livedance.motion.retarget import MAX_OUTPUT_FRAMES, retarget_bvh
+
+    rows = "\n".join(["0 0 0 0 0 0 0 0 0"] * 30_000)
+    head = GOOD[: GOOD.index("Frames:")]
+    f = tmp_path / "long.bvh"  # 30,000 frames 10 s apart: 18 million frames at 60 fps
+    f.write_text(head + f"Frames: 30000\nFrame Time: 10\n{rows}\n")
+    bvh = read_bvh(f)
+    with pytest.raises(InputError, match=f"long.bvh: 30000 frames .* at most {MAX_OUTPUT_FRAMES}"):
+        retarget_bvh(bvh, {"pelvis": "Hips", "left_hip": "Leg"}, fps=60, where=str(f))
+
+
+def test_joints_frames_and_channels_are_bounded_and_messages_stay_short(tmp_path):
+    from livedance.motion.bvh import MAX_JOINTS, MAX_VALUES
+
+    joint = "\tJOINT J{k}\n\t{{\n\t\tOFFSET 0 1 0\n\t\tCHANNELS 3 Zrotation Xrotation Yrotation\n"
+    joint += "\t\tEnd Site\n\t\t{{\n\t\t\tOFFSET 0 1 0\n\t\t}}\n\t}}\n"
+    many = "HIERARCHY\nROOT Hips\n{\n\tOFFSET 0 0 0\n\tCHANNELS 3 Xposition Yposition Zposition\n"
+    many += "".join(joint.format(k=k) for k in range(MAX_JOINTS + 500))
+    many += "}\nMOTION\nFrames: 0\nFrame Time: 0.01\n"
+    f = tmp_path / "many.bvh"
+    f.write_text(many)
+    with pytest.raises(InputError, match=f"many.bvh: line \\d+: more than {MAX_JOINTS} joints"):
+        read_bvh(f)
+    proc = _run_cli("info", f)
+    assert proc.returncode == 3 and "more than" in proc.stderr and len(proc.stderr) < 300
+    # Under the bound, a skeleton no map fits is named by its first joints, not all of them.
+    f.write_text(many.split("\tJOINT J599\n")[0] + "}\nMOTION\nFrames: 0\nFrame Time: 0.01\n")
+    proc = _run_cli("convert", f, "--out", tmp_path / "out", "-q")
+    assert proc.returncode == 3 and "no built-in joint map" in proc.stderr, proc.stderr[-500:]
+    assert "J10, ... (600 joints)" in proc.stderr and len(proc.stderr) < 600
+    f.write_text(GOOD.replace("Frames: 2", f"Frames: {MAX_VALUES}"))
+    with pytest.raises(InputError, match=f"{MAX_VALUES} frames of 9 channels: at most"):
+        read_bvh(f)
+    f.write_text(
+        GOOD.replace("CHANNELS 3 Zrotation Xrotation Yrotation", "CHANNELS 7 " + "Xrotation " * 7)
+    )
+    with pytest.raises(InputError, match="7 CHANNELS; a joint has at most 6"):
+        read_bvh(f)
