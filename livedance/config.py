@@ -131,19 +131,25 @@ class EngineConfig:
         range=(0.0, 0.8),
     )
     vigour: float = _f(
-        1.0,
+        2.0,
         "how lively the dance is asked to be, for a model with a vigour input (a standard "
         "score over its training windows: 0 typical, 1 livelier than five in six; a model "
         "with several hypotheses plays the one nearest it); a model without one ignores it",
         range=(-2.0, 3.0),
     )
     crossfade_frames: int = _f(
-        20,
+        10,
         "each model step's forecast takes over from the pose being shown when it lands "
         "(pose and velocity matched, a C1 cubic) within this many frames, whatever the "
         "stride; shorter: livelier and jerkier, longer: smoother and calmer; 0 = "
         "across the whole forecast",
         range=(0, 60),
+    )
+    forecast_smoothing: int = _f(
+        1,
+        "passes of a [1, 2, 1] filter along time over each forecast before it is shown "
+        "(the model's frames tremble about their path); 0 = as predicted",
+        range=(0, 8),
     )
     stage_radius_m: float = _f(
         1.0,

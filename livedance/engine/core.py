@@ -85,6 +85,7 @@ class MotionState:
         self.n = cfg.n_pred
         self.stride = stride
         self.crossfade_frames = EngineConfig.crossfade_frames  # the takeover's length
+        self.forecast_smoothing = EngineConfig.forecast_smoothing  # [1, 2, 1] passes
         self._slow_blend = False  # the next forecast takes over slowly (after a re-seed)
         self._seed_input = False  # the input window is a re-seed's, not the timeline's
         self.seed = np.asarray(seed[-self.m :], dtype=np.float32)
@@ -167,6 +168,7 @@ class MotionState:
             return None
         if self.cfg.frames_per_token > 1:  # tokens of several frames: smooth the seams
             pred = smooth_frames(pred, window[-1])
+        pred = smooth_forecast(pred, self.forecast_smoothing)
         trans, rots = from_motion_vector(pred)
         pred = to_motion_vector(trans, rots).astype(np.float32)
         if self.cfg.canonical:
@@ -187,6 +189,12 @@ class MotionState:
         old_prev = self._frame(s - 1, first, frames)
         if s - 1 > self.end:
             old_prev = old_at  # the display was holding: no velocity to carry on
+        # Where the dancer stands and faces is the shown motion's, not the forecast's: the
+        # forecast is turned about y and moved so it starts there (a forecast lands tens
+        # of cm off and turned; decaying that glided the dancer across the floor and
+        # spun the pelvis at the 20-degree-a-frame limit), and its own steps and turns
+        # carry on from there. The stage leash keeps the root on stage.
+        new = _place(new, 0, old_at[[0, 2]], heading(old_at))
         span = self.crossfade_frames + 1 if self.crossfade_frames > 0 else self.n
         if fc.slow:
             span = max(2 * span, self.n)  # a new dance comes in gently
@@ -277,7 +285,9 @@ def takeover(new: np.ndarray, at: np.ndarray, vel: np.ndarray, span: int) -> np.
     """`new` (T, 219) frames from the frame where they take over from a motion that is at
     `at` there, moving by `vel` a frame: the difference in pose and in velocity decays to
     nothing over `span` frames along a cubic (C1: the display neither jumps nor jerks),
-    then `new` plays as it is. Rotations are re-projected where blended."""
+    then `new` plays as it is. The root's horizontal offset is kept, not decayed (where
+    the dancer stands is the shown motion's: `MotionState.land` places the forecast
+    there first). Rotations are re-projected where blended."""
     if not len(new):
         return new
     d0 = at - new[0]
@@ -289,6 +299,8 @@ def takeover(new: np.ndarray, at: np.ndarray, vel: np.ndarray, span: int) -> np.
     h10 = tau**3 - 2 * tau**2 + tau  # slope 1 -> 0 (in units of the span)
     out = new.copy()
     out[:n] = new[:n] + h00 * d0 + h10 * (v0 * span)
+    out[n:, [0, 2]] += d0[[0, 2]]
+    out[:n, [0, 2]] = new[:n, [0, 2]] + d0[[0, 2]] + h10[:, :1] * (v0[[0, 2]] * span)
     t2, r2 = from_motion_vector(out[:n])
     out[:n] = to_motion_vector(t2, r2)
     return out.astype(np.float32)
@@ -325,6 +337,18 @@ def limit_motion(pred: np.ndarray, last: np.ndarray) -> np.ndarray:
     if not changed:
         return pred
     return to_motion_vector(trans, quaternion_to_matrix(q)).astype(np.float32)
+
+
+def smooth_forecast(pred: np.ndarray, passes: int) -> np.ndarray:
+    """`passes` [1, 2, 1] / 4 filters along time over a forecast (its ends held): the
+    model's frames tremble about their path (a raw forecast's acceleration is ~3.5x real
+    dance's for its speed; 2 passes take it to real dance's ratio, and the default 1, with
+    a livelier vigour, keeps the speed), and every tremble would show."""
+    x = pred
+    for _ in range(passes):
+        p = np.concatenate([x[:1], x, x[-1:]])
+        x = 0.25 * p[:-2] + 0.5 * p[1:-1] + 0.25 * p[2:]
+    return np.asarray(x, np.float32)
 
 
 def smooth_frames(pred: np.ndarray, last: np.ndarray) -> np.ndarray:

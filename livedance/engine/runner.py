@@ -192,6 +192,7 @@ class Engine:
         self._smoother: PoseSmoother | None = None
         self._want_euler = False
         self._event_sinks: list = []
+        self.thread_ids: dict[str, int] = {}  # native thread id of each engine thread (live)
 
     @classmethod
     def from_config(
@@ -218,6 +219,7 @@ class Engine:
         )
         eng.leash.radius = e.stage_radius_m
         eng.motion.crossfade_frames = e.crossfade_frames
+        eng.motion.forecast_smoothing = e.forecast_smoothing
         eng.sync.enabled = e.beat_sync
         eng.tick_priority = e.realtime_priority
         eng.tick_spin_s = e.tick_spin_ms / 1000.0
@@ -552,6 +554,7 @@ class Engine:
         self._stop.set()
 
     def _audio_loop(self) -> None:
+        self.thread_ids["audio"] = threading.get_native_id()
         hop = self.ex.hop
         while not self._stop.is_set():
             block = self.source.read(hop, timeout=1.0)
@@ -566,6 +569,7 @@ class Engine:
                     self._wake.set()
 
     def _model_loop(self) -> None:
+        self.thread_ids["model"] = threading.get_native_id()
         while not self._stop.is_set():
             self._wake.wait(timeout=0.5)
             self._wake.clear()
@@ -583,6 +587,7 @@ class Engine:
             self._handoff = None
 
     def _tick_loop(self, duration: float | None) -> None:
+        self.thread_ids["tick"] = threading.get_native_id()
         period = 1.0 / self.fps
         restore = _realtime_priority() if self.tick_priority else None
         try:
