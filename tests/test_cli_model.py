@@ -191,6 +191,12 @@ def test_bench_engine_json(jack_server, tiny_model):
     assert r["fps"] > 0 and r["tick_ms"]["p50"] > 0
     assert int(r["clicks_detected"].split("/")[0]) > 0 and r["audio_to_osc_ms"]["p50"] > 0
     assert res["offline"]["fps"] > 0
+    # The step alone beside the step in the show; the strides played, tick by tick; the
+    # CPU of each engine thread (the model's own thread did the steps).
+    assert r["model_step_alone_ms"]["p50"] > 0 and r["step_in_show_over_alone"] > 0
+    assert sum(r["stride_histogram"].values()) == pytest.approx(r["fps"] * 4, rel=0.1)
+    cpu = r["cpu_percent_per_thread"]
+    assert {"audio", "model", "tick"} <= set(cpu) and cpu["model"] > 0
 
 
 def test_demo_and_run_commands(tiny_model):

@@ -606,6 +606,7 @@ class BeatSync:
         self.fps, self.lo, self.hi, self.enabled, self.ease = fps, lo, hi, enabled, ease
         self.groove = groove
         self.m = -1.0  # motion time of the current audio frame
+        self.step = 1.0  # motion frames the last audio frame advanced the clock by
         self.rate = 1.0  # the loop's rate (the dance's tempo against the music's)
         self.accent = 1.0  # the groove's factor on it this frame
         self.half_time = False
@@ -711,7 +712,8 @@ class BeatSync:
         else:
             want, self._acc_step, self.flat = 1.0, 0.0, 1.0
         self.accent += float(np.clip(want - self.accent, -self.ACCENT_SLEW, self.ACCENT_SLEW))
-        self.m += self.rate * self.accent * self.flat
+        self.step = self.rate * self.accent * self.flat
+        self.m += self.step
         return self.m
 
     def _evening(self) -> float:

@@ -184,6 +184,7 @@ class Engine:
         # as a live step lands after its compute time (0: at once).
         self.step_latency_frames = 0
         self.display_t = -1.0  # the motion time the display showed last (tick thread)
+        self._display: float | None = None  # the display clock (`_display_time`)
         self._handoff: tuple[np.ndarray, int] | None = None  # (music window, start)
         self._pending: tuple[Forecast | None, int] | None = None  # offline: (forecast, hop)
         self._wake = threading.Event()
@@ -378,7 +379,7 @@ class Engine:
         f = max(self.audio_frame + lat, 0)  # ticks before the first hop: frame 0, never -1
         if self.controls.freeze and self._frozen is not None:
             return self._frozen
-        t = self.sync.ahead(lat)
+        t = self._display_time(self.sync.ahead(lat))
         self.display_t = t
         vec, held, blend = self.motion.vector_at_time(t)
         if held and self.motion.steps:  # (before the first forecast lands, the seed stands)
@@ -397,6 +398,28 @@ class Engine:
             self._smoother = None  # off: the next time it is on, it starts afresh
         self._frozen = pose
         return pose
+
+    # How much of the display clock's error against the audio clock each tick takes back,
+    # and the error (motion frames) past which it jumps to the audio clock.
+    CLOCK_PULL = 0.15
+    CLOCK_SNAP = 6.0
+
+    def _display_time(self, target: float) -> float:
+        """The motion time the tick shows: the audio clock's (`target`) made smooth. Hops
+        and ticks are two 60 Hz clocks: a tick finds no new hop, the next finds two, so the
+        audio clock moves 0 then 2 frames a tick (more at the beat-sync clock's 1.35x rate)
+        and every such stutter showed as a jolt. The display clock moves by the clock's
+        current rate each tick and takes back CLOCK_PULL of its error; it never runs
+        backward, and jumps to the audio clock past CLOCK_SNAP frames (a seek, a stall).
+        Offline, one hop a tick, it is the audio clock exactly."""
+        d = self._display
+        if self._offline or d is None or abs(target - d) > self.CLOCK_SNAP:
+            d = target
+        else:
+            step = self.sync.step
+            d = max(d, d + step + self.CLOCK_PULL * (target - d - step))
+        self._display = d
+        return d
 
     def _smooth(self, pose: Pose) -> Pose:
         c = self.controls

@@ -26,7 +26,7 @@ from livedance.audio.demo import DemoTrack
 from livedance.audio.device import DeviceSource, jack_server_running
 from livedance.audio.filesource import FileSource
 from livedance.config import EngineConfig
-from livedance.engine.runner import Engine
+from livedance.engine.runner import Engine, time_steps
 from livedance.model.defaults import load_seed
 from livedance.model.runtime import FactRuntime
 from livedance.osc.output import OscOutput
@@ -45,6 +45,24 @@ def _rss_mb() -> float:
 def _cpu_s() -> float:
     r = resource.getrusage(resource.RUSAGE_SELF)
     return r.ru_utime + r.ru_stime
+
+
+def thread_cpu_s() -> dict[int, float]:
+    """CPU seconds (user + system) of each thread of this process, by native id (Linux)."""
+    out: dict[int, float] = {}
+    tick = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+    try:
+        tasks = os.listdir("/proc/self/task")
+    except OSError:
+        return out
+    for t in tasks:
+        try:
+            with open(f"/proc/self/task/{t}/stat") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+            out[int(t)] = (int(fields[11]) + int(fields[12])) / tick
+        except (OSError, IndexError, ValueError):
+            continue
+    return out
 
 
 def _pct(x, q) -> float:
@@ -180,7 +198,24 @@ def _measure(
         input_latency_s=0.0,
     )
     eng.controls.groove = groove  # the beat accent hurries the motion clock between beats
+    # The same model and session options timed alone first: what a step costs without
+    # the show around it.
+    alone = time_steps(eng.runtime, eng.motion.history, n=20)
+    strides: list[int] = []
+    eng.outputs.append(lambda _pose, e: strides.append(e.motion.stride))
     rss0, cpu0, wall0 = _rss_mb(), _cpu_s(), time.monotonic()
+    threads0 = thread_cpu_s()
+    # Threads' CPU is sampled while they run (an ended thread's is gone from /proc).
+    threads1: dict[int, float] = {}
+    sampling = threading.Event()
+
+    def sample() -> None:
+        while not sampling.wait(0.25):
+            for tid, v in thread_cpu_s().items():
+                threads1[tid] = max(v, threads1.get(tid, 0.0))
+
+    sampler = threading.Thread(target=sample, daemon=True)
+    sampler.start()
     result: dict = {}
     try:
         with client:
@@ -201,7 +236,17 @@ def _measure(
                 client.connect(port, p)
             clicks.clear()  # only clicks that reach the input count
             runner.join(seconds + 30)
-        cpu = (_cpu_s() - cpu0) / (time.monotonic() - wall0) * 100
+        wall = time.monotonic() - wall0
+        cpu = (_cpu_s() - cpu0) / wall * 100
+        sampling.set()
+        sampler.join(2)
+        used = {t: threads1[t] - threads0.get(t, 0.0) for t in threads1}
+        per_thread = {
+            name: round(100 * used.pop(tid, 0.0) / wall, 1) for name, tid in eng.thread_ids.items()
+        }
+        per_thread["other (onnxruntime pool, capture, OSC)"] = round(
+            100 * sum(used.values()) / wall, 1
+        )
         lat = []
         arr = np.array(onsets)
         for t in clicks[2:]:
@@ -225,6 +270,10 @@ def _measure(
             "stride_changes": eng.tuner.changes,
             "revivals": int(st.revivals),
             "model_step_ms": {"p50": _pct(st.step_ms, 50), "p99": _pct(st.step_ms, 99)},
+            "model_step_alone_ms": {"p50": _pct(alone, 50), "p99": _pct(alone, 99)},
+            "step_in_show_over_alone": round(_pct(st.step_ms, 50) / max(_pct(alone, 50), 1e-9), 2),
+            "stride_histogram": {str(k): strides.count(k) for k in sorted(set(strides))},
+            "cpu_percent_per_thread": per_thread,
             "cpu_percent": round(cpu, 1),
             "rss_mb": {"start": round(rss0, 1), "end": round(_rss_mb(), 1)},
             "audio_to_osc_ms": {"p50": _pct(lat, 50), "p99": _pct(lat, 99)},
@@ -267,7 +316,9 @@ def format_bench(res: dict) -> str:
             f"{r['dropped_ticks']}, held {r['held_frames']} ({r['held_percent']} %), "
             f"stride {r['stride']} ({r['stride_mode']}), model step p50 "
             f"{r['model_step_ms']['p50']} / p99 "
-            f"{r['model_step_ms']['p99']} ms, CPU {r['cpu_percent']} %, RSS "
+            f"{r['model_step_ms']['p99']} ms (alone p50 {r['model_step_alone_ms']['p50']} ms: "
+            f"{r['step_in_show_over_alone']}x), CPU {r['cpu_percent']} % "
+            f"({', '.join(f'{k} {v}' for k, v in r['cpu_percent_per_thread'].items())}), RSS "
             f"{r['rss_mb']['start']} -> {r['rss_mb']['end']} MB, audio-in to OSC-out p50 "
             f"{r['audio_to_osc_ms']['p50']} / p99 {r['audio_to_osc_ms']['p99']} ms "
             f"({r['clicks_detected']} clicks)"
