@@ -128,8 +128,7 @@ class MotionState:
         here = self.history[-1]
         if np.isfinite(here).all():
             s = align_to(s, here)
-        first, frames = self._tl
-        keep = crossfade and np.isfinite(frames).all()
+        keep = crossfade and np.isfinite(self._tl[1]).all()
         self.history = s
         self._seed_input = bool(keep)
         if not keep:
@@ -234,13 +233,12 @@ class MotionState:
         need = frame - self.c
         if need <= 0:
             return
+        first, frames = self._tl
         if self._seed_input:  # the seed stands for the dancer now, wherever that is
-            first, frames = self._tl
             self.history = align_to(self.history, self._frame(frame, first, frames))
         else:
-            first, frames = self._tl
-            take = np.stack([self._frame(f, first, frames) for f in range(self.c + 1, frame + 1)])
-            self.history = np.concatenate([self.history, take])[-self.m :]
+            rows = np.clip(np.arange(self.c + 1, frame + 1) - first, 0, len(frames) - 1)
+            self.history = np.concatenate([self.history, frames[rows]])[-self.m :]
         self.c = frame
 
     @staticmethod
@@ -285,9 +283,9 @@ def takeover(new: np.ndarray, at: np.ndarray, vel: np.ndarray, span: int) -> np.
     """`new` (T, 219) frames from the frame where they take over from a motion that is at
     `at` there, moving by `vel` a frame: the difference in pose and in velocity decays to
     nothing over `span` frames along a cubic (C1: the display neither jumps nor jerks),
-    then `new` plays as it is. The root's horizontal offset is kept, not decayed (where
-    the dancer stands is the shown motion's: `MotionState.land` places the forecast
-    there first). Rotations are re-projected where blended."""
+    then `new` plays as it is. Rotations are re-projected where blended. (`land` places a
+    forecast where the shown dancer stands and faces first, so the root's horizontal
+    offset is nothing by then.)"""
     if not len(new):
         return new
     d0 = at - new[0]
@@ -299,8 +297,6 @@ def takeover(new: np.ndarray, at: np.ndarray, vel: np.ndarray, span: int) -> np.
     h10 = tau**3 - 2 * tau**2 + tau  # slope 1 -> 0 (in units of the span)
     out = new.copy()
     out[:n] = new[:n] + h00 * d0 + h10 * (v0 * span)
-    out[n:, [0, 2]] += d0[[0, 2]]
-    out[:n, [0, 2]] = new[:n, [0, 2]] + d0[[0, 2]] + h10[:, :1] * (v0[[0, 2]] * span)
     t2, r2 = from_motion_vector(out[:n])
     out[:n] = to_motion_vector(t2, r2)
     return out.astype(np.float32)
@@ -346,17 +342,21 @@ def smooth_forecast(pred: np.ndarray, passes: int) -> np.ndarray:
     a livelier vigour, keeps the speed), and every tremble would show."""
     x = pred
     for _ in range(passes):
-        p = np.concatenate([x[:1], x, x[-1:]])
-        x = 0.25 * p[:-2] + 0.5 * p[1:-1] + 0.25 * p[2:]
+        x = _smooth_121(x, x[0])
     return np.asarray(x, np.float32)
+
+
+def _smooth_121(x: np.ndarray, before: np.ndarray) -> np.ndarray:
+    """One [1, 2, 1] / 4 pass along time, `before` ahead of the first row, the last held."""
+    p = np.concatenate([before[None], x, x[-1:]])
+    return 0.25 * p[:-2] + 0.5 * p[1:-1] + 0.25 * p[2:]
 
 
 def smooth_frames(pred: np.ndarray, last: np.ndarray) -> np.ndarray:
     """A [1, 2, 1] / 4 filter along time over the forecast (the committed frame before it
     and the forecast's end held at the edges): a model that predicts two frames per token
     puts a small seam between its tokens, which would otherwise show as a 30 Hz tremble."""
-    x = np.concatenate([last[None], pred, pred[-1:]])
-    return (0.25 * x[:-2] + 0.5 * x[1:-1] + 0.25 * x[2:]).astype(np.float32)
+    return _smooth_121(pred, last).astype(np.float32)
 
 
 def heading(vec: np.ndarray) -> float:

@@ -183,6 +183,7 @@ class Engine:
         # Offline: a step's forecast lands this many audio frames after it was asked for,
         # as a live step lands after its compute time (0: at once).
         self.step_latency_frames = 0
+        self._lead = 1  # live: audio frames a step takes to land (`lead_frames`)
         self.display_t = -1.0  # the motion time the display showed last (tick thread)
         self._display: float | None = None  # the display clock (`_display_time`)
         self._handoff: tuple[np.ndarray, int] | None = None  # (music window, start)
@@ -458,10 +459,7 @@ class Engine:
         margin (the clock's rate changes meanwhile)."""
         if self._offline:
             return self.step_latency_frames + 1 if self.step_latency_frames > 0 else 0
-        times = self.tuner.times
-        if not times:
-            return 1
-        return int(np.ceil(float(np.percentile(times, 95)) * self.fps / 1000.0)) + 1
+        return self._lead  # (updated after each step, not on every hop of the audio thread)
 
     def lands_at(self) -> float:
         """The motion time the display will have reached when a forecast asked for now
@@ -480,6 +478,8 @@ class Engine:
         self.stats.step_ms.append(dt * 1000)
         if not self._offline:
             self.tuner.update(dt * 1000)
+            p95 = float(np.percentile(self.tuner.times, 95))
+            self._lead = int(np.ceil(p95 * self.fps / 1000.0)) + 1
         if dt > self.motion.stride / self.fps:
             self.stats.model_overruns += 1
         return fc
@@ -505,11 +505,6 @@ class Engine:
             n = self.stats.step_errors
             log.warning("model step failed (%d so far): %s; re-seeding", n, exc)
         self.motion.reseed()
-
-    def _model_step(self, window: np.ndarray, start: int) -> None:
-        """One step that lands as soon as it is computed, with the display where it is."""
-        fc = self._predict_step(window, start)
-        self._land_step(fc, self.display_t)
 
     # -- offline: one thread, as fast as possible, deterministic --
     def run_offline(self, max_frames: int | None = None) -> int:
@@ -601,9 +596,7 @@ class Engine:
                 continue
             self._apply_controls()
             window, start = handoff
-            # The start was chosen for the committed frame when asked; controls (a stride,
-            # a re-seed) may have moved it since: never before the committed frame.
-            fc = self._predict_step(window, max(start, self.motion.c))
+            fc = self._predict_step(window, start)  # (never before the committed frame)
             # It lands with the display where the tick last put it (the tick reads on
             # from there: the takeover starts at the first frame not yet shown).
             self._land_step(fc, self.display_t)
