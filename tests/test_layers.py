@@ -13,6 +13,7 @@ RANK = {
     "errors": 0,
     "resource": 0,
     "progress": 0,
+    "throttle": 0,
     "config": 1,
     "audio": 2,
     "features": 3,

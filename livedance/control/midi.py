@@ -20,6 +20,7 @@ from livedance.control.mapping import CC_PARAMS, CcBinding, Mapping, NoteBinding
 from livedance.control.params import ACTIONS, PARAMS
 from livedance.errors import InputError
 from livedance.resource import Closing
+from livedance.throttle import ThrottledLog
 
 log = logging.getLogger(__name__)
 
@@ -99,6 +100,7 @@ class MidiInput(Closing):
         self.reopened = 0
         self.received = 0
         self.ignored = 0
+        self._warn = ThrottledLog(log)  # a flood of bad messages warns once a second
         self._stop = threading.Event()
         self._open(self.port_name)
         self._thread = threading.Thread(target=self._supervise, name="livedance-midi", daemon=True)
@@ -160,10 +162,10 @@ class MidiInput(Closing):
                     self.tempo.cont()
         except (ValueError, KeyError) as exc:
             self.ignored += 1
-            log.warning("ignored MIDI %s: %s", msg, exc)
-        except Exception:  # a control failing never stops the show (logged)
+            self._warn("ignored", "ignored MIDI %s: %s (%d so far)", msg, exc, self.ignored)
+        except Exception:  # noqa: BLE001 - a control failing never stops the show (logged)
             self.ignored += 1
-            log.exception("MIDI message %s failed", msg)
+            self._warn("failed", "MIDI message %s failed", msg, exc_info=True)
 
     def _read(self) -> int:
         p = self.port

@@ -34,13 +34,13 @@ import ipaddress
 import logging
 import socket
 import threading
-import time
 from typing import Any
 
 from livedance.control.params import ACTIONS, PARAMS, ShowControl
 from livedance.errors import ConfigError, LivedanceError
-from livedance.osc.parse import OscParseError, parse_datagram
+from livedance.osc.parse import MAX_MESSAGES, OscParseError, parse_messages
 from livedance.resource import Closing
+from livedance.throttle import RateLimiter, ThrottledLog
 
 log = logging.getLogger(__name__)
 
@@ -65,8 +65,14 @@ def check_bind_host(host: str) -> str:
         raise ConfigError(
             f"[osc] control_host: {host!r} is not an IP address (e.g. 127.0.0.1, 0.0.0.0, ::1)"
         ) from None
-    if not ip.is_loopback:
-        where = "every interface" if ip.is_unspecified else f"the interface with {host}"
+    # An IPv4-mapped IPv6 address (::ffff:a.b.c.d) binds the IPv4 address it maps:
+    # ::ffff:0.0.0.0 is every IPv4 interface, ::ffff:127.0.0.1 this machine only.
+    v4 = ip.ipv4_mapped if isinstance(ip, ipaddress.IPv6Address) else None
+    if not (v4 or ip).is_loopback:
+        if v4 is not None:
+            where = "every IPv4 interface" if v4.is_unspecified else f"the interface with {v4}"
+        else:
+            where = "every interface" if ip.is_unspecified else f"the interface with {host}"
         log.warning(
             "OSC control listens on %s (%s): anyone who can reach this machine can "
             "steer the show; use [osc] control_allow to limit senders",
@@ -78,14 +84,19 @@ def check_bind_host(host: str) -> str:
 
 class ControlServer(Closing):
     """The control port: one thread reading datagrams from its own socket. The sender is
-    checked against the allow-list before a byte is parsed, each sender is rate-limited,
-    datagrams are decoded by the bounded decoder (`livedance.osc.parse`: sizes, element
-    lengths and nesting checked; never recursive), and bundle timetags are honoured by
-    executing on arrival (a control is always wanted now; nothing sleeps on a timetag).
-    A bad datagram is counted and dropped, logged at most once a second."""
+    checked against the allow-list before a byte is parsed, each sender is rate-limited by
+    the OSC messages it sends (a bundle of 256 counts 256; what is past its allowance is
+    not even decoded), datagrams are decoded by the bounded decoder (`livedance.osc.parse`:
+    sizes, element lengths and nesting checked; never recursive), and bundle timetags are
+    honoured by executing on arrival (a control is always wanted now; nothing sleeps on a
+    timetag). A bad datagram or message is counted and dropped, each kind logged at most
+    once a second."""
 
-    RATE = 200.0  # messages per second a sender may send, on average
-    BURST = 400.0
+    # Messages a second a sender may send, on average, and at once: room for a controller
+    # sending a dozen faders every frame at 60 Hz; a flood costs the show RATE messages a
+    # second of work, whatever it sends.
+    RATE = 1000.0
+    BURST = 2000.0
 
     def __init__(
         self,
@@ -102,10 +113,11 @@ class ControlServer(Closing):
         self.allow = set(allow or [])
         self.ignored = 0  # well-formed messages refused (unknown, out of range, sender)
         self.applied = 0
-        self.rejected = 0  # datagrams dropped: malformed, oversized, rate-limited
+        self.rejected = 0  # datagrams dropped whole: malformed, oversized, rate-limited
+        self.limited = 0  # datagrams cut or dropped by the message rate limit
         self.future_timetags = 0  # bundles timed for later, executed on arrival
-        self._buckets: dict[str, list[float]] = {}
-        self._last_log = 0.0
+        self.limiter = RateLimiter(self.RATE, self.BURST)
+        self._warn = ThrottledLog(log)
         self._stop = threading.Event()
         host = check_bind_host(host)
         family = socket.AF_INET6 if ":" in host else socket.AF_INET
@@ -160,12 +172,30 @@ class ControlServer(Closing):
         if self.allow and client[0] not in self.allow:
             self.ignored += 1
             return self._drop(f"sender {client[0]} is not in the allow-list", client)
-        if not self._take_token(client[0]):
+        sender = client[0]
+        allowed = self.limiter.available(sender)
+        if allowed < 1:
+            self.limited += 1  # (at least one message: not decoded, not counted further)
             return self._drop("rate limit", client)
         try:
-            msgs = parse_datagram(data)
+            msgs, more = parse_messages(data, min(allowed, MAX_MESSAGES + 1))
         except OscParseError as exc:
+            self.limiter.take(sender, 1)  # a malformed datagram costs its sender too
             return self._drop(str(exc), client)
+        if len(msgs) > MAX_MESSAGES:
+            self.limiter.take(sender, len(msgs))
+            return self._drop(f"more than {MAX_MESSAGES} messages in one datagram", client)
+        self.limiter.take(sender, len(msgs))
+        if more:  # past the sender's allowance: the rest of the bundle is dropped
+            self.limited += 1
+            self._warn(
+                "limit",
+                "OSC control: %s sends more than %d messages a second; the rest of a "
+                "bundle was dropped (%d datagrams cut or dropped so far)",
+                sender,
+                int(self.RATE),
+                self.limited,
+            )
         for m in msgs:
             if m.timetag > 1:
                 self.future_timetags += 1
@@ -174,41 +204,22 @@ class ControlServer(Closing):
             else:
                 self._reject(m.address, "unknown address")
 
-    def _take_token(self, sender: str) -> bool:
-        now = time.monotonic()
-        b = self._buckets.get(sender)
-        if b is None:
-            if len(self._buckets) > 1024:  # a flood of senders: forget the quiet ones
-                self._buckets.clear()
-            b = self._buckets[sender] = [self.BURST, now]
-        b[0] = min(self.BURST, b[0] + (now - b[1]) * self.RATE)
-        b[1] = now
-        if b[0] < 1.0:
-            return False
-        b[0] -= 1.0
-        return True
-
     def _drop(self, why: str, client: tuple, exc_info: bool = False) -> None:
         self.rejected += 1
-        now = time.monotonic()
-        if now - self._last_log >= 1.0:
-            self._last_log = now
-            log.warning(
-                "OSC control: dropped a datagram from %s (%s); %d dropped so far",
-                client[0],
-                why,
-                self.rejected,
-                exc_info=exc_info,
-            )
+        self._warn(
+            "drop",
+            "OSC control: dropped a datagram from %s (%s); %d dropped so far",
+            client[0],
+            why,
+            self.rejected,
+            exc_info=exc_info,
+        )
 
     def _reject(self, addr: str, why: str) -> None:
-        self.ignored += 1
-        now = time.monotonic()
-        if now - self._last_log >= 1.0:  # a flood of bad controls must not flood the log
-            self._last_log = now
-            log.warning(
-                "ignored OSC control %s: %s (%d ignored so far)", addr[:80], why, self.ignored
-            )
+        self.ignored += 1  # a flood of bad controls must not flood the log
+        self._warn(
+            "reject", "ignored OSC control %s: %s (%d ignored so far)", addr[:80], why, self.ignored
+        )
 
     def _handle(self, client: tuple, addr: str, *args: Any) -> None:
         name = addr.rsplit("/", 1)[-1]

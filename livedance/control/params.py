@@ -24,6 +24,7 @@ from livedance.config import EngineConfig, ModelConfig, OutputConfig, RenderConf
 from livedance.render.camera import PRESETS
 from livedance.render.keystone import check_corners
 from livedance.render.themes import THEMES
+from livedance.throttle import ThrottledLog
 
 log = logging.getLogger(__name__)
 
@@ -117,6 +118,7 @@ class ShowControl:
         self.keystone_corner = 0
         self.on_event: Callable[[str, str, Any], None] | None = None
         self._taps: list[float] = []
+        self._warn = ThrottledLog(log)  # a flood of one action warns once a second
 
     def _choices(self, name: str) -> list[str]:
         return {
@@ -225,7 +227,7 @@ class ShowControl:
         elif name in ("record_toggle", "record_start", "record_stop"):
             r = self.recorder
             if r is None:
-                log.warning("%s: no recorder configured (give --record DIR)", name)
+                self._warn(name, "%s: no recorder configured (give --record DIR)", name)
             elif name == "record_start" or (name == "record_toggle" and not r.active):
                 r.start()
             else:
@@ -253,5 +255,5 @@ class ShowControl:
         if self.on_event is not None:
             try:
                 self.on_event(kind, name, value)
-            except Exception:  # a listener failing never blocks control (logged)
-                log.exception("control event listener failed")
+            except Exception:  # noqa: BLE001 - a listener failing never blocks control
+                self._warn("listener", "control event listener failed", exc_info=True)

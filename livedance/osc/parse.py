@@ -89,6 +89,17 @@ def _message(data: bytes, i: int, end: int, timetag: int) -> OscMessage:
 
 def parse_datagram(data: bytes) -> list[OscMessage]:
     """Every message in a datagram (bundles flattened, in order), or OscParseError."""
+    out, more = parse_messages(data, MAX_MESSAGES)
+    if more:
+        raise OscParseError(f"more than {MAX_MESSAGES} messages in one datagram")
+    return out
+
+
+def parse_messages(data: bytes, limit: int = MAX_MESSAGES) -> tuple[list[OscMessage], bool]:
+    """The first `limit` messages of a datagram (bundles flattened, in order) and whether
+    more follow them; what follows is not decoded (a sender's allowance bounds the work,
+    not only what is applied). A malformed datagram, or a part of it before the limit,
+    raises OscParseError."""
     if len(data) > MAX_DATAGRAM:
         raise OscParseError(f"datagram of {len(data)} bytes is too large")
     if len(data) % 4:
@@ -116,7 +127,7 @@ def parse_datagram(data: bytes) -> list[OscMessage]:
                 i += 4 + n
             todo.extend(reversed(parts))  # keep the datagram's order
         else:
+            if len(out) >= limit:
+                return out, True
             out.append(_message(data, start, end, tag))
-            if len(out) > MAX_MESSAGES:
-                raise OscParseError(f"more than {MAX_MESSAGES} messages in one datagram")
-    return out
+    return out, False

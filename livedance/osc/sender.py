@@ -10,7 +10,6 @@ from __future__ import annotations
 import logging
 import socket
 import threading
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,6 +17,7 @@ import numpy as np
 from livedance.errors import ConfigError
 from livedance.osc.encode import PROFILES, PoseEncoder, message
 from livedance.resource import Closing
+from livedance.throttle import ThrottledLog
 
 log = logging.getLogger(__name__)
 
@@ -29,7 +29,6 @@ class Target:
     profile: str = "core"
     addr: tuple | None = None  # resolved socket address, None if unresolvable
     errors: int = 0
-    last_warning: float = 0.0
 
 
 def parse_target(spec: str, default_profile: str = "core") -> Target:
@@ -77,6 +76,7 @@ class OscOut(Closing):
         # The tick and audio threads both send; the lock keeps each send and its tap
         # together (recorded order = wire order). Held only around non-blocking sends.
         self._lock = threading.Lock()
+        self._warn = ThrottledLog(log, interval=5.0)  # per target
         for t in targets:
             family = socket.AF_INET6 if ":" in t.host else socket.AF_INET
             try:
@@ -106,12 +106,14 @@ class OscOut(Closing):
             self.sent += 1
         except OSError as exc:  # unreachable, buffer full: report, never stop the show
             t.errors += 1
-            now = time.monotonic()
-            if now - t.last_warning > 5.0:
-                t.last_warning = now
-                log.warning(
-                    "OSC target %s:%d: %s (%d errors so far)", t.host, t.port, exc, t.errors
-                )
+            self._warn(
+                (t.host, t.port),
+                "OSC target %s:%d: %s (%d errors so far)",
+                t.host,
+                t.port,
+                exc,
+                t.errors,
+            )
 
     def send_pose(
         self,
