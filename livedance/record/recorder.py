@@ -3,15 +3,22 @@ callback and the output tick only append to queues (no I/O, no locks held).
 
 A take (DIR/take-NNN/) holds:
 - session.json: format, livedance version, fps, sample rate, start time, model, and at a
-  clean stop "complete": true with the duration;
-- config.toml: the effective configuration; the model used is stored once per recording
-  folder, content-addressed (DIR/models/SHA.onnx), and session.json names it;
+  stop "complete": true with the duration (the take's wall time) and the poses kept;
+- config.toml: the effective configuration; the model used is named by its SHA-256 and
+  stored once per recording folder, content-addressed (DIR/models/SHA.onnx), after the
+  first poses are written and only where the disk keeps room for MODEL_ROOM_S more of the
+  take (a small disk keeps the poses; session.json then names the model by hash only);
 - audio.wav: the input audio (float32), header patched at every flush;
 - stream.ldr: poses with audio-clock and wall timestamps, every OSC event (beats with
-  tempo, onsets, levels, status), control events, features (see record/stream.py).
+  tempo, onsets, levels, status), control events (the last value of each parameter per
+  tick: a flood of one control is one record a tick), features (see record/stream.py).
 Everything is flushed every 0.25 s and fsynced every second: a SIGKILL at any moment
-loses at most the last quarter second, a power cut at most a second. A write error (disk
-full) stops the recording with a clear message naming the take; the show goes on.
+loses at most the last quarter second, a power cut at most a second. The free space is
+checked at the start (the log says how many minutes fit). A write error (disk full) stops
+the recording with a message naming the take and what it kept: the files are cut back to
+their last whole record (no half-written record, no partial file), session.json is
+closed (rewritten in place when there is no room for a new copy), and the show goes on.
+A start that fails leaves nothing behind.
 A take lasts at least MIN_TAKE_S: a stop sooner than that is deferred, and a start while
 it is pending continues the same take (a flurry of record toggles makes one take, not
 thirty).
@@ -19,10 +26,12 @@ thirty).
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import logging
 import os
+import shutil
 import threading
 import time
 from collections import deque
@@ -32,23 +41,35 @@ from typing import Any
 import numpy as np
 
 from livedance import __version__
-from livedance.config import write_text_atomic
 from livedance.record.stream import (
     CONTROL,
     EVENT,
     MAGIC,
+    POSE_FLOATS,
+    POSE_HEAD,
     features_record,
     json_record,
     pose_record,
 )
 from livedance.record.wavfile import GrowingWav
 from livedance.resource import Closing
+from livedance.throttle import ThrottledLog
 
 log = logging.getLogger(__name__)
 FLUSH_S = 0.25
 FSYNC_S = 1.0
 FORMAT = 1
 MIN_TAKE_S = 1.0
+# session.json is written padded to this size, so that closing a take on a full disk can
+# rewrite it in place (no new blocks) when a new copy does not fit.
+META_BYTES = 4096
+# A take starts only where this much of it fits; the log warns below LOW_SPACE_S.
+MIN_FREE_S = 2.0
+LOW_SPACE_S = 30 * 60.0
+# The model is copied only where the disk keeps room for this much more of the take.
+MODEL_ROOM_S = 10 * 60.0
+# Bytes a second of stream.ldr besides the poses (features, levels, beats, status).
+STREAM_EXTRA = 157 + 80
 
 
 def next_take(root: Path) -> Path:
@@ -60,6 +81,24 @@ def next_take(root: Path) -> Path:
         except (IndexError, ValueError):
             continue
     return root / f"take-{n:03d}"
+
+
+def _size(n: float) -> str:
+    for unit, k in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= k:
+            return f"{n / k:.1f} {unit}"
+    return f"{int(n)} bytes"
+
+
+def _write_all(f, data: bytes) -> None:
+    """Write all of `data` to an unbuffered file (a short write is retried; one that
+    writes nothing is a full disk)."""
+    view = memoryview(data)
+    while view:
+        n = f.write(view)
+        if not n:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), f.name)
+        view = view[n:]
 
 
 class Recorder(Closing):
@@ -93,10 +132,24 @@ class Recorder(Closing):
         self._last_t = 0.0
         self._active = False
         self._stop_at: float | None = None  # a deferred stop (monotonic time)
+        self._warn = ThrottledLog(log, interval=5.0, level=logging.ERROR)
+        self._digest: tuple[tuple, str] | None = None  # ((path, size, mtime), sha256)
+        self._meta: dict = {}
+        # What the writer has committed to disk (whole records only): poses, the wall
+        # time of the last one, and the byte sizes the files are cut back to on an error.
+        self.poses = 0
+        self._wall = 0.0
+        self._stream_good = 0
 
     @property
     def active(self) -> bool:
         return self._active
+
+    def bytes_per_second(self) -> float:
+        """What a take writes a second: poses and the rest of the stream, and the audio."""
+        pose = 9 + POSE_HEAD.size + 4 * POSE_FLOATS
+        audio = 4 * self.sample_rate * self.channels if self.record_audio else 0
+        return self.fps * (pose + STREAM_EXTRA) + audio
 
     # -- control --
     def start(self) -> Path | None:
@@ -106,36 +159,63 @@ class Recorder(Closing):
         if self._thread is not None:  # a deferred stop ended the last take: reap it
             self._thread.join(timeout=10)
             self._thread = None
+        take: Path | None = None
         try:
             self.root.mkdir(parents=True, exist_ok=True)
+            free = shutil.disk_usage(self.root).free
+            rate = self.bytes_per_second()
+            if free < MIN_FREE_S * rate + 2 * META_BYTES:
+                raise OSError(
+                    errno.ENOSPC,
+                    f"only {_size(free)} free, less than {MIN_FREE_S:g} s of take "
+                    f"({_size(rate)} a second)",
+                    str(self.root),
+                )
             take = next_take(self.root)
             take.mkdir()
+            self.take = take
+            self._meta = {
+                "format": FORMAT,
+                "livedance": _version(),
+                "fps": self.fps,
+                "sample_rate": self.sample_rate,
+                "channels": self.channels,
+                "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                "complete": False,
+                "audio": "audio.wav" if self.record_audio else None,
+                "model": None,
+            }
+            self._write_meta()
+            _write_file(take / "config.toml", self.config_toml.encode())
         except OSError as exc:
+            if take is not None:
+                _remove_take(take)
+            self.take = None
             self.error = f"cannot record to {exc.filename or self.root}: {exc.strerror or exc}"
-            log.error("%s", self.error)
+            self._warn("start", "%s", self.error)
             return None
-        self.take, self.error = take, None
+        self.error = None
         self._q.clear()
         self._stop.clear()
         self._t0 = time.monotonic()
-        self._meta = {
-            "format": FORMAT,
-            "livedance": _version(),
-            "fps": self.fps,
-            "sample_rate": self.sample_rate,
-            "channels": self.channels,
-            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-            "complete": False,
-            "audio": "audio.wav" if self.record_audio else None,
-            "model": None,
-        }
-        self._write_meta()
-        (take / "config.toml").write_text(self.config_toml)
+        self._last_t = 0.0
+        self.poses, self._wall, self._stream_good = 0, 0.0, 0
         self._thread = threading.Thread(target=self._writer, name="livedance-recorder", daemon=True)
         self._active = True
         self._thread.start()
         self.takes.append(take)
-        log.info("recording to %s", take)
+        minutes = (free - 2 * META_BYTES) / rate / 60.0
+        (log.warning if minutes * 60 < LOW_SPACE_S else log.info)(
+            "recording to %s: %s free on its disk, about %s of take (%s a second)",
+            take,
+            _size(free),
+            f"{minutes * 60:.0f} s"
+            if minutes < 1
+            else f"{minutes:.1f} minutes"
+            if minutes < 100
+            else f"{minutes / 60:.0f} hours",
+            _size(rate),
+        )
         return take
 
     def stop(self, now: bool = False) -> None:
@@ -197,51 +277,83 @@ class Recorder(Closing):
 
     # -- writer thread --
     def _write_meta(self) -> None:
+        """session.json, padded to META_BYTES: by a new copy renamed over it, or, where
+        the disk has no room for one, rewritten in place."""
         assert self.take is not None  # only while a take is open
-        write_text_atomic(self.take / "session.json", json.dumps(self._meta, indent=1))
+        text = json.dumps(self._meta, indent=1).encode()
+        data = text + b" " * max(0, META_BYTES - 1 - len(text)) + b"\n"
+        path = self.take / "session.json"
+        tmp = path.with_name(path.name + ".tmp")
+        try:
+            _write_file(tmp, data)
+            os.replace(tmp, path)
+        except OSError as exc:
+            _unlink(tmp)
+            try:
+                room = path.stat().st_size
+            except OSError:
+                raise exc from None
+            if room < len(data):
+                raise
+            fd = os.open(path, os.O_WRONLY)
+            try:
+                os.pwrite(fd, data, 0)
+                os.fsync(fd)
+            finally:
+                os.close(fd)
 
     def _writer(self) -> None:
         take = self.take
         assert take is not None  # the writer runs for an open take
         wav = stream = None
+        self._pending: dict = {}  # control records since the last pose, coalesced
         try:
-            stream = open(take / "stream.ldr", "wb")
-            stream.write(MAGIC)
-            if self.record_audio:
-                wav = GrowingWav(take / "audio.wav", self.sample_rate, self.channels)
-            self._copy_model(take)
-            last_flush = last_sync = time.monotonic()
-            while True:
-                due = self._stop_at
-                if due is not None and time.monotonic() >= due:
-                    self._active = False  # the deferred stop: taps stop appending
-                    self._stop.set()
-                stopping = self._stop.is_set()
-                self._drain(stream, wav)
-                now = time.monotonic()
-                if stopping or now - last_flush >= FLUSH_S:
-                    if wav:
-                        wav.flush()
-                    stream.flush()
-                    last_flush = now
-                if stopping or now - last_sync >= FSYNC_S:
-                    os.fsync(stream.fileno())
-                    if wav:
-                        os.fsync(wav.f.fileno())
-                    last_sync = now
-                if stopping:
-                    break
-                self._stop.wait(0.05)
-            self._meta.update(complete=True, duration_s=round(self._last_t, 3))
-            self._write_meta()
-            log.info("recording stopped: %s", take)
-        except OSError as exc:
-            self._active = False
-            self.error = (
-                f"recording stopped: {exc.filename or take}: {exc.strerror or exc}; "
-                f"the take up to here is kept in {take}, the show goes on"
-            )
-            log.error("%s", self.error)
+            try:
+                stream = open(take / "stream.ldr", "wb", buffering=0)
+                _write_all(stream, MAGIC)
+                self._stream_good = len(MAGIC)
+                if self.record_audio:
+                    wav = GrowingWav(take / "audio.wav", self.sample_rate, self.channels)
+                last_flush = last_sync = time.monotonic()
+                model_done = False
+                while True:
+                    due = self._stop_at
+                    if due is not None and time.monotonic() >= due:
+                        self._active = False  # the deferred stop: taps stop appending
+                        self._stop.set()
+                    stopping = self._stop.is_set()
+                    self._drain(stream, wav, final=stopping)
+                    now = time.monotonic()
+                    if stopping or now - last_flush >= FLUSH_S:
+                        if wav:
+                            wav.flush()
+                        last_flush = now
+                    if stopping or now - last_sync >= FSYNC_S:
+                        os.fsync(stream.fileno())
+                        if wav:
+                            wav.sync()
+                        last_sync = now
+                    if not model_done and (self.poses or stopping):
+                        model_done = True  # the poses first, then the model
+                        self._store_model(take)
+                    if stopping:
+                        break
+                    self._stop.wait(0.05)
+            except OSError as exc:
+                self._active = False
+                self._failed(take, stream, wav, exc)
+                return
+            self._meta.update(self._kept(), complete=True)
+            try:
+                self._write_meta()
+            except OSError as exc:
+                self.error = (
+                    f"recording stopped: {take}: the poses are kept but session.json "
+                    f"could not be closed ({exc.strerror or exc})"
+                )
+                log.error("%s", self.error)
+                return
+            log.info("recording stopped: %s (%s)", take, self._summary())
         finally:
             for f in (stream, wav):
                 try:
@@ -251,17 +363,62 @@ class Recorder(Closing):
                     pass
             self._q.clear()
 
-    def _drain(self, stream, wav) -> None:
+    def _kept(self) -> dict:
+        return {"duration_s": round(self._wall, 3), "poses": self.poses}
+
+    def _summary(self) -> str:
+        return f"{self._wall:.1f} s, {self.poses} poses"
+
+    def _failed(self, take: Path, stream, wav, exc: OSError) -> None:
+        """A write failed (disk full): cut the files back to their last whole record,
+        close session.json, and say what is kept."""
+        why = f"{exc.filename or take}: {exc.strerror or exc}"
+        try:
+            if stream is not None:
+                os.ftruncate(stream.fileno(), self._stream_good)
+            if wav is not None:
+                wav.cut_back()
+        except OSError as cut:
+            log.debug("cutting the take back failed: %s", cut)
+        if self.poses == 0:
+            _remove_take(take)
+            self.error = (
+                f"recording stopped: {why}; no pose had been written, so {take} is "
+                "removed; the show goes on"
+            )
+        else:
+            self._meta.update(self._kept(), complete=True, stopped=why)
+            try:
+                self._write_meta()
+                closed = ""
+            except OSError as meta_exc:
+                closed = f" (session.json not closed: {meta_exc.strerror or meta_exc})"
+            self.error = (
+                f"recording stopped: {why}; the take up to here ({self._summary()}) is "
+                f"kept in {take}{closed}, the show goes on"
+            )
+        log.error("%s", self.error)
+
+    def _drain(self, stream, wav, final: bool = False) -> None:
+        """Write what the taps queued, as whole records. Control records are held until
+        the next pose (or the end): within a tick, a parameter keeps its last value."""
         q = self._q
-        out = []
+        out: list[bytes] = []
+        hops: list[np.ndarray] = []
+        pending = self._pending
+        poses, wall = self.poses, self._wall
         while q:
             item = q.popleft()
             tag = item[0]
             if tag == "p":
-                _, frame, seconds, wall, phase, pos, quat, trans, euler = item
+                _, frame, seconds, w, phase, pos, quat, trans, euler = item
+                if pending:
+                    out.extend(pending.values())
+                    pending.clear()
                 if euler is None:
                     euler = np.zeros((24, 3), np.float32)
-                out.append(pose_record(frame, seconds, wall, phase, pos, quat, trans, euler))
+                out.append(pose_record(frame, seconds, w, phase, pos, quat, trans, euler))
+                poses, wall = poses + 1, w
             elif tag == "e":
                 _, t, address, types, args = item
                 out.append(
@@ -272,39 +429,114 @@ class Recorder(Closing):
             elif tag == "a":
                 _, hop, frame, feats = item
                 if wav is not None:
-                    wav.write(hop)
+                    hops.append(hop)
                 out.append(features_record(frame, feats))
             elif tag == "c":
                 _, t, kind, name, value = item
-                out.append(
-                    json_record(
-                        CONTROL, {"t": t, "kind": kind, "name": name, "value": _plain(value)}
-                    )
+                key = (kind, name) if kind == "param" else (kind, name, len(pending))
+                pending.pop(key, None)  # a later value of the same parameter replaces it
+                pending[key] = json_record(
+                    CONTROL, {"t": t, "kind": kind, "name": name, "value": _plain(value)}
                 )
+        if final and pending:
+            out.extend(pending.values())
+            pending.clear()
+        if hops:
+            wav.write(np.concatenate(hops))
         if out:
-            stream.write(b"".join(out))
+            data = b"".join(out)
+            _write_all(stream, data)
+            self._stream_good += len(data)
+        self.poses, self._wall = poses, wall
 
-    def _copy_model(self, take: Path) -> None:
-        """The model, stored once per recording folder under its content hash."""
+    def _model_digest(self, path: Path) -> str:
+        st = path.stat()
+        key = (str(path), st.st_size, st.st_mtime_ns)
+        if self._digest is None or self._digest[0] != key:
+            h = hashlib.sha256()
+            with open(path, "rb") as f:
+                for chunk in iter(lambda: f.read(1 << 20), b""):
+                    h.update(chunk)
+            self._digest = (key, h.hexdigest())
+        return self._digest[1]
+
+    def _store_model(self, take: Path) -> None:
+        """Name the model by its hash in session.json, and store it once per recording
+        folder (DIR/models/SHA.onnx) where the disk keeps room for MODEL_ROOM_S more of
+        the take; never a partial copy."""
         if self.model_path is None or not self.model_path.is_file():
             return
-        data = self.model_path.read_bytes()
-        digest = hashlib.sha256(data).hexdigest()
+        try:
+            digest = self._model_digest(self.model_path)
+        except OSError as exc:
+            log.warning("the model %s is not recorded: %s", self.model_path, exc.strerror)
+            return
         dst = self.root / "models" / f"{digest[:16]}.onnx"
-        if not dst.is_file():
-            try:
-                dst.parent.mkdir(exist_ok=True)
+        ref: dict = {"file": None, "source": str(self.model_path), "sha256": digest}
+        if dst.is_file():
+            ref["file"] = os.path.relpath(dst, take)
+        else:
+            size = self.model_path.stat().st_size
+            free = shutil.disk_usage(self.root).free
+            room = MODEL_ROOM_S * self.bytes_per_second()
+            if free - size >= room:
                 tmp = dst.with_name(dst.name + ".partial")
-                tmp.write_bytes(data)
-                os.replace(tmp, dst)
-            except OSError as exc:  # name the recording, not the model we copied from
-                raise OSError(exc.errno, exc.strerror, str(dst)) from None
-        self._meta["model"] = {
-            "file": os.path.relpath(dst, take),
-            "source": str(self.model_path),
-            "sha256": digest,
-        }
+                try:
+                    dst.parent.mkdir(exist_ok=True)
+                    shutil.copyfile(self.model_path, tmp)
+                    os.replace(tmp, dst)
+                    ref["file"] = os.path.relpath(dst, take)
+                except OSError as exc:
+                    _unlink(tmp)
+                    log.warning(
+                        "the model is not copied into %s (%s); session.json names it by "
+                        "its SHA-256",
+                        self.root,
+                        exc.strerror or exc,
+                    )
+            else:
+                log.warning(
+                    "the model (%s) is not copied into %s: %s free would then hold less "
+                    "than %d minutes more of the take; session.json names it by its "
+                    "SHA-256 (%s)",
+                    _size(size),
+                    self.root,
+                    _size(free),
+                    MODEL_ROOM_S // 60,
+                    digest[:16],
+                )
+        self._meta["model"] = ref
         self._write_meta()
+
+
+def _write_file(path: Path, data: bytes) -> None:
+    """A whole file, fsynced, or none: a failed write removes what it began."""
+    try:
+        with open(path, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError:
+        _unlink(path)
+        raise
+
+
+def _unlink(path: Path) -> None:
+    try:
+        path.unlink()
+    except OSError:
+        pass
+
+
+def _remove_take(take: Path) -> None:
+    """A take that never held a pose, removed: the files the recorder writes, then the
+    folder if that leaves it empty."""
+    for name in ("session.json", "session.json.tmp", "config.toml", "stream.ldr", "audio.wav"):
+        _unlink(take / name)
+    try:
+        take.rmdir()
+    except OSError:
+        pass
 
 
 def _plain(v: Any) -> Any:
