@@ -1,17 +1,32 @@
 """StageRenderer: draws one frame of the stage (dancer, floor with contact shadows, beat
 ring, trails, HUD) into any moderngl framebuffer, through a 4x MSAA buffer, with the
-keystone warp and master dimmer as an output pass when they are not the identity."""
+keystone warp and master dimmer as an output pass when they are not the identity. The
+dancer is a skinned avatar (render/avatar.py, `StageSettings.avatar`) or the capsules;
+a new avatar is read on a worker thread and replaces the old one when it is ready (a
+file that cannot dance is refused once, and the current one stays)."""
 
 from __future__ import annotations
 
+import logging
 import math
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from livedance.errors import InputError
 from livedance.render import body
+from livedance.render.avatar import (
+    CAPSULES,
+    MAX_BONES,
+    Avatar,
+    joint_matrices,
+    load_avatar,
+    world_rotations,
+    world_rotations_from_positions,
+)
 from livedance.render.camera import CameraRig, view_proj
 from livedance.render.keystone import IDENTITY, Keystone, warp_matrix
 from livedance.render.shaders import ShaderLibrary
@@ -20,6 +35,8 @@ from livedance.render.themes import theme
 ACCENT_DECAY = 6.0  # 1/s: how fast a beat flash fades
 GL_CLIP_DISTANCE0 = 0x3000
 SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software")
+DEFAULT_AVATAR = "mannequin"
+log = logging.getLogger(__name__)
 
 
 def is_software(ctx) -> bool:
@@ -40,6 +57,9 @@ class StageFrame:
     """What one rendered frame shows: the pose and what the HUD and accents need."""
 
     positions: np.ndarray  # (24, 3) metres
+    # (24, 4) local SMPL rotations x y z w (the engine's); without them an avatar is
+    # posed from the positions (no twist about the limbs)
+    quats: np.ndarray | None = None
     beat_phase: float = 0.0  # 0..1 since the last beat
     bpm: float = 0.0
     beat_in_bar: int = 0  # 1..bar_beats, 0 while the bar is not known (HUD)
@@ -63,6 +83,7 @@ class StageSettings:
     blackout: bool = False
     orbit: float = 0.0  # extra camera azimuth, radians
     keystone: list[float] = field(default_factory=lambda: list(IDENTITY))
+    avatar: str = DEFAULT_AVATAR  # "mannequin", "mannequin-female", "capsules" or a file
 
     @classmethod
     def from_config(cls, r, **override) -> StageSettings:  # RenderConfig
@@ -75,6 +96,7 @@ class StageSettings:
             hud=r.hud,
             dimmer=r.dimmer,
             keystone=list(r.keystone),
+            avatar=getattr(r, "avatar", DEFAULT_AVATAR),
         )
         values.update(override)
         return cls(**values)
@@ -150,6 +172,15 @@ class StageRenderer:
         self._warp = b""
         # (size, texture, depth, framebuffer) of draw_scaled
         self._low: tuple[tuple[int, int], Any, Any, Any] | None = None
+        # The avatar: the one drawn, the spec it was loaded from, one being read.
+        self.avatar: Avatar | None = None
+        self.avatar_spec = CAPSULES
+        self.avatar_error: str | None = None  # why the last requested avatar was refused
+        self._avatar_vbo: Any = None
+        self._avatar_ibo: Any = None
+        self._bones = np.zeros((MAX_BONES, 4, 4), np.float32)
+        self._loading: tuple[str, threading.Thread, list] | None = None
+        self.set_avatar(self.settings.avatar, wait=True)
         self.resize(size)
 
     # -- resources --
@@ -168,6 +199,81 @@ class StageRenderer:
             )
         self.size = (w, h)
 
+    # -- the avatar --
+    def set_avatar(self, spec: str, wait: bool = False) -> None:
+        """Dance `spec` (see StageSettings.avatar). `wait`: read it now and raise
+        InputError if it cannot dance; else it is read on a worker thread and shown when
+        ready, and a refusal is logged once and leaves the current avatar."""
+        spec = str(spec)
+        if wait:
+            self._use_avatar(spec, None if spec == CAPSULES else load_avatar(spec, spec))
+            return
+        if spec == CAPSULES:
+            self._use_avatar(spec, None)
+            return
+        box: list = []
+
+        def work() -> None:
+            try:
+                box.append(load_avatar(spec, spec))
+            except InputError as exc:
+                box.append(exc)
+            except Exception as exc:  # noqa: BLE001 - any failure of a user's file
+                box.append(InputError(f"{spec}: cannot be read as an avatar ({exc})"))
+
+        t = threading.Thread(target=work, name="avatar-load", daemon=True)
+        self._loading = (spec, t, box)
+        t.start()
+
+    def _sync_avatar(self) -> None:
+        s = self.settings
+        if self._loading is not None:
+            spec, t, box = self._loading
+            if t.is_alive():
+                return
+            self._loading = None
+            res = box[0] if box else InputError(f"{spec}: not loaded")
+            if isinstance(res, Exception):
+                self.avatar_error = str(res)
+                log.warning("avatar %s refused, keeping %s: %s", spec, self.avatar_spec, res)
+                if s.avatar == spec:
+                    s.avatar = self.avatar_spec
+            else:
+                self._use_avatar(spec, res)
+            return
+        if s.avatar != self.avatar_spec:
+            self.set_avatar(s.avatar)
+
+    def _use_avatar(self, spec: str, avatar: Avatar | None) -> None:
+        for obj in (self._avatar_vbo, self._avatar_ibo):
+            if obj is not None:
+                obj.release()
+        self._avatar_vbo = self._avatar_ibo = None
+        cached = self._vaos.pop("avatar", None)
+        if cached is not None:
+            cached[1].release()
+        self.avatar, self.avatar_spec, self.avatar_error = avatar, spec, None
+        self.settings.avatar = spec
+        if avatar is None:
+            return
+        shade = avatar.shade / max(float(avatar.shade.max()), 1e-6)
+        data = np.concatenate(
+            [avatar.vertices, avatar.normals, avatar.joints, avatar.weights, shade[:, None]],
+            axis=1,
+        ).astype(np.float32)
+        self._avatar_vbo = self.ctx.buffer(data.tobytes())
+        self._avatar_ibo = self.ctx.buffer(avatar.indices.astype("u4").tobytes())
+
+    def avatar_bones(self, frame: StageFrame, p: np.ndarray) -> np.ndarray:
+        """(B, 4, 4) the avatar's bone matrices for `frame` (row-major)."""
+        assert self.avatar is not None
+        q = frame.quats
+        if q is not None and np.shape(q) == (24, 4) and np.all(np.isfinite(q)):
+            world = world_rotations(q)
+        else:
+            world = world_rotations_from_positions(p)
+        return joint_matrices(p, world)[self.avatar.bone_joint]
+
     def _warp_bytes(self) -> bytes:
         if self._warp_for != self.keystone.corners:
             self._warp_for = list(self.keystone.corners)
@@ -180,7 +286,24 @@ class StageRenderer:
         if cached is not None and cached[0] is prog:
             return prog, cached[1]
         ctx = self.ctx
-        if name == "body":
+        if name == "avatar":
+            vao = ctx.vertex_array(
+                prog,
+                [
+                    (
+                        self._avatar_vbo,
+                        "3f 3f 4f 4f 1f",
+                        "in_pos",
+                        "in_normal",
+                        "in_joints",
+                        "in_weights",
+                        "in_shade",
+                    )
+                ],
+                index_buffer=self._avatar_ibo,
+                index_element_size=4,
+            )
+        elif name == "body":
             vao = ctx.vertex_array(
                 prog,
                 [
@@ -330,6 +453,7 @@ class StageRenderer:
             p = np.nan_to_num(p, nan=0.0, posinf=0.0, neginf=0.0)
         self._update_accent(frame, dt)
         n_trail = self._update_trails(p)
+        self._sync_avatar()
         if s.blackout:
             target.use()
             target.clear(0.0, 0.0, 0.0, 1.0)
@@ -391,8 +515,8 @@ class StageRenderer:
             vao.render(mgl.TRIANGLE_STRIP, instances=1)
         ctx.disable(mgl.BLEND)
         ctx.enable(mgl.DEPTH_TEST)
-        # body
-        prog, vao = self._vao("body")
+        # body: the avatar or the capsules
+        prog, vao = self._vao("avatar" if self.avatar is not None else "body")
         _stage_uniforms(prog, vp_bytes, warp, dimmer)
         _set(prog, "u_eye", tuple(float(x) for x in eye))
         _set(prog, "u_body", col["body"])
@@ -402,8 +526,14 @@ class StageRenderer:
         if self.samples <= 1:  # silhouette anti-aliasing by blending the edge pixels
             ctx.enable(mgl.BLEND)
             ctx.blend_func = mgl.SRC_ALPHA, mgl.ONE_MINUS_SRC_ALPHA
-        self._seg_vbo.write(body.segments(p, self._seg).tobytes())
-        vao.render(mgl.TRIANGLES, instances=body.N_SEGMENTS)
+        if self.avatar is not None:
+            bones = self.avatar_bones(frame, p)
+            self._bones[: len(bones)] = bones.transpose(0, 2, 1)  # GLSL: column-major
+            _write(prog, "u_bones", self._bones.tobytes())
+            vao.render(mgl.TRIANGLES)
+        else:
+            self._seg_vbo.write(body.segments(p, self._seg).tobytes())
+            vao.render(mgl.TRIANGLES, instances=body.N_SEGMENTS)
         ctx.disable(mgl.BLEND)
         # trails (additive, after the opaque scene)
         if n_trail > 1:
@@ -482,6 +612,7 @@ class StageRenderer:
 
     def release(self) -> None:
         self._release_low()
+        self._use_avatar(CAPSULES, None)
         for _, vao in self._vaos.values():
             vao.release()
         self._vaos.clear()

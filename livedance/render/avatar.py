@@ -1,0 +1,783 @@
+"""Skinned avatars for the stage: reading a glTF/GLB/VRM character (pygltflib), mapping its
+bones to the SMPL joints, aligning its bind pose onto SMPL's rest, and the bone matrices
+that pose it from the dancer's SMPL rotations. The drawing is render/stage.py's (the
+linear blend skinning itself is in shaders/skin.glsl).
+
+How a character is made to dance:
+- Bones are mapped to SMPL joints by name (Unreal `upperarm_l`, Mixamo `mixamorig:LeftArm`,
+  VRM humanoid `LeftUpperArm`, VRoid `J_Bip_L_UpperArm`, CMU and SMPL names: the table
+  that matches most bones wins) or, in a `.vrm`, by its humanoid bone map (VRM 0.x
+  `VRM` or 1.0 `VRMC_vrm` extension). A bone no SMPL joint maps to (fingers, twist
+  bones, the root) follows its nearest mapped ancestor; a SMPL joint the avatar lacks
+  adds no rotation of its own (its bones follow the parent joint's).
+- Alignment, once at load, in the bind pose: the skeleton is turned to face +z with its
+  left at +x and y up (from its hips, shoulders and spine, so a model facing -z, or
+  exported z-up, stands right), scaled so that its ankle-to-head height is SMPL's, and
+  every mapped bone is turned and moved onto SMPL's rest bone (so an A-pose becomes
+  SMPL's T-pose and the joints sit where the dancer's are). The mesh follows by linear
+  blend skinning with those corrections. The feet are then brought to the floor: the
+  soles sit ANKLE_HEIGHT below the ankles, as a dancer's heel does when standing.
+- Each frame, SMPL joint j with world rotation G_j at position p_j gives the matrix
+  [G_j | p_j - G_j s_j] (s_j: SMPL's rest position); a bone takes the matrix of the
+  joint it follows. The vertex shader blends 4 of them per vertex.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from livedance.errors import InputError
+from livedance.motion.retarget import CMU_MAP
+from livedance.motion.rigs import MIXAMO_BONES, VRM_BONES
+from livedance.motion.rotations import quaternion_to_matrix, rotation_between
+from livedance.motion.skeleton import SMPL_JOINT_NAMES, SMPL_PARENTS, SMPL_SKELETON
+
+log = logging.getLogger(__name__)
+
+MAX_BONES = 128  # the size of u_bones[] in shaders/skin.glsl
+MAX_VERTICES = 200_000  # a bigger mesh is refused (its size named), never drawn slowly
+MAX_TRIANGLES = 300_000
+MAX_FILE_BYTES = 256 * 1024 * 1024
+ANKLE_HEIGHT = 0.055  # m: sole below the ankle joint (the data's ankles, standing)
+
+DATA_DIR = Path(__file__).resolve().parents[1] / "data" / "avatars"
+BUILTIN = {"mannequin": "human-male.glb", "mannequin-female": "human-female.glb"}
+CAPSULES = "capsules"
+AVATAR_CHOICES = (*BUILTIN, CAPSULES)
+SUFFIXES = (".glb", ".gltf", ".vrm")
+
+_J = {n: i for i, n in enumerate(SMPL_JOINT_NAMES)}
+# Without these the figure cannot dance: hips, a spine, both arms and both legs, the head.
+REQUIRED = (
+    "pelvis",
+    "left_hip",
+    "right_hip",
+    "left_knee",
+    "right_knee",
+    "left_ankle",
+    "right_ankle",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "right_elbow",
+    "left_wrist",
+    "right_wrist",
+    "head",
+)
+SPINE = ("spine1", "spine2", "spine3")
+_TRUNK_LEGS = {
+    SMPL_JOINT_NAMES.index(n)
+    for n in SMPL_JOINT_NAMES
+    if not any(k in n for k in ("collar", "shoulder", "elbow", "wrist", "hand"))
+}
+
+
+def _sided(table: dict[str, str]) -> dict[str, str]:
+    """{smpl name: bone name} with the right side made from the left (`_l` -> `_r` etc.)."""
+    out = {}
+    for k, v in table.items():
+        out[k] = v
+        if k.startswith("left_"):
+            out["right_" + k[5:]] = (
+                v.replace("Left", "Right") if "Left" in v else re.sub(r"_l$", "_r", v)
+            )
+    return out
+
+
+UNREAL_BONES = _sided(
+    {
+        "pelvis": "pelvis",
+        "spine1": "spine_01",
+        "spine2": "spine_02",
+        "spine3": "spine_03",
+        "neck": "neck_01",
+        "head": "head",
+        "left_hip": "thigh_l",
+        "left_knee": "calf_l",
+        "left_ankle": "foot_l",
+        "left_foot": "ball_l",
+        "left_collar": "clavicle_l",
+        "left_shoulder": "upperarm_l",
+        "left_elbow": "lowerarm_l",
+        "left_wrist": "hand_l",
+        "left_hand": "middle_01_l",
+    }
+)
+# SMPL's `hand` (the knuckles) is the middle finger's first bone where a rig has fingers.
+NAME_TABLES: dict[str, dict[str, str]] = {
+    "unreal": UNREAL_BONES,
+    "mixamo": {
+        **MIXAMO_BONES,
+        "left_hand": "mixamorig:LeftHandMiddle1",
+        "right_hand": "mixamorig:RightHandMiddle1",
+    },
+    "vrm": {**VRM_BONES, "left_hand": "LeftMiddleProximal", "right_hand": "RightMiddleProximal"},
+    "cmu": dict(CMU_MAP),
+    "smpl": {n: n for n in SMPL_JOINT_NAMES},
+}
+
+
+def normalise_name(name: str) -> str:
+    """A bone name compared across rigs: no namespace (`mixamorig:`), VRoid's
+    `J_Bip_L_` as `left`, lower case, letters and digits only."""
+    n = name.rsplit(":", 1)[-1].lower()
+    m = re.match(r"j_?bip_?([lrc])_?(.*)$", n)
+    if m:
+        n = {"l": "left", "r": "right", "c": ""}[m.group(1)] + m.group(2)
+    return re.sub(r"[^a-z0-9]", "", n)
+
+
+@dataclass
+class Avatar:
+    """A loaded character, aligned onto SMPL's rest pose (pelvis at the origin)."""
+
+    name: str
+    path: Path
+    vertices: np.ndarray  # (N, 3) float32, bind pose aligned onto SMPL's rest
+    normals: np.ndarray  # (N, 3) float32
+    joints: np.ndarray  # (N, 4) float32 bone indices
+    weights: np.ndarray  # (N, 4) float32, summing to 1
+    shade: np.ndarray  # (N,) float32 material brightness 0..1 (the theme tints it)
+    indices: np.ndarray  # (M, 3) uint32 triangles
+    bone_names: list[str]  # the skin's joints, in the order `joints` indexes
+    bone_joint: np.ndarray  # (B,) the SMPL joint each bone follows
+    mapping: dict[str, str]  # SMPL joint -> the bone name mapped to it
+    convention: str  # which name table (or the VRM humanoid map) mapped the bones
+    scale: float  # the uniform scale applied to the file's metres
+    source_vertices: np.ndarray = field(repr=False)  # (N, 3) the file's bind pose, only
+    # turned, scaled and placed (no per-bone correction): what a rendered T-pose is
+    # compared with
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def missing(self) -> list[str]:
+        """SMPL joints no bone maps to (each follows its parent)."""
+        return [n for n in SMPL_JOINT_NAMES if n not in self.mapping]
+
+    @property
+    def triangles(self) -> int:
+        return len(self.indices)
+
+
+def resolve(spec: str) -> Path | None:
+    """The file for an `[render] avatar` value: a built-in name, `capsules` (None) or a
+    path; InputError when it is none of these."""
+    s = str(spec).strip()
+    if s == CAPSULES or not s:
+        return None
+    if s in BUILTIN:
+        return DATA_DIR / BUILTIN[s]
+    p = Path(s).expanduser()
+    if not p.is_file():
+        raise InputError(
+            f"{s}: no such avatar file (give a .glb/.gltf/.vrm file, or one of "
+            f"{', '.join(AVATAR_CHOICES)})"
+        )
+    return p
+
+
+def is_avatar_spec(spec: str) -> bool:
+    s = str(spec)
+    return s in AVATAR_CHOICES or Path(s).suffix.lower() in SUFFIXES
+
+
+# -- glTF reading --
+_COMPONENT = {
+    5120: np.int8,
+    5121: np.uint8,
+    5122: np.int16,
+    5123: np.uint16,
+    5125: np.uint32,
+    5126: np.float32,
+}
+_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
+
+
+class _Reader:
+    def __init__(self, path: Path) -> None:
+        import pygltflib
+
+        self.path = path
+        try:
+            size = path.stat().st_size
+        except OSError as exc:
+            raise InputError(f"{path}: cannot read: {exc.strerror or exc}") from None
+        if size > MAX_FILE_BYTES:
+            raise InputError(
+                f"{path}: {size / 2**20:.0f} MB is too big for an avatar "
+                f"(at most {MAX_FILE_BYTES // 2**20} MB)"
+            )
+        with open(path, "rb") as f:
+            head = f.read(64)
+        if not (head[:4] == b"glTF" or head.lstrip()[:1] == b"{"):
+            raise InputError(f"{path}: not a glTF file (neither GLB nor glTF JSON)")
+        try:
+            g = pygltflib.GLTF2().load(str(path))
+            if g is None:
+                raise ValueError("unreadable")
+            if head[:4] != b"glTF":
+                g.convert_buffers(pygltflib.BufferFormat.BINARYBLOB)
+            blob = g.binary_blob()
+        except InputError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - whatever a damaged file raises in the reader
+            raise InputError(f"{path}: not a readable glTF file ({exc})") from None
+        self.g = g
+        self.blob = blob or b""
+
+    def accessor(self, index: int | None, what: str) -> np.ndarray:
+        g, path = self.g, self.path
+        try:
+            a = g.accessors[index]  # type: ignore[index]
+            dt = np.dtype(_COMPONENT[a.componentType])
+            width = _WIDTH[a.type]
+            bv = g.bufferViews[a.bufferView]
+        except (IndexError, KeyError, TypeError):
+            raise InputError(f"{path}: {what}: accessor {index} is missing or damaged") from None
+        if a.count > 4 * MAX_VERTICES * 4:
+            raise InputError(f"{path}: {what}: {a.count} elements, far too many")
+        item = dt.itemsize * width
+        stride = bv.byteStride or item
+        start = (bv.byteOffset or 0) + (a.byteOffset or 0)
+        end = start + stride * max(a.count - 1, 0) + item
+        if a.count and (end > len(self.blob) or end > (bv.byteOffset or 0) + bv.byteLength):
+            raise InputError(f"{path}: {what}: data runs past the end of its buffer")
+        raw = (
+            np.frombuffer(self.blob, np.uint8, count=end - start, offset=start) if a.count else b""
+        )
+        if width == 16:
+            shape: tuple[int, ...] = (a.count, 16)
+        else:
+            shape = (a.count, width)
+        arr = np.ndarray(
+            shape,
+            dt,
+            buffer=raw if a.count else np.zeros(0, np.uint8),
+            strides=(stride, dt.itemsize),
+        ).copy()
+        if a.normalized and dt.kind in "ui":
+            arr = arr.astype(np.float32) / float(np.iinfo(dt).max)
+        return arr
+
+
+def _node_local(n) -> np.ndarray:
+    if n.matrix:
+        return np.asarray(n.matrix, np.float64).reshape(4, 4).T
+    m = np.eye(4)
+    if n.rotation:
+        x, y, z, w = n.rotation
+        m[:3, :3] = quaternion_to_matrix(np.array([x, y, z, w], np.float64))
+    if n.scale:
+        m[:3, :3] = m[:3, :3] * np.asarray(n.scale, np.float64)[None, :]
+    if n.translation:
+        m[:3, 3] = n.translation
+    return m
+
+
+def _world(g) -> tuple[np.ndarray, list[int]]:
+    """World matrices (nodes, 4, 4) and each node's parent (-1 for none)."""
+    n = len(g.nodes)
+    parent = [-1] * n
+    for i, node in enumerate(g.nodes):
+        for c in node.children or []:
+            if 0 <= c < n:
+                parent[c] = i
+    local = np.stack([_node_local(x) for x in g.nodes]) if n else np.zeros((0, 4, 4))
+    world = np.zeros_like(local)
+    done = [False] * n
+
+    def solve(i: int, depth: int = 0) -> np.ndarray:
+        if done[i]:
+            return world[i]
+        p = parent[i]
+        world[i] = local[i] if p < 0 or depth > 512 else solve(p, depth + 1) @ local[i]
+        done[i] = True
+        return world[i]
+
+    for i in range(n):
+        solve(i)
+    return world, parent
+
+
+def _vrm_humanoid(g) -> tuple[dict[str, int], str] | None:
+    """{VRM humanoid bone name (lower case): node} from a VRM 1.0 or 0.x extension."""
+    ext = g.extensions or {}
+    v1 = ext.get("VRMC_vrm")
+    if isinstance(v1, dict):
+        bones = (v1.get("humanoid") or {}).get("humanBones") or {}
+        if isinstance(bones, dict):
+            out = {
+                str(k).lower(): int(v["node"])
+                for k, v in bones.items()
+                if isinstance(v, dict) and isinstance(v.get("node"), int)
+            }
+            return out, "VRM 1.0 humanoid"
+    v0 = ext.get("VRM")
+    if isinstance(v0, dict):
+        bones = (v0.get("humanoid") or {}).get("humanBones") or []
+        if isinstance(bones, list):
+            out = {
+                str(b["bone"]).lower(): int(b["node"])
+                for b in bones
+                if isinstance(b, dict) and isinstance(b.get("node"), int) and "bone" in b
+            }
+            return out, "VRM 0.x humanoid"
+    return None
+
+
+def _map_bones(g, nodes: list[int]) -> tuple[dict[str, int], str]:
+    """{SMPL joint: node} and the convention that gave it."""
+    vrm = _vrm_humanoid(g)
+    if vrm is not None and vrm[0]:
+        table = NAME_TABLES["vrm"]
+        by_name = {normalise_name(v): k for k, v in table.items()}
+        out = {}
+        for bone, node in vrm[0].items():
+            j = by_name.get(normalise_name(bone))
+            if j is not None and 0 <= node < len(g.nodes):
+                out[j] = node
+        return out, vrm[1]
+    names = {}
+    for i in nodes:
+        nm = g.nodes[i].name
+        if nm:
+            names.setdefault(normalise_name(nm), i)
+    best: tuple[dict[str, int], str] = ({}, "none")
+    for conv, table in NAME_TABLES.items():
+        hit = {j: names[normalise_name(b)] for j, b in table.items() if normalise_name(b) in names}
+        if len(hit) > len(best[0]):
+            best = (hit, conv)
+    return best
+
+
+def _frame(primary: np.ndarray, lateral: np.ndarray) -> np.ndarray:
+    a = primary / np.linalg.norm(primary)
+    b = lateral - a * (a @ lateral)
+    b = b / np.linalg.norm(b)
+    return np.stack([a, b, np.cross(a, b)], axis=1)
+
+
+def _first_mapped_child(j: int, mapped: set[int]) -> int | None:
+    kids = SMPL_SKELETON.children(j)
+    while kids:
+        if kids[0] in mapped:
+            return kids[0]
+        kids = SMPL_SKELETON.children(kids[0])
+    return None
+
+
+_TWO_AXIS = {_J["pelvis"]: ("spine1", "left_hip", "right_hip")}
+SMPL_REST = SMPL_SKELETON.rest_positions()
+
+
+def rest_corrections(q: np.ndarray, mapped: set[int]) -> np.ndarray:
+    """(24, 3, 3): the rotation turning each avatar rest bone onto SMPL's rest bone (`q`:
+    the avatar's joint positions, rows for mapped joints). Leaves take their parent's."""
+    s = SMPL_REST
+    corr = np.broadcast_to(np.eye(3), (24, 3, 3)).copy()
+    for j in range(24):
+        if j not in mapped:
+            corr[j] = corr[SMPL_PARENTS[j]] if j else corr[j]
+            continue
+        if j in _TWO_AXIS:
+            m, left, right = (_J[n] for n in _TWO_AXIS[j])
+            if {m, left, right} <= mapped:
+                corr[j] = (
+                    _frame(s[m] - s[j], s[left] - s[right])
+                    @ _frame(q[m] - q[j], q[left] - q[right]).T
+                )
+                continue
+        kid = _first_mapped_child(j, mapped)
+        if j == _J["spine3"] and _J["neck"] not in mapped:
+            kid = _J["head"]
+        d = None if kid is None else q[kid] - q[j]
+        if d is not None and np.linalg.norm(d) > 1e-6:
+            corr[j] = rotation_between(d, s[kid] - s[j])
+        elif j:
+            corr[j] = corr[SMPL_PARENTS[j]]
+    return corr
+
+
+def _material_shade(reader: _Reader, prim, uv: np.ndarray | None, n: int) -> np.ndarray:
+    """Per-vertex brightness of the material (base colour factor times texture, if any)."""
+    g = reader.g
+    shade = np.ones(n, np.float32)
+    try:
+        mat = g.materials[prim.material] if prim.material is not None else None
+    except (IndexError, TypeError):
+        mat = None
+    if mat is None or mat.pbrMetallicRoughness is None:
+        return shade * 0.8
+    pbr = mat.pbrMetallicRoughness
+    lum = np.array([0.2126, 0.7152, 0.0722], np.float32)
+    base = np.asarray(pbr.baseColorFactor or [1, 1, 1, 1], np.float32)[:3]
+    shade *= float(base @ lum)
+    tex = pbr.baseColorTexture
+    if tex is not None and uv is not None:
+        try:
+            import io
+
+            from PIL import Image
+
+            img_def = g.images[g.textures[tex.index].source]
+            if img_def.bufferView is not None:
+                bv = g.bufferViews[img_def.bufferView]
+                data = reader.blob[(bv.byteOffset or 0) : (bv.byteOffset or 0) + bv.byteLength]
+                img = np.asarray(Image.open(io.BytesIO(data)).convert("RGB"), np.float32) / 255
+                h, w = img.shape[:2]
+                x = np.clip((uv[:, 0] % 1.0) * w, 0, w - 1).astype(int)
+                y = np.clip((uv[:, 1] % 1.0) * h, 0, h - 1).astype(int)
+                shade *= img[y, x] @ lum
+        except Exception as exc:  # noqa: BLE001 - a texture we cannot read is left out
+            log.debug("%s: texture not read: %s", reader.path, exc)
+    return shade
+
+
+def load_avatar(spec: str | Path, name: str | None = None) -> Avatar:
+    """Load and align an avatar (a built-in name or a file); InputError naming the file
+    and the reason when it cannot dance."""
+    path = resolve(str(spec)) if not isinstance(spec, Path) else spec
+    if path is None:
+        raise InputError("capsules: not an avatar file")
+    reader = _Reader(path)
+    g = reader.g
+    world, parent = _world(g)
+    skinned = [(i, n) for i, n in enumerate(g.nodes) if n.mesh is not None and n.skin is not None]
+    if not skinned or not g.skins:
+        raise InputError(f"{path}: has no skin (a skinned mesh is needed to dance)")
+    # The bones: the union of the skins' joints.
+    bone_nodes: list[int] = []
+    bind: dict[int, np.ndarray] = {}
+    skin_slots: dict[int, list[int]] = {}
+    for si, skin in enumerate(g.skins):
+        joints = list(skin.joints or [])
+        if any(not (0 <= j < len(g.nodes)) for j in joints):
+            raise InputError(f"{path}: skin {si} names a joint node that does not exist")
+        if skin.inverseBindMatrices is not None:
+            ibm = reader.accessor(skin.inverseBindMatrices, f"skin {si} inverse bind matrices")
+            if ibm.shape != (len(joints), 16):
+                raise InputError(f"{path}: skin {si}: inverse bind matrices do not match joints")
+            inv = np.linalg.inv(ibm.astype(np.float64).reshape(-1, 4, 4).transpose(0, 2, 1))
+        else:
+            inv = world[joints]
+        slots = []
+        for k, j in enumerate(joints):
+            if j not in bind:
+                bind[j] = inv[k]
+                bone_nodes.append(j)
+            slots.append(bone_nodes.index(j))
+        skin_slots[si] = slots
+    if len(bone_nodes) > MAX_BONES:
+        raise InputError(
+            f"{path}: {len(bone_nodes)} bones, more than the stage's skinning shader "
+            f"takes ({MAX_BONES})"
+        )
+
+    # Where a node sits in the bind pose (mesh space): a bone's own bind, else its
+    # placement relative to the nearest bone.
+    def node_bind(i: int) -> np.ndarray:
+        if i in bind:
+            return bind[i]
+        a = parent[i]
+        while a >= 0 and a not in bind:
+            a = parent[a]
+        ref = a if a >= 0 else bone_nodes[0]
+        return bind[ref] @ np.linalg.inv(world[ref]) @ world[i]
+
+    candidates = sorted(
+        set(bone_nodes) | {i for i in range(len(g.nodes)) if g.nodes[i].mesh is None}
+    )
+    mapping_nodes, convention = _map_bones(g, candidates)
+    missing_required = [n for n in REQUIRED if n not in mapping_nodes]
+    if missing_required or not any(s in mapping_nodes for s in SPINE):
+        lack = missing_required + ([] if any(s in mapping_nodes for s in SPINE) else ["a spine"])
+        raise InputError(
+            f"{path}: too few humanoid bones to dance: no {', '.join(lack)} "
+            f"(bones are matched by Unreal, Mixamo, VRM, CMU or SMPL names, or a VRM "
+            f"humanoid map; best match: {convention}, {len(mapping_nodes)} joints)"
+        )
+    mapped = {_J[n] for n in mapping_nodes}
+    q = np.zeros((24, 3))
+    for nm, node in mapping_nodes.items():
+        q[_J[nm]] = node_bind(node)[:3, 3]
+    # Facing, up and size from the skeleton.
+    up = q[_J["head"]] - q[_J["pelvis"]]
+    left = (q[_J["left_hip"]] - q[_J["right_hip"]]) + (
+        q[_J["left_shoulder"]] - q[_J["right_shoulder"]]
+    )
+    if np.linalg.norm(up) < 1e-6 or np.linalg.norm(np.cross(up, left)) < 1e-9:
+        raise InputError(f"{path}: the skeleton's hips, shoulders and head do not span a body")
+    f = _frame(up, left)  # columns: up, left, forward (up x left = -forward)
+    turn = np.stack([f[:, 1], f[:, 0], -f[:, 2]], axis=0)  # rows: left->x, up->y, fwd->z
+    qt = q @ turn.T
+    ankles = (qt[_J["left_ankle"], 1] + qt[_J["right_ankle"], 1]) / 2
+    s_ankles = (SMPL_REST[_J["left_ankle"], 1] + SMPL_REST[_J["right_ankle"], 1]) / 2
+    height = qt[_J["head"], 1] - ankles
+    if not np.isfinite(height) or height < 1e-4:
+        raise InputError(f"{path}: the skeleton's head is not above its ankles")
+    scale = float((SMPL_REST[_J["head"], 1] - s_ankles) / height)
+    # Then turned and placed where its trunk and legs are nearest SMPL's (least squares,
+    # Kabsch; the arms left out, so an A-pose does not tilt the body).
+    ids = [j for j in sorted(mapped) if j in _TRUNK_LEGS]
+    a0, b0 = qt[ids] * scale, SMPL_REST[ids]
+    u, _, vt = np.linalg.svd((a0 - a0.mean(0)).T @ (b0 - b0.mean(0)))
+    fine = (u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt).T
+    turn = fine @ turn
+    qt = q @ turn.T
+    shift = (b0 - qt[ids] * scale).mean(0)
+    qa = qt * scale + shift  # the avatar's joints, turned, scaled and placed
+    corr = rest_corrections(qa, mapped)
+    # Each mapped joint's region turns about the avatar's joint and lands on SMPL's, but
+    # where rigs put a joint elsewhere (the pelvis between or above the hips, the collar
+    # in front of the chest or at the neck) the region instead lands so that the joints
+    # after it do: the pelvis where the hips and spine start, the collar where the arm.
+    move = SMPL_REST - np.einsum("jab,jb->ja", corr, qa)
+    kids = [c for c in (_J["left_hip"], _J["right_hip"], _J["spine1"]) if c in mapped]
+    move[0] = np.mean([SMPL_REST[c] - corr[0] @ qa[c] for c in kids], axis=0)
+    for col, arm in (("left_collar", "left_shoulder"), ("right_collar", "right_shoulder")):
+        if _J[col] in mapped:
+            c, a = _J[col], _J[arm]
+            corr[c] = corr[SMPL_PARENTS[c]]
+            move[c] = SMPL_REST[a] - corr[c] @ qa[a]
+    # Which SMPL joint each bone follows: its own, or its nearest mapped ancestor's.
+    node_joint = {node: _J[nm] for nm, node in mapping_nodes.items()}
+    bone_joint = np.zeros(len(bone_nodes), np.int32)
+    for b, node in enumerate(bone_nodes):
+        a = node
+        while a >= 0 and a not in node_joint:
+            a = parent[a]
+        bone_joint[b] = node_joint.get(a, 0)
+    # Per bone: rotation and translation putting its bind onto SMPL's rest.
+    r_bone = corr[bone_joint]  # (B, 3, 3); a follower moves with the joint it follows
+    t_bone = move[bone_joint]
+    # -- the mesh --
+    pos_l, nrm_l, jnt_l, wgt_l, shade_l, idx_l = [], [], [], [], [], []
+    n_vert = 0
+    first_skin: int | None = None
+    for node_i, node in skinned:
+        try:
+            mesh = g.meshes[node.mesh]
+            skin = g.skins[node.skin]
+        except (IndexError, TypeError):
+            raise InputError(
+                f"{path}: node {node_i} names a mesh or skin that does not exist"
+            ) from None
+        si = node.skin
+        slots = np.asarray(skin_slots[si], np.int64)
+        # Another skin's mesh space, brought into the first skin's through a shared bone.
+        to_first = np.eye(4)
+        if first_skin is None:
+            first_skin = si
+        elif si != first_skin and skin.inverseBindMatrices is not None:
+            ibm = reader.accessor(skin.inverseBindMatrices, "inverse bind matrices")
+            m0 = ibm[0].astype(np.float64).reshape(4, 4).T
+            to_first = bind[skin.joints[0]] @ m0
+        for pk, prim in enumerate(mesh.primitives):
+            if prim.mode not in (None, 4):
+                continue  # points and lines are not drawn
+            at = prim.attributes
+            what = f"mesh {node.mesh} primitive {pk}"
+            if at.POSITION is None or at.JOINTS_0 is None or at.WEIGHTS_0 is None:
+                continue
+            pos = reader.accessor(at.POSITION, what + " POSITION").astype(np.float64)
+            n = len(pos)
+            n_vert += n
+            if n_vert > MAX_VERTICES:
+                raise InputError(
+                    f"{path}: more than {MAX_VERTICES} vertices ({n_vert} so far): too big a "
+                    "mesh to draw every frame; decimate it (e.g. Blender's Decimate) first"
+                )
+            jnt = reader.accessor(at.JOINTS_0, what + " JOINTS_0").astype(np.int64)
+            wgt = reader.accessor(at.WEIGHTS_0, what + " WEIGHTS_0").astype(np.float64)
+            if pos.shape[1] != 3 or jnt.shape != (n, 4) or wgt.shape != (n, 4):
+                raise InputError(f"{path}: {what}: attributes of different lengths")
+            if jnt.max(initial=0) >= len(slots) or jnt.min(initial=0) < 0:
+                raise InputError(f"{path}: {what}: a vertex names a joint the skin lacks")
+            nrm = (
+                reader.accessor(at.NORMAL, what + " NORMAL").astype(np.float64)
+                if at.NORMAL is not None
+                else None
+            )
+            uv = (
+                reader.accessor(at.TEXCOORD_0, what + " TEXCOORD_0")
+                if at.TEXCOORD_0 is not None
+                else None
+            )
+            if prim.indices is not None:
+                idx = reader.accessor(prim.indices, what + " indices").reshape(-1).astype(np.int64)
+            else:
+                idx = np.arange(n)
+            if idx.size % 3 or (idx.size and (idx.max() >= n or idx.min() < 0)):
+                raise InputError(f"{path}: {what}: triangle indices out of range")
+            pos = pos @ to_first[:3, :3].T + to_first[:3, 3]
+            if nrm is None or nrm.shape != (n, 3):
+                nrm = _vertex_normals(pos, idx.reshape(-1, 3))
+            else:
+                nrm = nrm @ to_first[:3, :3].T
+            pos_l.append(pos)
+            nrm_l.append(nrm)
+            jnt_l.append(slots[jnt])
+            wgt_l.append(wgt)
+            shade_l.append(_material_shade(reader, prim, uv, n))
+            idx_l.append(idx.reshape(-1, 3) + sum(len(p) for p in pos_l[:-1]))
+    if not pos_l:
+        raise InputError(f"{path}: has no skinned triangles (JOINTS_0/WEIGHTS_0 on a mesh)")
+    pos = np.concatenate(pos_l)
+    nrm = np.concatenate(nrm_l)
+    jnt = np.concatenate(jnt_l)
+    wgt = np.concatenate(wgt_l)
+    idx = np.concatenate(idx_l)
+    if len(idx) > MAX_TRIANGLES:
+        raise InputError(
+            f"{path}: {len(idx)} triangles, more than the stage draws ({MAX_TRIANGLES}); "
+            "decimate the mesh first"
+        )
+    tot = wgt.sum(1, keepdims=True)
+    wgt = np.where(tot > 1e-8, wgt / np.maximum(tot, 1e-8), np.array([1.0, 0, 0, 0]))
+    # Turned, scaled, placed: the file's bind pose in the stage's frame.
+    src = (pos @ turn.T) * scale + shift
+    nrm_t = nrm @ turn.T
+    # Per-bone corrections, blended (linear blend skinning, once).
+    r_v = np.einsum("nk,nkij->nij", wgt, r_bone[jnt])
+    t_v = np.einsum("nk,nki->ni", wgt, t_bone[jnt])
+    verts = np.einsum("nij,nj->ni", r_v, src) + t_v
+    nrm_v = np.einsum("nij,nj->ni", r_v, nrm_t)
+    nrm_v /= np.maximum(np.linalg.norm(nrm_v, axis=1, keepdims=True), 1e-9)
+    # Feet on the floor: below the ankles the mesh is pressed (or stretched) so that the
+    # soles lie ANKLE_HEIGHT below the ankle joints.
+    notes: list[str] = []
+    sole = float(verts[:, 1].min())
+    depth = s_ankles - sole
+    if depth > 1e-3:
+        k = ANKLE_HEIGHT / depth
+        below = verts[:, 1] < s_ankles
+        verts[below, 1] = s_ankles - (s_ankles - verts[below, 1]) * k
+        if abs(k - 1) > 0.02:
+            notes.append(
+                f"feet: soles {depth * 100:.1f} cm below the ankles, made {ANKLE_HEIGHT * 100:.1f}"
+            )
+    return Avatar(
+        name=name or str(spec),
+        path=path,
+        vertices=verts.astype(np.float32),
+        normals=nrm_v.astype(np.float32),
+        joints=jnt.astype(np.float32),
+        weights=wgt.astype(np.float32),
+        shade=np.concatenate(shade_l).astype(np.float32),
+        indices=idx.astype(np.uint32),
+        bone_names=[g.nodes[i].name or f"node{i}" for i in bone_nodes],
+        bone_joint=bone_joint,
+        mapping={nm: g.nodes[node].name or f"node{node}" for nm, node in mapping_nodes.items()},
+        convention=convention,
+        scale=scale,
+        source_vertices=src.astype(np.float32),
+        notes=notes,
+    )
+
+
+def _vertex_normals(pos: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    fn = np.cross(pos[tri[:, 1]] - pos[tri[:, 0]], pos[tri[:, 2]] - pos[tri[:, 0]])
+    out = np.zeros_like(pos)
+    for k in range(3):
+        np.add.at(out, tri[:, k], fn)
+    return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-12)
+
+
+# -- posing --
+def world_rotations(quats: np.ndarray) -> np.ndarray:
+    """(24, 3, 3) world rotations from local SMPL quaternions (24, 4) x y z w."""
+    local = quaternion_to_matrix(np.asarray(quats, np.float64))
+    out = np.empty((24, 3, 3))
+    out[0] = local[0]
+    for j in range(1, 24):
+        out[j] = out[SMPL_PARENTS[j]] @ local[j]
+    return out
+
+
+# Each joint's bone direction (towards this child) for the positions-only solver.
+_DIR_CHILD = [
+    _J["spine1"], _J["left_knee"], _J["right_knee"], _J["spine2"], _J["left_ankle"],
+    _J["right_ankle"], _J["spine3"], _J["left_foot"], _J["right_foot"], _J["neck"],
+    -1, -1, _J["head"], _J["left_shoulder"], _J["right_shoulder"], -1,
+    _J["left_elbow"], _J["right_elbow"], _J["left_wrist"], _J["right_wrist"],
+    _J["left_hand"], _J["right_hand"], -1, -1,
+]  # fmt: skip
+
+
+def world_rotations_from_positions(p: np.ndarray) -> np.ndarray:
+    """(24, 3, 3) world rotations that put SMPL's rest bones along the bones of joint
+    positions `p` (24, 3), for a pose given without rotations: the pelvis and chest from
+    two directions each, every other bone by the smallest turn from its parent's
+    (no twist about a limb can be seen in positions)."""
+    p = np.asarray(p, np.float64)
+    s = SMPL_REST
+    out = np.empty((24, 3, 3))
+    for j in range(24):
+        par = SMPL_PARENTS[j]
+        base = out[par] if par >= 0 else np.eye(3)
+        c = _DIR_CHILD[j]
+        if j == 0 or j == _J["spine3"]:
+            m, left, right = (
+                (_J["spine1"], _J["left_hip"], _J["right_hip"])
+                if j == 0
+                else (_J["neck"], _J["left_collar"], _J["right_collar"])
+            )
+            a, b = p[m] - p[j], p[left] - p[right]
+            if np.linalg.norm(np.cross(a, b)) > 1e-9:
+                out[j] = _frame(a, b) @ _frame(s[m] - s[j], s[left] - s[right]).T
+                continue
+        if c < 0:
+            out[j] = base
+            continue
+        d = p[c] - p[j]
+        if np.linalg.norm(d) < 1e-9:
+            out[j] = base
+            continue
+        out[j] = rotation_between(base @ (s[c] - s[j]), d) @ base
+    return out
+
+
+def joint_matrices(positions: np.ndarray, world: np.ndarray) -> np.ndarray:
+    """(24, 4, 4): SMPL joint j's skin matrix [G_j | p_j - G_j s_j] (rest -> pose)."""
+    m = np.zeros((24, 4, 4))
+    m[:, :3, :3] = world
+    m[:, :3, 3] = np.asarray(positions, np.float64) - np.einsum("jab,jb->ja", world, SMPL_REST)
+    m[:, 3, 3] = 1.0
+    return m
+
+
+def skin_vertices(avatar: Avatar, bones: np.ndarray) -> np.ndarray:
+    """The mesh posed on the CPU (what the vertex shader does): `bones` (B, 4, 4)."""
+    w = avatar.weights.astype(np.float64)
+    j = avatar.joints.astype(np.int64)
+    m = np.einsum("nk,nkij->nij", w, bones[j])
+    v = avatar.vertices.astype(np.float64)
+    return np.einsum("nij,nj->ni", m[:, :3, :3], v) + m[:, :3, 3]
+
+
+def describe(avatar: Avatar) -> str:
+    """What `livedance info AVATAR` prints."""
+    lines = [
+        f"{avatar.path}: avatar, {len(avatar.vertices)} vertices, {avatar.triangles} "
+        f"triangles, {len(avatar.bone_names)} bones, mapped by {avatar.convention}, "
+        f"scale {avatar.scale:.3f}",
+        "  SMPL joint       bone",
+    ]
+    for n in SMPL_JOINT_NAMES:
+        lines.append(f"  {n:16s} {avatar.mapping.get(n, '- (follows its parent)')}")
+    followers = [
+        f"{b} -> {SMPL_JOINT_NAMES[j]}"
+        for b, j in zip(avatar.bone_names, avatar.bone_joint, strict=True)
+        if avatar.mapping.get(SMPL_JOINT_NAMES[j]) != b
+    ]
+    if followers:
+        lines.append(f"  unmapped bones follow: {', '.join(followers)}")
+    miss = avatar.missing
+    lines.append(f"  lacks: {', '.join(miss) if miss else 'none (every SMPL joint has a bone)'}")
+    lines += [f"  note: {n}" for n in avatar.notes]
+    return "\n".join(lines)
