@@ -208,6 +208,10 @@ class RenderConfig:
     height: int = _f(720, "window height (pixels)", range=(64, 16384))
     theme: str = _f("neon", "colour theme", choices=("neon", "white", "fire", "ice", "mono"))
     camera: str = _f("front", "camera preset", choices=("front", "three_quarter", "orbit", "top"))
+    avatar: str = _f(
+        "mannequin",
+        "the dancer: mannequin, mannequin-female, capsules, or a .glb/.gltf/.vrm file",
+    )
     beat_accents: bool = _f(True, "flash/pulse on beats")
     trail_length: int = _f(0, "motion trail length (frames); 0 = off", range=(0, 600))
     hud: bool = _f(False, "show fps / bpm / latency / level")

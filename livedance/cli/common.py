@@ -34,6 +34,11 @@ def add_look_args(p: argparse.ArgumentParser) -> None:
     """Offscreen renders (snapshot, render --video): camera, theme, image size."""
     p.add_argument("--camera", choices=("front", "three_quarter", "orbit", "top"))
     p.add_argument("--theme", help="colour theme (neon, white, fire, ice, mono)")
+    p.add_argument(
+        "--avatar",
+        metavar="NAME|FILE",
+        help="the dancer: mannequin, mannequin-female, capsules or a .glb/.gltf/.vrm file",
+    )
     p.add_argument("--size", default="1280x720", metavar="WxH", help="image size")
 
 

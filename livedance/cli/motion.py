@@ -17,6 +17,8 @@ from livedance.model.defaults import DEFAULT_SEED, seed_names
 from livedance.motion.files import MOTION_OUTPUTS, load_motion, save_motion
 from livedance.motion.retarget import BUILTIN_MAPS, load_joint_map
 from livedance.record.export import export_motion
+from livedance.render.avatar import avatar_info, is_avatar_spec, load_avatar
+from livedance.render.avatar import describe as describe_avatar
 
 
 def cmd_convert(args: argparse.Namespace) -> int:
@@ -54,6 +56,13 @@ def cmd_info(args: argparse.Namespace) -> int:
     if not args.files:
         raise UsageError("give FILE... (or --seeds)")
     for n, path in enumerate(args.files):
+        if is_avatar_spec(path):  # a character for the stage: its bones and their mapping
+            av = load_avatar(path)
+            if args.json:
+                print(json.dumps(avatar_info(av)))
+            else:
+                print(("\n" if n else "") + describe_avatar(av))
+            continue
         info = describe_file(path)
         if args.json:
             print(json.dumps(info))
@@ -109,7 +118,10 @@ def register(sub) -> None:  # argparse's subparsers action
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_convert)
 
-    p = sub.add_parser("info", help="print what a motion, audio or model file holds")
+    p = sub.add_parser(
+        "info",
+        help="print what a motion, audio, model or avatar (.glb/.gltf/.vrm, mannequin) holds",
+    )
     p.add_argument("files", nargs="*", metavar="FILE")
     p.add_argument("--seeds", action="store_true", help="list the named seed motions")
     p.add_argument("--json", action="store_true", help="one JSON object per file")

@@ -34,6 +34,7 @@ from livedance.model.generate import generate, neutral_seed
 from livedance.model.runtime import FactRuntime
 from livedance.motion.files import load_motion, save_motion
 from livedance.motion.motion import SmplMotion
+from livedance.motion.rotations import matrix_to_quaternion
 from livedance.progress import say
 from livedance.render.offscreen import parse_size, render_motion_frames, save_png, write_video
 from livedance.render.stage import StageSettings
@@ -178,6 +179,7 @@ def cmd_render(args: argparse.Namespace) -> int:
                 _render_settings(args),
                 music=args.music,
                 beats=np.asarray(beats),
+                quats=matrix_to_quaternion(motion.rotations).astype("float32"),
             )
         )
     return EXIT_OK
@@ -207,7 +209,11 @@ def _render_settings(args: argparse.Namespace):
     r = load_cli_config(args).render
     try:
         settings = StageSettings.from_config(
-            r, theme=args.theme or r.theme, camera=args.camera or r.camera, hud=False
+            r,
+            theme=args.theme or r.theme,
+            camera=args.camera or r.camera,
+            hud=False,
+            avatar=getattr(args, "avatar", None) or r.avatar,
         )
         theme(settings.theme)
     except ValueError as exc:
@@ -218,7 +224,9 @@ def _render_settings(args: argparse.Namespace):
 def cmd_snapshot(args: argparse.Namespace) -> int:
     size = parse_size(args.size)
     settings = _render_settings(args)
-    joints = load_motion(args.motion).joints().astype("float32")
+    motion = load_motion(args.motion)
+    joints = motion.joints().astype("float32")
+    quats = matrix_to_quaternion(motion.rotations).astype("float32")
     n = len(joints)
     if not -n <= args.frame < n:
         raise InputError(
@@ -227,7 +235,9 @@ def cmd_snapshot(args: argparse.Namespace) -> int:
         )
     f = args.frame % n
     # Settle the camera on this pose, as the live camera would after a moment.
-    for _, img in render_motion_frames(joints[f : f + 1], 60.0, size, settings):
+    for _, img in render_motion_frames(
+        joints[f : f + 1], 60.0, size, settings, quats=quats[f : f + 1]
+    ):
         save_png(img, args.out)
     print(f"{args.motion} frame {f} -> {args.out} ({size[0]}x{size[1]}, camera {settings.camera})")
     return EXIT_OK

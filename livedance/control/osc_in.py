@@ -17,6 +17,7 @@ stage; anything else is logged and ignored.
 | /livedance/ctl/camera | s front/three_quarter/orbit/top | camera preset |
 | /livedance/ctl/orbit | f -3.14..3.14 | extra camera azimuth (radians) |
 | /livedance/ctl/theme | s name | colour theme |
+| /livedance/ctl/avatar | s name | mannequin, mannequin-female, capsules or a .glb/.gltf/.vrm |
 | /livedance/ctl/dimmer | f 0..1 | master dimmer |
 | /livedance/ctl/blackout, hud, beat_accents | i 0/1 | switches |
 | /livedance/ctl/trail_length | i 0..600 | motion trail length (frames) |
@@ -24,7 +25,7 @@ stage; anything else is logged and ignored.
 | /livedance/ctl/<action> | (none) | an action (below) |
 
 Actions: next_seed, prev_seed, next_style, prev_style, freeze_toggle, blackout_toggle,
-next_camera, next_theme, record_start, record_stop, record_toggle, tap_tempo.
+next_camera, next_theme, next_avatar, record_start, record_stop, record_toggle, tap_tempo.
 """
 
 from __future__ import annotations

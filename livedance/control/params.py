@@ -3,11 +3,11 @@ source (OSC control in, MIDI, the window's keys). A value is checked (type, rang
 before it touches the engine or the stage; a bad one raises ValueError saying why.
 
 Parameters (continuous or chosen): energy, groove, vigour, latency_offset_ms, stride, freeze,
-seed, style, camera, orbit, theme, dimmer, blackout, hud, trail_length, beat_accents,
+seed, style, camera, orbit, theme, avatar, dimmer, blackout, hud, trail_length, beat_accents,
 keystone (8 floats) and keystone_x/keystone_y (the selected corner). Actions: reseed,
 freeze_toggle, next_seed, prev_seed, next_style, prev_style, blackout_toggle, record_toggle,
 record_start, record_stop, tap_tempo, tempo_auto (back to the audio tracker), next_camera,
-next_theme, keystone_corner.
+next_theme, next_avatar, keystone_corner.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from livedance.config import EngineConfig, ModelConfig, OutputConfig, RenderConfig
+from livedance.render.avatar import AVATAR_CHOICES, is_avatar_spec
 from livedance.render.camera import PRESETS
 from livedance.render.keystone import check_corners
 from livedance.render.themes import THEMES
@@ -61,6 +62,7 @@ PARAMS: dict[str, Param] = {
         Param("camera", "choice", doc="camera preset"),
         Param("orbit", "float", -math.pi, math.pi, "extra camera azimuth (radians)"),
         Param("theme", "choice", doc="colour theme"),
+        Param("avatar", "choice", doc="the dancer: a built-in avatar, capsules or a file"),
         setting("dimmer", RenderConfig),
         Param("blackout", "bool", doc="black output"),
         Param("hud", "bool", doc="heads-up display"),
@@ -88,6 +90,7 @@ ACTIONS = (
     "tempo_auto",
     "next_camera",
     "next_theme",
+    "next_avatar",
     "keystone_corner",
 )
 
@@ -126,6 +129,7 @@ class ShowControl:
             "style": self.styles,
             "camera": self.cameras,
             "theme": self.themes,
+            "avatar": list(AVATAR_CHOICES),
         }[name]
 
     def check(self, name: str, value: Any) -> Any:
@@ -134,6 +138,8 @@ class ShowControl:
         if p is None:
             raise ValueError(f"unknown parameter {name!r}")
         if p.kind == "choice":
+            if name == "avatar" and isinstance(value, str) and is_avatar_spec(value):
+                return value  # a file is read (and refused, if it must be) by the stage
             if not isinstance(value, str) or value not in self._choices(name):
                 raise ValueError(
                     f"{name}: {value!r} is not one of {', '.join(self._choices(name))}"
@@ -209,6 +215,14 @@ class ShowControl:
         elif name == "blackout_toggle":
             if s is not None:
                 s.blackout = not s.blackout
+        elif name == "next_avatar":
+            if s is not None:
+                cur = getattr(s, "avatar", "")
+                s.avatar = (
+                    AVATAR_CHOICES[(AVATAR_CHOICES.index(cur) + 1) % len(AVATAR_CHOICES)]
+                    if cur in AVATAR_CHOICES
+                    else AVATAR_CHOICES[0]
+                )
         elif name in ("next_camera", "next_theme"):
             if s is not None:
                 attr, options = (

@@ -709,37 +709,66 @@ _DIR_CHILD = [
 ]  # fmt: skip
 
 
+def _between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) smallest rotations taking directions a (n, 3) onto b (n, 3)."""
+    a = a / np.maximum(np.linalg.norm(a, axis=1, keepdims=True), 1e-12)
+    b = b / np.maximum(np.linalg.norm(b, axis=1, keepdims=True), 1e-12)
+    v = np.cross(a, b)
+    c = np.einsum("ni,ni->n", a, b)
+    k = np.zeros((len(a), 3, 3))
+    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+    k[:, 1, 0], k[:, 2, 0], k[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
+    # Rodrigues: I + K + K^2 / (1 + c); an opposite pair (c -> -1) keeps the identity.
+    f = np.where(c > -1 + 1e-6, 1.0 / np.maximum(1.0 + c, 1e-6), 0.0)
+    return np.eye(3) + k + (k @ k) * f[:, None, None]
+
+
+def _depth(j: int) -> int:
+    return 0 if j == 0 else 1 + _depth(SMPL_PARENTS[j])
+
+
+_LEVELS = [
+    np.array([j for j in range(24) if _depth(j) == d])
+    for d in range(1, 1 + max(_depth(j) for j in range(24)))
+]
+_CHILD = np.array([c if c >= 0 else j for j, c in enumerate(_DIR_CHILD)])
+_HAS_CHILD = np.array([c >= 0 for c in _DIR_CHILD])
+_PAR = np.array([max(p, 0) for p in SMPL_PARENTS])
+
+
 def world_rotations_from_positions(p: np.ndarray) -> np.ndarray:
     """(24, 3, 3) world rotations that put SMPL's rest bones along the bones of joint
     positions `p` (24, 3), for a pose given without rotations: the pelvis and chest from
     two directions each, every other bone by the smallest turn from its parent's
-    (no twist about a limb can be seen in positions)."""
+    (no twist about a limb can be seen in positions). Vectorised by tree depth."""
     p = np.asarray(p, np.float64)
     s = SMPL_REST
     out = np.empty((24, 3, 3))
-    for j in range(24):
-        par = SMPL_PARENTS[j]
-        base = out[par] if par >= 0 else np.eye(3)
-        c = _DIR_CHILD[j]
-        if j == 0 or j == _J["spine3"]:
-            m, left, right = (
-                (_J["spine1"], _J["left_hip"], _J["right_hip"])
-                if j == 0
-                else (_J["neck"], _J["left_collar"], _J["right_collar"])
-            )
-            a, b = p[m] - p[j], p[left] - p[right]
-            if np.linalg.norm(np.cross(a, b)) > 1e-9:
-                out[j] = _frame(a, b) @ _frame(s[m] - s[j], s[left] - s[right]).T
-                continue
-        if c < 0:
-            out[j] = base
-            continue
-        d = p[c] - p[j]
-        if np.linalg.norm(d) < 1e-9:
-            out[j] = base
-            continue
-        out[j] = rotation_between(base @ (s[c] - s[j]), d) @ base
+    out[0] = _two_axis(p, 0, np.eye(3))
+    for lv in _LEVELS:
+        base = out[_PAR[lv]]
+        rest_d = np.einsum("nab,nb->na", base, s[_CHILD[lv]] - s[lv])
+        now_d = p[_CHILD[lv]] - p[lv]
+        ok = _HAS_CHILD[lv] & (np.linalg.norm(now_d, axis=1) > 1e-9)
+        r = _between(np.where(ok[:, None], rest_d, 1.0), np.where(ok[:, None], now_d, 1.0))
+        out[lv] = r @ base
+        if _J["spine3"] in lv:
+            k = int(np.flatnonzero(lv == _J["spine3"])[0])
+            out[lv[k]] = _two_axis(p, _J["spine3"], out[lv[k]])
     return out
+
+
+def _two_axis(p: np.ndarray, j: int, fallback: np.ndarray) -> np.ndarray:
+    s = SMPL_REST
+    m, left, right = (
+        (_J["spine1"], _J["left_hip"], _J["right_hip"])
+        if j == 0
+        else (_J["neck"], _J["left_collar"], _J["right_collar"])
+    )
+    a, b = p[m] - p[j], p[left] - p[right]
+    if np.linalg.norm(np.cross(a, b)) < 1e-9:
+        return fallback
+    return _frame(a, b) @ _frame(s[m] - s[j], s[left] - s[right]).T
 
 
 def joint_matrices(positions: np.ndarray, world: np.ndarray) -> np.ndarray:
@@ -758,6 +787,26 @@ def skin_vertices(avatar: Avatar, bones: np.ndarray) -> np.ndarray:
     m = np.einsum("nk,nkij->nij", w, bones[j])
     v = avatar.vertices.astype(np.float64)
     return np.einsum("nij,nj->ni", m[:, :3, :3], v) + m[:, :3, 3]
+
+
+def avatar_info(avatar: Avatar) -> dict:
+    """`livedance info --json AVATAR`."""
+    return {
+        "path": str(avatar.path),
+        "kind": "avatar",
+        "vertices": len(avatar.vertices),
+        "triangles": avatar.triangles,
+        "bones": avatar.bone_names,
+        "mapped_by": avatar.convention,
+        "mapping": avatar.mapping,
+        "follows": {
+            b: SMPL_JOINT_NAMES[j]
+            for b, j in zip(avatar.bone_names, avatar.bone_joint, strict=True)
+        },
+        "lacks": avatar.missing,
+        "scale": round(avatar.scale, 4),
+        "notes": avatar.notes,
+    }
 
 
 def describe(avatar: Avatar) -> str:

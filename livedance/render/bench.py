@@ -1,7 +1,9 @@
 """`livedance bench render`: offscreen frames per second of the default scene (a seed motion
 dancing, beat accents on, default theme and camera) at 1280x720 and 1920x1080, and the
 render scale the window's frame budget settles on at each size (render/budget.py), with
-the largest scale that still draws 60 FPS."""
+the largest scale that still draws 60 FPS; then the same for each shipped avatar (the
+skinned mannequins), with its frame time as a ratio to the capsules' at the same scale
+(the scale the budget picks for the avatar)."""
 
 from __future__ import annotations
 
@@ -11,7 +13,9 @@ import numpy as np
 
 from livedance.model.defaults import load_seed
 from livedance.motion.motion import SmplMotion
+from livedance.motion.rotations import matrix_to_quaternion
 from livedance.progress import say
+from livedance.render.avatar import BUILTIN, CAPSULES
 from livedance.render.budget import STEP, FrameBudget
 from livedance.render.offscreen import OffscreenStage
 from livedance.render.stage import StageFrame, StageSettings
@@ -19,14 +23,24 @@ from livedance.render.stage import StageFrame, StageSettings
 TARGET_FPS = 60.0
 
 
-def _timed(off, joints: np.ndarray, frames: int, scale: float, start: int = 0) -> list[float]:
-    """Frame times (ms, each to completion, as a display would need it) at `scale`."""
+def _timed(
+    off,
+    joints: np.ndarray,
+    frames: int,
+    scale: float,
+    start: int = 0,
+    quats: np.ndarray | None = None,
+) -> list[float]:
+    """Frame times (ms, each to completion, as a display would need it) at `scale`;
+    `quats` (T, 24, 4): the local rotations the engine sends with each pose."""
 
     times = []
     for i in range(start, start + frames):
         t0 = time.perf_counter()
+        k = i % len(joints)
+        q = None if quats is None else quats[k]
         off.stage.draw_scaled(
-            StageFrame(joints[i % len(joints)], beat_phase=(i % 30) / 30, time=i / 60),
+            StageFrame(joints[k], quats=q, beat_phase=(i % 30) / 30, time=i / 60),
             off.fbo,
             off.size,
             scale,
@@ -37,8 +51,22 @@ def _timed(off, joints: np.ndarray, frames: int, scale: float, start: int = 0) -
     return times
 
 
-def run_bench(frames: int = 240, sizes=((1280, 720), (1920, 1080))) -> dict:
-    joints = SmplMotion.from_vector(load_seed("cmu05_02")).joints().astype(np.float32)
+def _budget_scale(off, joints, quats, frames: int) -> FrameBudget:
+    """What the window's budget settles on (a 60 Hz display), fed these frame times."""
+    budget = FrameBudget(max_fps=TARGET_FPS)
+    for i in range(max(frames, 240)):
+        budget.frame_done(_timed(off, joints, 1, budget.scale, i, quats)[0])
+    return budget
+
+
+def run_bench(
+    frames: int = 240,
+    sizes=((1280, 720), (1920, 1080)),
+    avatars: tuple[str, ...] = tuple(BUILTIN),
+) -> dict:
+    motion = SmplMotion.from_vector(load_seed("cmu05_02"))
+    joints = motion.joints().astype(np.float32)
+    quats = matrix_to_quaternion(motion.rotations).astype(np.float32)
     out: dict = {
         "renderer": "",
         "offscreen_fps": {},
@@ -46,10 +74,11 @@ def run_bench(frames: int = 240, sizes=((1280, 720), (1920, 1080))) -> dict:
         "msaa": {},
         "scale_for_60fps": {},
         "auto_scale": {},
+        "avatars": {},
     }
     for w, h in sizes:
         say(f"bench render: {w}x{h}")
-        off = OffscreenStage((w, h), StageSettings())
+        off = OffscreenStage((w, h), StageSettings(avatar=CAPSULES))
         out["renderer"] = off.ctx.info["GL_RENDERER"]
         _timed(off, joints, 20, 1.0)  # warm up: shader JIT, buffers
         t_start = time.perf_counter()
@@ -73,15 +102,37 @@ def run_bench(frames: int = 240, sizes=((1280, 720), (1920, 1080))) -> dict:
             "fps": fps,
             "reaches_60": bool(fps >= TARGET_FPS),
         }
-        # What the window's budget settles on (a 60 Hz display), fed these frame times.
-        budget = FrameBudget(max_fps=TARGET_FPS)
-        for i in range(max(frames, 240)):
-            budget.frame_done(_timed(off, joints, 1, budget.scale, i)[0])
+        budget = _budget_scale(off, joints, None, frames)
         out["auto_scale"][key] = {
             "scale": budget.scale,
             "frame_ms": round(budget.frame_ms, 2),
             "fps_possible": round(1000.0 / max(budget.frame_ms, 1e-3), 1),
         }
+        for name in avatars:
+            say(f"bench render: {w}x{h}, avatar {name}")
+            av = OffscreenStage((w, h), StageSettings(avatar=name), ctx=None)
+            _timed(av, joints, 20, 1.0, quats=quats)
+            full = _timed(av, joints, frames, 1.0, quats=quats)
+            ab = _budget_scale(av, joints, quats, frames)
+            n = max(60, frames // 2)
+            # Both at the avatar's scale, interleaved in blocks so that the machine's
+            # other load falls on both alike.
+            a_ms, c_ms = [], []
+            for b in range(4):
+                a_ms += _timed(av, joints, n // 4, ab.scale, b * n, quats)
+                c_ms += _timed(off, joints, n // 4, ab.scale, b * n)
+            a50, c50 = float(np.median(a_ms)), float(np.median(c_ms))
+            out["avatars"].setdefault(name, {})[key] = {
+                "triangles": int(av.stage.avatar.triangles) if av.stage.avatar else 0,
+                "fps": round(1000.0 / max(float(np.mean(full)), 1e-3), 1),
+                "frame_ms_p50": round(float(np.percentile(full, 50)), 2),
+                "auto_scale": ab.scale,
+                "auto_frame_ms": round(ab.frame_ms, 2),
+                "fps_at_auto_scale": round(1000.0 / max(float(np.mean(a_ms)), 1e-3), 1),
+                "capsules_ms_at_that_scale": round(c50, 2),
+                "ratio_to_capsules": round(a50 / max(c50, 1e-3), 2),
+            }
+            av.release()
         off.release()
     return out
 
@@ -100,4 +151,13 @@ def format_bench(res: dict) -> str:
             f"FPS{'' if s60['reaches_60'] else ': not reached'}); the window's "
             f"budget picks {auto['scale']:.3f} ({auto['frame_ms']:.1f} ms a frame)"
         )
+    for name, per in res.get("avatars", {}).items():
+        lines.append(f"  avatar {name}:")
+        for key, a in per.items():
+            lines.append(
+                f"  {key:>10s}: {a['fps']:7.1f} FPS at full size (p50 {a['frame_ms_p50']:.2f} "
+                f"ms, {a['triangles']} triangles); the budget picks {a['auto_scale']:.3f}, "
+                f"{a['fps_at_auto_scale']:.1f} FPS there, {a['ratio_to_capsules']:.2f}x the "
+                f"capsules' frame time at that scale ({a['capsules_ms_at_that_scale']:.2f} ms)"
+            )
     return "\n".join(lines)

@@ -89,9 +89,11 @@ def render_motion_frames(
     settings: StageSettings,
     beats: np.ndarray | None = None,
     warmup: bool = True,
+    quats: np.ndarray | None = None,
 ):
     """Yield (index, RGB image) for every frame of `joints` (T, 24, 3). The camera eases and
-    follows as it would live; `warmup` settles it on the first pose before frame 0."""
+    follows as it would live; `warmup` settles it on the first pose before frame 0.
+    `quats` (T, 24, 4), the local rotations, pose an avatar with its limbs' twist."""
     off = OffscreenStage(size, settings)
     try:
         dt = 1.0 / fps
@@ -106,7 +108,8 @@ def render_motion_frames(
                 k = np.searchsorted(beat_t, t, side="right") - 1
                 if 0 <= k < len(beat_t) - 1:
                     phase = (t - beat_t[k]) / max(beat_t[k + 1] - beat_t[k], 1e-3)
-            yield i, off.render(StageFrame(joints[i], beat_phase=phase, time=t), dt)
+            q = None if quats is None else quats[i]
+            yield i, off.render(StageFrame(joints[i], q, beat_phase=phase, time=t), dt)
     finally:
         off.release()
 
@@ -119,6 +122,7 @@ def write_video(
     settings: StageSettings,
     music: str | Path | None = None,
     beats: np.ndarray | None = None,
+    quats: np.ndarray | None = None,
 ) -> str:
     """Write OUT.mp4 (ffmpeg, H.264, music muxed in) or, for any other OUT, a folder of
     PNG frames. Returns a one-line description of what was written."""
@@ -155,7 +159,7 @@ def write_video(
             assert proc.stdin is not None  # stdin=PIPE
             n = 0
             try:
-                for _, img in render_motion_frames(joints, fps, size, settings, beats):
+                for _, img in render_motion_frames(joints, fps, size, settings, beats, quats=quats):
                     proc.stdin.write(img.tobytes())
                     n += 1
             finally:
@@ -167,7 +171,7 @@ def write_video(
         return f"{out}: {n} frames at {fps:g} fps" + (f", music {music}" if music else "")
     out.mkdir(parents=True, exist_ok=True)
     n = 0
-    for i, img in render_motion_frames(joints, fps, size, settings, beats):
+    for i, img in render_motion_frames(joints, fps, size, settings, beats, quats=quats):
         save_png(img, out / f"frame_{i:06d}.png")
         n += 1
     return f"{out}/frame_NNNNNN.png: {n} frames at {fps:g} fps"

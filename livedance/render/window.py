@@ -5,8 +5,9 @@ The engine hands poses to a PoseSlot (one reference swap per tick, no locks); th
 reads the newest whenever it draws, so a slow GPU drops render frames, never output ticks.
 
 Keys: 1-4 camera presets (front, three-quarter, orbit, top), C next camera, T next theme,
-B beat accents, H HUD, L trails, Space blackout, +/- dimmer, F fullscreen, K keystone
-edit (Tab next corner, arrows move it, Shift = fine, R reset, S save), Esc/Q close.
+A next avatar (mannequin, mannequin-female, capsules), B beat accents, H HUD, L trails,
+Space blackout, +/- dimmer, F fullscreen, K keystone edit (Tab next corner, arrows move
+it, Shift = fine, R reset, S save), Esc/Q close.
 """
 
 from __future__ import annotations
@@ -63,6 +64,7 @@ class PoseSlot:
         pos, beats = engine.beat_in_bar()
         self.frame = StageFrame(
             pose.positions,
+            quats=pose.quats,
             beat_phase=engine.beat_phase(),
             bpm=engine.bpm(),
             beat_in_bar=pos,
@@ -267,6 +269,7 @@ class StageWindow(Closing):
         "NUMBER_4": ("camera", "top"),
         "C": ("next_camera", None),
         "T": ("next_theme", None),
+        "A": ("next_avatar", None),
         "B": ("beat_accents", lambda s: not s.beat_accents),
         "H": ("hud", lambda s: not s.hud),
         "L": ("trail_length", lambda s: 0 if s.trail_length else 60),
