@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from livedance.audio.source import ArraySource
-from livedance.engine.core import Pose
+from livedance.engine.pose import Pose
 from livedance.engine.runner import Engine
 from livedance.motion.motion import SmplMotion
 from livedance.motion.rotations import quaternion_to_matrix

@@ -1,13 +1,13 @@
-"""The live engine: audio clock -> features -> FACT -> a 60 FPS pose stream.
+"""The engine's threads and their wiring (the stages they run: engine/__init__.py).
 
 Three threads in real time:
 - audio: reads hops from the source (the master clock), runs the feature step, queues
   beat/onset/level events, and hands the music window to the model thread when the
-  committed motion has reached the current frame;
+  display is about to leave the committed motion;
 - model: runs a step when handed a window; a slow step never blocks anything else;
 - tick: every 1/fps s by the monotonic clock (drift-free schedule) takes the pose for
-  "now" on the audio clock plus the latency compensation (input latency + user offset),
-  holding the last pose if the forecast ran out, and hands it to the outputs.
+  "now" on the motion clock plus the look-ahead (input latency + user offset), holding
+  the last pose if the forecast ran out, and hands it to the outputs.
 Offline (`run_offline`) does the same work in one thread, hop by hop, as fast as possible.
 """
 
@@ -24,22 +24,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from livedance.config import Config, EngineConfig, OutputConfig
-from livedance.engine.core import (
-    BeatSync,
-    Forecast,
-    MotionState,
-    MusicLevel,
-    Pose,
-    Reviver,
-    pose_from_vector,
-)
-from livedance.engine.smoothing import PoseSmoother
+from livedance.config import Config
+from livedance.engine.clock import BeatSync, DisplayClock
+from livedance.engine.controls import Controls
+from livedance.engine.filters import PoseFilters
+from livedance.engine.forecast import Forecast, MotionState
+from livedance.engine.guard import RESEED_WHY, MusicLevel, Reviver
+from livedance.engine.pose import Pose
 from livedance.engine.stride import OFFLINE_STRIDE, StrideTuner
 from livedance.features.extractor import FeatureExtractor
-from livedance.motion.kinematics import forward_kinematics
-from livedance.motion.leash import StageLeash
-from livedance.motion.rotations import matrix_to_euler, quaternion_to_matrix
 
 log = logging.getLogger(__name__)
 
@@ -48,31 +41,6 @@ log = logging.getLogger(__name__)
 # one (Reviver.LOUD .. QUIET of MusicLevel): a breakdown is danced with the model's calmer
 # futures, the drop with its livelier ones (for a model with a vigour input).
 VIGOUR_SPAN = 3.0
-
-# Why the guard re-seeded (Reviver.reason), for the log; "wound down" says for how long.
-RESEED_WHY = {
-    "wild": "went wild (too fast, or off the floor)",
-    "drop": "was still calm when the music came back",
-    "ran away": "ran away (faster than any captured dance keeps up)",
-}
-
-
-@dataclass
-class Controls:
-    """What OSC/MIDI control can change while the show runs (values range-checked)."""
-
-    freeze: bool = False
-    energy: float = EngineConfig.energy  # the defaults are the config's: one source
-    latency_offset_ms: float = EngineConfig.latency_offset_ms
-    stride: int = 0  # frames kept per model step; 0 = self-tuning (engine/stride.py)
-    reseed: bool = False
-    seed_name: str = ""
-    style: str = ""  # dance style of a styled model ("" = as loaded)
-    smoothing: bool = False  # One Euro on the pose stream (engine/smoothing.py)
-    smoothing_min_cutoff: float = OutputConfig.min_cutoff
-    smoothing_beta: float = OutputConfig.beta
-    groove: float = EngineConfig.groove  # beat accent depth (engine/core.py BeatSync)
-    vigour: float = EngineConfig.vigour  # asked of a model with a vigour input
 
 
 @dataclass
@@ -170,7 +138,8 @@ class Engine:
         self.seeds = seeds or {}
         self.audio_taps: list = []  # tap.audio(hop, frame, features) per hop (recorder)
         self.tempo = None  # ExternalTempo (MIDI clock, tap tempo) or None
-        self.leash = StageLeash(fps=fps)  # keeps the root on stage (what is shown only)
+        self.filters = PoseFilters(fps)  # the pose side, in order (engine/filters.py)
+        self.leash = self.filters.leash  # keeps the root on stage (what is shown only)
         self.sync = BeatSync(fps)  # motion clock: plays the dance onto the beat
         self.reviver = Reviver(fps)  # re-seeds a dancer who winds down, on a bar line
         self.music_level = MusicLevel(fps)  # the music's level against the piece's (the guard)
@@ -185,13 +154,11 @@ class Engine:
         self.step_latency_frames = 0
         self._lead = 1  # live: audio frames a step takes to land (`lead_frames`)
         self.display_t = -1.0  # the motion time the display showed last (tick thread)
-        self._display: float | None = None  # the display clock (`_display_time`)
+        self.display = DisplayClock()  # what the tick shows of the motion clock
         self._handoff: tuple[np.ndarray, int] | None = None  # (music window, start)
         self._pending: tuple[Forecast | None, int] | None = None  # offline: (forecast, hop)
         self._wake = threading.Event()
         self._stop = threading.Event()
-        self._frozen: Pose | None = None
-        self._smoother: PoseSmoother | None = None
         self._want_euler = False
         self._event_sinks: list = []
         self.thread_ids: dict[str, int] = {}  # native thread id of each engine thread (live)
@@ -376,70 +343,19 @@ class Engine:
         return int(round(ms * self.fps / 1000))
 
     def pose_now(self) -> Pose:
+        """The pose the tick shows now: the motion clock's time (beat sync, look-ahead),
+        made smooth by the display clock, read off the timeline, then the pose filters."""
         lat = self.latency_frames()
         f = max(self.audio_frame + lat, 0)  # ticks before the first hop: frame 0, never -1
-        if self.controls.freeze and self._frozen is not None:
-            return self._frozen
-        t = self._display_time(self.sync.ahead(lat))
+        frozen = self.filters.frozen(self.controls)
+        if frozen is not None:
+            return frozen
+        t = self.display.show(self.sync.ahead(lat), self.sync.step, exact=self._offline)
         self.display_t = t
         vec, held, blend = self.motion.vector_at_time(t)
         if held and self.motion.steps:  # (before the first forecast lands, the seed stands)
             self.stats.held_frames += 1
-        pose = pose_from_vector(
-            vec, f, held, self.controls.energy, want_euler=self._want_euler, project=blend
-        )
-        off = self.leash.update(pose.trans)
-        if off.any():
-            pose.positions += off
-            pose.trans += off
-        c = self.controls
-        if c.smoothing:
-            pose = self._smooth(pose)
-        elif self._smoother is not None:
-            self._smoother = None  # off: the next time it is on, it starts afresh
-        self._frozen = pose
-        return pose
-
-    # How much of the display clock's error against the audio clock each tick takes back,
-    # and the error (motion frames) past which it jumps to the audio clock.
-    CLOCK_PULL = 0.15
-    CLOCK_SNAP = 6.0
-
-    def _display_time(self, target: float) -> float:
-        """The motion time the tick shows: the audio clock's (`target`) made smooth. Hops
-        and ticks are two 60 Hz clocks: a tick finds no new hop, the next finds two, so the
-        audio clock moves 0 then 2 frames a tick (more at the beat-sync clock's 1.35x rate)
-        and every such stutter showed as a jolt. The display clock moves by the clock's
-        current rate each tick and takes back CLOCK_PULL of its error; it never runs
-        backward, and jumps to the audio clock past CLOCK_SNAP frames (a seek, a stall).
-        Offline, one hop a tick, it is the audio clock exactly."""
-        d = self._display
-        if self._offline or d is None or abs(target - d) > self.CLOCK_SNAP:
-            d = target
-        else:
-            step = self.sync.step
-            d = max(d, d + step + self.CLOCK_PULL * (target - d - step))
-        self._display = d
-        return d
-
-    def _smooth(self, pose: Pose) -> Pose:
-        c = self.controls
-        if self._smoother is None:
-            self._smoother = PoseSmoother(self.fps, c.smoothing_min_cutoff, c.smoothing_beta)
-        sm = self._smoother
-        sm.set(c.smoothing_min_cutoff, c.smoothing_beta)
-        trans, quats = sm(pose.trans, pose.quats)
-        rots = quaternion_to_matrix(quats)
-        pos, _ = forward_kinematics(rots[None], trans[None])
-        euler = matrix_to_euler(rots, "xyz") if pose.euler is not None else None
-        return Pose(
-            pose.frame,
-            pos[0].astype(np.float32),
-            quats.astype(np.float32),
-            trans.astype(np.float32),
-            euler,
-            pose.held,
-        )
+        return self.filters(vec, f, held, blend, self.controls, self._want_euler)
 
     def smoothing_lag_ms(self) -> float:
         """The latency the smoothing adds at most (0 when off)."""

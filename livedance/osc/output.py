@@ -16,7 +16,7 @@ import logging
 import time
 from collections.abc import Callable
 
-from livedance.engine.core import Pose
+from livedance.engine.pose import Pose
 from livedance.osc.sender import OscOut
 from livedance.throttle import ThrottledLog
 

@@ -23,7 +23,8 @@ from livedance.control.midi import MidiInput
 from livedance.control.osc_in import ControlServer
 from livedance.control.params import ShowControl
 from livedance.control.tempo import ExternalTempo
-from livedance.engine.runner import Controls, Engine
+from livedance.engine.controls import Controls
+from livedance.engine.runner import Engine
 from livedance.errors import ConfigError, InputError
 from livedance.model.defaults import (
     DEFAULT_SEED,

@@ -4,7 +4,7 @@ import pytest
 from helpers import wait_until
 
 from livedance.control.osc_in import ControlServer
-from livedance.engine.runner import Controls
+from livedance.engine.controls import Controls
 from livedance.errors import LivedanceError
 
 

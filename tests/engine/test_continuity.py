@@ -3,7 +3,8 @@ seed's own past, and a predicted flip or root jump is limited to a plausible tur
 
 import numpy as np
 
-from livedance.engine.core import MAX_STEP_M, MAX_TURN_DEG, MotionState, limit_motion
+from livedance.engine.forecast import MotionState
+from livedance.engine.shaping import MAX_STEP_M, MAX_TURN_DEG, limit_motion
 from livedance.model.defaults import load_seed, seed_names
 from livedance.model.runtime import FactRuntime
 from livedance.motion.rotations import axis_angle_to_matrix

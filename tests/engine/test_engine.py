@@ -6,7 +6,7 @@ import torch
 from udp_peer import UdpPeer
 
 from livedance.audio.demo import DemoSource
-from livedance.engine.core import MotionState
+from livedance.engine.forecast import MotionState
 from livedance.engine.runner import Engine
 from livedance.model.config import load_model_config
 from livedance.model.defaults import load_seed
@@ -210,7 +210,7 @@ def test_newer_model_format_is_refused_before_the_show(tiny_model, tmp_path):
 
 
 def test_beat_sync_rate_stays_in_range_and_is_1x_without_tempo():
-    from livedance.engine.core import BeatSync
+    from livedance.engine.clock import BeatSync
 
     sync = BeatSync(60.0)
     sync.kbeats = np.array([5.0, 40.0])
@@ -233,7 +233,7 @@ def test_beat_sync_rate_stays_in_range_and_is_1x_without_tempo():
 def test_beat_sync_picks_the_metrical_level_needing_least_warp(bpm, level):
     """A dance stepping every 30 frames (120 steps a minute) on music at `bpm`: the level
     (kinematic beats per music beat) is the one whose grid is nearest the dance's own."""
-    from livedance.engine.core import BeatSync
+    from livedance.engine.clock import BeatSync
 
     sync = BeatSync(60.0)
     sync.k_period = 30.0
@@ -245,7 +245,7 @@ def test_beat_sync_picks_the_metrical_level_needing_least_warp(bpm, level):
 
 
 def test_beat_sync_level_has_hysteresis():
-    from livedance.engine.core import BeatSync
+    from livedance.engine.clock import BeatSync
 
     sync = BeatSync(60.0)
     sync.k_period = 30.0
@@ -307,7 +307,7 @@ def test_a_dancer_who_stops_is_reseeded_on_a_bar_line(tmp_path):
 
 
 def test_reseed_stands_and_faces_where_the_dancer_is():
-    from livedance.engine.core import align_to, heading
+    from livedance.engine.shaping import align_to, heading
     from livedance.motion.rotations import axis_angle_to_matrix
 
     seed = load_seed()
@@ -374,7 +374,7 @@ def test_the_vigour_control_reaches_a_model_with_a_vigour_input(tmp_path):
 
 
 def test_a_dancer_gone_wild_is_reseeded_at_once():
-    from livedance.engine.core import Reviver
+    from livedance.engine.guard import Reviver
 
     r = Reviver(60.0)
     for _ in range(6):  # 24 frames of a pelvis 3 m up: not yet half a second
@@ -391,7 +391,7 @@ def test_a_dancer_gone_wild_is_reseeded_at_once():
 
 
 def test_a_dancer_who_runs_away_is_reseeded_on_a_bar_line():
-    from livedance.engine.core import Reviver
+    from livedance.engine.guard import Reviver
 
     r = Reviver(60.0)
     bar = 120  # frames at 120 BPM
@@ -413,7 +413,7 @@ def test_a_calm_dancer_in_a_breakdown_is_not_reseeded_but_a_calm_dancer_in_the_d
     breakdown (RMS ~0.23 of the body) a slow dance is the music's, not a dancer who gave
     up; after the drop the same slow dance is re-seeded on a bar line."""
     from livedance.audio.demo import DemoTrack
-    from livedance.engine.core import MusicLevel, Reviver
+    from livedance.engine.guard import MusicLevel, Reviver
     from livedance.features.extractor import FeatureExtractor
 
     tr = DemoTrack("house", seed=1300, bpm=120.0)
@@ -447,7 +447,7 @@ def test_a_dancer_still_calm_when_the_drop_comes_is_reseeded_on_its_first_bar_li
     floor: a body moving under twice the floor when the music comes back is re-seeded on
     the drop's first bar line (once); a dancer already moving is left alone."""
     from livedance.audio.demo import DemoTrack
-    from livedance.engine.core import MusicLevel, Reviver
+    from livedance.engine.guard import MusicLevel, Reviver
     from livedance.features.extractor import FeatureExtractor
 
     tr = DemoTrack("house", seed=1300, bpm=120.0)

@@ -4,7 +4,7 @@ shown dance's kinematic beats land on the music's beats whatever the model's own
 import numpy as np
 import pytest
 
-from livedance.engine.core import BeatSync
+from livedance.engine.clock import BeatSync
 
 
 def _clock(sync: BeatSync, bpm: float, frames: int, start: int = 0) -> np.ndarray:

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from livedance.motion.leash import StageLeash, leash_joints
+from livedance.engine.leash import StageLeash, leash_joints
 
 
 def test_drifting_root_is_eased_back_inside_the_radius():

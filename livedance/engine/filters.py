@@ -1,0 +1,76 @@
+"""The pose side: the filters every shown pose passes through on the tick, in order.
+
+1. energy: each joint's rotation scaled toward rest ([engine] energy, live); it acts on
+   the rotations, so it is applied as the motion vector becomes a pose
+   (`pose.pose_from_vector`);
+2. the stage leash: the root eased back onto the stage (`leash.StageLeash`, [engine]
+   stage_radius_m); what is shown only, never the model's history;
+3. One Euro smoothing, when on ([output] smoothing, `smoothing.PoseSmoother`);
+4. freeze: while on, the last pose out is shown again (`frozen`).
+
+A new pose filter goes here, at its place in this list, and nowhere else.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from livedance.engine.controls import Controls
+from livedance.engine.leash import StageLeash
+from livedance.engine.pose import Pose, pose_from_vector
+from livedance.engine.smoothing import PoseSmoother
+from livedance.motion.kinematics import forward_kinematics
+from livedance.motion.rotations import matrix_to_euler, quaternion_to_matrix
+
+
+class PoseFilters:
+    def __init__(self, fps: float) -> None:
+        self.fps = fps
+        self.leash = StageLeash(fps=fps)
+        self.smoother: PoseSmoother | None = None
+        self.last: Pose | None = None
+
+    def frozen(self, c: Controls) -> Pose | None:
+        """The pose to show again while frozen (None: not frozen, or nothing shown yet)."""
+        return self.last if c.freeze else None
+
+    def __call__(
+        self,
+        vec: np.ndarray,
+        frame: int,
+        held: bool,
+        blend: bool,
+        c: Controls,
+        want_euler: bool = False,
+    ) -> Pose:
+        """The pose shown for the motion vector `vec` (`blend`: a mix of two frames, its
+        rotations need projecting) at audio frame `frame`."""
+        pose = pose_from_vector(vec, frame, held, c.energy, want_euler=want_euler, project=blend)
+        off = self.leash.update(pose.trans)
+        if off.any():
+            pose.positions += off
+            pose.trans += off
+        if c.smoothing:
+            pose = self._smooth(pose, c)
+        elif self.smoother is not None:
+            self.smoother = None  # off: the next time it is on, it starts afresh
+        self.last = pose
+        return pose
+
+    def _smooth(self, pose: Pose, c: Controls) -> Pose:
+        if self.smoother is None:
+            self.smoother = PoseSmoother(self.fps, c.smoothing_min_cutoff, c.smoothing_beta)
+        sm = self.smoother
+        sm.set(c.smoothing_min_cutoff, c.smoothing_beta)
+        trans, quats = sm(pose.trans, pose.quats)
+        rots = quaternion_to_matrix(quats)
+        pos, _ = forward_kinematics(rots[None], trans[None])
+        euler = matrix_to_euler(rots, "xyz") if pose.euler is not None else None
+        return Pose(
+            pose.frame,
+            pos[0].astype(np.float32),
+            quats.astype(np.float32),
+            trans.astype(np.float32),
+            euler,
+            pose.held,
+        )

@@ -1,0 +1,57 @@
+"""A pose as the outputs take it (OSC, VMC, the window, the recorder), and the motion
+vector made into one: rotations, forward kinematics, the energy control on the way."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from livedance.motion.kinematics import forward_kinematics
+from livedance.motion.rotations import (
+    matrix_to_euler,
+    matrix_to_quaternion,
+    quaternion_to_matrix,
+    slerp,
+)
+from livedance.motion.vector import from_motion_vector
+
+
+@dataclass
+class Pose:
+    frame: int
+    positions: np.ndarray  # (24, 3) world, metres
+    quats: np.ndarray  # (24, 4) local, x y z w
+    trans: np.ndarray  # (3,)
+    euler: np.ndarray | None  # (24, 3) local, degrees, extrinsic xyz (TouchDesigner)
+    held: bool  # no forecast for this frame: the last available pose was held
+
+
+def pose_from_vector(
+    vec: np.ndarray,
+    frame: int,
+    held: bool,
+    energy: float = 1.0,
+    want_euler: bool = False,
+    project: bool = False,
+) -> Pose:
+    # Forecast vectors are already projected onto rotations: no SVD on the tick, unless
+    # the vector is a blend of two frames (beat sync between frames).
+    trans, rots = from_motion_vector(vec[None], project=project)
+    if abs(energy - 1.0) > 1e-6:  # scale each joint's rotation away from rest (not root)
+        q = matrix_to_quaternion(rots[0, 1:])
+        ident = np.zeros_like(q)
+        ident[:, 3] = 1.0
+        rots = rots.copy()
+        rots[0, 1:] = quaternion_to_matrix(slerp(ident, q, energy))
+    pos, _ = forward_kinematics(rots, trans)
+    quats = matrix_to_quaternion(rots[0])
+    euler = matrix_to_euler(rots[0], "xyz") if want_euler else None
+    return Pose(
+        frame,
+        pos[0].astype(np.float32),
+        quats.astype(np.float32),
+        trans[0].astype(np.float32),
+        euler,
+        held,
+    )
