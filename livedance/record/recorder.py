@@ -3,7 +3,8 @@ callback and the output tick only append to queues (no I/O, no locks held).
 
 A take (DIR/take-NNN/) holds:
 - session.json: format, livedance version, fps, sample rate, start time, model, and at a
-  stop "complete": true with the duration (the take's wall time) and the poses kept;
+  stop "complete": true with the duration (the take's wall time, first pose to last)
+  and the poses kept;
 - config.toml: the effective configuration; the model used is named by its SHA-256 and
   stored once per recording folder, content-addressed (DIR/models/SHA.onnx), after the
   first poses are written and only where the disk keeps room for MODEL_ROOM_S more of the
@@ -138,7 +139,7 @@ class Recorder(Closing):
         # What the writer has committed to disk (whole records only): poses, the wall
         # time of the last one, and the byte sizes the files are cut back to on an error.
         self.poses = 0
-        self._wall = 0.0
+        self._wall0 = self._wall = 0.0
         self._stream_good = 0
 
     @property
@@ -199,7 +200,8 @@ class Recorder(Closing):
         self._stop.clear()
         self._t0 = time.monotonic()
         self._last_t = 0.0
-        self.poses, self._wall, self._stream_good = 0, 0.0, 0
+        self.poses, self._stream_good = 0, 0
+        self._wall0 = self._wall = 0.0
         self._thread = threading.Thread(target=self._writer, name="livedance-recorder", daemon=True)
         self._active = True
         self._thread.start()
@@ -363,11 +365,16 @@ class Recorder(Closing):
                     pass
             self._q.clear()
 
+    def duration(self) -> float:
+        """The take's length: wall time from its first pose written to its last (what
+        replay plays and reports)."""
+        return self._wall - self._wall0 if self.poses else 0.0
+
     def _kept(self) -> dict:
-        return {"duration_s": round(self._wall, 3), "poses": self.poses}
+        return {"duration_s": round(self.duration(), 3), "poses": self.poses}
 
     def _summary(self) -> str:
-        return f"{self._wall:.1f} s, {self.poses} poses"
+        return f"{self.duration():.1f} s, {self.poses} poses"
 
     def _failed(self, take: Path, stream, wav, exc: OSError) -> None:
         """A write failed (disk full): cut the files back to their last whole record,
@@ -418,6 +425,8 @@ class Recorder(Closing):
                 if euler is None:
                     euler = np.zeros((24, 3), np.float32)
                 out.append(pose_record(frame, seconds, w, phase, pos, quat, trans, euler))
+                if poses == 0:
+                    self._wall0 = w
                 poses, wall = poses + 1, w
             elif tag == "e":
                 _, t, address, types, args = item
