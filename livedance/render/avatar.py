@@ -16,7 +16,7 @@ How a character is made to dance:
   every mapped bone is turned and moved onto SMPL's rest bone (so an A-pose becomes
   SMPL's T-pose and the joints sit where the dancer's are). The mesh follows by linear
   blend skinning with those corrections. The feet are then brought to the floor: the
-  soles sit ANKLE_HEIGHT below the ankles, as a dancer's heel does when standing.
+  soles sit ANKLE_HEIGHT below the ankles (the dance data stands on ankles 5-6 cm up).
 - Each frame, SMPL joint j with world rotation G_j at position p_j gives the matrix
   [G_j | p_j - G_j s_j] (s_j: SMPL's rest position); a bone takes the matrix of the
   joint it follows. The vertex shader blends 4 of them per vertex.
@@ -43,7 +43,7 @@ MAX_BONES = 128  # the size of u_bones[] in shaders/skin.glsl
 MAX_VERTICES = 200_000  # a bigger mesh is refused (its size named), never drawn slowly
 MAX_TRIANGLES = 300_000
 MAX_FILE_BYTES = 256 * 1024 * 1024
-ANKLE_HEIGHT = 0.055  # m: sole below the ankle joint (the data's ankles, standing)
+ANKLE_HEIGHT = 0.07  # m: sole below the ankle joint (the data stands on ankles 5-6 cm up)
 
 DATA_DIR = Path(__file__).resolve().parents[1] / "data" / "avatars"
 BUILTIN = {"mannequin": "human-male.glb", "mannequin-female": "human-female.glb"}
@@ -217,7 +217,11 @@ class _Reader:
         if not (head[:4] == b"glTF" or head.lstrip()[:1] == b"{"):
             raise InputError(f"{path}: not a glTF file (neither GLB nor glTF JSON)")
         try:
-            g = pygltflib.GLTF2().load(str(path))
+            # By content, not by name: a .vrm is a GLB.
+            if head[:4] == b"glTF":
+                g = pygltflib.GLTF2().load_binary(str(path))
+            else:
+                g = pygltflib.GLTF2().load_json(str(path))
             if g is None:
                 raise ValueError("unreadable")
             if head[:4] != b"glTF":
@@ -648,18 +652,23 @@ def load_avatar(spec: str | Path, name: str | None = None) -> Avatar:
     verts = np.einsum("nij,nj->ni", r_v, src) + t_v
     nrm_v = np.einsum("nij,nj->ni", r_v, nrm_t)
     nrm_v /= np.maximum(np.linalg.norm(nrm_v, axis=1, keepdims=True), 1e-9)
-    # Feet on the floor: below the ankles the mesh is pressed (or stretched) so that the
-    # soles lie ANKLE_HEIGHT below the ankle joints.
+    # Feet on the floor: the soles are brought to ANKLE_HEIGHT below the ankles by
+    # pressing what lies below the toe joints (the heel pad and the sole), so the toes
+    # still hold their joints.
     notes: list[str] = []
     sole = float(verts[:, 1].min())
-    depth = s_ankles - sole
-    if depth > 1e-3:
-        k = ANKLE_HEIGHT / depth
-        below = verts[:, 1] < s_ankles
-        verts[below, 1] = s_ankles - (s_ankles - verts[below, 1]) * k
-        if abs(k - 1) > 0.02:
+    level = min(
+        s_ankles, (SMPL_REST[_J["left_foot"], 1] + SMPL_REST[_J["right_foot"], 1]) / 2
+    )
+    target = s_ankles - ANKLE_HEIGHT
+    if sole < level - 1e-3 and target < level:
+        k = (level - target) / (level - sole)
+        below = verts[:, 1] < level
+        verts[below, 1] = level - (level - verts[below, 1]) * k
+        if abs(sole - target) > 0.005:
             notes.append(
-                f"feet: soles {depth * 100:.1f} cm below the ankles, made {ANKLE_HEIGHT * 100:.1f}"
+                f"feet: soles {(s_ankles - sole) * 100:.1f} cm below the ankles, "
+                f"brought to {ANKLE_HEIGHT * 100:.1f}"
             )
     return Avatar(
         name=name or str(spec),

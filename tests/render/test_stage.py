@@ -130,7 +130,7 @@ def test_msaa_path_and_trails_and_hud_render(pose):
 def test_shader_error_names_file_and_line_and_reload_keeps_the_last_good(tmp_path, pose):
     d = tmp_path / "shaders"
     shutil.copytree(SHADER_DIR, d)
-    off = OffscreenStage((W, H), StageSettings(beat_accents=False), shader_dir=d)
+    off = OffscreenStage((W, H), StageSettings(beat_accents=False, avatar="capsules"), shader_dir=d)
     try:
         good = settle(off, pose, 30)
         line = line_of(d / "body.glsl", "float rim")
@@ -159,7 +159,7 @@ def test_shader_error_names_file_and_line_and_reload_keeps_the_last_good(tmp_pat
 def test_error_in_an_included_file_names_it_and_edits_to_it_reload(tmp_path, pose):
     d = tmp_path / "shaders"
     shutil.copytree(SHADER_DIR, d)
-    off = OffscreenStage((W, H), StageSettings(beat_accents=False), shader_dir=d)
+    off = OffscreenStage((W, H), StageSettings(beat_accents=False, avatar="capsules"), shader_dir=d)
     try:
         settle(off, pose, 5)
         line = line_of(d / "stage.glsl", "return u_warp")
