@@ -353,6 +353,16 @@ def _check_scalar(value: Any, tp: type) -> Any:
     raise TypeError
 
 
+def _shown(value: Any, limit: int = 60) -> str:
+    """A value as an error message shows it: its repr, cut short (a 5,000-character
+    string or a deep list in a config is named, not printed)."""
+    try:
+        r = repr(value)
+    except RecursionError:
+        r = type(value).__name__
+    return r if len(r) <= limit else f"{r[:limit]}... ({len(r)} characters)"
+
+
 def _convert(value: Any, tp: Any, meta: Mapping[str, Any], where: str) -> Any:
     if meta.get("auto") is not None and value == "auto":
         return meta["auto"]
@@ -368,14 +378,14 @@ def _convert(value: Any, tp: Any, meta: Mapping[str, Any], where: str) -> Any:
             out = _check_scalar(value, tp)
             items = [out]
     except TypeError:
-        raise ConfigError(f"{where}: expected {_describe(tp, meta)}, got {value!r}") from None
+        raise ConfigError(f"{where}: expected {_describe(tp, meta)}, got {_shown(value)}") from None
     for v in items:
         rng = meta.get("range")
         if rng and not (rng[0] <= v <= rng[1]):
-            raise ConfigError(f"{where}: expected {_describe(tp, meta)}, got {v!r}")
+            raise ConfigError(f"{where}: expected {_describe(tp, meta)}, got {_shown(v)}")
         choices = meta.get("choices")
         if choices and v not in choices:
-            raise ConfigError(f"{where}: expected {_describe(tp, meta)}, got {v!r}")
+            raise ConfigError(f"{where}: expected {_describe(tp, meta)}, got {_shown(v)}")
     return out
 
 
@@ -397,10 +407,10 @@ def _apply_table(cfg: Config, data: dict[str, Any], where: str) -> None:
     for name, table in data.items():
         if name not in sections:
             raise ConfigError(
-                f"{where}: unknown section [{name}]; sections are {', '.join(sections)}"
+                f"{where}: unknown section [{name[:40]}]; sections are {', '.join(sections)}"
             )
         if not isinstance(table, dict):
-            raise ConfigError(f"{where}: [{name}] must be a table, got {table!r}")
+            raise ConfigError(f"{where}: [{name}] must be a table, got {_shown(table)}")
         section = getattr(cfg, name)
         hints = typing.get_type_hints(type(section))
         fields = {f.name: f for f in dataclasses.fields(section)}
@@ -411,7 +421,7 @@ def _apply_table(cfg: Config, data: dict[str, Any], where: str) -> None:
                 )
             if key not in fields:
                 raise ConfigError(
-                    f"{where}: [{name}] unknown key {key!r}; keys are {', '.join(fields)}"
+                    f"{where}: [{name}] unknown key {_shown(key)}; keys are {', '.join(fields)}"
                 )
             setattr(
                 section,
