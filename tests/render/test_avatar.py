@@ -325,6 +325,32 @@ def _feedback_program(ctx):
     return ctx.program(vertex_shader="#version 330 core\n" + src, varyings=["out_pos"])
 
 
+def joint_regressor(verts: np.ndarray, joint: np.ndarray, radius: float):
+    """A joint as a blend of the mesh around it (as SMPL's joint regressor is): of the
+    rest vertices within `radius`, non-negative weights summing to 1 whose blend is the
+    rest joint (nearest uniform, by non-negative least squares). Skinned, the blend is
+    where the mesh carries the joint."""
+    from scipy.optimize import nnls
+
+    idx = np.flatnonzero(np.linalg.norm(verts - joint, axis=1) < radius)
+    k = len(idx)
+    a = np.vstack([verts[idx].T.astype(np.float64) * 10.0, np.ones(k) * 10.0, np.eye(k) * 0.01])
+    b = np.r_[joint * 10.0, 10.0, np.full(k, 0.01 / k)]
+    w, _ = nnls(a, b)
+    assert k > 20 and np.linalg.norm(w @ verts[idx] - joint) < 0.005, (k, joint)
+    return idx, w
+
+
+# The mesh around each joint checked: within a limb's radius or so.
+REGRESSED = {
+    "left_wrist": 0.04,
+    "right_wrist": 0.04,
+    "left_ankle": 0.06,
+    "right_ankle": 0.06,
+    "head": 0.09,
+}
+
+
 @pytest.mark.parametrize("name", ["mannequin", "mannequin-female"])
 def test_skinned_wrists_ankles_and_head_lie_within_3_cm_of_fk_joints(cmu_poses, name):
     pos, quats = cmu_poses
@@ -338,7 +364,9 @@ def test_skinned_wrists_ankles_and_head_lie_within_3_cm_of_fk_joints(cmu_poses, 
         vbo = ctx.buffer(data.tobytes())
         out = ctx.buffer(reserve=len(a.vertices) * 12)
         vao = ctx.vertex_array(prog, [(vbo, "3f 4f 4f", "in_pos", "in_joints", "in_weights")])
-        rest = av.SMPL_REST
+        regressors = {
+            j: joint_regressor(a.vertices, av.SMPL_REST[J[j]], r) for j, r in REGRESSED.items()
+        }
         for k in range(3):
             world = av.world_rotations(quats[k])
             bones = np.zeros((av.MAX_BONES, 4, 4), np.float32)
@@ -348,17 +376,8 @@ def test_skinned_wrists_ankles_and_head_lie_within_3_cm_of_fk_joints(cmu_poses, 
             skinned = np.frombuffer(out.read(), np.float32).reshape(-1, 3)
             bones64 = av.joint_matrices(pos[k], world)[a.bone_joint]
             np.testing.assert_allclose(skinned, av.skin_vertices(a, bones64), atol=1e-4)
-            for joint, radius in (
-                ("left_wrist", 0.04),
-                ("right_wrist", 0.04),
-                ("left_ankle", 0.06),
-                ("right_ankle", 0.06),
-                ("head", 0.09),
-            ):
-                # The mesh around the joint in the rest pose, and where it went.
-                near = np.linalg.norm(a.vertices - rest[J[joint]], axis=1) < radius
-                assert near.sum() > 20, joint
-                err = np.linalg.norm(skinned[near].mean(0) - pos[k][J[joint]])
+            for joint, (idx, w) in regressors.items():
+                err = np.linalg.norm(w @ skinned[idx] - pos[k][J[joint]])
                 assert err < 0.03, (name, k, joint, err)
         for obj in (vao, vbo, out, fbo):
             obj.release()
