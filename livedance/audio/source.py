@@ -13,6 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+# Samples louder than this (36 dB over full scale) are damage, not audio: clipped to it
+# and counted with the non-finite ones.
+MAX_SAMPLE = 64.0
+
 
 @dataclass
 class SourceStatus:
@@ -60,6 +64,10 @@ class AudioSource(ABC):
         if bad.any():  # never let NaN/inf reach the features
             self._status.bad_samples += int(bad.sum())
             self._out[bad] = 0.0
+        big = np.abs(self._out) > MAX_SAMPLE
+        if big.any():  # a damaged float file's 1e38 would square to inf in the features
+            self._status.bad_samples += int(big.sum())
+            np.clip(self._out, -MAX_SAMPLE, MAX_SAMPLE, out=self._out)
         self.position += n
         return self._out
 
