@@ -80,7 +80,7 @@ def test_render_plays_what_the_live_engine_plays(trained, tmp_path):
     same motion (beat sync, stride, crossfades, leash and all)."""
     from livedance.config import Config
     from livedance.engine.offline import play
-    from livedance.show import build_engine
+    from livedance.show.harness import open_engine
 
     music = tmp_path / "m.wav"
     sf.write(music, DemoTrack("funk", seed=4, bpm=104).render(6.0)[0], 48000)
@@ -94,7 +94,7 @@ def test_render_plays_what_the_live_engine_plays(trained, tmp_path):
     rendered = load_npz(out).joints()
     cfg = Config()
     cfg.model.stride = 4
-    eng, osc = build_engine(cfg, f"file:{music}", str(trained / "model.onnx"), [], realtime=False)
+    eng, osc = open_engine(cfg, f"file:{music}", str(trained / "model.onnx"), [], realtime=False)
     osc.close()
     eng.step_latency_frames = 3  # 50 ms at 60 FPS, rounded up
     live = play(eng).positions
@@ -111,6 +111,33 @@ def test_render_plays_what_the_live_engine_plays(trained, tmp_path):
         "--paper-loop",
     )
     assert np.abs(load_npz(tmp_path / "p.npz").joints() - live).max() > 0.01
+
+
+def test_render_reads_at_the_configured_sample_rate(trained, tmp_path):
+    """[audio] sample_rate reaches every reader of `render`: the engine's source and
+    features (a 44.1 kHz hop is 735 samples), the beat accents of --video and the paper
+    loop; at the default 48 kHz the same file is resampled and renders as many frames."""
+    from livedance.config import Config
+    from livedance.show.harness import open_engine
+
+    music = tmp_path / "m44.wav"
+    sf.write(music, DemoTrack("house", seed=3, sample_rate=44100).render(3.0)[0], 44100)
+    cfg = Config()
+    cfg.audio.sample_rate = 44100
+    eng, osc = open_engine(cfg, f"file:{music}", str(trained / "model.onnx"), [], realtime=False)
+    osc.close()
+    assert eng.source.sample_rate == 44100 and eng.ex.hop == 735
+    model = trained / "model.onnx"
+    for extra in ([], ["--paper-loop"]):
+        out = tmp_path / f"d{len(extra)}.npz"
+        run(
+            "render", music, "--model", model, "--out", out, "--video", tmp_path / f"v{len(extra)}",
+            "--size", "160x90", "--set", "audio.sample_rate=44100", "--duration", "2", *extra,
+        )  # fmt: skip
+        assert len(load_npz(out)) == 120
+        assert len(list((tmp_path / f"v{len(extra)}").glob("*.png"))) == 120
+    run("render", music, "--model", model, "--out", tmp_path / "d48.npz", "--duration", "2")
+    assert len(load_npz(tmp_path / "d48.npz")) == 120
 
 
 def test_render_errors(trained, tmp_path):

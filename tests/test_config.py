@@ -146,10 +146,10 @@ def test_removed_settings_say_what_replaced_them(tmp_path):
 
 
 def test_engine_tracker_uses_the_configured_tempo_range(tiny_model):
-    from livedance.show import build_engine
+    from livedance.show.harness import open_engine
 
     cfg = apply_overrides(Config(), ["features.tempo_min_bpm=100", "features.tempo_max_bpm=200"])
-    eng, osc = build_engine(cfg, "demo", str(tiny_model), [], realtime=False)
+    eng, osc = open_engine(cfg, "demo", str(tiny_model), [], realtime=False)
     try:
         bpms = eng.ex.tracker.bpms
         assert bpms[0] == 100 and bpms[-1] == 200
@@ -159,11 +159,11 @@ def test_engine_tracker_uses_the_configured_tempo_range(tiny_model):
 
 
 def test_engine_takes_the_configured_crossfade_length(tiny_model):
-    from livedance.show import build_engine
+    from livedance.show.harness import open_engine
 
     for value in (0, 16):
         cfg = apply_overrides(Config(), [f"engine.crossfade_frames={value}"])
-        eng, osc = build_engine(cfg, "demo", str(tiny_model), [], realtime=False)
+        eng, osc = open_engine(cfg, "demo", str(tiny_model), [], realtime=False)
         try:
             assert eng.motion.crossfade_frames == value
         finally:

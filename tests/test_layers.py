@@ -1,7 +1,7 @@
-"""Imports run down the data flow (DESIGN.md, "Layers"): config -> audio -> features ->
-model -> engine -> {osc, render, record, control} -> show (the harness that composes
-them) -> cli, with train and eval as tools on
-top that nothing at run time imports. Read from the source with ast (function-local
+"""Imports run down the data flow (docs/architecture.md, "Packages"): config -> audio ->
+features -> model -> engine -> {osc, render, record, control} -> show (the harness that
+composes them) -> cli, with train, eval and bench as tools on top that nothing at run
+time imports. Read from the source with ast (function-local
 imports included), so a hidden upward import fails too."""
 
 import ast
@@ -28,6 +28,7 @@ RANK = {
     "show": 7,
     "train": 8,
     "eval": 9,
+    "bench": 9.5,
     "cli": 10,
     "__main__": 11,
 }
@@ -70,7 +71,7 @@ def test_imports_run_down_the_data_flow():
         # another, one way (the cycle test below).
         if RANK[b] > RANK[a] or (RANK[b] == RANK[a] and RANK[a] != 6):
             bad.append(f"{mod} imports {target}")
-        if b in ("train", "eval") and a not in ("train", "eval", "cli"):
+        if b in ("train", "eval", "bench") and a not in ("train", "eval", "bench", "cli"):
             bad.append(f"{mod} (run time) imports {target}")
     assert not bad, "\n".join(bad)
 

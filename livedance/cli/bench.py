@@ -7,6 +7,10 @@ import argparse
 import json
 from pathlib import Path
 
+from livedance.bench import engine as engine_bench
+from livedance.bench import features as features_bench
+from livedance.bench import model as model_bench
+from livedance.bench.dancer import dancer_report, format_report
 from livedance.cli.common import (
     add_config_args,
     default_data_dir,
@@ -15,12 +19,8 @@ from livedance.cli.common import (
     step_latency_flag,
 )
 from livedance.errors import EXIT_OK, InputError
-from livedance.eval.report import dancer_report, format_report
-from livedance.features import bench as features_bench
-from livedance.model import bench as model_bench
 from livedance.model.defaults import default_model_path
 from livedance.render import bench as render_bench
-from livedance.show import bench as engine_bench
 
 
 def _print(args: argparse.Namespace, res: dict, fmt) -> int:
@@ -52,17 +52,9 @@ def bench_model(args: argparse.Namespace) -> int:
 
 
 def bench_engine(args: argparse.Namespace) -> int:
-    cfg = load_cli_config(args)
-    stride = cfg.model.stride if args.stride is None else args.stride
-    res = engine_bench.run_bench(
-        Path(args.model) if args.model else default_model_path(),
-        args.seconds,
-        stride,
-        cfg.model.threads,
-        cfg.model.spin,
-        cfg.model.stride_min,
-        cfg.engine.groove,
-    )
+    cfg = load_cli_config(args, [] if args.stride is None else [f"model.stride={args.stride}"])
+    model = args.model or cfg.model.path or default_model_path()
+    res = engine_bench.run_bench(Path(model), args.seconds, cfg)
     return _print(args, res, engine_bench.format_bench)
 
 
@@ -85,17 +77,19 @@ def bench_dancer(args: argparse.Namespace) -> int:
         if args.salsa
         else (motion.parent / "cmu_salsa" if (motion.parent / "cmu_salsa").is_dir() else None)
     )
+    cfg = load_cli_config(args)
     res = dancer_report(
-        args.model or default_model_path(),
+        args.model or cfg.model.path or default_model_path(),
         motion,
         music,
-        live_stride=args.stride or 0,
+        live_stride=args.stride or cfg.model.stride,
         quick=args.quick,
         salsa_dir=salsa,
         sheet=Path(args.sheet) if args.sheet else None,
         style=args.style or "",
         step_latency_ms=parse_step_latency(args.step_latency),
         realtime=args.realtime,
+        show_cfg=cfg,
     )
     return _print(args, res, format_report)
 
@@ -214,4 +208,5 @@ def register(sub) -> None:  # argparse's subparsers action
         "speed) and offline with its measured timing, and compare their smoothness",
     )
     _music(t)
+    add_config_args(t)
     t.set_defaults(func=bench_dancer)

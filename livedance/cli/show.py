@@ -39,7 +39,7 @@ from livedance.progress import say
 from livedance.render.offscreen import parse_size, render_motion_frames, save_png, write_video
 from livedance.render.stage import StageSettings
 from livedance.render.themes import theme
-from livedance.show import build_engine, run_replay, run_show
+from livedance.show.harness import open_engine, run_replay, run_show
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -137,11 +137,11 @@ def cmd_render(args: argparse.Namespace) -> int:
         )
     if args.paper_loop:
         say(f"render: the paper's loop on {args.music}")
-        motion, how = _render_paper_loop(args, model, seed)
+        motion, how = _render_paper_loop(args, model, seed, conf.audio.sample_rate)
     else:  # the live engine's own path, offline: what the show plays
         if args.stride:
             conf.model.stride = args.stride
-        eng, osc = build_engine(conf, f"file:{args.music}", model, [], realtime=False, seed=seed)
+        eng, osc = open_engine(conf, f"file:{args.music}", model, [], realtime=False, seed=seed)
         osc.close()
         ms = parse_step_latency(args.step_latency)
         if ms is None:  # auto: this machine's step, as the show would take it
@@ -168,7 +168,8 @@ def cmd_render(args: argparse.Namespace) -> int:
             f"at {cfg.fps} fps, {how}"
         )
     if args.video:
-        beats = track_audio(read_audio(args.music, 48000), 48000, cfg.fps).beats
+        sr = conf.audio.sample_rate
+        beats = track_audio(read_audio(args.music, sr), sr, cfg.fps).beats
         say(f"render: drawing {len(motion)} frames to {args.video}")
         print(
             write_video(
@@ -185,13 +186,13 @@ def cmd_render(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _render_paper_loop(args: argparse.Namespace, model: str | Path, seed):
+def _render_paper_loop(args: argparse.Namespace, model: str | Path, seed, sample_rate: int):
     """The paper's autoregressive loop (research): stride 1 unless --stride, no beat sync,
     no leash, the chosen alignment."""
 
     rt = FactRuntime(model)
     cfg = rt.config
-    feats = extract_features(args.music, 48000, cfg.fps)
+    feats = extract_features(args.music, sample_rate, cfg.fps)
     if len(feats) < cfg.audio_frames:
         raise InputError(
             f"{args.music}: {len(feats) / cfg.fps:.1f} s of music is shorter "

@@ -21,5 +21,5 @@ The show pipeline, in the order the code runs it:
 
 Where a new stage goes: a correction of each forecast in `shaping` (and its call in
 `MotionState`), a reason to re-seed in `guard`, a change of timing in `clock`, a filter
-of the shown pose in `filters`.
+of the shown pose in `filters`. `build.build_engine` is the one way to make an engine.
 """

@@ -4,11 +4,13 @@ crossfades, the low-energy guard, the stage leash), frame for frame."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from livedance.audio.source import ArraySource
+from livedance.config import Config
+from livedance.engine.build import build_engine
 from livedance.engine.pose import Pose
 from livedance.engine.runner import Engine
 from livedance.motion.motion import SmplMotion
@@ -62,31 +64,25 @@ def dance(
     runtime,
     audio: np.ndarray,
     seed: np.ndarray,
-    sample_rate: int = 48000,
+    cfg: Config | None = None,
+    sample_rate: int | None = None,
     seeds: dict[str, np.ndarray] | None = None,
-    fps: int = 60,
-    stride: int = 0,
-    beat_sync: bool = True,
+    stride: int | None = None,
     frames: int | None = None,
     style: str = "",
-    stage_radius_m: float = 1.0,
-    groove: float | None = None,
-    vigour: float | None = None,
     step_latency_ms: float = 0.0,
 ) -> Take:
-    """The engine's dance to `audio` (mono samples), offline; `groove` and `vigour` None:
-    the controls' defaults. Each forecast lands `step_latency_ms` after it is asked for,
-    as a live step lands after its compute time (0: at once)."""
-
-    eng = Engine(
-        ArraySource(audio, sample_rate), runtime, seed, [], fps=fps, stride=stride, seeds=seeds
-    )
-    eng.step_latency_frames = latency_frames(step_latency_ms, fps)
-    eng.sync.enabled = beat_sync
-    eng.leash.radius = stage_radius_m
-    eng.controls.style = style
-    if groove is not None:
-        eng.controls.groove = groove
-    if vigour is not None:
-        eng.controls.vigour = vigour
+    """The engine's dance to `audio` (mono samples at `sample_rate`, None: [audio]
+    sample_rate), offline, as `cfg` (None: the defaults) configures the show; `stride`
+    None: [model] stride (0, self-tuning, is OFFLINE_STRIDE offline); `style` "": the
+    runtime's. Each forecast lands `step_latency_ms` after it is asked for, as a live step
+    lands after its compute time (0: at once)."""
+    cfg = cfg or Config()
+    if stride is not None:
+        cfg = replace(cfg, model=replace(cfg.model, stride=stride))
+    if style:
+        runtime.set_style(style)
+    src = ArraySource(audio, sample_rate or cfg.audio.sample_rate)
+    eng = build_engine(cfg, src, runtime, seed, seeds=seeds)
+    eng.step_latency_frames = latency_frames(step_latency_ms, cfg.features.fps)
     return play(eng, frames)

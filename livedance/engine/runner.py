@@ -24,7 +24,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from livedance.config import Config
 from livedance.engine.clock import BeatSync, DisplayClock
 from livedance.engine.controls import Controls
 from livedance.engine.filters import PoseFilters
@@ -162,43 +161,6 @@ class Engine:
         self._want_euler = False
         self._event_sinks: list = []
         self.thread_ids: dict[str, int] = {}  # native thread id of each engine thread (live)
-
-    @classmethod
-    def from_config(
-        cls,
-        cfg: Config,
-        source,
-        runtime,
-        seed: np.ndarray,
-        outputs: list[Output],
-        seeds: dict[str, np.ndarray] | None = None,
-    ) -> Engine:
-        """The engine as [features], [model], [engine] and [output] configure it."""
-        e, o = cfg.engine, cfg.output
-        eng = cls(
-            source,
-            runtime,
-            seed,
-            outputs,
-            fps=cfg.features.fps,
-            stride=cfg.model.stride,
-            seeds=seeds,
-            stride_min=cfg.model.stride_min,
-            tempo_range=(cfg.features.tempo_min_bpm, cfg.features.tempo_max_bpm),
-        )
-        eng.leash.radius = e.stage_radius_m
-        eng.motion.crossfade_frames = e.crossfade_frames
-        eng.motion.forecast_smoothing = e.forecast_smoothing
-        eng.sync.enabled = e.beat_sync
-        eng.tick_priority = e.realtime_priority
-        eng.tick_spin_s = e.tick_spin_ms / 1000.0
-        c = eng.controls
-        c.latency_offset_ms, c.energy, c.groove = e.latency_offset_ms, e.energy, e.groove
-        c.vigour = e.vigour
-        c.style = runtime.style or ""
-        c.smoothing = o.smoothing == "one_euro"
-        c.smoothing_min_cutoff, c.smoothing_beta = o.min_cutoff, o.beta
-        return eng
 
     def _prepare(self) -> None:
         # Decided once per run, not on every tick: does any output need Euler angles?

@@ -105,6 +105,7 @@ def test_the_shipped_dancer_lands_on_the_beat_with_groove():
     groove the kinematic beats land on the music's (BeatAlign), not on a grid half a beat
     away; without it the model's own timing scores about chance."""
     from livedance.audio.demo import DemoTrack
+    from livedance.config import Config
     from livedance.engine.offline import dance
     from livedance.model.defaults import default_model_path, load_seed
     from livedance.model.runtime import FactRuntime
@@ -118,7 +119,9 @@ def test_the_shipped_dancer_lands_on_the_beat_with_groove():
     half = 0.5 * 3600 / bpm
     score = {}
     for groove in (0.0, 0.4):
-        take = dance(rt, audio, seed, 48000, stride=3, frames=15 * 60, groove=groove)
+        cfg = Config()
+        cfg.engine.groove = groove
+        take = dance(rt, audio, seed, cfg, 48000, stride=3, frames=15 * 60)
         kb = motion_beats(take.positions)
         kb = kb[kb > 300]  # after the tracker's first lock and the seed
         score[groove] = (beat_align(kb, b), beat_align(kb, b + half))

@@ -99,7 +99,7 @@ def test_smoothness_measures_speed_acceleration_and_jerk():
 
 
 def test_the_contact_sheet_marks_the_worst_pop():
-    from livedance.eval.report import sheet_frames
+    from livedance.bench.dancer import sheet_frames
 
     t = np.arange(40 * 120) / 60.0
     j = np.zeros((len(t), 24, 3))

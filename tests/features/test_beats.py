@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from livedance.audio.demo import DemoTrack
-from livedance.features.bench import aubio_beats
+from livedance.bench.features import aubio_beats
 from livedance.features.extractor import FeatureExtractor, track_audio
 
 SR = 48000
@@ -87,7 +87,7 @@ def test_state_phase_confidence_and_next_beat_prediction():
 
 
 def test_a_dj_cut_re_locks_within_two_bars_and_a_steady_track_locks_once():
-    from livedance.features.bench import relock_times
+    from livedance.bench.features import relock_times
 
     rl = relock_times(quick=True)  # cuts to techno 128, breakbeat 174 and funk 100 BPM
     assert rl["unlocked"] == 0

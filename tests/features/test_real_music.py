@@ -6,7 +6,7 @@ from pathlib import Path
 import mir_eval
 import numpy as np
 
-from livedance.features.bench import REAL_SONGS, window_tempi
+from livedance.bench.features import REAL_SONGS, window_tempi
 from livedance.features.extractor import track_file
 
 REFS = Path(__file__).resolve().parents[1] / "data" / "beats"

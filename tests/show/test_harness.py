@@ -10,7 +10,7 @@ import pytest
 
 from livedance.config import Config, apply_overrides
 from livedance.errors import LivedanceError
-from livedance.show import perform, run_show
+from livedance.show.harness import perform, run_show
 
 
 def _ours() -> list[str]:

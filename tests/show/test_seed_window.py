@@ -18,7 +18,7 @@ from livedance.model.defaults import fit_seed, load_seed
 from livedance.model.export import export_onnx, identity_norm
 from livedance.model.fact import FACT
 from livedance.motion.npzfile import load_npz
-from livedance.show import build_engine
+from livedance.show.harness import open_engine
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +48,7 @@ def test_fit_seed_holds_the_first_pose_and_refuses_what_is_not_motion():
 
 
 def test_a_model_with_a_longer_window_than_the_seeds_plays(long_window_model, tmp_path):
-    eng, osc = build_engine(Config(), "demo", str(long_window_model), [], realtime=False)
+    eng, osc = open_engine(Config(), "demo", str(long_window_model), [], realtime=False)
     try:
         assert all(len(s) >= 240 for s in eng.seeds.values())
     finally:
@@ -71,7 +71,7 @@ def test_a_model_with_a_longer_window_than_the_seeds_plays(long_window_model, tm
 def test_an_unknown_seed_name_is_a_config_error(tiny_model):
     cfg = apply_overrides(Config(), ['model.seed_motion="nosuch"'])
     with pytest.raises(ConfigError, match="seed_motion 'nosuch': no such seed"):
-        build_engine(cfg, "demo", str(tiny_model), [], realtime=False)
+        open_engine(cfg, "demo", str(tiny_model), [], realtime=False)
     proc = run_cli(
         "demo", "--no-window", "-q", "--duration", "1", "--model", tiny_model,
         "--set", 'model.seed_motion="nosuch"', check=False, timeout=60,

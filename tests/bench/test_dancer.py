@@ -3,7 +3,8 @@ demo track's drumless breakdowns counted apart (the dance may take those calmly)
 
 import numpy as np
 
-from livedance.eval.report import long_run
+from livedance.bench.dancer import Play, long_run
+from livedance.config import Config
 from livedance.model.defaults import load_seed, seed_names
 from livedance.model.runtime import FactRuntime
 
@@ -13,7 +14,7 @@ def test_long_run_tells_breakdown_windows_from_the_rest(tiny_model):
     seeds = {n: load_seed(n) for n in seed_names()}
     seed = load_seed()[-rt.config.motion_frames :]
     real = [np.cumsum(np.random.default_rng(0).normal(0, 0.01, (600, 24, 3)), axis=0)]
-    r = long_run(rt, seed, seeds, real, 4, 70.0)
+    r = long_run(rt, seed, seeds, real, Play(Config(), 4), 70.0)
     # 122 BPM: bars 24-31 (47.2-63.0 s) are the first breakdown; only 50-60 s is mostly in it
     assert r["breakdown_windows"] == [5]
     outside = [w for i, w in enumerate(r["speed_per_10s"]) if i != 5]
@@ -28,7 +29,7 @@ def test_one_step_measures_the_forecast_against_the_real_continuation(tiny_model
     """A clip rising at a steady 0.6 m/s (1 cm a frame): the real figures are exact, the
     model's are finite, and holding the last frame is off by the mean of 1..n_pred cm."""
     from livedance.audio.demo import DemoTrack
-    from livedance.eval.report import one_step
+    from livedance.bench.dancer import one_step
     from livedance.motion.motion import SmplMotion
 
     rt = FactRuntime(tiny_model)
@@ -51,8 +52,8 @@ def test_the_report_refuses_a_style_the_model_does_not_know(tiny_model, tmp_path
     take is danced (the default model has no styles; a styled one names its own)."""
     import pytest
 
+    from livedance.bench.dancer import dancer_report
     from livedance.errors import InputError
-    from livedance.eval.report import dancer_report
 
     with pytest.raises(InputError, match="no styles \\(asked for 'salsa'\\)"):
         dancer_report(tiny_model, tmp_path, None, live_stride=8, quick=True, style="salsa")

@@ -16,13 +16,16 @@ from the last frame, and does it move?); and a contact sheet PNG of one take.
 
 from __future__ import annotations
 
+import copy
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from livedance.audio.demo import DemoTrack
 from livedance.audio.filesource import read_audio
-from livedance.config import Config, EngineConfig, ModelConfig
+from livedance.bench.showtake import held_out_set, play_show
+from livedance.config import Config
 from livedance.engine.offline import dance
 from livedance.engine.runner import live_stride as stride_here
 from livedance.engine.runner import time_steps
@@ -35,7 +38,6 @@ from livedance.eval.metrics import (
     pop_frames,
     smoothness_vs_real,
 )
-from livedance.eval.showtake import held_out_set, play_show
 from livedance.features.extractor import FeatureExtractor, track_audio
 from livedance.model.defaults import load_seed, seed_names
 from livedance.model.generate import generate
@@ -97,36 +99,42 @@ def _paper_loop(rt, audio: np.ndarray, seed: np.ndarray, frames: int) -> np.ndar
     return SmplMotion.from_vector(vec, FPS).joints()
 
 
+@dataclass(frozen=True)
+class Play:
+    """How the report's offline takes play: the show's config (what `bench dancer
+    --config/--set` give), the stride, and the show's step latency (a forecast lands that
+    long after it is asked for)."""
+
+    cfg: Config
+    stride: int
+    step_latency_ms: float = 0.0
+
+
 def _live(
     rt,
     audio: np.ndarray,
     seed: np.ndarray,
     seeds: dict,
     frames: int,
-    stride: int,
+    play: Play,
     beat_sync: bool = True,
     style: str = "",
 ):
-    if style:
-        rt.set_style(style)
+    cfg = play.cfg
+    if not beat_sync:
+        cfg = replace(cfg, engine=replace(cfg.engine, beat_sync=False))
     return dance(
         rt,
         audio,
         seed,
+        cfg,
         SR,
         seeds=seeds,
-        fps=FPS,
-        stride=stride,
-        beat_sync=beat_sync,
+        stride=play.stride,
         frames=frames,
         style=style,
-        step_latency_ms=STEP_LATENCY_MS[0],
+        step_latency_ms=play.step_latency_ms,
     )
-
-
-# The step latency offline takes play with (ms; set by dancer_report): a forecast lands
-# that long after it is asked for, as in the show.
-STEP_LATENCY_MS = [0.0]
 
 
 def step_latency_here(rt, seed: np.ndarray) -> float:
@@ -191,8 +199,10 @@ def dancer_report(
     style: str = "",
     step_latency_ms: float | None = None,
     realtime: bool = False,
+    show_cfg: Config | None = None,
 ) -> dict:
-    """The report; `style` is the one the long run, tempo, energy and music sections
+    """The report, every take played as `show_cfg` (None: the defaults) configures the
+    show; `style` is the one the long run, tempo, energy and music sections
     dance in ("" = the model's first; the paper's table has a row per style). Every
     offline take plays with the show's timing: a forecast lands `step_latency_ms` after
     it is asked for (None: this machine's step, timed now). `realtime` also plays the
@@ -205,12 +215,12 @@ def dancer_report(
         rt.set_style(style)  # (an unknown one is a clear error before any work)
     if not live_stride:  # as the show would start on this machine (its warm-up)
         live_stride = stride_here(
-            rt, load_seed()[-cfg.motion_frames :], lo=ModelConfig().stride_min
+            rt, load_seed()[-cfg.motion_frames :], lo=(show_cfg or Config()).model.stride_min
         )
     if step_latency_ms is None:
         step_latency_ms = step_latency_here(rt, load_seed())
-    STEP_LATENCY_MS[0] = float(step_latency_ms)
     stride = live_stride
+    play = Play(show_cfg or Config(), stride, float(step_latency_ms))
     seconds = 20.0 if quick else 60.0
     dirs = [motion_dir] + ([salsa_dir] if salsa_dir is not None and salsa_dir.is_dir() else [])
     clips = _real_dance(dirs)
@@ -254,7 +264,7 @@ def dancer_report(
     with tempfile.TemporaryDirectory() as td:
         un = FactRuntime(_untrained(cfg, Path(td)))
         rows["untrained model"] = _row(
-            [_live(un, a, seed, seeds, frames, stride).positions for _, a, _ in music], real, beats
+            [_live(un, a, seed, seeds, frames, play).positions for _, a, _ in music], real, beats
         )
     styles = rt.styles or [""]
     main_style = style or styles[0]
@@ -264,7 +274,7 @@ def dancer_report(
     )
     rows[f"ours, stride {stride}, no beat sync"] = _row(
         [
-            _live(rt, a, seed, seeds, frames, stride, beat_sync=False, style=main_style).positions
+            _live(rt, a, seed, seeds, frames, play, beat_sync=False, style=main_style).positions
             for _, a, _ in music
         ],
         real,
@@ -272,7 +282,7 @@ def dancer_report(
     )
     for style in styles:
         rows[f"ours, live{f' ({style})' if style else ''}"] = _row(
-            [_live(rt, a, seed, seeds, frames, stride, style=style).positions for _, a, _ in music],
+            [_live(rt, a, seed, seeds, frames, play, style=style).positions for _, a, _ in music],
             real,
             beats,
             by_style.get(style or "modern") or by_style["modern"],
@@ -283,9 +293,9 @@ def dancer_report(
         "stride": stride,
         "styles": rt.styles,
         "style": main_style,
-        "crossfade_frames": EngineConfig.crossfade_frames,
+        "crossfade_frames": play.cfg.engine.crossfade_frames,
         "step_latency_ms": round(float(step_latency_ms), 1),
-        "vigour": EngineConfig.vigour if rt.vigour is not None else None,
+        "vigour": play.cfg.engine.vigour if rt.vigour is not None else None,
         "held_out_music": [n for n, _, _ in music],
         "real_dance_clips": len(real),
         "table": rows,
@@ -293,24 +303,26 @@ def dancer_report(
     say(f"bench dancer: the {'1' if quick else '10'}-minute run")
     main_real = by_style.get(main_style or "modern") or by_style["modern"]
     out["long_run"] = long_run(
-        rt, seed, seeds, real, stride, 60.0 if quick else 600.0, main_style, main_real
+        rt, seed, seeds, real, play, 60.0 if quick else 600.0, main_style, main_real
     )
     if realtime:
         say("bench dancer: the long run and a DJ set through the real-time engine, and offline")
         out["realtime"] = realtime_takes(
-            model, 60.0 if quick else 600.0, main_style, main_real, music_dir
+            model, 60.0 if quick else 600.0, main_style, main_real, music_dir, play.cfg
         )
     say("bench dancer: tempo cuts and a ramp")
     out["tempo"] = tempo_following(
-        rt, seed, seeds, stride, 12.0 if quick else 24.0, main_style, quick
+        rt, seed, seeds, play, 12.0 if quick else 24.0, main_style, quick
     )
     say("bench dancer: breakdowns and drops")
-    out["energy"] = energy_following(rt, seed, seeds, stride, main_style, quick, sheet)
+    out["energy"] = energy_following(rt, seed, seeds, play, main_style, quick, sheet)
     say("bench dancer: one step from real windows")
-    out["one_step"] = one_step(rt, {k: clips[k] for k in HELD_OUT if k in clips}, music)
+    out["one_step"] = one_step(
+        rt, {k: clips[k] for k in HELD_OUT if k in clips}, music, vigour=play.cfg.engine.vigour
+    )
     say("bench dancer: the same seed on different music")
     out["music_following"] = music_following(
-        rt, seed, seeds, stride, 20.0 if quick else 40.0, real, main_style
+        rt, seed, seeds, play, 20.0 if quick else 40.0, real, main_style
     )
     return out
 
@@ -320,7 +332,7 @@ def long_run(
     seed: np.ndarray,
     seeds: dict,
     real: list[np.ndarray],
-    stride: int,
+    play: Play,
     seconds: float,
     style: str = "",
     style_real: list[np.ndarray] | None = None,
@@ -328,7 +340,7 @@ def long_run(
     genre, track_seed, bpm = LONG_RUN_TRACK
     track = DemoTrack(genre, seed=track_seed, bpm=bpm)
     audio, _ = track.render(seconds + 1)
-    take = _live(rt, audio, seed, seeds, int(seconds * FPS), stride, style=style)
+    take = _live(rt, audio, seed, seeds, int(seconds * FPS), play, style=style)
     j = take.positions
     sp = _speed(j)
     win = 10 * FPS
@@ -391,6 +403,7 @@ def realtime_takes(
     style: str,
     style_real: list[np.ndarray],
     music_dir: Path | None,
+    show_cfg: Config | None = None,
 ) -> dict:
     """The long run's music, and a held-out DJ set (`showtake.held_out_set`), each
     through the show's own engine (`livedance run --input file:...`: the config's
@@ -412,7 +425,7 @@ def realtime_takes(
         ):
             wav = Path(td) / f"{name}.wav"
             sf.write(wav, a, SR)
-            out[name] = _live_vs_offline(model, wav, secs, style, style_real, b)
+            out[name] = _live_vs_offline(model, wav, secs, style, style_real, b, show_cfg)
     out["dj_set"]["pieces"] = pieces
     return out
 
@@ -454,8 +467,9 @@ def _live_vs_offline(
     style: str,
     style_real: list[np.ndarray],
     beats: np.ndarray,
+    show_cfg: Config | None = None,
 ) -> dict:
-    cfg = Config()
+    cfg = copy.deepcopy(show_cfg or Config())
     if style:
         cfg.model.style = style
     live = play_show(cfg, wav, seconds, realtime=True, model=model)
@@ -487,7 +501,7 @@ def one_step(
     cfg = rt.config
     mf, n = cfg.motion_frames, cfg.n_pred
     if rt.vigour is not None:
-        rt.set_vigour(EngineConfig.vigour if vigour is None else vigour)
+        rt.set_vigour(Config().engine.vigour if vigour is None else vigour)
     feats = [_features(a) for _, a, _ in music]
     rng = np.random.default_rng(7)
     rows: dict[str, list] = {k: [] for k in ("jump", "step", "fc", "real", "err", "hold")}
@@ -550,7 +564,7 @@ def tempo_following(
     rt,
     seed: np.ndarray,
     seeds: dict,
-    stride: int,
+    play: Play,
     piece_s: float,
     style: str = "",
     quick: bool = False,
@@ -558,7 +572,7 @@ def tempo_following(
     """Over cuts and a ramp: in each 12-s segment, is the dance's kinematic beat rate at
     1/2, 1 or 2 times the music's (within 10 %)?"""
     audio, beats, spans = tempo_set(piece_s, quick)
-    take = _live(rt, audio, seed, seeds, len(audio) // (SR // FPS), stride, style=style)
+    take = _live(rt, audio, seed, seeds, len(audio) // (SR // FPS), play, style=style)
     kb = motion_beats(take.positions) / FPS
     segs, locked = [], 0
     seg = 12.0
@@ -590,7 +604,7 @@ def energy_following(
     rt,
     seed: np.ndarray,
     seeds: dict,
-    stride: int,
+    play: Play,
     style: str = "",
     quick: bool = False,
     sheet: Path | None = None,
@@ -606,7 +620,7 @@ def energy_following(
         tr = DemoTrack(genre, seed=1300 + k, bpm=bpm)
         bar = 4 * 60.0 / bpm
         audio, _ = tr.render(42 * bar)
-        take = _live(rt, audio, seed, seeds, int(41 * bar * FPS), stride, style=style)
+        take = _live(rt, audio, seed, seeds, int(41 * bar * FPS), play, style=style)
         sp = _speed(take.positions)
         t = np.arange(len(sp)) / FPS
         brk = sp[(t >= 25 * bar) & (t < 32 * bar)]  # bars 24-31 are the breakdown
@@ -666,7 +680,7 @@ def music_following(
     rt,
     seed: np.ndarray,
     seeds: dict,
-    stride: int,
+    play: Play,
     seconds: float,
     real: list[np.ndarray],
     style: str = "",
@@ -674,8 +688,8 @@ def music_following(
     frames = int(seconds * FPS)
     a1, b1 = DemoTrack("house", seed=1070, bpm=100).render(seconds + 1)
     a3, _ = DemoTrack("breakbeat", seed=1071, bpm=100).render(seconds + 1)
-    j1 = _live(rt, a1, seed, seeds, frames, stride, style=style).positions
-    j3 = _live(rt, a3, seed, seeds, frames, stride, style=style).positions
+    j1 = _live(rt, a1, seed, seeds, frames, play, style=style).positions
+    j3 = _live(rt, a3, seed, seeds, frames, play, style=style).positions
     # The same seed on different music: how far apart the two dances are (Dist_k, Dist_g,
     # normalised by real dance like the table; real clips are about 11 / 5 apart).
     diff = evaluate([j1, j3], real)

@@ -25,8 +25,9 @@ import numpy as np
 from livedance.audio.demo import DemoTrack
 from livedance.audio.device import DeviceSource, jack_server_running
 from livedance.audio.filesource import FileSource
-from livedance.config import EngineConfig
-from livedance.engine.runner import Engine, time_steps
+from livedance.config import Config
+from livedance.engine.build import build_engine
+from livedance.engine.runner import time_steps
 from livedance.model.defaults import load_seed
 from livedance.model.runtime import FactRuntime
 from livedance.osc.output import OscOutput
@@ -69,35 +70,26 @@ def _pct(x, q) -> float:
     return round(float(np.percentile(np.asarray(x), q)), 2) if len(x) else 0.0
 
 
-def offline_fps(
-    model: Path, seconds: float = 30.0, stride: int = 0, threads: int = 1, spin: bool = False
-) -> float:
+def offline_fps(model: Path, seconds: float, cfg: Config) -> float:
     import soundfile as sf
 
+    sr = cfg.audio.sample_rate
     with tempfile.TemporaryDirectory() as td:
         f = Path(td) / "music.wav"
-        sf.write(f, DemoTrack("house", seed=77).render(seconds)[0], 48000)
-        eng = Engine(
-            FileSource(f, 48000),
-            FactRuntime(model, threads=threads, spin=spin),
-            load_seed(),
-            [],
-            stride=stride,
-        )
+        sf.write(f, DemoTrack("house", seed=77, sample_rate=sr).render(seconds)[0], sr)
+        eng = build_engine(cfg, FileSource(f, sr), _runtime(model, cfg), load_seed())
         t0 = time.perf_counter()
         n = eng.run_offline()
         return round(n / (time.perf_counter() - t0), 1)
 
 
-def realtime(
-    model: Path,
-    seconds: float = 30.0,
-    stride: int = 0,
-    threads: int = 1,
-    spin: bool = False,
-    stride_min: int = 2,
-    groove: float = EngineConfig.groove,
-) -> dict:
+def _runtime(model: Path, cfg: Config) -> FactRuntime:
+    m = cfg.model
+    return FactRuntime(model, m.provider, threads=m.threads, spin=m.spin)
+
+
+def realtime(model: Path, seconds: float, cfg: Config) -> dict:
+    sr = cfg.audio.sample_rate
     from pythonosc.dispatcher import Dispatcher
     from pythonosc.osc_server import ThreadingOSCUDPServer
 
@@ -108,7 +100,7 @@ def realtime(
             return {"error": "no JACK server and no jackd to start (apt install jackd2)"}
         server = "livedance_bench"
         jackd = subprocess.Popen(
-            ["jackd", "-n", server, "--no-realtime", "-d", "dummy", "-r", "48000", "-p", "256"],
+            ["jackd", "-n", server, "--no-realtime", "-d", "dummy", "-r", str(sr), "-p", "256"],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )
@@ -124,25 +116,11 @@ def realtime(
     threading.Thread(target=rx.serve_forever, daemon=True).start()
     # The click player: a 4 ms noise burst every 0.6 s over a faint noise floor.
     rng = np.random.default_rng(0)
-    every = int(0.6 * 48000)
-    click = (rng.uniform(-0.8, 0.8, int(0.004 * 48000))).astype(np.float32)
+    every = int(0.6 * sr)
+    click = (rng.uniform(-0.8, 0.8, int(0.004 * sr))).astype(np.float32)
     clicks: list[float] = []
     try:
-        return _measure(
-            model,
-            seconds,
-            stride,
-            onsets,
-            rx,
-            clicks,
-            every,
-            click,
-            rng,
-            threads,
-            spin,
-            stride_min,
-            groove,
-        )
+        return _measure(model, seconds, cfg, onsets, rx, clicks, every, click, rng)
     finally:
         rx.shutdown()
         rx.server_close()
@@ -151,24 +129,10 @@ def realtime(
             jackd.wait(10)
 
 
-def _measure(
-    model,
-    seconds,
-    stride,
-    onsets,
-    rx,
-    clicks,
-    every,
-    click,
-    rng,
-    threads=1,
-    spin=False,
-    stride_min=2,
-    groove=EngineConfig.groove,
-) -> dict:
+def _measure(model, seconds, cfg: Config, onsets, rx, clicks, every, click, rng) -> dict:
     import jack
 
-    sr = 48000
+    sr = cfg.audio.sample_rate
     client = jack.Client("livedance_bench_clicks", no_start_server=True)
     port = client.outports.register("out")
     state = {"pos": 0}
@@ -186,18 +150,11 @@ def _measure(
                     clicks.append(time.monotonic() + k / sr)
         state["pos"] = p0 + frames
 
-    src = DeviceSource("system", 48000, 256)
+    src = DeviceSource("system", sr, cfg.audio.block_size)
     osc = OscOut([parse_target(f"127.0.0.1:{rx.server_address[1]}")])
-    eng = Engine(
-        src,
-        FactRuntime(model, threads=threads, spin=spin),
-        load_seed(),
-        [OscOutput(osc)],
-        stride=stride,
-        stride_min=stride_min,
-        input_latency_s=0.0,
+    eng = build_engine(
+        cfg, src, _runtime(model, cfg), load_seed(), [OscOutput(osc)], input_latency_s=0.0
     )
-    eng.controls.groove = groove  # the beat accent hurries the motion clock between beats
     # The same model and session options timed alone first: what a step costs without
     # the show around it.
     alone = time_steps(eng.runtime, eng.motion.history, n=20)
@@ -265,8 +222,8 @@ def _measure(
             "held_frames": int(st.held_frames),
             "held_percent": round(100.0 * st.held_frames / max(st.ticks, 1), 3),
             "stride": eng.stride_now(),
-            "stride_mode": "auto" if stride == 0 else "fixed",
-            "groove": groove,
+            "stride_mode": "auto" if cfg.model.stride == 0 else "fixed",
+            "groove": cfg.engine.groove,
             "stride_changes": eng.tuner.changes,
             "revivals": int(st.revivals),
             "model_step_ms": {"p50": _pct(st.step_ms, 50), "p99": _pct(st.step_ms, 99)},
@@ -286,22 +243,17 @@ def _measure(
     return result
 
 
-def run_bench(
-    model: Path,
-    seconds: float = 30.0,
-    stride: int = 0,
-    threads: int = 1,
-    spin: bool = False,
-    stride_min: int = 2,
-    groove: float = EngineConfig.groove,
-) -> dict:
+def run_bench(model: Path, seconds: float, cfg: Config) -> dict:
+    """The show's engine as `cfg` configures it: a real-time run through a JACK client,
+    then offline as fast as possible."""
     say(f"bench engine: {seconds:g} s in real time on a JACK client")
-    rt = realtime(model, seconds, stride, threads, spin, stride_min, groove)
+    rt = realtime(model, seconds, cfg)
     say("bench engine: offline, as fast as possible")
+    m = cfg.model
     return {
         "realtime": rt,
-        "offline": {"fps": offline_fps(model, min(seconds, 30.0), stride, threads, spin)},
-        "runtime": {"threads": threads, "spin": spin},
+        "offline": {"fps": offline_fps(model, min(seconds, 30.0), cfg)},
+        "runtime": {"threads": m.threads, "spin": m.spin},
     }
 
 

@@ -1,5 +1,5 @@
 """The dance as the show plays it: a take through the real-time engine (a file source at
-real speed, the show's own `build_engine`), or the same engine offline with the show's
+real speed, the show's own `open_engine`), or the same engine offline with the show's
 timing (a forecast lands `step_latency` after it is asked for), and the held-out music
 set both are measured on."""
 
@@ -14,7 +14,7 @@ from livedance.audio.demo import DemoTrack
 from livedance.audio.filesource import read_audio
 from livedance.config import Config
 from livedance.features.extractor import track_audio
-from livedance.show import build_engine
+from livedance.show.harness import open_engine
 
 SR = 48000
 
@@ -78,7 +78,7 @@ def play_show(
     """The show's engine (`livedance run --input file:WAV`) on `wav`: in real time, or
     offline as fast as possible with forecasts landing `step_latency_ms` after they are
     asked for. Every pose the outputs get is kept."""
-    eng, osc = build_engine(cfg, f"file:{wav}", model, [], realtime=realtime)
+    eng, osc = open_engine(cfg, f"file:{wav}", model, [], realtime=realtime)
     rows: list[np.ndarray] = []
     strides: list[int] = []
 
