@@ -481,15 +481,19 @@ class Recorder(Closing):
             log.warning("the model %s is not recorded: %s", self.model_path, exc.strerror)
             return
         dst = self.root / "models" / f"{digest[:16]}.onnx"
+        tmp = dst.with_name(dst.name + ".partial")
         ref: dict = {"file": None, "source": str(self.model_path), "sha256": digest}
         if dst.is_file():
             ref["file"] = os.path.relpath(dst, take)
         else:
-            size = self.model_path.stat().st_size
-            free = shutil.disk_usage(self.root).free
+            _unlink(tmp)  # a copy a crash cut short: never left behind
+            try:
+                size = self.model_path.stat().st_size
+                free = shutil.disk_usage(self.root).free
+            except OSError:
+                size, free = 0, -1
             room = MODEL_ROOM_S * self.bytes_per_second()
             if free - size >= room:
-                tmp = dst.with_name(dst.name + ".partial")
                 try:
                     dst.parent.mkdir(exist_ok=True)
                     shutil.copyfile(self.model_path, tmp)
