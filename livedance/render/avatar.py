@@ -657,9 +657,7 @@ def load_avatar(spec: str | Path, name: str | None = None) -> Avatar:
     # still hold their joints.
     notes: list[str] = []
     sole = float(verts[:, 1].min())
-    level = min(
-        s_ankles, (SMPL_REST[_J["left_foot"], 1] + SMPL_REST[_J["right_foot"], 1]) / 2
-    )
+    level = min(s_ankles, (SMPL_REST[_J["left_foot"], 1] + SMPL_REST[_J["right_foot"], 1]) / 2)
     target = s_ankles - ANKLE_HEIGHT
     if sole < level - 1e-3 and target < level:
         k = (level - target) / (level - sole)

@@ -102,6 +102,42 @@ class StageSettings:
         return cls(**values)
 
 
+class _UnlockedDraw:
+    """glDrawElements as a ctypes call, which releases the interpreter lock: a software
+    rasteriser (Mesa llvmpipe) shades the vertices and bins the triangles of a draw on
+    the calling thread, 5-20 ms for an avatar, and moderngl holds the lock meanwhile, so
+    the engine's threads would wait. None of it where libGL's entry points are not found
+    (moderngl's own call is used then)."""
+
+    def __init__(self) -> None:
+        import ctypes
+        import ctypes.util
+
+        self.ok = False
+        for name in ("libGL.so.1", "libOpenGL.so.0", ctypes.util.find_library("GL")):
+            if not name:
+                continue
+            try:
+                lib = ctypes.CDLL(name)
+                self._use = lib.glUseProgram
+                self._bind = lib.glBindVertexArray
+                self._draw = lib.glDrawElements
+            except (OSError, AttributeError):
+                continue
+            for f in (self._use, self._bind, self._draw):
+                f.restype = None
+            self._use.argtypes = self._bind.argtypes = [ctypes.c_uint]
+            self._draw.argtypes = [ctypes.c_uint, ctypes.c_int, ctypes.c_uint, ctypes.c_void_p]
+            self.ok = True
+            return
+
+    def __call__(self, prog, vao, count: int) -> None:
+        self._use(prog.glo)
+        self._bind(vao.glo)
+        self._draw(0x0004, count, 0x1405, None)  # GL_TRIANGLES, GL_UNSIGNED_INT
+        self._bind(0)
+
+
 def _set(prog, name: str, value) -> None:
     # A uniform an edited shader no longer uses is optimised away: skip it, do not fail.
     u = prog.get(name, None)
@@ -180,6 +216,7 @@ class StageRenderer:
         self._avatar_ibo: Any = None
         self._bones = np.zeros((MAX_BONES, 4, 4), np.float32)
         self._loading: tuple[str, threading.Thread, list] | None = None
+        self._unlocked = _UnlockedDraw()
         self.set_avatar(self.settings.avatar, wait=True)
         self.resize(size)
 
@@ -530,7 +567,10 @@ class StageRenderer:
             bones = self.avatar_bones(frame, p)
             self._bones[: len(bones)] = bones.transpose(0, 2, 1)  # GLSL: column-major
             _write(prog, "u_bones", self._bones.tobytes())
-            vao.render(mgl.TRIANGLES)
+            if self._unlocked.ok:
+                self._unlocked(prog, vao, 3 * self.avatar.triangles)
+            else:
+                vao.render(mgl.TRIANGLES)
         else:
             self._seg_vbo.write(body.segments(p, self._seg).tobytes())
             vao.render(mgl.TRIANGLES, instances=body.N_SEGMENTS)

@@ -385,6 +385,22 @@ def test_skinned_wrists_ankles_and_head_lie_within_3_cm_of_fk_joints(cmu_poses, 
         ctx.release()
 
 
+def test_the_avatar_is_drawn_without_the_interpreter_lock_and_the_same(cmu_poses):
+    """The avatar's draw call goes through ctypes (the lock released while llvmpipe
+    shades and bins it, so the engine's threads run): the picture is moderngl's own."""
+    pos, quats = cmu_poses
+    off = OffscreenStage((W, H), StageSettings(beat_accents=False))
+    try:
+        assert off.stage._unlocked.ok
+        frame = StageFrame(pos[1], quats[1])
+        a = settle(off, frame, 30)
+        off.stage._unlocked.ok = False
+        b = off.render(frame, 1 / 30)
+        assert mask(a).sum() > 2000 and np.array_equal(a, b)
+    finally:
+        off.release()
+
+
 def test_quaternions_and_positions_pose_the_avatar_alike(cmu_poses):
     """A pose without rotations (a replayed take) is posed from its positions: no twist
     about the limbs, but every bone points the same way, so the mesh is close."""
