@@ -134,7 +134,13 @@ def _read(g, index: int) -> np.ndarray:
     return r.accessor(index, "test")
 
 
-def built_vrm(tmp_path: Path, version: str, turn_y: float = 0.0, arms_down: float = 0.0):
+def built_vrm(
+    tmp_path: Path,
+    version: str,
+    turn_y: float = 0.0,
+    arms_down: float = 0.0,
+    drop: tuple[str, ...] = (),
+):
     """The male mannequin as a VRM: every node renamed (so only the humanoid map can
     tell the bones), the VRM 0.x or 1.0 humanoid extension added, optionally turned about
     y (a model facing -z) and its arms lowered (an A-pose bind), written as GLB."""
@@ -186,7 +192,7 @@ def built_vrm(tmp_path: Path, version: str, turn_y: float = 0.0, arms_down: floa
         g, blob, skin.inverseBindMatrices, np.linalg.inv(bind).transpose(0, 2, 1).reshape(-1, 16)
     )
     g.set_binary_blob(bytes(blob))
-    human = {v: av.UNREAL_BONES[k] for k, v in av.NAME_TABLES["vrm"].items()}
+    human = {v: av.UNREAL_BONES[k] for k, v in av.NAME_TABLES["vrm"].items() if k not in drop}
     for i, n in enumerate(g.nodes):
         n.name = f"bone{i}"
     vrm_name = {v: v[0].lower() + v[1:] for v in human}  # VRM spells them lowerCamel
@@ -210,7 +216,7 @@ def built_vrm(tmp_path: Path, version: str, turn_y: float = 0.0, arms_down: floa
             }
         }
         g.extensionsUsed = ["VRM"]
-    out = tmp_path / f"built-{version}-{turn_y:.2f}-{arms_down:.2f}.vrm"
+    out = tmp_path / f"built-{version}-{turn_y:.2f}-{arms_down:.2f}-{len(drop)}.vrm"
     g.save_binary(str(out))
     return out
 
@@ -257,6 +263,26 @@ def test_a_model_facing_minus_z_and_an_a_pose_bind_are_aligned_onto_the_same_res
     # ... and aligned, the hands are back where the T-pose's are (within 2 cm).
     err = np.linalg.norm(a_pose.vertices[lw] - ref.vertices[lw], axis=1)
     assert np.median(err) < 0.02, np.median(err)
+
+
+def test_joints_a_file_lacks_follow_their_parents(tmp_path, cmu_poses):
+    """A humanoid map without an upper chest, neck, collars, toes or knuckles: it loads,
+    says what it lacks, and those bones move with the joint above them."""
+    lack = ("spine3", "neck", "left_collar", "right_collar", "left_foot", "right_hand")
+    a = av.load_avatar(built_vrm(tmp_path, "1.0", drop=lack))
+    assert sorted(a.missing) == sorted(lack)
+    follows = dict(zip(a.bone_names, a.bone_joint, strict=True))
+    # (bone names are the file's: boneN; find them by the male's own names)
+    names = [n.name for n in pygltflib.GLTF2().load(str(MALE)).nodes]
+    node = {n: f"bone{i}" for i, n in enumerate(names)}
+    assert SMPL_JOINT_NAMES[follows[node["spine_03"]]] == "spine2"
+    assert SMPL_JOINT_NAMES[follows[node["neck_01"]]] == "spine2"
+    assert SMPL_JOINT_NAMES[follows[node["clavicle_l"]]] == "spine2"
+    assert SMPL_JOINT_NAMES[follows[node["ball_l"]]] == "left_ankle"
+    assert SMPL_JOINT_NAMES[follows[node["middle_01_r"]]] == "right_wrist"
+    pos, quats = cmu_poses
+    v = av.skin_vertices(a, av.joint_matrices(pos[0], av.world_rotations(quats[0]))[a.bone_joint])
+    assert np.isfinite(v).all() and np.ptp(v[:, 1]) > 1.0
 
 
 def test_livedance_info_lists_the_bones_their_mapping_and_what_is_lacking(tmp_path):
@@ -564,6 +590,31 @@ def test_live_a_bad_avatar_keeps_the_current_one_and_says_why_once(tmp_path, cap
         assert off.stage.avatar is None and off.stage.avatar_spec == "capsules"
     finally:
         off.release()
+
+
+def test_osc_control_switches_the_avatar(tmp_path):
+    """/livedance/ctl/avatar s NAME through the real control port (liblo's oscsend)."""
+    from livedance.control.osc_in import ControlServer
+    from livedance.engine.controls import Controls
+
+    settings = StageSettings(beat_accents=False)
+    srv = ControlServer(Controls(), 0, show=ShowControl(Controls(), settings)).start()
+    try:
+        for value in ("mannequin-female", "giraffe", str(tmp_path / "mine.vrm")):
+            subprocess.run(
+                ["oscsend", "localhost", str(srv.port), "/livedance/ctl/avatar", "s", value],
+                check=True,
+                timeout=10,
+            )
+        deadline = time.monotonic() + 10
+        while srv.applied + srv.ignored < 3 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        # A name or a model file's path is taken (the stage reads and judges the file);
+        # anything else is ignored at the port.
+        assert srv.applied == 2 and srv.ignored == 1
+        assert settings.avatar == str(tmp_path / "mine.vrm")
+    finally:
+        srv.stop()
 
 
 def test_a_bad_avatar_in_the_config_is_exit_3_naming_the_file(tmp_path):
