@@ -3,18 +3,24 @@ for 5 s (51,200 messages a second). The rate limit counts messages, not datagram
 what is past a sender's allowance is not even decoded, so the show keeps its frames; each
 repeated warning is a line every second at most; control records keep the last value per
 parameter per tick, so the take grows as a quiet one does. Was: 62,208 'no recorder
-configured' lines in 5 s, held frames 1 -> 174, stream.ldr +10.7 MB in 6 s."""
+configured' lines in 5 s, held frames 1 -> 174, stream.ldr +10.7 MB in 6 s; with the old
+per-datagram limit this test measured 28 of 713 frames held and 4,352 log lines."""
 
 import socket
 import struct
 import subprocess
 import time
+from pathlib import Path
 
 from helpers import livedance_cmd
 
 from livedance.record.session import open_session
 from livedance.record.stream import CONTROL, POSE, StreamReader
 
+# The shipped model, as a show plays it: the tiny test model leaves so much time free that
+# even the old per-datagram limit held only 3 frames of 720 under this flood (28 of 713
+# with this one).
+MODEL = Path(__file__).resolve().parents[2] / "livedance" / "data" / "default.int8.onnx"
 DURATION = 12.0
 FLOOD_S = 5.0
 RATE = 200  # datagrams a second
@@ -55,7 +61,7 @@ def toggle_bundle() -> bytes:
     return bundle([_osc_string("/livedance/ctl/record_toggle") + _osc_string(",")] * 256)
 
 
-def _show(tiny_model, tmp_path, name: str, flood: list[bytes] | None, record: bool = True):
+def _show(tmp_path, name: str, flood: list[bytes] | None, record: bool = True):
     """A show of DURATION s; with `flood`, its datagrams are sent in turn at RATE a
     second for FLOOD_S, starting 2 s after its control port is up. Returns (ticks,
     held, stderr lines, the take or None, datagrams sent)."""
@@ -65,7 +71,7 @@ def _show(tiny_model, tmp_path, name: str, flood: list[bytes] | None, record: bo
         "--input",
         "demo:house",
         "--model",
-        tiny_model,
+        MODEL,
         "--no-window",
         "-q",
         "--duration",
@@ -113,13 +119,11 @@ def _show(tiny_model, tmp_path, name: str, flood: list[bytes] | None, record: bo
     return ticks, held, err.splitlines(), take, sent
 
 
-def test_a_bundle_flood_leaves_the_show_its_frames_the_log_short_and_the_take_small(
-    tiny_model, tmp_path
-):
-    q_ticks, q_held, q_err, q_take, _ = _show(tiny_model, tmp_path, "quiet", None)
+def test_a_bundle_flood_leaves_the_show_its_frames_the_log_short_and_the_take_small(tmp_path):
+    q_ticks, q_held, q_err, q_take, _ = _show(tmp_path, "quiet", None)
     energy = [energy_bundle(k) for k in range(8)]
     assert len(energy[0]) < 65507
-    f_ticks, f_held, f_err, f_take, sent = _show(tiny_model, tmp_path, "flood", energy)
+    f_ticks, f_held, f_err, f_take, sent = _show(tmp_path, "flood", energy)
     assert sent >= 0.9 * RATE * FLOOD_S  # the flood was sent as meant: ~1000 bundles
     # Held frames: at most 0.5 % of the ticks (the quiet show's own, as measured here).
     assert f_held <= 0.005 * f_ticks, (f_held, f_ticks, q_held)
@@ -151,8 +155,8 @@ def test_a_bundle_flood_leaves_the_show_its_frames_the_log_short_and_the_take_sm
     )
 
 
-def test_a_flood_of_record_toggles_without_a_recorder_logs_a_line_a_second(tiny_model, tmp_path):
-    ticks, held, err, _, sent = _show(tiny_model, tmp_path, "none", [toggle_bundle()], False)
+def test_a_flood_of_record_toggles_without_a_recorder_logs_a_line_a_second(tmp_path):
+    ticks, held, err, _, sent = _show(tmp_path, "none", [toggle_bundle()], False)
     assert sent >= 0.9 * RATE * FLOOD_S
     lines = [ln for ln in err if "no recorder configured" in ln]
     assert 1 <= len(lines) <= FLOOD_S + 2, lines
