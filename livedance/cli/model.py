@@ -15,18 +15,19 @@ from livedance.errors import (
 from livedance.eval.run import run_eval
 from livedance.model.config import load_model_config
 from livedance.motion.files import load_motion
+from livedance.train.options import TrainOptions as T
 from livedance.train.pairing import build_pairs, demo_tracks, file_track
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from livedance.train.loop import TrainOptions, train
+    from livedance.train.loop import train
 
     if not args.config and not args.init and not args.resume:
         raise UsageError("train: give --config (a new model) or --init (fine-tune one)")
     if args.train_only and not (args.init or args.resume):
         raise UsageError("train: --train-only adapts a model: give --init")
     cfg = load_model_config(args.config) if args.config else None
-    opts = TrainOptions(
+    opts = T(
         steps=args.steps,
         batch_size=args.batch_size,
         lr=args.lr,
@@ -46,10 +47,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         vigour=args.vigour,
         warmup=args.warmup,
         hypotheses=args.hypotheses,
-        residual=args.residual,
-        head_from=args.head_from,
-        anchor=args.anchor,
-        anchor_pose_only=args.anchor_pose_only,
+        frames_per_token=args.frames_per_token,
         train_only=tuple(args.train_only or ()),
     )
     res = train(args.data, cfg, args.out, opts, quiet=args.quiet)
@@ -160,59 +158,61 @@ def register(sub) -> None:  # argparse's subparsers action
         "normalisation) or a run's .pt checkpoint, instead of --config",
     )
     p.add_argument("--out", required=True, metavar="RUN", help="run folder")
-    p.add_argument("--steps", type=int, default=20000)
-    p.add_argument("--batch-size", type=int, default=32)
-    p.add_argument("--lr", type=float, default=3e-4)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
+    p.add_argument("--steps", type=int, default=T.steps)
+    p.add_argument("--batch-size", type=int, default=T.batch_size)
+    p.add_argument("--lr", type=float, default=T.lr)
+    p.add_argument("--seed", type=int, default=T.seed)
+    p.add_argument("--device", default=T.device, choices=("auto", "cpu", "cuda"))
     p.add_argument(
-        "--val-every", type=int, default=500, help="validate and checkpoint every N steps"
+        "--val-every", type=int, default=T.val_every, help="validate and checkpoint every N steps"
     )
     p.add_argument(
         "--max-minutes",
         type=float,
-        default=0.0,
+        default=T.max_minutes,
         help="stop with a checkpoint after this long (0 = no limit)",
     )
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument(
         "--noise",
         type=float,
-        default=0.1,
+        default=T.noise,
         help="input-window noise (normalised std, drawn per clip from U(0, N))",
     )
     p.add_argument(
         "--rollout",
         type=int,
-        default=2,
+        default=T.rollout,
         help="up to N self-fed model steps before each trained one (0: off)",
     )
     p.add_argument(
         "--rollout-stride",
         type=int,
-        default=0,
+        default=T.rollout_stride,
         help="frames kept per self-fed step (0: all n_pred)",
     )
     p.add_argument(
         "--velocity-weight",
         type=float,
-        default=1.0,
+        default=T.velocity_weight,
         help="weight of the frame-difference (speed) term of the loss",
     )
     p.add_argument(
         "--speed-weight",
         type=float,
-        default=0.0,
+        default=T.speed_weight,
         help="weight of the phase-free speed term: how much each dimension "
         "moves over the predicted window, whenever it moves (0: off)",
     )
     p.add_argument(
         "--snapshot-every",
         type=int,
-        default=0,
+        default=T.snapshot_every,
         help="also keep the weights of every Nth step in RUN/snapshots/",
     )
-    p.add_argument("--warmup", type=int, default=500, help="steps of linear learning-rate warmup")
+    p.add_argument(
+        "--warmup", type=int, default=T.warmup, help="steps of linear learning-rate warmup"
+    )
     p.add_argument(
         "--vigour",
         action="store_true",
@@ -228,31 +228,12 @@ def register(sub) -> None:  # argparse's subparsers action
         "whose vigour is nearest what it asks for); 0: the preset's or --init model's",
     )
     p.add_argument(
-        "--residual",
-        action="store_true",
-        help="predict changes from the last input frame (FactConfig.residual); from an "
-        "--init model with absolute output, its head starts again at 'hold the last frame'",
-    )
-    p.add_argument(
-        "--head-from",
-        choices=("first", "last"),
-        default="",
-        help="the output positions the head reads: the paper's first ones (the oldest motion "
-        "frames') or the last motion frames' (FactConfig.head_from); default: the preset's "
-        "or --init model's",
-    )
-    p.add_argument(
-        "--anchor",
-        action="store_true",
-        help="learn a gain per predicted frame and dimension on the last input frame "
-        "(FactConfig.anchor; on a fine-tune it starts at 0, the old dance)",
-    )
-    p.add_argument(
-        "--anchor-pose-only",
-        action="store_true",
-        help="like --anchor, on the joint rotations only: the root translation stays an "
-        "absolute prediction (FactConfig.anchor_root = false; from an anchored --init "
-        "model, its root gains are dropped)",
+        "--frames-per-token",
+        type=int,
+        default=0,
+        metavar="K",
+        help="stack K frames per token (K times fewer tokens, a faster step); with --init "
+        "of a one-frame-per-token model its weights are refolded; 0: as the config says",
     )
     p.add_argument(
         "--train-only",

@@ -23,7 +23,6 @@ from livedance.config import EngineConfig
 from livedance.engine.guard import broken
 from livedance.engine.shaping import (
     align_to,
-    continue_from,
     heading,
     limit_motion,
     place,
@@ -145,8 +144,8 @@ class MotionState:
         broke (then the dancer was re-seeded)."""
         self._advance_to(max(start, self.c))
         window = self.history
-        self._seed_input = False  # taken: a re-seed from here on is the next one
         pred = self.runtime.predict(window, music)
+        self._seed_input = False  # taken: a re-seed from here on is the next one
         if broken(pred):
             log.warning("model output was not finite or exploded; re-seeding")
             self.reseed()
@@ -156,8 +155,6 @@ class MotionState:
         pred = smooth_forecast(pred, self.forecast_smoothing)
         trans, rots = from_motion_vector(pred)
         pred = to_motion_vector(trans, rots).astype(np.float32)
-        if self.cfg.canonical:
-            pred = continue_from(pred, window)
         slow, self._slow_blend = self._slow_blend, False
         return Forecast(self.c, pred, window, slow)
 

@@ -6,10 +6,9 @@ model and the timeline the display reads, in the order `MotionState` applies the
 2. seam smoothing for a model with several frames per token (`smooth_frames`);
 3. forecast smoothing along time (`smooth_forecast`, [engine] forecast_smoothing);
 4. rotation re-projection (every 3x3 block back onto a rotation);
-5. canonical placement for a translation-invariant model (`continue_from`);
-6. placement where the shown dancer stands and faces (`place`), when it lands;
-7. the takeover from the shown motion (`takeover`, [engine] crossfade_frames);
-8. the motion limit (`limit_motion`: no joint turns or root steps faster than capture).
+5. placement where the shown dancer stands and faces (`place`), when it lands;
+6. the takeover from the shown motion (`takeover`, [engine] crossfade_frames);
+7. the motion limit (`limit_motion`: no joint turns or root steps faster than capture).
 """
 
 from __future__ import annotations
@@ -131,16 +130,3 @@ def align_to(seed: np.ndarray, here: np.ndarray) -> np.ndarray:
     """`seed` (T, 219) moved and turned about y so its last frame stands where the motion
     vector `here` stands and faces where it faces."""
     return place(seed, -1, here[[0, 2]], heading(here))
-
-
-def continue_from(pred: np.ndarray, history: np.ndarray) -> np.ndarray:
-    """A canonical model's forecast placed so its first frame continues the committed
-    motion: where the last two frames' root velocity and turn rate lead. A translation-
-    and heading-invariant model says how the dancer moves, not where it stands; its first
-    frame lands a few cm off (7.7 cm on held-out windows where real motion moves 1.8),
-    and those offsets, repeated every step, add up to a glide across the floor."""
-    last, prev = history[-1], history[-2]
-    xz = 2.0 * last[[0, 2]] - prev[[0, 2]]
-    d = heading(last) - heading(prev)
-    d = (d + np.pi) % (2 * np.pi) - np.pi
-    return place(pred, 0, xz, heading(last) + d)

@@ -17,7 +17,16 @@ from livedance.errors import ConfigError
 
 ALIGNMENTS = ("paper", "causal")
 ATTENTION_SCALES = ("hidden", "head")
-HEAD_FROM = ("first", "last")
+# Options of experiments that no shipped model used, removed (git history keeps them):
+# older model files and runs still name them, at these values, which are what the model
+# does now; any other value is refused.
+REMOVED = {
+    "canonical": False,
+    "residual": False,
+    "head_from": "first",
+    "anchor": False,
+    "anchor_root": True,
+}
 
 
 @dataclass
@@ -45,12 +54,6 @@ class FactConfig:
     # 30 Hz on 60 Hz data (half the tokens, a quarter of the attention) and predicts two
     # frames per output token.
     frames_per_token: int = 1
-    # Translation- and heading-invariant motion: the window is expressed in the frame of
-    # the last input frame (root on the floor origin, facing +z), so where the dancer
-    # stands and faces never pulls the prediction toward the training clips' positions.
-    canonical: bool = False
-    # Predict each future frame as a change from the last input frame.
-    residual: bool = False
     # Dance style labels the model is conditioned on (a learned embedding per label);
     # empty: no style input.
     styles: list = dataclasses.field(default_factory=list)
@@ -64,21 +67,6 @@ class FactConfig:
     # dance instead of the average of the possible ones, which is a still one. The graph
     # plays the hypothesis whose vigour is nearest the one asked for (a vigour input).
     hypotheses: int = 1
-    # Which output positions the head reads: "first", the paper's (the first n_pred
-    # positions of the cross-modal output, those of the oldest motion frames), or "last",
-    # those of the newest motion frames, whose tokens carry the pose the forecast must
-    # continue from.
-    head_from: str = "first"
-    # A learned gain per predicted frame and dimension on the last input frame, added to
-    # the head's output (normalised units): 0 is the absolute prediction, 1 a change from
-    # the last frame. Training sets each between, so a forecast can continue from the
-    # input early on and keep an absolute anchor (against drift) later.
-    anchor: bool = False
-    # Whether the root translation (the first ROOT_DIMS of the motion vector) has anchor
-    # gains too. Without them it is predicted absolutely: a gain on the root's position
-    # carries its velocity from one step to the next, and the dancer travels (measured:
-    # 1.5 m/s of root travel over ten minutes with gains of 0.45).
-    anchor_root: bool = True
 
     def __post_init__(self) -> None:
         self.validate()
@@ -123,7 +111,7 @@ class FactConfig:
         for key in ("motion_frames", "audio_frames", "n_pred"):
             if getattr(self, key) % k:
                 raise bad(key, f"{getattr(self, key)} is not a multiple of frames_per_token = {k}")
-        for key in ("canonical", "residual", "vigour", "anchor", "anchor_root"):
+        for key in ("vigour",):
             if not isinstance(getattr(self, key), bool):
                 raise bad(key, f"expected true or false, got {getattr(self, key)!r}")
         if not (
@@ -132,12 +120,6 @@ class FactConfig:
             and len(set(self.styles)) == len(self.styles)
         ):
             raise bad("styles", f"expected a list of distinct non-empty names, got {self.styles!r}")
-        if self.anchor and self.residual:
-            raise bad("anchor", "a residual model already adds the last frame")
-        if self.head_from not in HEAD_FROM:
-            raise bad("head_from", f"expected one of {HEAD_FROM}, got {self.head_from!r}")
-        if self.head_from == "last" and self.n_pred > self.motion_frames:
-            raise bad("n_pred", "head_from = 'last' reads motion positions: at most motion_frames")
         if self.alignment not in ALIGNMENTS:
             raise bad("alignment", f"expected one of {ALIGNMENTS}, got {self.alignment!r}")
 
@@ -157,6 +139,13 @@ class FactConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any], where: str = "model config") -> FactConfig:
         fields = {f.name for f in dataclasses.fields(cls)}
+        for key, same in REMOVED.items():
+            if key in data and data[key] != same:
+                raise ConfigError(
+                    f"{where}: {key} = {data[key]!r}: an experiment this release no longer "
+                    f"plays (only {key} = {same!r}); use an older livedance for this model"
+                )
+        data = {k: v for k, v in data.items() if k not in REMOVED}
         unknown = sorted(set(data) - fields)
         if unknown:
             raise ConfigError(

@@ -8,9 +8,9 @@ everywhere, pre-LayerNorm blocks, QKV without bias, GELU (tanh), no final LayerN
 in the reference code. Torch is only needed for training and export.
 
 Options beyond the paper (FactConfig): frames stacked per token (a 30 Hz transformer on
-60 Hz data), residual output (changes from the last input frame), a style embedding, and
+60 Hz data), a style embedding, a vigour input and several hypotheses per step, and
 `FactIO`, the raw-in/raw-out wrapper that training and the exported graph share:
-canonical (translation- and heading-invariant) coordinates and normalisation.
+normalisation, and the choice among hypotheses.
 """
 
 from __future__ import annotations
@@ -21,8 +21,6 @@ import torch
 from torch import nn
 
 from livedance.model.config import FactConfig
-
-ROOT_DIMS = 3  # the motion vector's root translation comes first (motion/vector.py)
 
 
 class Attention(nn.Module):
@@ -89,14 +87,6 @@ class FACT(nn.Module):
         self.vigour = nn.Linear(1, cfg.hidden) if cfg.vigour else None
         self.cross = nn.ModuleList(Block(cfg) for _ in range(cfg.cross_layers))
         self.head = nn.Linear(cfg.hidden, cfg.motion_dim * k * cfg.hypotheses)
-        # (starts at 0, the absolute prediction: a fine-tune begins as the old dance)
-        self.anchor = nn.Parameter(torch.zeros(cfg.n_pred, cfg.motion_dim)) if cfg.anchor else None
-        # which dimensions of the last frame the gains see (all, or all but the root's)
-        mask = torch.ones(cfg.motion_dim)
-        if not cfg.anchor_root:
-            mask[:ROOT_DIMS] = 0.0
-        self.anchor_mask: torch.Tensor
-        self.register_buffer("anchor_mask", mask, persistent=False)
         self.apply(self._init)
         if self.vigour is not None:  # starts without effect: a fine-tune begins as the old dance
             nn.init.zeros_(self.vigour.weight)
@@ -143,55 +133,17 @@ class FACT(nn.Module):
         for blk in self.cross:
             x = blk(x)
         h, t = cfg.hypotheses, cfg.n_pred // k
-        t0 = cfg.motion_frames // k - t if cfg.head_from == "last" else 0
-        out = self.head(x[:, t0 : t0 + t])  # per token: hypotheses x frames_per_token x dim
+        # The paper's head: the first output positions (those of the oldest motion tokens).
+        out = self.head(x[:, :t])  # per token: hypotheses x frames_per_token x dim
         if h == 1:
             out = out.reshape(b, cfg.n_pred, cfg.motion_dim)
         else:
             out = out.reshape(b, t, h, k, cfg.motion_dim).permute(0, 2, 1, 3, 4)
             out = out.reshape(b, h, cfg.n_pred, cfg.motion_dim)
-        if cfg.residual:
-            out = out + (motion[:, -1:] if h == 1 else motion[:, None, -1:])
-        if self.anchor is not None:
-            last = motion[:, -1:]
-            if not cfg.anchor_root:  # (on the input: the gains stay one weight in the graph)
-                last = last * self.anchor_mask
-            last = last * self.anchor  # (B, n_pred, motion_dim)
-            out = out + (last if h == 1 else last[:, None])
         return out
 
     def num_params(self) -> int:
         return sum(p.numel() for p in self.parameters())
-
-
-def heading_frame(motion: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """The canonical frame of a raw motion window (B, T, 219): its last frame's root on
-    the floor (origin (x, 0, z)) and a rotation about y that turns +z onto the pelvis's
-    facing (the root rotation's z axis projected on the floor)."""
-    last = motion[:, -1]
-    origin = torch.stack([last[:, 0], torch.zeros_like(last[:, 0]), last[:, 2]], dim=-1)
-    hx, hz = last[:, 5], last[:, 11]  # root rotation (row-major at 3..11): column 2, x and z
-    n = torch.sqrt(hx * hx + hz * hz).clamp_min(1e-6)
-    c, s = hz / n, hx / n
-    zero, one = torch.zeros_like(c), torch.ones_like(c)
-    rot = torch.stack([c, zero, s, zero, one, zero, -s, zero, c], dim=-1).reshape(-1, 3, 3)
-    return origin, rot
-
-
-def change_frame(x: torch.Tensor, origin: torch.Tensor, rot: torch.Tensor) -> torch.Tensor:
-    """Express motion vectors (B, T, 219) given in world in the frame (origin, rot):
-    trans' = rot^T (trans - origin), root' = rot^T root; joint rotations are local."""
-    rt = rot.transpose(1, 2)
-    trans = (x[..., :3] - origin[:, None]) @ rot  # row vectors: (rot^T v)^T = v^T rot
-    root = rt[:, None] @ x[..., 3:12].reshape(*x.shape[:2], 3, 3)
-    return torch.cat([trans, root.reshape(*x.shape[:2], 9), x[..., 12:]], dim=-1)
-
-
-def restore_frame(x: torch.Tensor, origin: torch.Tensor, rot: torch.Tensor) -> torch.Tensor:
-    """The inverse of `change_frame`."""
-    trans = x[..., :3] @ rot.transpose(1, 2) + origin[:, None]
-    root = rot[:, None] @ x[..., 3:12].reshape(*x.shape[:2], 3, 3)
-    return torch.cat([trans, root.reshape(*x.shape[:2], 9), x[..., 12:]], dim=-1)
 
 
 def velocity_scale(velocity_std: torch.Tensor) -> torch.Tensor:
@@ -208,9 +160,9 @@ def log_motion(x: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
 
 
 class FactIO(nn.Module):
-    """Raw motion vectors and raw features in, raw motion vectors out: canonical frame
-    (if the config asks), normalisation, FACT, and back. Training computes its loss in the
-    normalised canonical space (`inputs`, `targets`); the exported graph is this module."""
+    """Raw motion vectors and raw features in, raw motion vectors out: normalisation,
+    FACT, and back. Training computes its loss in the normalised space (`inputs`,
+    `targets`); the exported graph is this module."""
 
     # buffers (register_buffer below), declared for the type checker
     motion_mean: torch.Tensor
@@ -225,7 +177,6 @@ class FactIO(nn.Module):
     def __init__(self, model: FACT, norm: dict) -> None:
         super().__init__()
         self.model = model
-        self.canonical = model.cfg.canonical
         for k, v in norm.items():
             self.register_buffer(k, torch.as_tensor(v, dtype=torch.float32).clone())
         if "velocity_std" in norm:  # a constant of the graph (ONNX has no median)
@@ -233,25 +184,17 @@ class FactIO(nn.Module):
                 "velocity_scale", velocity_scale(self.velocity_std), persistent=False
             )
 
-    def frame(self, motion: torch.Tensor):
-        return heading_frame(motion) if self.canonical else None
-
-    def inputs(self, motion: torch.Tensor, audio: torch.Tensor, fr) -> tuple:
-        if fr is not None:
-            motion = change_frame(motion, *fr)
+    def inputs(self, motion: torch.Tensor, audio: torch.Tensor) -> tuple:
         return (
             (motion - self.motion_mean) / self.motion_std,
             (audio - self.audio_mean) / self.audio_std,
         )
 
-    def targets(self, y: torch.Tensor, fr) -> torch.Tensor:
-        if fr is not None:
-            y = change_frame(y, *fr)
+    def targets(self, y: torch.Tensor) -> torch.Tensor:
         return (y - self.motion_mean) / self.motion_std
 
-    def outputs(self, pred: torch.Tensor, fr) -> torch.Tensor:
-        y = pred * self.motion_std + self.motion_mean
-        return restore_frame(y, *fr) if fr is not None else y
+    def outputs(self, pred: torch.Tensor) -> torch.Tensor:
+        return pred * self.motion_std + self.motion_mean
 
     def vigour_of(self, x: torch.Tensor) -> torch.Tensor:
         """The vigour (standard score) of raw motion windows (B, T, 219) against the
@@ -265,19 +208,11 @@ class FactIO(nn.Module):
         style: torch.Tensor | None = None,
         vigour: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        fr = self.frame(motion)
-        m, a = self.inputs(motion, audio, fr)
+        m, a = self.inputs(motion, audio)
         out = self.model(m, a, style, vigour)
         if self.model.cfg.hypotheses == 1:
-            return self.outputs(out, fr)
-        return self.choose(motion, self.all_outputs(out, fr), vigour)
-
-    def all_outputs(self, out: torch.Tensor, fr) -> torch.Tensor:
-        """`outputs` for every hypothesis: (B, H, n, D) normalised -> raw."""
-        b, h = out.shape[:2]
-        if fr is not None:
-            fr = tuple(x.repeat_interleave(h, dim=0) for x in fr)
-        return self.outputs(out.reshape(b * h, *out.shape[2:]), fr).reshape(out.shape)
+            return self.outputs(out)
+        return self.choose(motion, self.outputs(out), vigour)
 
     def choose(
         self, motion: torch.Tensor, hyps: torch.Tensor, vigour: torch.Tensor | None

@@ -25,7 +25,6 @@ import math
 import os
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -36,16 +35,14 @@ from livedance.model.config import FactConfig
 from livedance.model.fact import (
     FACT,
     FactIO,
-    change_frame,
-    heading_frame,
     log_motion,
     velocity_scale,
 )
 from livedance.train.data import WindowSampler, load_pairs
+from livedance.train.options import TrainOptions
 
 VIGOUR_KEYS = ("velocity_std", "vigour_mean", "vigour_std")  # the norm's vigour scale
 VIGOUR_LR = 20.0  # the vigour layer's learning rate over the base rate
-ANCHOR_LR = 50.0  # the anchor gains' over the base rate (0 to 1 in ~100 Adam steps)
 # Winner-takes-all, relaxed: the hypothesis nearest the real future takes 1 - WTA_EPS of
 # the loss, the others share WTA_EPS (so none is left untrained far from the data).
 WTA_EPS = 0.05
@@ -54,38 +51,6 @@ HEAD_SPLIT_NOISE = 1e-3  # hypotheses copied from a one-future head start this f
 # the new data than in the init model's was near constant there (a joint the old dancer
 # held still): its input weights start at zero, not scaled up to match.
 RENORM_MAX = 4.0
-
-
-@dataclass
-class TrainOptions:
-    steps: int = 20000
-    batch_size: int = 32
-    lr: float = 3e-4
-    weight_decay: float = 0.01
-    warmup: int = 500
-    seed: int = 0
-    device: str = "auto"
-    val_every: int = 500
-    ckpt_every: int = 500
-    log_every: int = 50
-    resume: bool = False
-    max_minutes: float = 0.0  # stop (with a checkpoint) after this long; 0 = no limit
-    noise: float = 0.0  # input-window noise: std drawn per clip from U(0, noise), normalised
-    rollout: int = 0  # most self-fed steps before the trained one (0 = plain teacher forcing)
-    rollout_stride: int = 0  # frames kept per self-fed step (0 = n_pred)
-    velocity_weight: float = 0.0  # weight of the frame-difference term
-    speed_weight: float = 0.0  # weight of the phase-free speed term (module docstring)
-    snapshot_every: int = 0  # also keep the weights of every Nth step (snapshots/)
-    init: str = ""  # fine-tune from this .onnx model or .pt checkpoint (weights, norm)
-    vigour: bool = False  # give the model a vigour input (FactConfig.vigour)
-    hypotheses: int = 0  # futures per step (FactConfig.hypotheses); 0: the config's
-    residual: bool = False  # predict changes from the last input frame (FactConfig.residual)
-    head_from: str = ""  # the output positions the head reads (FactConfig.head_from); "": as is
-    anchor: bool = False  # learn a gain on the last input frame (FactConfig.anchor)
-    anchor_pose_only: bool = False  # ... on the joint rotations only (anchor_root = False)
-    # An adapter fine-tune: only these parameters learn (names or prefixes, "style.NAME"
-    # for one style's row); the rest, and the init model's vigour scale, stay as they were.
-    train_only: tuple[str, ...] = ()
 
 
 def _dist() -> tuple[int, int, int]:
@@ -156,12 +121,10 @@ def model_from_checkpoint(ck: dict) -> FACT:
 
 
 def normalization(sampler: WindowSampler, cfg: FactConfig, n: int = 4000) -> dict:
-    """Per-dimension mean and std of motion (in the canonical frame, if the model uses it)
-    and music over `n` random training windows (std floored: constant dims)."""
+    """Per-dimension mean and std of motion and music over `n` random training windows
+    (std floored: constant dims)."""
     m, a, _ = sampler.batch(n)
     mt = torch.from_numpy(m[:, : cfg.motion_frames + cfg.n_pred])
-    if cfg.canonical:  # the frame of the window's last input frame, targets included
-        mt = change_frame(mt, *heading_frame(mt[:, : cfg.motion_frames]))
     vel = torch.diff(mt, dim=1).reshape(-1, cfg.motion_dim).numpy()
     flat = mt.reshape(-1, cfg.motion_dim).numpy()
     at = a[:, 0].reshape(-1, cfg.audio_dim)
@@ -229,8 +192,7 @@ def clip_loss(
                 pred = project_rotations(io(win, a[:, r], st, vigour(r))[:, :stride])
                 win = torch.cat([win[:, stride:], pred], dim=1)
             io.train()
-    fr = io.frame(win)
-    mi, ai = io.inputs(win, a[:, rollout], fr)
+    mi, ai = io.inputs(win, a[:, rollout])
     if noise:
         sd = torch.rand(mi.shape[0], 1, 1, generator=gen, device=mi.device) * noise
         mi = mi + sd * torch.randn(mi.shape, generator=gen, device=mi.device)
@@ -238,10 +200,10 @@ def clip_loss(
     if cfg.hypotheses == 1:
         out = out[:, None]
     start = mf + rollout * stride
-    y = io.targets(m[:, start : start + n], fr)[:, None]  # (B, 1, n, D) against (B, H, n, D)
+    y = io.targets(m[:, start : start + n])[:, None]  # (B, 1, n, D) against (B, H, n, D)
     per = torch.mean((out - y) ** 2, dim=(2, 3))  # per clip and hypothesis
     if velocity_weight or speed_weight:
-        last = io.targets(win[:, -1:], fr)[:, None]  # the clean last input frame
+        last = io.targets(win[:, -1:])[:, None]  # the clean last input frame
         v_out = torch.diff(torch.cat([last.expand(-1, out.shape[1], -1, -1), out], 2), dim=2)
         v_y = torch.diff(torch.cat([last, y], 2), dim=2)
         # In units of the data's own frame-to-frame spread: per-frame differences are
@@ -318,15 +280,9 @@ def _renormalised(sd: dict, cfg: FactConfig, old: dict, new: dict) -> dict:
     w, b = sd["head.weight"], sd["head.bias"]
     reps = w.shape[0] // so.shape[0]  # hypotheses x frames per token
     ratio = torch.as_tensor(np.tile(so / sn, reps), dtype=w.dtype)
-    # A residual head predicts the change from the last input frame: only its scale moves.
-    shift = torch.as_tensor(np.tile((mo - mn) / sn, reps), dtype=w.dtype) * (not cfg.residual)
+    shift = torch.as_tensor(np.tile((mo - mn) / sn, reps), dtype=w.dtype)
     out["head.weight"] = w * ratio[:, None]
     out["head.bias"] = b * ratio + shift
-    if "anchor" in sd:  # its term A (x - mean) moves by A (m_new - m_old): per frame, so
-        # the head's bias (one per token's frame slot) takes its mean over the forecast
-        a = sd["anchor"]
-        d = torch.as_tensor((mn - mo) / sn, dtype=a.dtype)
-        out["head.bias"] = out["head.bias"] + torch.tile((a * d).mean(0), (reps,))
     return dict(sd, **out)
 
 
@@ -378,16 +334,6 @@ def _only(model: FACT, picked: set[str], rows: list[int], groups: list[dict]) ->
     return out
 
 
-def _hold_head(sd: dict, gen: torch.Generator) -> dict:
-    """A residual head for a model whose head predicted absolute poses: the old head's
-    output means nothing as a change, so it starts at "hold the last frame" (zero bias),
-    its weights a little apart (HEAD_SPLIT_NOISE) so the hypotheses can separate; the
-    encoders and the cross-modal layers keep what they learned."""
-    w, b = sd["head.weight"], sd["head.bias"]
-    noise = torch.randn(tuple(w.shape), generator=gen, device=w.device)
-    return {"head.weight": HEAD_SPLIT_NOISE * noise.to(w.dtype), "head.bias": torch.zeros_like(b)}
-
-
 def _split_head(sd: dict, old: int, new: int, gen: torch.Generator) -> dict:
     """The head of a model with `new` hypotheses from one with `old`: the first of the old
     hypotheses copied `new` times, a little apart (HEAD_SPLIT_NOISE), so each starts as
@@ -399,6 +345,31 @@ def _split_head(sd: dict, old: int, new: int, gen: torch.Generator) -> dict:
         "head.weight": (w0[None] + HEAD_SPLIT_NOISE * noise).reshape(-1, w0.shape[1]),
         "head.bias": b0.repeat(new),
     }
+
+
+def _refold(sd: dict, old: FactConfig, new: FactConfig) -> dict:
+    """The weights of a one-frame-per-token model re-expressed for `new.frames_per_token`
+    = k frames a token: a token embeds the mean of its k frames' embeddings at the mean of
+    their positions, and the head predicts each of a token's k frames as the old head
+    predicted its one. The cross-modal stack is unchanged (it sees k times fewer tokens),
+    so a fine-tune starts close to the old dance at 60/k Hz."""
+    k = new.frames_per_token
+    if old.frames_per_token != 1 or k < 1:
+        raise InputError(
+            f"--frames-per-token {k}: only a model with one frame per token can be refolded "
+            f"(the init model stacks {old.frames_per_token})"
+        )
+    out = {}
+    for key in ("motion", "audio"):
+        w = sd[f"{key}.embed.weight"]
+        out[f"{key}.embed.weight"] = torch.cat([w / k] * k, dim=1)
+        pos = sd[f"{key}.pos"]
+        out[f"{key}.pos"] = pos.reshape(1, pos.shape[1] // k, k, -1).mean(2)
+    w, b = sd["head.weight"], sd["head.bias"]  # rows: (hypotheses, frames, dim)
+    h, d = old.hypotheses, old.motion_dim
+    out["head.weight"] = w.reshape(h, 1, d, -1).repeat(1, k, 1, 1).reshape(h * k * d, -1)
+    out["head.bias"] = b.reshape(h, 1, d).repeat(1, k, 1).reshape(-1)
+    return dict(sd, **out)
 
 
 def train(
@@ -426,21 +397,16 @@ def train(
     if cfg is not None and opts.vigour and not cfg.vigour:
         cfg = FactConfig.from_dict(dict(cfg.to_dict(), vigour=True))
     init_hypotheses = cfg.hypotheses if cfg is not None else 1
-    init_residual = cfg.residual if cfg is not None else False
     # A fresh run or fine-tune takes the options' architecture changes (a resumed run keeps
     # its checkpoint's); an option left at its default changes nothing.
     changes = {
         k: v
         for k, v in (
-            ("residual", opts.residual),
-            ("anchor", opts.anchor),
-            ("head_from", opts.head_from),
             ("hypotheses", opts.hypotheses),
+            ("frames_per_token", opts.frames_per_token),
         )
         if v
     }
-    if opts.anchor_pose_only:
-        changes.update(anchor=True, anchor_root=False)
     if cfg is not None and changes and not ck:
         cfg = FactConfig.from_dict(dict(cfg.to_dict(), **changes))
     if cfg is None:
@@ -487,13 +453,10 @@ def train(
     # 450 steps, predictions unchanged from z = -2 to 3), so it learns VIGOUR_LR times
     # faster, without weight decay.
     vig = [p for n, p in model.named_parameters() if n.startswith("vigour.")]
-    anc = [p for n, p in model.named_parameters() if n == "anchor"]
-    rest = [p for n, p in model.named_parameters() if not n.startswith("vigour.") and n != "anchor"]
+    rest = [p for n, p in model.named_parameters() if not n.startswith("vigour.")]
     groups = [{"params": rest, "lr_scale": 1.0}]
     if vig:
         groups.append({"params": vig, "lr_scale": VIGOUR_LR, "weight_decay": 0.0})
-    if anc:  # one gain per frame and dimension: at the base rate it would hardly move
-        groups.append({"params": anc, "lr_scale": ANCHOR_LR, "weight_decay": 0.0})
     if only is not None:
         groups = _only(model, *only, groups)
     opt = torch.optim.AdamW(groups, lr=opts.lr, weight_decay=opts.weight_decay)
@@ -504,8 +467,8 @@ def train(
         step, best = int(ck["step"]), float(ck.get("best_val", float("inf")))
     elif init:
         sd = _with_styles(init[1], init[0], cfg.styles, cfg.hidden)
-        if "anchor" in sd and not cfg.anchor_root:  # the root's gains no longer act
-            sd = dict(sd, anchor=sd["anchor"] * model.anchor_mask.to(sd["anchor"].device))
+        if cfg.frames_per_token != init[0].frames_per_token:
+            sd = _refold(sd, init[0], cfg)
         sd = _renormalised(sd, cfg, init[2], norm)
         if cfg.vigour and "vigour.weight" not in sd:  # a new input starts without effect
             sd = dict(
@@ -513,10 +476,6 @@ def train(
             )
         if cfg.hypotheses != init_hypotheses:
             sd = dict(sd, **_split_head(sd, init_hypotheses, cfg.hypotheses, gen))
-        if cfg.residual and not init_residual:
-            sd = dict(sd, **_hold_head(sd, gen))
-        if cfg.anchor and "anchor" not in sd:  # a new anchor starts without effect
-            sd = dict(sd, anchor=model.state_dict()["anchor"])
         model.load_state_dict(sd)
     io = FactIO(model, norm).to(device)
     net: torch.nn.Module = io
@@ -616,7 +575,7 @@ def train(
 
 @torch.no_grad()
 def _validate(io: FactIO, batches: list, device: torch.device) -> float:
-    """L2 on the next n_pred frames from real windows (normalised canonical units)."""
+    """L2 on the next n_pred frames from real windows (normalised units)."""
     io.eval()
     losses = []
     styled = bool(io.model.cfg.styles)

@@ -162,8 +162,8 @@ def test_demo_path_needs_no_portaudio_or_display(tiny_model):
     code = (
         "import sys, json\n"
         "from livedance.config import Config\n"
-        "from livedance.show import build_engine\n"
-        f"eng, osc = build_engine(Config(), 'demo', {str(tiny_model)!r}, ['127.0.0.1:9479'])\n"
+        "from livedance.show.harness import open_engine\n"
+        f"eng, osc = open_engine(Config(), 'demo', {str(tiny_model)!r}, ['127.0.0.1:9479'])\n"
         "eng.run(duration=1.0)\n"
         "print(json.dumps({m: m in sys.modules for m in "
         "('sounddevice', 'moderngl', 'torch', 'jack')} | {'ticks': eng.stats.ticks}))\n"
@@ -260,14 +260,16 @@ def test_beat_sync_level_has_hysteresis():
 
 
 def _frozen_model(tmp_path):
-    """A residual FACT whose changes are all zero: it repeats the last input frame (a
-    dancer who stopped), the state the low-energy guard exists for."""
+    """A FACT whose head ignores its input and predicts one standing pose (a dancer who
+    stopped), the state the low-energy guard exists for."""
     cfg = load_model_config("tiny")
-    cfg = type(cfg).from_dict(dict(cfg.to_dict(), residual=True, canonical=True))
     model = FACT(cfg).eval()
+    rest = torch.zeros(cfg.motion_dim)
+    rest[1] = 0.92
+    rest[3:] = torch.eye(3).reshape(-1).repeat(24)
     with torch.no_grad():
         model.head.weight.zero_()
-        model.head.bias.zero_()
+        model.head.bias.copy_(rest)
     return export_onnx(model, identity_norm(cfg), tmp_path / "frozen.onnx")[0]
 
 
@@ -328,7 +330,7 @@ def test_reseed_stands_and_faces_where_the_dancer_is():
 def test_unknown_style_is_a_clear_error_at_start_and_a_style_switch_changes_the_dance(tmp_path):
     from livedance.config import Config
     from livedance.errors import ConfigError
-    from livedance.show import build_engine
+    from livedance.show.harness import open_engine
 
     cfg = load_model_config("tiny")
     cfg = type(cfg).from_dict(dict(cfg.to_dict(), styles=["modern", "salsa"]))
@@ -337,9 +339,9 @@ def test_unknown_style_is_a_clear_error_at_start_and_a_style_switch_changes_the_
     conf = Config()
     conf.model.style = "tango"
     with pytest.raises(ConfigError, match=r"\[model\] style: style 'tango'.*modern, salsa"):
-        build_engine(conf, "demo", str(path), [])
+        open_engine(conf, "demo", str(path), [])
     conf.model.style = "salsa"
-    eng, osc = build_engine(conf, "demo", str(path), [], realtime=False)
+    eng, osc = open_engine(conf, "demo", str(path), [], realtime=False)
     osc.close()
     assert eng.runtime.style == "salsa" and eng.controls.style == "salsa"
     runs = {style: offline_positions(path, style=style)[0] for style in ("modern", "salsa")}

@@ -39,6 +39,28 @@ def test_presets_and_paper_size():
     assert paper.attention_scale == "hidden" and paper.alignment == "paper"
     live = load_model_config("live")
     assert live.alignment == "causal"
+    # The preset called "live" is the shipped model's architecture (its fine-tunes add
+    # styles and hypotheses, not layers).
+    from livedance.model.defaults import default_model_path
+    from livedance.model.runtime import FactRuntime
+
+    shipped = FactRuntime(default_model_path(), check=False).config.to_dict()
+    keys = (
+        "hidden",
+        "heads",
+        "audio_layers",
+        "motion_layers",
+        "cross_layers",
+        "ff",
+        "motion_frames",
+        "audio_frames",
+        "n_pred",
+        "frames_per_token",
+        "alignment",
+        "attention_scale",
+        "fps",
+    )
+    assert {k: shipped[k] for k in keys} == {k: live.to_dict()[k] for k in keys}
     n = FACT(paper).num_params()
     assert 115e6 < n < 125e6  # "about 120 M parameters"
 
@@ -60,10 +82,9 @@ def test_forward_shapes_and_attention_scale_option():
     assert not torch.allclose(m(x, a2)[:, 0], y[:, 0])
 
 
-def test_head_from_reads_the_newest_or_the_oldest_motion_positions():
+def test_the_head_reads_the_oldest_motion_positions():
     """With no attention between tokens, each output position is its own frame's: the
-    paper's head ("first") hears only the oldest frames, head_from = "last" only the
-    newest, whose pose the forecast continues from."""
+    paper's head (the first n_pred output positions) hears only the oldest frames."""
     torch.manual_seed(0)
     base = dict(load_model_config("tiny").to_dict(), motion_layers=0, cross_layers=0)
     x = torch.randn(1, base["motion_frames"], 219)
@@ -71,35 +92,31 @@ def test_head_from_reads_the_newest_or_the_oldest_motion_positions():
     old, new = x.clone(), x.clone()
     old[:, 0] += 5.0  # the oldest frame
     new[:, -1] += 5.0  # the newest
-    for head_from, hears, deaf in (("first", old, new), ("last", new, old)):
-        m = FACT(FactConfig.from_dict(dict(base, head_from=head_from))).eval()
-        with torch.no_grad():
-            y = m(x, a)
-            assert not torch.allclose(m(hears, a), y)
-            assert torch.equal(m(deaf, a), y)
-    with pytest.raises(ConfigError, match="head_from: expected one of"):
-        FactConfig.from_dict(dict(base, head_from="middle"))
+    m = FACT(FactConfig.from_dict(base)).eval()
+    with torch.no_grad():
+        y = m(x, a)
+        assert not torch.allclose(m(old, a), y)
+        assert torch.equal(m(new, a), y)
 
 
-def test_the_anchor_adds_its_gain_on_the_last_frame_and_can_leave_the_root_out():
-    """Output = head + gain x last input frame, per frame and dimension; with anchor_root
-    false the root translation (the first 3 dimensions) takes no gain, whatever it is."""
-    torch.manual_seed(0)
-    base = dict(load_model_config("tiny").to_dict(), anchor=True)
-    x = torch.randn(2, base["motion_frames"], 219)
-    a = torch.randn(2, base["audio_frames"], 35)
-    for root in (True, False):
-        m = FACT(FactConfig.from_dict(dict(base, anchor_root=root))).eval()
-        with torch.no_grad():
-            y0 = m(x, a)
-            m.anchor.fill_(0.5)
-            dy = m(x, a) - y0
-        want = 0.5 * x[:, -1:].expand_as(dy).clone()
-        if not root:
-            want[..., :3] = 0.0
-        torch.testing.assert_close(dy, want)
-    with pytest.raises(ConfigError, match="anchor_root: expected true or false"):
-        FactConfig.from_dict(dict(base, anchor_root="no"))
+def test_removed_experiment_options_load_at_their_value_and_are_refused_otherwise():
+    """Model files and runs from before the residual/anchor/head_from/canonical options
+    were removed carry them at the values the model now has: those load; a model that
+    used one is refused by name, not played wrongly."""
+    base = load_model_config("tiny").to_dict()
+    old = dict(
+        base, canonical=False, residual=False, head_from="first", anchor=False, anchor_root=True
+    )
+    assert FactConfig.from_dict(old) == FactConfig.from_dict(base)
+    for key, value in (
+        ("residual", True),
+        ("canonical", True),
+        ("head_from", "last"),
+        ("anchor", True),
+        ("anchor_root", False),
+    ):
+        with pytest.raises(ConfigError, match=f"{key} = .*no longer plays"):
+            FactConfig.from_dict(dict(base, **{key: value}), "old.onnx")
 
 
 def test_bad_model_configs(tmp_path):

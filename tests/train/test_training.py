@@ -40,6 +40,9 @@ def opts(**kw):
         ckpt_every=20,
         log_every=10,
         seed=3,
+        noise=0.0,  # (the tests train plainly unless they say: teacher forcing, no noise)
+        rollout=0,
+        velocity_weight=0.0,
     )
     base.update(kw)
     return TrainOptions(**base)
@@ -267,15 +270,15 @@ def test_hypotheses_split_from_a_one_future_model_and_the_vigour_picks_one(pairs
         ck = load_checkpoint(tmp_path / run)
         io = FactIO(model_from_checkpoint(ck).eval(), ck["norm"])
         with torch.no_grad():
-            mi, ai = io.inputs(x, music, None)
-            return io, io.all_outputs(io.model(mi, ai), None)
+            mi, ai = io.inputs(x, music)
+            return io, io.outputs(io.model(mi, ai))
 
     io, start = hyps("h0")
     assert start.shape == (4, 3, cfg.n_pred, 219)
     # each copy starts as the one-future model's prediction (up to the split noise)
     with torch.no_grad():
-        mi, ai = io.inputs(x, music, None)
-        ref = io.outputs(one.eval()(mi, ai), None)
+        mi, ai = io.inputs(x, music)
+        ref = io.outputs(one.eval()(mi, ai))
     for h in range(3):
         assert float((start[:, h] - ref).abs().max()) < 0.05
     train(pairs_dir, None, tmp_path / "h", opts(steps=40, init=init, hypotheses=3), quiet=True)
@@ -334,85 +337,6 @@ def _exports_as(ck, torch_pred, x, music, path):
         FactRuntime(path).predict(x[0].numpy(), music[0].numpy()), torch_pred[0].numpy(), atol=1e-3
     )
     return path
-
-
-def test_a_residual_fine_tune_starts_by_holding_the_last_frame(pairs_dir, tmp_path):
-    """`--residual` on a fine-tune of an absolute-output model: the head starts again at
-    "hold the last input frame" (the encoders kept), training moves it off that, and the
-    exported graph continues from the last frame it is given."""
-    import torch
-
-    cfg = load_model_config("tiny")
-    train(pairs_dir, cfg, tmp_path / "a", opts(steps=20), quiet=True)
-    init = str(tmp_path / "a" / "checkpoint.pt")
-    absolute = load_checkpoint(tmp_path / "a")
-    train(
-        pairs_dir,
-        None,
-        tmp_path / "r0",
-        opts(steps=1, lr=1e-9, init=init, residual=True),
-        quiet=True,
-    )
-    ck = load_checkpoint(tmp_path / "r0")
-    assert ck["config"]["residual"] and not absolute["config"]["residual"]
-    w = "cross.0.mlp.0.weight"  # the cross-modal layers are the init's
-    torch.testing.assert_close(ck["model"][w], absolute["model"][w], atol=1e-6, rtol=0)
-    x, music, predict = _predictor(pairs_dir, cfg, tmp_path)
-
-    ck, start = predict("r0")
-    hold = x[:, -1:].expand_as(start)
-    assert float((start - hold).abs().mean()) < 5e-3  # (the split noise's size)
-    train(pairs_dir, None, tmp_path / "r", opts(steps=30, init=init, residual=True), quiet=True)
-    ck, after = predict("r")
-    assert float((after - hold).abs().mean()) > 10 * float((start - hold).abs().mean())
-    _exports_as(ck, after, x, music, tmp_path / "r.onnx")
-
-
-def test_an_anchor_fine_tune_starts_as_the_old_dance_and_learns_its_gains(pairs_dir, tmp_path):
-    """`--anchor` adds a gain per predicted frame and dimension on the last input frame:
-    0 at the start (the fine-tune predicts what the init model did), moved by training
-    (at ANCHOR_LR), and exported in the graph; `--anchor-pose-only` leaves the root out."""
-    import torch
-
-    from livedance.model.export import import_onnx
-
-    cfg = load_model_config("tiny")
-    train(pairs_dir, cfg, tmp_path / "a", opts(steps=20), quiet=True)
-    init = str(tmp_path / "a" / "checkpoint.pt")
-    train(
-        pairs_dir, None, tmp_path / "n0", opts(steps=1, lr=1e-9, init=init, anchor=True), quiet=True
-    )
-    x, music, predict = _predictor(pairs_dir, cfg, tmp_path)
-
-    _, ref = predict("a")
-    ck, start = predict("n0")
-    assert ck["config"]["anchor"] and float(ck["model"]["anchor"].abs().max()) < 1e-6
-    torch.testing.assert_close(start, ref, atol=1e-4, rtol=0)
-    train(pairs_dir, None, tmp_path / "n", opts(steps=30, init=init, anchor=True), quiet=True)
-    ck, after = predict("n")
-    assert float(ck["model"]["anchor"].abs().mean()) > 0.05
-    path = _exports_as(ck, after, x, music, tmp_path / "n.onnx")
-    back = import_onnx(path)  # a fine-tune of the export starts from its gains
-    assert back[0].anchor
-    torch.testing.assert_close(back[1]["anchor"], ck["model"]["anchor"])
-
-    # --anchor-pose-only from the anchored model: the root translation's gains are dropped
-    # and stay 0 (the root is predicted absolutely); the rotations' train on from theirs.
-    assert float(ck["model"]["anchor"][:, :3].abs().mean()) > 0.05
-    init = str(tmp_path / "n" / "checkpoint.pt")
-    train(
-        pairs_dir,
-        None,
-        tmp_path / "p",
-        opts(steps=10, init=init, anchor_pose_only=True),
-        quiet=True,
-    )
-    ckp, pose = predict("p")
-    assert ckp["config"]["anchor"] and not ckp["config"]["anchor_root"]
-    assert float(ckp["model"]["anchor"][:, :3].abs().max()) == 0.0
-    assert float((ckp["model"]["anchor"][:, 3:] - ck["model"]["anchor"][:, 3:]).abs().max()) > 0
-    back = import_onnx(_exports_as(ckp, pose, x, music, tmp_path / "p.onnx"))
-    assert back[0].anchor and not back[0].anchor_root
 
 
 def test_an_adapter_fine_tune_trains_one_style_and_keeps_the_old_dance(pairs_dir, tmp_path):
@@ -519,3 +443,74 @@ def test_torchrun_ddp_on_cpu(pairs_dir, tmp_path):
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert load_checkpoint(tmp_path / "ddp")["step"] == 20
+
+
+def test_frames_per_token_refolds_a_one_frame_model_into_a_faster_one(pairs_dir, tmp_path):
+    """`--frames-per-token 2` on a fine-tune of a one-frame-per-token model: the refolded
+    model (each token the mean of its two frames' embeddings, the head's frame copied)
+    starts close to the old model's forecast, at half the tokens; it trains and exports.
+    A model that already stacks frames is not refolded again."""
+    import torch
+
+    from livedance.errors import InputError
+    from livedance.train.loop import model_from_checkpoint
+
+    cfg = load_model_config("tiny")
+    train(pairs_dir, cfg, tmp_path / "a", opts(steps=20), quiet=True)
+    init = str(tmp_path / "a" / "checkpoint.pt")
+    train(
+        pairs_dir,
+        None,
+        tmp_path / "k",
+        opts(steps=1, lr=1e-9, init=init, frames_per_token=2),
+        quiet=True,
+    )
+    x, music, predict = _predictor(pairs_dir, cfg, tmp_path)
+    ck1, one = predict("a")
+    ck2, two = predict("k")
+    assert ck2["config"]["frames_per_token"] == 2
+    assert model_from_checkpoint(ck2).motion.pos.shape[1] == cfg.motion_frames // 2
+    scale = float((one - x[:, -1:]).abs().mean())
+    # (within a third of how far the old forecast moves from the last input frame)
+    assert float((two - one).abs().mean()) < scale / 3, (float((two - one).abs().mean()), scale)
+    train(
+        pairs_dir, None, tmp_path / "k2", opts(steps=10, init=init, frames_per_token=2), quiet=True
+    )
+    ck, pred = predict("k2")
+    _exports_as(ck, pred, x, music, tmp_path / "k2.onnx")
+    with pytest.raises(InputError, match="only a model with one frame per token"):
+        train(
+            pairs_dir,
+            None,
+            tmp_path / "k3",
+            opts(steps=1, init=str(tmp_path / "k2" / "checkpoint.pt"), frames_per_token=5),
+            quiet=True,
+        )
+    assert torch.isfinite(pred).all()
+
+
+def test_the_train_command_and_train_options_share_their_defaults():
+    """`livedance train`'s flags default to TrainOptions' fields: one set of defaults."""
+    from livedance.cli import build_parser
+
+    args = build_parser().parse_args(["train", "--data", "d", "--out", "o", "--config", "tiny"])
+    base = TrainOptions()
+    for field in (
+        "steps",
+        "batch_size",
+        "lr",
+        "seed",
+        "device",
+        "val_every",
+        "max_minutes",
+        "noise",
+        "rollout",
+        "rollout_stride",
+        "velocity_weight",
+        "speed_weight",
+        "snapshot_every",
+        "warmup",
+        "hypotheses",
+        "frames_per_token",
+    ):
+        assert getattr(args, field) == getattr(base, field), field
