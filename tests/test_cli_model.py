@@ -1,6 +1,7 @@
 """train -> export -> render -> eval through the `livedance` script, and bench model."""
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -224,6 +225,22 @@ def test_bench_engine_json(jack_server, tiny_model):
     assert sum(r["stride_histogram"].values()) == pytest.approx(r["fps"] * 4, rel=0.1)
     cpu = r["cpu_percent_per_thread"]
     assert {"audio", "model", "tick"} <= set(cpu) and cpu["model"] > 0
+
+
+def test_bench_engine_with_the_window_open(jack_server, tiny_model, x_display, tmp_path):
+    """`bench engine --window`: the same run with the projection window open (Xvfb): the
+    window drew frames, the ticks kept coming, and --set reached the engine."""
+    env = dict(os.environ, DISPLAY=x_display, XDG_CONFIG_HOME=str(tmp_path))
+    res = json.loads(
+        run(
+            "bench", "engine", "--model", tiny_model, "--seconds", "4", "--json", "--window",
+            "--set", "render.width=640", "--set", "render.height=360",
+            "--set", "engine.groove=0.2", env=env,
+        ).stdout
+    )  # fmt: skip
+    r = res["realtime"]
+    assert r["window"]["size"] == [640, 360] and r["window"]["fps"] > 5
+    assert r["fps"] > 30 and r["groove"] == 0.2
 
 
 def test_demo_and_run_commands(tiny_model):

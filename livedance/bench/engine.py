@@ -28,8 +28,9 @@ from livedance.audio.filesource import FileSource
 from livedance.config import Config
 from livedance.engine.build import build_engine
 from livedance.engine.runner import time_steps
+from livedance.errors import InputError
 from livedance.model.defaults import load_seed
-from livedance.model.runtime import FactRuntime
+from livedance.model.process import open_runtime
 from livedance.osc.output import OscOutput
 from livedance.osc.sender import OscOut, parse_target
 from livedance.progress import say
@@ -66,6 +67,19 @@ def thread_cpu_s() -> dict[int, float]:
     return out
 
 
+def process_cpu_s(pid: int | None) -> float:
+    """CPU seconds (user + system) of another process (the model's own; Linux), 0 if gone."""
+    if pid is None:
+        return 0.0
+    tick = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            fields = fh.read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / tick
+    except (OSError, IndexError, ValueError):
+        return 0.0
+
+
 def _pct(x, q) -> float:
     return round(float(np.percentile(np.asarray(x), q)), 2) if len(x) else 0.0
 
@@ -77,18 +91,21 @@ def offline_fps(model: Path, seconds: float, cfg: Config) -> float:
     with tempfile.TemporaryDirectory() as td:
         f = Path(td) / "music.wav"
         sf.write(f, DemoTrack("house", seed=77, sample_rate=sr).render(seconds)[0], sr)
-        eng = build_engine(cfg, FileSource(f, sr), _runtime(model, cfg), load_seed())
-        t0 = time.perf_counter()
-        n = eng.run_offline()
-        return round(n / (time.perf_counter() - t0), 1)
+        rt = _runtime(model, cfg)
+        try:
+            eng = build_engine(cfg, FileSource(f, sr), rt, load_seed())
+            t0 = time.perf_counter()
+            n = eng.run_offline()
+            return round(n / (time.perf_counter() - t0), 1)
+        finally:
+            rt.close()
 
 
-def _runtime(model: Path, cfg: Config) -> FactRuntime:
-    m = cfg.model
-    return FactRuntime(model, m.provider, threads=m.threads, spin=m.spin)
+def _runtime(model: Path, cfg: Config):  # FactRuntime or ProcessRuntime, as [model] says
+    return open_runtime(cfg.model, model)
 
 
-def realtime(model: Path, seconds: float, cfg: Config) -> dict:
+def realtime(model: Path, seconds: float, cfg: Config, window: bool = False) -> dict:
     sr = cfg.audio.sample_rate
     from pythonosc.dispatcher import Dispatcher
     from pythonosc.osc_server import ThreadingOSCUDPServer
@@ -120,7 +137,7 @@ def realtime(model: Path, seconds: float, cfg: Config) -> dict:
     click = (rng.uniform(-0.8, 0.8, int(0.004 * sr))).astype(np.float32)
     clicks: list[float] = []
     try:
-        return _measure(model, seconds, cfg, onsets, rx, clicks, every, click, rng)
+        return _measure(model, seconds, cfg, onsets, rx, clicks, every, click, rng, window)
     finally:
         rx.shutdown()
         rx.server_close()
@@ -129,7 +146,41 @@ def realtime(model: Path, seconds: float, cfg: Config) -> dict:
             jackd.wait(10)
 
 
-def _measure(model, seconds, cfg: Config, onsets, rx, clicks, every, click, rng) -> dict:
+def _with_window(eng, cfg: Config, seconds: float) -> dict:
+    """Run the engine for `seconds` with the projection window open, as the show does
+    (the window on this thread, the engine's tick on another): what the window drew."""
+    from livedance.control.params import ShowControl
+    from livedance.render.window import PoseSlot
+    from livedance.show.harness import open_window, stage_settings, with_window
+
+    settings, monitor = stage_settings(cfg)
+    show = ShowControl(
+        eng.controls,
+        settings,
+        seeds=list(eng.seeds),
+        max_stride=eng.runtime.config.n_pred,
+        styles=eng.runtime.styles,
+    )
+    win = open_window(cfg, settings, monitor, show)
+    if win is None:
+        raise InputError("bench engine --window: no display to open the window on")
+    slot = PoseSlot()
+    eng.outputs.append(slot)
+    t0 = time.monotonic()
+    with win:
+        with_window(win, slot, threading.Event(), lambda: eng.run(seconds), on_close=eng.stop)
+        frames = win.frames
+        scale = win.budget.scale
+    return {
+        "size": [cfg.render.width, cfg.render.height],
+        "fps": round(frames / max(time.monotonic() - t0, 1e-9), 1),
+        "render_scale": round(float(scale), 3),
+    }
+
+
+def _measure(
+    model, seconds, cfg: Config, onsets, rx, clicks, every, click, rng, window: bool = False
+) -> dict:
     import jack
 
     sr = cfg.audio.sample_rate
@@ -162,6 +213,8 @@ def _measure(model, seconds, cfg: Config, onsets, rx, clicks, every, click, rng)
     eng.outputs.append(lambda _pose, e: strides.append(e.motion.stride))
     rss0, cpu0, wall0 = _rss_mb(), _cpu_s(), time.monotonic()
     threads0 = thread_cpu_s()
+    model_pid = getattr(eng.runtime, "pid", None)  # the model's own process, if it has one
+    model_cpu0 = process_cpu_s(model_pid)
     # Threads' CPU is sampled while they run (an ended thread's is gone from /proc).
     threads1: dict[int, float] = {}
     sampling = threading.Event()
@@ -174,25 +227,31 @@ def _measure(model, seconds, cfg: Config, onsets, rx, clicks, every, click, rng)
     sampler = threading.Thread(target=sample, daemon=True)
     sampler.start()
     result: dict = {}
+    drawn: dict = {}
+
+    def connect() -> None:  # the click player into the capture process's input port
+        for _ in range(100):
+            ins = [
+                p
+                for p in client.get_ports(is_input=True, is_audio=True)
+                if not p.name.startswith("system:")
+            ]
+            if ins:
+                break
+            time.sleep(0.05)
+        for p in ins:
+            for c in client.get_all_connections(p):
+                client.disconnect(c, p)
+            client.connect(port, p)
+        clicks.clear()  # only clicks that reach the input count
+
     try:
         with client:
-            runner = threading.Thread(target=eng.run, args=(seconds,), daemon=True)
-            runner.start()
-            for _ in range(100):  # wait for the capture process's input port
-                ins = [
-                    p
-                    for p in client.get_ports(is_input=True, is_audio=True)
-                    if not p.name.startswith("system:")
-                ]
-                if ins:
-                    break
-                time.sleep(0.05)
-            for p in ins:
-                for c in client.get_all_connections(p):
-                    client.disconnect(c, p)
-                client.connect(port, p)
-            clicks.clear()  # only clicks that reach the input count
-            runner.join(seconds + 30)
+            threading.Thread(target=connect, daemon=True).start()
+            if window:
+                drawn.update(_with_window(eng, cfg, seconds))
+            else:
+                eng.run(seconds)
         wall = time.monotonic() - wall0
         cpu = (_cpu_s() - cpu0) / wall * 100
         sampling.set()
@@ -204,6 +263,10 @@ def _measure(model, seconds, cfg: Config, onsets, rx, clicks, every, click, rng)
         per_thread["other (onnxruntime pool, capture, OSC)"] = round(
             100 * sum(used.values()) / wall, 1
         )
+        if model_pid is not None:
+            per_thread["model process"] = round(
+                100 * (process_cpu_s(model_pid) - model_cpu0) / wall, 1
+            )
         lat = []
         arr = np.array(onsets)
         for t in clicks[2:]:
@@ -224,6 +287,9 @@ def _measure(model, seconds, cfg: Config, onsets, rx, clicks, every, click, rng)
             "stride": eng.stride_now(),
             "stride_mode": "auto" if cfg.model.stride == 0 else "fixed",
             "groove": cfg.engine.groove,
+            "window": drawn or None,
+            "model_process": model_pid is not None,
+            "model_restarts": int(getattr(eng.runtime, "restarts", 0)),
             "stride_changes": eng.tuner.changes,
             "revivals": int(st.revivals),
             "model_step_ms": {"p50": _pct(st.step_ms, 50), "p99": _pct(st.step_ms, 99)},
@@ -238,16 +304,21 @@ def _measure(model, seconds, cfg: Config, onsets, rx, clicks, every, click, rng)
         }
     finally:
         osc.close()
+        eng.runtime.close()
         if src.status().running:
             src.stop()
     return result
 
 
-def run_bench(model: Path, seconds: float, cfg: Config) -> dict:
-    """The show's engine as `cfg` configures it: a real-time run through a JACK client,
-    then offline as fast as possible."""
-    say(f"bench engine: {seconds:g} s in real time on a JACK client")
-    rt = realtime(model, seconds, cfg)
+def run_bench(model: Path, seconds: float, cfg: Config, window: bool = False) -> dict:
+    """The show's engine as `cfg` configures it: a real-time run through a JACK client
+    (`window`: with the projection window open, as a show with one), then offline as fast
+    as possible."""
+    say(
+        f"bench engine: {seconds:g} s in real time on a JACK client"
+        + (", the window open" if window else "")
+    )
+    rt = realtime(model, seconds, cfg, window)
     say("bench engine: offline, as fast as possible")
     m = cfg.model
     return {
@@ -275,4 +346,8 @@ def format_bench(res: dict) -> str:
             f"{r['audio_to_osc_ms']['p50']} / p99 {r['audio_to_osc_ms']['p99']} ms "
             f"({r['clicks_detected']} clicks)"
         )
+    w = r.get("window")
+    if w:
+        size = f"{w['size'][0]}x{w['size'][1]}"
+        head += f"\nwindow {size}: {w['fps']} FPS at render scale {w['render_scale']}"
     return head + f"\noffline: {res['offline']['fps']} frames/s"

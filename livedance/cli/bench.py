@@ -54,7 +54,7 @@ def bench_model(args: argparse.Namespace) -> int:
 def bench_engine(args: argparse.Namespace) -> int:
     cfg = load_cli_config(args, [] if args.stride is None else [f"model.stride={args.stride}"])
     model = args.model or cfg.model.path or default_model_path()
-    res = engine_bench.run_bench(Path(model), args.seconds, cfg)
+    res = engine_bench.run_bench(Path(model), args.seconds, cfg, window=args.window)
     return _print(args, res, engine_bench.format_bench)
 
 
@@ -162,6 +162,12 @@ def register(sub) -> None:  # argparse's subparsers action
         type=int,
         default=None,
         help="the live stride (default [model] stride: self-tuning)",
+    )
+    t.add_argument(
+        "--window",
+        action="store_true",
+        help="run with the projection window open ([render] width x height), as a show "
+        "with a window does",
     )
     add_config_args(t)
     t.set_defaults(func=bench_engine)

@@ -32,6 +32,7 @@ from livedance.engine.guard import RESEED_WHY, MusicLevel, Reviver
 from livedance.engine.pose import Pose
 from livedance.engine.stride import OFFLINE_STRIDE, StrideTuner
 from livedance.features.extractor import FeatureExtractor
+from livedance.model.process import ModelUnavailable
 
 log = logging.getLogger(__name__)
 
@@ -50,6 +51,7 @@ class Stats:
     model_overruns: int = 0  # steps that took longer than their stride's worth of time
     revivals: int = 0  # re-seeds by the low-energy guard
     step_errors: int = 0  # model steps that failed (re-seeded)
+    model_unavailable: int = 0  # steps with the model's own process gone or restarting
     tick_intervals_ms: deque = field(default_factory=lambda: deque(maxlen=36000))
     step_ms: deque = field(default_factory=lambda: deque(maxlen=36000))
     beats: int = 0
@@ -350,6 +352,8 @@ class Engine:
         fc = None
         try:
             fc = self.motion.predict(window, start)
+        except ModelUnavailable:  # (its own process is restarting: hold, nothing is wrong)
+            self.stats.model_unavailable += 1
         except Exception as exc:  # noqa: BLE001 - a failing step degrades, never stops
             self._step_failed(exc)
         dt = time.perf_counter() - t0

@@ -235,14 +235,17 @@ class FactRuntime:
     def style(self) -> str | None:
         return self.config.styles[int(self._style[0])] if self._style is not None else None
 
+    @staticmethod
+    def check_style(cfg: FactConfig, path: Path, name: str) -> None:
+        """Refuse a style the model does not know, naming the ones it does."""
+        if not cfg.styles:
+            raise InputError(f"{path}: this model has no styles (asked for {name!r})")
+        if name not in cfg.styles:
+            raise InputError(f"style {name!r}: {path.name} knows {', '.join(cfg.styles)}")
+
     def set_style(self, name: str) -> None:
         """Condition the following steps on style `name` (one of `styles`)."""
-        if not self.config.styles:
-            raise InputError(f"{self.path}: this model has no styles (asked for {name!r})")
-        if name not in self.config.styles:
-            raise InputError(
-                f"style {name!r}: {self.path.name} knows {', '.join(self.config.styles)}"
-            )
+        self.check_style(self.config, self.path, name)
         self._style = np.full(1, self.config.styles.index(name), np.int64)
 
     @property
@@ -268,6 +271,10 @@ class FactRuntime:
                 f"features at {cfg.fps} fps; the engine makes {audio_dim}-dim "
                 f"at {fps} fps"
             )
+
+    def close(self) -> None:
+        """Nothing to give back (the session goes with the object); the same verb as
+        ProcessRuntime's."""
 
     def predict(self, motion: np.ndarray, audio: np.ndarray) -> np.ndarray:
         """motion (B, motion_frames, 219) or (motion_frames, 219); audio likewise ->

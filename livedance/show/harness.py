@@ -33,7 +33,7 @@ from livedance.model.defaults import (
     load_seed,
     seed_names,
 )
-from livedance.model.runtime import FactRuntime
+from livedance.model.process import open_runtime
 from livedance.osc.output import OscOutput
 from livedance.osc.sender import OscOut, parse_target
 from livedance.record.recorder import Recorder
@@ -56,12 +56,7 @@ def open_engine(
 ):
     """The show's engine from `cfg`: the model, the seeds, the audio input `input_spec`
     opened, and OSC to `targets` (the engine itself: `engine.build.build_engine`)."""
-    rt = FactRuntime(
-        model or cfg.model.path or default_model_path(),
-        cfg.model.provider,
-        threads=cfg.model.threads,
-        spin=cfg.model.spin,
-    )
+    rt = open_runtime(cfg.model, model or cfg.model.path or default_model_path())
     rt.check_features(cfg.features.fps)
     if cfg.model.style:
         try:
@@ -150,6 +145,7 @@ def run_show(
     # (recorder folder, MIDI port, window, control port) closes what was opened before it,
     # and the end of the show closes them all, in reverse order.
     with ExitStack() as stack:
+        stack.callback(eng.runtime.close)
         stack.enter_context(osc)
         if eng.runtime.provider_note and not quiet:
             print(f"livedance: {eng.runtime.provider_note}", file=sys.stderr)

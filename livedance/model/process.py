@@ -1,0 +1,254 @@
+"""The model step in a process of its own ([model] process = true).
+
+The show's audio, tick and window threads share one interpreter lock; onnxruntime
+releases it while it runs, but a step's Python around the run, and the other threads'
+work around it, still queue behind one another. In its own process the model has its
+own interpreter, and a crash there (a broken provider, an out-of-memory kill) cannot
+take the show down: the next step finds the process gone, says so, starts a new one in
+the background, and the engine holds the pose (or keeps playing the forecast it has)
+until it is back.
+
+`ProcessRuntime` answers what the engine asks of a `FactRuntime` (config, styles,
+vigour, `predict`). Each step sends the two input windows and the style and vigour over
+a pipe into preallocated buffers and receives the forecast the same way: a few hundred
+kilobytes, no pickling of arrays.
+"""
+
+from __future__ import annotations
+
+import logging
+import socket
+import subprocess
+import sys
+import threading
+import time
+from multiprocessing.connection import Connection
+from pathlib import Path
+
+import numpy as np
+
+from livedance.errors import LivedanceError
+from livedance.model.runtime import FactRuntime
+
+log = logging.getLogger(__name__)
+
+START_TIMEOUT_S = 60.0  # a cold start imports numpy and onnxruntime and loads the model
+
+
+class ModelUnavailable(LivedanceError):
+    """The model process is gone or not back yet: no forecast this step (the show holds
+    what it has; it is not the model's output that is wrong, so nothing is re-seeded)."""
+
+
+def _serve(path: str, provider: str, threads: int, spin: bool, conn: Connection) -> None:
+    """The model process: load the model, then answer steps until told to stop."""
+    rt = FactRuntime(path, provider, threads=threads, spin=spin, check=False)
+    cfg = rt.config
+    # (flat: recv_bytes_into sizes a buffer by its first dimension)
+    motion_buf = np.empty(cfg.motion_frames * cfg.motion_dim, np.float32)
+    audio_buf = np.empty(cfg.audio_frames * cfg.audio_dim, np.float32)
+    motion = motion_buf.reshape(cfg.motion_frames, cfg.motion_dim)
+    audio = audio_buf.reshape(cfg.audio_frames, cfg.audio_dim)
+    conn.send(("ready", None))
+    while True:
+        try:
+            head = conn.recv()
+        except (EOFError, OSError):  # the show is gone
+            return
+        if head is None:
+            return
+        style, vigour = head
+        conn.recv_bytes_into(motion_buf)
+        conn.recv_bytes_into(audio_buf)
+        try:
+            if style is not None:
+                rt.set_style(style)
+            if vigour is not None:
+                rt.set_vigour(vigour)
+            pred = np.ascontiguousarray(rt.predict(motion, audio), np.float32)
+        except Exception as exc:  # noqa: BLE001 - reported to the show, which degrades
+            conn.send(("error", f"{type(exc).__name__}: {exc}"))
+            continue
+        conn.send(("ok", None))
+        conn.send_bytes(pred)
+
+
+class ProcessRuntime:
+    """A FactRuntime run in a child process, restarted when it dies."""
+
+    def __init__(
+        self,
+        path: str | Path,
+        provider: str = "cpu",
+        threads: int = 1,
+        spin: bool = False,
+        step_timeout_s: float = 5.0,
+    ) -> None:
+        # Loaded here too, checked as the engine would (a bad file fails at start, in this
+        # process, with the file named), then given up: the child runs the steps.
+        local = FactRuntime(path, provider, threads=threads, spin=spin)
+        self.path, self.provider = local.path, local.provider
+        self.provider_note, self.info = local.provider_note, local.info
+        self._style_name, self._vigour = local.style, local.vigour
+        del local
+        self._args = (str(self.path), provider, threads, spin)
+        self.step_timeout_s = step_timeout_s
+        cfg = self.config
+        self._out = np.empty(cfg.n_pred * cfg.motion_dim, np.float32)  # (flat, as the child's)
+        self._proc: subprocess.Popen | None = None
+        self._conn: Connection | None = None
+        self._starting: threading.Thread | None = None
+        self._lock = threading.Lock()  # start/stop against the restarting thread
+        self.restarts = 0
+        self._closed = False
+        self._start()
+        if self._conn is None:
+            raise LivedanceError(f"{self.path}: the model process did not start")
+
+    # -- what the engine reads --
+    @property
+    def config(self):
+        return self.info.config
+
+    @property
+    def styles(self) -> list[str]:
+        return list(self.config.styles)
+
+    @property
+    def style(self) -> str | None:
+        return self._style_name
+
+    def set_style(self, name: str) -> None:
+        FactRuntime.check_style(self.config, self.path, name)
+        self._style_name = name
+
+    @property
+    def vigour(self) -> float | None:
+        return self._vigour
+
+    def set_vigour(self, z: float) -> None:
+        if self._vigour is not None and np.isfinite(z):
+            self._vigour = float(z)
+
+    def check_features(self, fps: int, audio_dim: int = 35) -> None:
+        FactRuntime.check_features(self, fps, audio_dim)  # (reads only .config and .path)
+
+    @property
+    def alive(self) -> bool:
+        p = self._proc
+        return p is not None and p.poll() is None and self._conn is not None
+
+    @property
+    def pid(self) -> int | None:
+        return self._proc.pid if self._proc is not None else None
+
+    # -- the step --
+    def predict(self, motion: np.ndarray, audio: np.ndarray) -> np.ndarray:
+        """One step, (motion_frames, 219) and (audio_frames, 35) -> (n_pred, 219); raises
+        ModelUnavailable while the process is gone (a new one is starting)."""
+        conn = self._conn
+        if conn is None or not self.alive:
+            self._lost("is not running")
+        assert conn is not None
+        try:
+            conn.send((self._style_name, self._vigour))
+            conn.send_bytes(np.ascontiguousarray(motion, np.float32))
+            conn.send_bytes(np.ascontiguousarray(audio, np.float32))
+            if not conn.poll(self.step_timeout_s):
+                self._lost(f"did not answer within {self.step_timeout_s:g} s")
+            kind, msg = conn.recv()
+            if kind != "ok":
+                raise LivedanceError(f"{self.path}: the model step failed ({msg})")
+            conn.recv_bytes_into(self._out)
+        except (EOFError, OSError):  # (a reset or broken pipe: the process is gone)
+            self._lost("ended")
+        return self._out.reshape(self.config.n_pred, self.config.motion_dim).copy()
+
+    def _lost(self, why: str) -> None:
+        with self._lock:
+            starting = self._starting is not None and self._starting.is_alive()
+            if not starting and not self._closed:
+                self._conn = None
+                self.restarts += 1
+                log.warning("the model process %s: starting a new one; holding the pose", why)
+                self._starting = threading.Thread(
+                    target=self._start, name="livedance-model-restart", daemon=True
+                )
+                self._starting.start()
+        raise ModelUnavailable(f"{self.path}: the model process {why}")
+
+    def _start(self) -> None:
+        # A fresh interpreter (`python -m livedance.model.process`), not multiprocessing's
+        # spawn: that re-runs the caller's main module, which a user's script may not
+        # guard; a fork would copy the show's threads' locks.
+        old = self._proc
+        if old is not None and old.poll() is None:
+            old.kill()
+        if old is not None:
+            old.wait(1.0)
+        ours, theirs = socket.socketpair()
+        path, provider, threads, spin = self._args
+        t0 = time.monotonic()
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "livedance.model.process", str(theirs.fileno()), path,
+             provider, str(threads), str(int(spin))],
+            pass_fds=[theirs.fileno()],
+            stdin=subprocess.DEVNULL,
+        )  # fmt: skip
+        theirs.close()
+        parent = Connection(ours.detach())
+        ok = False
+        try:
+            if parent.poll(START_TIMEOUT_S):
+                ok = parent.recv()[0] == "ready"
+        except (EOFError, OSError):
+            ok = False
+        if not ok:
+            proc.kill()
+            parent.close()
+            log.warning("the model process did not start (%s)", self.path)
+            return
+        with self._lock:
+            if self._closed:
+                proc.kill()
+                parent.close()
+                return
+            self._proc, self._conn = proc, parent
+        if self.restarts:
+            log.warning("the model process is back after %.1f s", time.monotonic() - t0)
+
+    def close(self) -> None:
+        with self._lock:
+            self._closed = True
+            conn, proc = self._conn, self._proc
+            self._conn = None
+        if conn is not None:
+            try:
+                conn.send(None)
+            except (OSError, BrokenPipeError):
+                pass
+            conn.close()
+        if proc is not None:
+            try:
+                proc.wait(2.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(1.0)
+
+    def __enter__(self) -> ProcessRuntime:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def open_runtime(m, path: str | Path):  # (ModelConfig, model file) -> a runtime
+    """The runtime [model] asks for: in a process of its own (`process`), or in the show's."""
+    if m.process:
+        return ProcessRuntime(path, m.provider, threads=m.threads, spin=m.spin)
+    return FactRuntime(path, m.provider, threads=m.threads, spin=m.spin)
+
+
+if __name__ == "__main__":  # the model process: fd path provider threads spin
+    fd, path, provider, threads, spin = sys.argv[1:6]
+    _serve(path, provider, int(threads), spin == "1", Connection(int(fd)))
