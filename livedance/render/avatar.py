@@ -265,7 +265,7 @@ class _Reader:
             strides=(stride, dt.itemsize),
         ).copy()
         if a.normalized and dt.kind in "ui":
-            arr = arr.astype(np.float32) / float(np.iinfo(dt).max)
+            arr = arr.astype(np.float32) / float(2 ** (8 * dt.itemsize - (dt.kind == "i")) - 1)
         return arr
 
 
@@ -346,7 +346,7 @@ def _map_bones(g, nodes: list[int]) -> tuple[dict[str, int], str]:
             if j is not None and 0 <= node < len(g.nodes):
                 out[j] = node
         return out, vrm[1]
-    names = {}
+    names: dict[str, int] = {}
     for i in nodes:
         nm = g.nodes[i].name
         if nm:
@@ -572,7 +572,7 @@ def load_avatar(spec: str | Path, name: str | None = None) -> Avatar:
                 f"{path}: node {node_i} names a mesh or skin that does not exist"
             ) from None
         si = node.skin
-        slots = np.asarray(skin_slots[si], np.int64)
+        slot_of = np.asarray(skin_slots[si], np.int64)
         # Another skin's mesh space, brought into the first skin's through a shared bone.
         to_first = np.eye(4)
         if first_skin is None:
@@ -600,7 +600,7 @@ def load_avatar(spec: str | Path, name: str | None = None) -> Avatar:
             wgt = reader.accessor(at.WEIGHTS_0, what + " WEIGHTS_0").astype(np.float64)
             if pos.shape[1] != 3 or jnt.shape != (n, 4) or wgt.shape != (n, 4):
                 raise InputError(f"{path}: {what}: attributes of different lengths")
-            if jnt.max(initial=0) >= len(slots) or jnt.min(initial=0) < 0:
+            if jnt.max(initial=0) >= len(slot_of) or jnt.min(initial=0) < 0:
                 raise InputError(f"{path}: {what}: a vertex names a joint the skin lacks")
             nrm = (
                 reader.accessor(at.NORMAL, what + " NORMAL").astype(np.float64)
@@ -625,7 +625,7 @@ def load_avatar(spec: str | Path, name: str | None = None) -> Avatar:
                 nrm = nrm @ to_first[:3, :3].T
             pos_l.append(pos)
             nrm_l.append(nrm)
-            jnt_l.append(slots[jnt])
+            jnt_l.append(slot_of[jnt])
             wgt_l.append(wgt)
             shade_l.append(_material_shade(reader, prim, uv, n))
             idx_l.append(idx.reshape(-1, 3) + sum(len(p) for p in pos_l[:-1]))

@@ -265,6 +265,21 @@ def test_a_model_facing_minus_z_and_an_a_pose_bind_are_aligned_onto_the_same_res
     assert np.median(err) < 0.02, np.median(err)
 
 
+@pytest.mark.parametrize("buffers", ["data URI", ".bin file"])
+def test_a_gltf_json_file_with_embedded_or_external_buffers_loads(tmp_path, buffers):
+    g = pygltflib.GLTF2().load(str(MALE))
+    if buffers == "data URI":
+        g.convert_buffers(pygltflib.BufferFormat.DATAURI)
+    else:
+        (tmp_path / "mannequin.bin").write_bytes(g.binary_blob())
+        g.buffers[0].uri = "mannequin.bin"
+        g.set_binary_blob(b"")
+    path = tmp_path / "mannequin.gltf"
+    g.save_json(str(path))
+    a = av.load_avatar(path)
+    np.testing.assert_allclose(a.vertices, av.load_avatar("mannequin").vertices, atol=1e-6)
+
+
 def test_joints_a_file_lacks_follow_their_parents(tmp_path, cmu_poses):
     """A humanoid map without an upper chest, neck, collars, toes or knuckles: it loads,
     says what it lacks, and those bones move with the joint above them."""

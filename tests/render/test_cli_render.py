@@ -281,6 +281,8 @@ def test_keys_edit_and_save_the_keystone_and_escape_closes(tiny_model, x_display
         while not saved.exists() and time.monotonic() < deadline:
             time.sleep(0.1)
         assert saved.exists(), "S did not save the calibration"
+        key("a")  # the next avatar
+        time.sleep(1.0)
         key("Escape")
         out, err = proc.communicate(timeout=30)
     finally:
@@ -299,4 +301,8 @@ def test_keys_edit_and_save_the_keystone_and_escape_closes(tiny_model, x_display
         for c in open_session(tmp_path / "rec" / "take-001").controls
     ]
     assert ("param", "hud", True) in logged and ("param", "camera", "three_quarter") in logged
-    assert sum(name == "keystone" for _, name, _ in logged) == 4  # three rights and an up
+    assert ("action", "next_avatar", None) in logged  # A: on to the next avatar
+    # Three rights and an up: the recorder keeps a parameter's last value of each batch it
+    # writes, so a busy machine logs fewer steps, the last of them the saved corners.
+    steps = [v for _, name, v in logged if name == "keystone"]
+    assert 1 <= len(steps) <= 4 and steps[-1] == pytest.approx(ks)
