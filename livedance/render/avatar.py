@@ -43,6 +43,7 @@ MAX_BONES = 128  # the size of u_bones[] in shaders/skin.glsl
 MAX_VERTICES = 200_000  # a bigger mesh is refused (its size named), never drawn slowly
 MAX_TRIANGLES = 300_000
 MAX_FILE_BYTES = 256 * 1024 * 1024
+MAX_NODES = 10_000
 ANKLE_HEIGHT = 0.07  # m: sole below the ankle joint (the data stands on ankles 5-6 cm up)
 
 DATA_DIR = Path(__file__).resolve().parents[1] / "data" / "avatars"
@@ -283,28 +284,33 @@ def _node_local(n) -> np.ndarray:
     return m
 
 
-def _world(g) -> tuple[np.ndarray, list[int]]:
-    """World matrices (nodes, 4, 4) and each node's parent (-1 for none)."""
+def _world(g, path: Path) -> tuple[np.ndarray, list[int]]:
+    """World matrices (nodes, 4, 4) and each node's parent (-1 for none); InputError for
+    a node hierarchy that is not a tree (a node with two parents, or a cycle)."""
     n = len(g.nodes)
+    if n > MAX_NODES:
+        raise InputError(f"{path}: {n} nodes, more than an avatar may have ({MAX_NODES})")
     parent = [-1] * n
     for i, node in enumerate(g.nodes):
         for c in node.children or []:
-            if 0 <= c < n:
-                parent[c] = i
+            if not (isinstance(c, int) and 0 <= c < n) or parent[c] != -1 or c == i:
+                raise InputError(f"{path}: node {i}'s children are not a tree (node {c})")
+            parent[c] = i
     local = np.stack([_node_local(x) for x in g.nodes]) if n else np.zeros((0, 4, 4))
     world = np.zeros_like(local)
-    done = [False] * n
-
-    def solve(i: int, depth: int = 0) -> np.ndarray:
-        if done[i]:
-            return world[i]
-        p = parent[i]
-        world[i] = local[i] if p < 0 or depth > 512 else solve(p, depth + 1) @ local[i]
-        done[i] = True
-        return world[i]
-
+    done = np.zeros(n, bool)
     for i in range(n):
-        solve(i)
+        chain = []
+        a = i
+        while a >= 0 and not done[a]:
+            chain.append(a)
+            if len(chain) > n:
+                raise InputError(f"{path}: the node hierarchy has a cycle (at node {i})")
+            a = parent[a]
+        for k in reversed(chain):
+            p = parent[k]
+            world[k] = local[k] if p < 0 else world[p] @ local[k]
+            done[k] = True
     return world, parent
 
 
@@ -450,7 +456,7 @@ def load_avatar(spec: str | Path, name: str | None = None) -> Avatar:
         raise InputError("capsules: not an avatar file")
     reader = _Reader(path)
     g = reader.g
-    world, parent = _world(g)
+    world, parent = _world(g, path)
     skinned = [(i, n) for i, n in enumerate(g.nodes) if n.mesh is not None and n.skin is not None]
     if not skinned or not g.skins:
         raise InputError(f"{path}: has no skin (a skinned mesh is needed to dance)")

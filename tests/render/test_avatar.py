@@ -551,6 +551,14 @@ def _unnamed(tmp_path: Path) -> Path:
     return path
 
 
+def _cyclic(tmp_path: Path) -> Path:
+    g = pygltflib.GLTF2().load(str(MALE))
+    g.nodes[1].children = [*(g.nodes[1].children or []), len(g.nodes) - 1]  # root under head
+    path = tmp_path / "loop.glb"
+    g.save_binary(str(path))
+    return path
+
+
 def test_bad_files_are_refused_with_the_file_and_the_reason(tmp_path):
     text = tmp_path / "notes.glb"
     text.write_text("this is not a model\n")
@@ -562,6 +570,7 @@ def test_bad_files_are_refused_with_the_file_and_the_reason(tmp_path):
         ),
         _unnamed(tmp_path): "too few humanoid bones to dance: no right_hip",
         _huge(tmp_path): "too big a mesh",
+        _cyclic(tmp_path): "the node hierarchy has a cycle",
     }
     for path, why in cases.items():
         with pytest.raises(InputError, match=str(path)) as exc:
