@@ -454,6 +454,23 @@ def load_avatar(spec: str | Path, name: str | None = None) -> Avatar:
     path = resolve(str(spec)) if not isinstance(spec, Path) else spec
     if path is None:
         raise InputError("capsules: not an avatar file")
+    try:
+        return _load(path, name or str(spec))
+    except InputError:
+        raise
+    except (
+        KeyError,
+        IndexError,
+        TypeError,
+        ValueError,
+        AttributeError,
+        np.linalg.LinAlgError,
+    ) as exc:
+        # A field of the wrong kind somewhere in a damaged file.
+        raise InputError(f"{path}: a damaged glTF ({type(exc).__name__}: {exc})") from None
+
+
+def _load(path: Path, name: str) -> Avatar:
     reader = _Reader(path)
     g = reader.g
     world, parent = _world(g, path)
@@ -675,7 +692,7 @@ def load_avatar(spec: str | Path, name: str | None = None) -> Avatar:
                 f"brought to {ANKLE_HEIGHT * 100:.1f}"
             )
     return Avatar(
-        name=name or str(spec),
+        name=name,
         path=path,
         vertices=verts.astype(np.float32),
         normals=nrm_v.astype(np.float32),
