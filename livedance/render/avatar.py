@@ -464,6 +464,7 @@ def load_avatar(spec: str | Path, name: str | None = None) -> Avatar:
         TypeError,
         ValueError,
         AttributeError,
+        OverflowError,
         np.linalg.LinAlgError,
     ) as exc:
         # A field of the wrong kind somewhere in a damaged file.
