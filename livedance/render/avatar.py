@@ -154,6 +154,9 @@ class Avatar:
     # turned, scaled and placed (no per-bone correction): what a rendered T-pose is
     # compared with
     notes: list[str] = field(default_factory=list)
+    # A closed surface (nearly every edge shared by two triangles, wound alike): its back
+    # faces are never seen, and the stage culls them (a sixth or so of a frame's time).
+    closed: bool = False
 
     @property
     def missing(self) -> list[str]:
@@ -708,7 +711,21 @@ def _load(path: Path, name: str) -> Avatar:
         scale=scale,
         source_vertices=src.astype(np.float32),
         notes=notes,
+        closed=_is_closed(src, idx),
     )
+
+
+def _is_closed(pos: np.ndarray, tri: np.ndarray) -> bool:
+    """Whether the triangles (vertices welded by position, 10 um) close a surface: at most
+    0.2 % of the edges on a border or shared the wrong way (a nostril, an eye socket)."""
+    q = np.round(pos / 1e-5).astype(np.int64)
+    _, weld = np.unique(q, axis=0, return_inverse=True)
+    t = weld.reshape(-1)[tri.astype(np.int64)]
+    e = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])
+    _, n_und = np.unique(np.sort(e, axis=1), axis=0, return_counts=True)
+    _, n_dir = np.unique(e, axis=0, return_counts=True)
+    bad = int((n_und != 2).sum()) + int((n_dir > 1).sum())
+    return bad <= 0.002 * len(n_und)
 
 
 def _vertex_normals(pos: np.ndarray, tri: np.ndarray) -> np.ndarray:

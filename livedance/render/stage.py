@@ -567,10 +567,13 @@ class StageRenderer:
             bones = self.avatar_bones(frame, p)
             self._bones[: len(bones)] = bones.transpose(0, 2, 1)  # GLSL: column-major
             _write(prog, "u_bones", self._bones.tobytes())
+            if self.avatar.closed:
+                ctx.enable(mgl.CULL_FACE)  # glTF: counter-clockwise front faces
             if self._unlocked.ok:
                 self._unlocked(prog, vao, 3 * self.avatar.triangles)
             else:
                 vao.render(mgl.TRIANGLES)
+            ctx.disable(mgl.CULL_FACE)
         else:
             self._seg_vbo.write(body.segments(p, self._seg).tobytes())
             vao.render(mgl.TRIANGLES, instances=body.N_SEGMENTS)

@@ -227,6 +227,7 @@ def test_shipped_mannequins_load_with_every_smpl_joint(name, triangles):
     a = av.load_avatar(name)
     assert a.triangles == triangles and len(a.bone_names) == 66
     assert a.convention == "unreal" and a.missing == []
+    assert a.closed  # a closed surface: the stage culls its back faces
     assert a.mapping["left_shoulder"] == "upperarm_l" and a.mapping["left_hand"] == "middle_01_l"
     np.testing.assert_allclose(a.weights.sum(1), 1.0, atol=1e-5)
     assert 0.95 < a.scale < 1.1  # 1.83 m tall, scaled to SMPL's ankle-to-head height
