@@ -487,6 +487,8 @@ def _load(path: Path, name: str) -> Avatar:
     skin_slots: dict[int, list[int]] = {}
     for si, skin in enumerate(g.skins):
         joints = list(skin.joints or [])
+        if len(joints) > MAX_NODES:
+            raise InputError(f"{path}: skin {si} lists {len(joints)} joints")
         if any(not (0 <= j < len(g.nodes)) for j in joints):
             raise InputError(f"{path}: skin {si} names a joint node that does not exist")
         if skin.inverseBindMatrices is not None:
