@@ -44,6 +44,8 @@ class AudioSource(ABC):
     def stop(self) -> None:
         self._status.running = False
 
+    close = stop  # (the verb every resource of a show answers to: livedance/resource.py)
+
     def status(self) -> SourceStatus:
         return self._status
 

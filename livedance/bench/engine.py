@@ -149,19 +149,11 @@ def realtime(model: Path, seconds: float, cfg: Config, window: bool = False) -> 
 def _with_window(eng, cfg: Config, seconds: float) -> dict:
     """Run the engine for `seconds` with the projection window open, as the show does
     (the window on this thread, the engine's tick on another): what the window drew."""
-    from livedance.control.params import ShowControl
     from livedance.render.window import PoseSlot
-    from livedance.show.harness import open_window, stage_settings, with_window
+    from livedance.show.harness import open_window, show_control, stage_settings, with_window
 
     settings, monitor = stage_settings(cfg)
-    show = ShowControl(
-        eng.controls,
-        settings,
-        seeds=list(eng.seeds),
-        max_stride=eng.runtime.config.n_pred,
-        styles=eng.runtime.styles,
-    )
-    win = open_window(cfg, settings, monitor, show)
+    win = open_window(cfg, settings, monitor, show_control(eng, settings))
     if win is None:
         raise InputError("bench engine --window: no display to open the window on")
     slot = PoseSlot()

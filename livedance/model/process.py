@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from livedance.errors import LivedanceError
-from livedance.model.runtime import FactRuntime
+from livedance.model.runtime import FactRuntime, check_features
 
 log = logging.getLogger(__name__)
 
@@ -70,7 +70,7 @@ def _serve(path: str, provider: str, threads: int, spin: bool, conn: Connection)
             conn.send(("error", f"{type(exc).__name__}: {exc}"))
             continue
         conn.send(("ok", None))
-        conn.send_bytes(pred)
+        conn.send_bytes(pred.data)
 
 
 class ProcessRuntime:
@@ -131,7 +131,7 @@ class ProcessRuntime:
             self._vigour = float(z)
 
     def check_features(self, fps: int, audio_dim: int = 35) -> None:
-        FactRuntime.check_features(self, fps, audio_dim)  # (reads only .config and .path)
+        check_features(self.config, self.path, fps, audio_dim)
 
     @property
     def alive(self) -> bool:
@@ -152,8 +152,8 @@ class ProcessRuntime:
         assert conn is not None
         try:
             conn.send((self._style_name, self._vigour))
-            conn.send_bytes(np.ascontiguousarray(motion, np.float32))
-            conn.send_bytes(np.ascontiguousarray(audio, np.float32))
+            conn.send_bytes(np.ascontiguousarray(motion, np.float32).data)
+            conn.send_bytes(np.ascontiguousarray(audio, np.float32).data)
             if not conn.poll(self.step_timeout_s):
                 self._lost(f"did not answer within {self.step_timeout_s:g} s")
             kind, msg = conn.recv()

@@ -137,6 +137,15 @@ def read_metadata(meta: dict[str, str], where: str) -> ModelInfo:
     return ModelInfo(cfg, norm, version, extra)
 
 
+def check_features(cfg: FactConfig, path: Path, fps: int, audio_dim: int = 35) -> None:
+    """Refuse a model trained on other features than the engine makes."""
+    if cfg.fps != fps or cfg.audio_dim != audio_dim:
+        raise InputError(
+            f"{path}: the model was trained on {cfg.audio_dim}-dim features at {cfg.fps} "
+            f"fps; the engine makes {audio_dim}-dim at {fps} fps"
+        )
+
+
 class FactRuntime:
     """Runs one prediction step: seed motion window + music window -> n_pred frames."""
 
@@ -264,13 +273,7 @@ class FactRuntime:
         return self.info.config
 
     def check_features(self, fps: int, audio_dim: int = 35) -> None:
-        cfg = self.config
-        if cfg.fps != fps or cfg.audio_dim != audio_dim:
-            raise InputError(
-                f"{self.path}: the model was trained on {cfg.audio_dim}-dim "
-                f"features at {cfg.fps} fps; the engine makes {audio_dim}-dim "
-                f"at {fps} fps"
-            )
+        check_features(self.config, self.path, fps, audio_dim)
 
     def close(self) -> None:
         """Nothing to give back (the session goes with the object); the same verb as

@@ -107,6 +107,18 @@ def stage_settings(cfg: Config):
     ), saved.get("monitor", r.monitor)
 
 
+def show_control(eng, settings) -> ShowControl:
+    """What OSC, MIDI and the window's keys change in the show: the engine's controls and
+    the stage settings, with the seeds, strides and styles this engine has."""
+    return ShowControl(
+        eng.controls,
+        settings,
+        seeds=list(eng.seeds),
+        max_stride=eng.runtime.config.n_pred,
+        styles=eng.runtime.styles,
+    )
+
+
 def open_window(cfg: Config, settings, monitor: str, show):
     """The projection window, or None with a message saying why not (no display)."""
 
@@ -157,13 +169,7 @@ def run_show(
                 file=sys.stderr,
             )
         settings, monitor = stage_settings(cfg)
-        show = ShowControl(
-            eng.controls,
-            settings,
-            seeds=list(eng.seeds),
-            max_stride=eng.runtime.config.n_pred,
-            styles=eng.runtime.styles,
-        )
+        show = show_control(eng, settings)
         eng.tempo = show.tempo = ExternalTempo()  # tap tempo, MIDI clock
         if cfg.tempo.source == "link":
 
