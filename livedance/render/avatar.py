@@ -11,12 +11,15 @@ How a character is made to dance:
   bones, the root) follows its nearest mapped ancestor; a SMPL joint the avatar lacks
   adds no rotation of its own (its bones follow the parent joint's).
 - Alignment, once at load, in the bind pose: the skeleton is turned to face +z with its
-  left at +x and y up (from its hips, shoulders and spine, so a model facing -z, or
-  exported z-up, stands right), scaled so that its ankle-to-head height is SMPL's, and
-  every mapped bone is turned and moved onto SMPL's rest bone (so an A-pose becomes
-  SMPL's T-pose and the joints sit where the dancer's are). The mesh follows by linear
-  blend skinning with those corrections. The feet are then brought to the floor: the
-  soles sit ANKLE_HEIGHT below the ankles (the dance data stands on ankles 5-6 cm up).
+  left at +x and y up (from its hips, shoulders and head, so a model facing -z, or
+  exported z-up, stands right), scaled so that its ankle-to-head height is SMPL's, fitted
+  onto SMPL's trunk and legs (least squares; the arms left out so an A-pose does not
+  tilt it), and every mapped bone is turned and moved onto SMPL's rest bone (so an
+  A-pose becomes SMPL's T-pose and the joints sit where the dancer's are; the pelvis and
+  collars, which rigs place differently, land where the hips, spine and arms start).
+  The mesh follows by linear blend skinning with those corrections. The feet are then
+  brought to the floor: what lies below the toe joints is pressed so the soles sit
+  ANKLE_HEIGHT below the ankles (the dance data stands on ankles 5-6 cm up).
 - Each frame, SMPL joint j with world rotation G_j at position p_j gives the matrix
   [G_j | p_j - G_j s_j] (s_j: SMPL's rest position); a bone takes the matrix of the
   joint it follows. The vertex shader blends 4 of them per vertex.
