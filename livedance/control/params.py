@@ -119,6 +119,10 @@ class ShowControl:
         self.recorder: Any = None
         self.tempo: Any = None
         self.keystone_corner = 0
+        # Avatar files the show has danced (the config's, OSC's): next_avatar comes back
+        # to them after the built-in ones.
+        first = getattr(stage, "avatar", None)
+        self.avatar_files: list[str] = [first] if first and first not in AVATAR_CHOICES else []
         self.on_event: Callable[[str, str, Any], None] | None = None
         self._taps: list[float] = []
         self._warn = ThrottledLog(log)  # a flood of one action warns once a second
@@ -182,6 +186,10 @@ class ShowControl:
             c.seed_name, c.reseed = v, True
         elif s is None:
             log.debug("%s: no stage (headless), ignored", name)
+        elif name == "avatar":
+            if v not in AVATAR_CHOICES and v not in self.avatar_files:
+                self.avatar_files = [*self.avatar_files, v][-16:]
+            s.avatar = v
         elif name in ("keystone_x", "keystone_y"):
             k = list(s.keystone)
             k[2 * self.keystone_corner + (name == "keystone_y")] = v
@@ -218,10 +226,11 @@ class ShowControl:
         elif name == "next_avatar":
             if s is not None:
                 cur = getattr(s, "avatar", "")
+                options = [*AVATAR_CHOICES, *self.avatar_files]
                 s.avatar = (
-                    AVATAR_CHOICES[(AVATAR_CHOICES.index(cur) + 1) % len(AVATAR_CHOICES)]
-                    if cur in AVATAR_CHOICES
-                    else AVATAR_CHOICES[0]
+                    options[(options.index(cur) + 1) % len(options)]
+                    if cur in options
+                    else options[0]
                 )
         elif name in ("next_camera", "next_theme"):
             if s is not None:
