@@ -5,9 +5,9 @@ The engine hands poses to a PoseSlot (one reference swap per tick, no locks); th
 reads the newest whenever it draws, so a slow GPU drops render frames, never output ticks.
 
 Keys: 1-4 camera presets (front, three-quarter, orbit, top), C next camera, T next theme,
-A next avatar (mannequin, mannequin-female, capsules), B beat accents, H HUD, L trails,
-Space blackout, +/- dimmer, F fullscreen, K keystone edit (Tab next corner, arrows move
-it, Shift = fine, R reset, S save), Esc/Q close.
+A next avatar (mannequin, mannequin-female, capsules, then the show's own files), B beat
+accents, H HUD, L trails, Space blackout, +/- dimmer, F fullscreen, K keystone edit (Tab
+next corner, arrows move it, Shift = fine, R reset, S save), Esc/Q close.
 """
 
 from __future__ import annotations
