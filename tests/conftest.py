@@ -1,11 +1,14 @@
 """Shared fixtures: the committed real data (tests/data/shared), services, a tiny model and
-a clean HOME for every test run."""
+a clean HOME for every test run; the system packages tests need (`requires`)."""
 
 from __future__ import annotations
 
+import functools
+import importlib.machinery
 import os
 import shutil
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -14,6 +17,27 @@ import pytest
 from livedance.audio.device import jack_server_running
 
 REPO = Path(__file__).resolve().parents[1]
+
+
+class _WithoutTriton(importlib.machinery.PathFinder):
+    """The path finder, blind to triton. One LLVM per process: Mesa's llvmpipe (the EGL
+    tests draw in this process) and triton each carry one, and importing triton once an
+    EGL context has existed segfaults. torch imports triton only to probe for it
+    (torch._dynamo, which every torch.optim optimizer loads, and CUDA's start-up); the
+    tests' torch needs none, as CI's CPU build has none. Hidden, not blocked: find_spec
+    and import both say 'not installed', so torch takes its no-triton paths."""
+
+    @classmethod
+    def find_spec(cls, fullname, path=None, target=None):
+        if fullname.partition(".")[0] == "triton":
+            return None
+        return super().find_spec(fullname, path, target)
+
+
+if "triton" not in sys.modules:
+    sys.meta_path[:] = [
+        _WithoutTriton if f is importlib.machinery.PathFinder else f for f in sys.meta_path
+    ]
 
 
 def _shared_dir() -> Path:
@@ -52,7 +76,7 @@ def jack_server() -> str:
     """A running JACK dummy server (a real, clocked audio device): the one .ci/services.sh
     started, else one started here. This process never loads PortAudio (capture runs in a
     child process), so the server may stop before we exit."""
-    assert shutil.which("jackd"), "jackd is not installed (apt install jackd2; see .ci/run)"
+    require("jackd")
     server = os.environ.get("JACK_DEFAULT_SERVER") or os.environ.get("LIVEDANCE_JACK_SERVER")
     if server and jack_server_running(server):
         os.environ["JACK_DEFAULT_SERVER"] = server
@@ -69,6 +93,7 @@ def jack_server() -> str:
 @pytest.fixture(name="start_jackd")
 def _start_jackd_fixture():
     """A function that starts a private JACK dummy server by name (the caller stops it)."""
+    require("jackd")
     return start_jackd
 
 
@@ -123,7 +148,7 @@ def _x_up(display: str) -> bool:
 def x_display() -> str:
     """A real X server (Xvfb, 1920x1080): the one .ci/services.sh started, else one started
     here. Tests pass it to child processes as DISPLAY; this process never opens GLX."""
-    assert shutil.which("Xvfb"), "Xvfb is not installed (apt install xvfb; see .ci/run)"
+    require("xvfb")
     display = os.environ.get("LIVEDANCE_XDISPLAY")
     if display and _x_up(display):
         yield display
@@ -139,12 +164,102 @@ def x_display() -> str:
     proc.wait(10)
 
 
-LIVE_FIXTURES = {"jack_server", "start_jackd", "x_display"}
+# The fixtures that start a service, and the system package each needs.
+LIVE_FIXTURES = {"jack_server": "jackd", "start_jackd": "jackd", "x_display": "xvfb"}
+
+
+def _tools(*names: str):
+    return lambda: all(shutil.which(n) for n in names)
+
+
+_x = _tools("Xvfb", "xdpyinfo")
+
+
+def _jack() -> bool:
+    """jackd and its tools, and PortAudio (the devices are opened through its JACK API)."""
+    import ctypes.util
+
+    return _tools("jackd", "jack_wait", "jack_lsp")() and bool(
+        ctypes.util.find_library("portaudio")
+    )
+
+
+@functools.cache
+def _egl() -> bool:
+    """Whether offscreen OpenGL works here: asked in a child process, so that this one
+    loads no GL driver for the asking."""
+    code = "import moderngl; moderngl.create_context(standalone=True, backend='egl').release()"
+    try:
+        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=60)
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    return proc.returncode == 0
+
+
+# What the tests need beyond pip: the Debian/Ubuntu packages that provide it and how its
+# presence is told. A test asks with `@pytest.mark.requires(NAME)` or through a fixture
+# above (jack_server, start_jackd: "jackd"; x_display: "xvfb"); every such test is marked
+# `live`, so `pytest -m "not live"` needs none of them. Where one is missing the test is
+# skipped, the summary naming what to install; in CI (the variable CI set, as .ci/run
+# sets it) it fails instead: CI runs every test.
+SYSTEM = {
+    "jackd": ("JACK (jackd, jack_wait) or PortAudio", "jackd2 libportaudio2", _jack),
+    "xvfb": (
+        "an X server (Xvfb, xdpyinfo)",
+        "xvfb x11-utils libgl1 libglx-mesa0 libgl1-mesa-dri",
+        _x,
+    ),
+    "xdotool": ("xdotool", "xdotool", _tools("xdotool")),
+    "ffmpeg": ("ffmpeg", "ffmpeg", _tools("ffmpeg", "ffprobe")),
+    "liblo": ("liblo's oscdump/oscsend", "liblo-tools", _tools("oscdump", "oscsend")),
+    "egl": ("offscreen OpenGL (Mesa's EGL)", "libegl1 libegl-mesa0 libgl1-mesa-dri", _egl),
+}
+_present: dict[str, bool] = {}
+_missing: set[str] = set()
+
+
+def in_ci() -> bool:
+    return os.environ.get("CI", "").lower() not in ("", "0", "false", "no")
+
+
+def require(name: str) -> None:
+    """Skip the test (fail it in CI) where the system package `name` is not installed."""
+    what, packages, present = SYSTEM[name]
+    if _present.setdefault(name, present()):
+        return
+    why = f"{what} is not installed: sudo apt install {packages}"
+    if in_ci():
+        pytest.fail(f"{why} (CI runs every test; bash .ci/run installs them)", pytrace=False)
+    _missing.add(name)
+    pytest.skip(why)
 
 
 def pytest_collection_modifyitems(config, items) -> None:
-    """`live`: tests that need a real service (a JACK server, an X server), the ones
-    .ci/services.sh starts; `pytest -m "not live"` runs the rest alone, quickly."""
+    """`live`: tests that need a real service (a JACK server, an X server, the ones
+    .ci/services.sh starts) or another system package (`requires`); `pytest -m "not
+    live"` runs the rest alone, quickly, with nothing but pip's packages."""
     for item in items:
-        if LIVE_FIXTURES & set(getattr(item, "fixturenames", ())):
+        fixtures = set(getattr(item, "fixturenames", ()))
+        if fixtures & LIVE_FIXTURES.keys() or item.get_closest_marker("requires"):
             item.add_marker(pytest.mark.live)
+            for mark in item.iter_markers("requires"):
+                unknown = set(mark.args) - set(SYSTEM)
+                assert not unknown, f"{item.nodeid}: requires {unknown}: not in SYSTEM"
+
+
+def pytest_runtest_setup(item) -> None:
+    """What a test needs, asked before its fixtures are built (a skip costs nothing)."""
+    fixtures = getattr(item, "fixturenames", ())
+    for name in [LIVE_FIXTURES[f] for f in fixtures if f in LIVE_FIXTURES] + [
+        n for mark in item.iter_markers("requires") for n in mark.args
+    ]:
+        require(name)
+
+
+def pytest_terminal_summary(terminalreporter) -> None:
+    if _missing:
+        packages = " ".join(dict.fromkeys(" ".join(SYSTEM[n][1] for n in sorted(_missing)).split()))
+        terminalreporter.write_line(
+            f"skipped for want of system packages (CI runs them): sudo apt install {packages}",
+            yellow=True,
+        )

@@ -4,6 +4,9 @@ livedance`, the same entry point as the console script, whose install is checked
 import json
 import pickle
 import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import bvhio
 import numpy as np
@@ -17,7 +20,12 @@ from livedance.motion.skeleton import SMPL_JOINT_NAMES, SMPL_PARENTS
 
 
 def test_console_script_is_installed():
-    assert shutil.which("livedance"), "pip install -e . must provide the livedance script"
+    """Beside this interpreter (a venv's bin/, activated or not), else on PATH."""
+    here = Path(sys.executable).parent
+    script = shutil.which("livedance", path=str(here)) or shutil.which("livedance")
+    assert script, f"pip install -e . must provide the livedance script (not in {here} or PATH)"
+    out = subprocess.run([script, "--version"], capture_output=True, text=True, timeout=60)
+    assert out.stdout.strip() == f"livedance {__version__}", out.stderr
 
 
 def test_version_and_help():

@@ -114,6 +114,7 @@ def test_render_plays_what_the_live_engine_plays(trained, tmp_path):
     assert np.abs(load_npz(tmp_path / "p.npz").joints() - live).max() > 0.01
 
 
+@pytest.mark.requires("egl")
 def test_render_reads_at_the_configured_sample_rate(trained, tmp_path):
     """[audio] sample_rate reaches every reader of `render`: the engine's source and
     features (a 44.1 kHz hop is 735 samples), the beat accents of --video and the paper

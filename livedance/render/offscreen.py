@@ -1,5 +1,10 @@
 """Offscreen rendering through EGL (no display): a context, frames of a motion to RGB
-arrays, PNG files, and video (a PNG sequence, or MP4 with the music when ffmpeg exists)."""
+arrays, PNG files, and video (a PNG sequence, or MP4 with the music when ffmpeg exists).
+
+On Mesa's software renderer (llvmpipe) a context loads Mesa's LLVM into the process; triton
+(which torch imports when an optimizer is made, through torch._dynamo) brings another, and
+importing it once an EGL context has existed segfaults. No command does both in one process;
+a script that renders and trains should do one of them in a child process."""
 
 from __future__ import annotations
 

@@ -12,6 +12,7 @@ def oscsend(port, *args):
     subprocess.run(["oscsend", "localhost", str(port), *map(str, args)], check=True, timeout=10)
 
 
+@pytest.mark.requires("liblo")
 def test_controls_from_liblo_oscsend():
     c = Controls()
     srv = ControlServer(c, 0, seeds=["cmu05_02", "cmu05_05"]).start()
@@ -54,6 +55,7 @@ def test_binds_localhost_by_default_and_port_in_use():
         srv.stop()
 
 
+@pytest.mark.requires("liblo")
 def test_allow_list_rejects_other_senders():
     c = Controls()
     srv = ControlServer(c, 0, allow=["10.1.2.3"]).start()
@@ -65,6 +67,7 @@ def test_allow_list_rejects_other_senders():
         srv.stop()
 
 
+@pytest.mark.requires("liblo")
 def test_stage_controls_from_oscsend_are_validated():
     from livedance.control.params import ShowControl
     from livedance.render.stage import StageSettings
@@ -95,6 +98,7 @@ def test_stage_controls_from_oscsend_are_validated():
         srv.stop()
 
 
+@pytest.mark.requires("liblo")
 def test_style_control_from_oscsend_is_validated():
     from livedance.control.params import ShowControl
 

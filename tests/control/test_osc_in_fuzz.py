@@ -84,6 +84,7 @@ def test_bounded_decoder_refuses_each_attack_and_reads_good_packets():
             parse_datagram(bad)
 
 
+@pytest.mark.requires("liblo")
 def test_attacked_control_port_leaves_the_show_running(tiny_model, tmp_path):
     out_port, ctl_port = _free_port(), _free_port()
     # oscdump writes to a file: a pipe nobody reads would fill and stall it.

@@ -74,6 +74,7 @@ def test_event_messages_match_python_osc():
     assert message("/livedance/beat", "if", (12, 124.5)) == b.build().dgram
 
 
+@pytest.mark.requires("liblo")
 def test_independent_receiver_oscdump_reads_the_stream():
     port = 9471
     proc = subprocess.Popen(["oscdump", "-L", str(port)], stdout=subprocess.PIPE, text=True)

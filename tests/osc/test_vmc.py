@@ -6,6 +6,7 @@ import struct
 import subprocess
 
 import numpy as np
+import pytest
 from helpers import livedance_cmd, udp_port_taken, wait_until
 
 from livedance.motion.kinematics import forward_kinematics
@@ -136,6 +137,7 @@ def test_vmc_frames_carry_every_bone_in_unity_frame_and_fit_a_datagram():
     assert v["/VMC/Ext/OK"][3] == 0
 
 
+@pytest.mark.requires("liblo")
 def test_vmc_stream_from_a_show_is_read_by_oscdump(tiny_model, tmp_path):
 
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

@@ -223,6 +223,7 @@ def test_disk_full_stops_the_recording_not_the_show(tiny_model, tmp_path):
         cleanup()
 
 
+@pytest.mark.requires("liblo")
 def test_recording_started_and_stopped_by_osc_actions(tiny_model, tmp_path):
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))

@@ -314,6 +314,7 @@ def test_livedance_info_lists_the_bones_their_mapping_and_what_is_lacking(tmp_pa
 
 
 # -- the picture --
+@pytest.mark.requires("egl")
 def test_a_rendered_t_pose_matches_the_bind_pose(dark_floor):
     a = av.load_avatar("mannequin")
     off = OffscreenStage((W, H), StageSettings(theme=dark_floor, beat_accents=False))
@@ -339,6 +340,7 @@ def test_a_rendered_t_pose_matches_the_bind_pose(dark_floor):
         off.release()
 
 
+@pytest.mark.requires("egl")
 @pytest.mark.parametrize("name", ["mannequin", "mannequin-female"])
 def test_silhouette_overlaps_the_capsule_figure_at_real_cmu_poses(cmu_poses, dark_floor, name):
     pos, quats = cmu_poses
@@ -393,6 +395,7 @@ REGRESSED = {
 }
 
 
+@pytest.mark.requires("egl")
 @pytest.mark.parametrize("name", ["mannequin", "mannequin-female"])
 def test_skinned_wrists_ankles_and_head_lie_within_3_cm_of_fk_joints(cmu_poses, name):
     pos, quats = cmu_poses
@@ -427,6 +430,7 @@ def test_skinned_wrists_ankles_and_head_lie_within_3_cm_of_fk_joints(cmu_poses, 
         ctx.release()
 
 
+@pytest.mark.requires("egl")
 def test_the_avatar_is_drawn_without_the_interpreter_lock_and_the_same(cmu_poses):
     """The avatar's draw call goes through ctypes (the lock released while llvmpipe
     shades and bins it, so the engine's threads run): the picture is moderngl's own."""
@@ -585,6 +589,7 @@ def test_bad_files_are_refused_with_the_file_and_the_reason(tmp_path):
     assert r.returncode == 3 and "few.glb: too few humanoid bones" in r.stderr
 
 
+@pytest.mark.requires("egl")
 def test_live_a_bad_avatar_keeps_the_current_one_and_says_why_once(tmp_path, caplog):
     bad = tmp_path / "broken.vrm"
     bad.write_bytes(b"glTF\x02\x00\x00\x00garbage")
@@ -617,6 +622,7 @@ def test_live_a_bad_avatar_keeps_the_current_one_and_says_why_once(tmp_path, cap
         off.release()
 
 
+@pytest.mark.requires("liblo")
 def test_osc_control_switches_the_avatar(tmp_path):
     """/livedance/ctl/avatar s NAME through the real control port (liblo's oscsend)."""
     from livedance.control.osc_in import ControlServer
@@ -642,6 +648,7 @@ def test_osc_control_switches_the_avatar(tmp_path):
         srv.stop()
 
 
+@pytest.mark.requires("egl")
 def test_a_bad_avatar_in_the_config_is_exit_3_naming_the_file(tmp_path):
     r = subprocess.run(
         [

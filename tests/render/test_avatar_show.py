@@ -11,6 +11,7 @@ import subprocess
 import time
 
 import numpy as np
+import pytest
 from helpers import livedance_cmd
 from helpers import run_cli as run
 from x_screen import dancer_on_screen
@@ -65,6 +66,7 @@ def test_a_show_with_the_avatar_keeps_60_ticks_a_second_with_the_window_open(
     assert frames > 30, out
 
 
+@pytest.mark.requires("egl")
 def test_bench_render_reports_the_avatars_beside_the_capsules():
     res = json.loads(run("bench", "render", "--json", "--quick").stdout)
     for name in ("mannequin", "mannequin-female"):

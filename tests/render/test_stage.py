@@ -16,6 +16,8 @@ from livedance.render.offscreen import OffscreenStage
 from livedance.render.shaders import SHADER_DIR, ShaderError, ShaderLibrary
 from livedance.render.stage import StageFrame, StageSettings
 
+pytestmark = pytest.mark.requires("egl")  # every test here draws offscreen
+
 W, H = 480, 270
 
 
