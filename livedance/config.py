@@ -113,7 +113,7 @@ class ModelConfig:
         False, "let onnxruntime's threads spin between steps (faster steps, a core burnt)"
     )
     process: bool = _f(
-        False,
+        True,
         "run the model step in a process of its own (its own interpreter lock; a crash "
         "there is restarted while the show holds the pose)",
     )

@@ -91,7 +91,7 @@ def offline_fps(model: Path, seconds: float, cfg: Config) -> float:
     with tempfile.TemporaryDirectory() as td:
         f = Path(td) / "music.wav"
         sf.write(f, DemoTrack("house", seed=77, sample_rate=sr).render(seconds)[0], sr)
-        rt = _runtime(model, cfg)
+        rt = _runtime(model, cfg, live=False)
         try:
             eng = build_engine(cfg, FileSource(f, sr), rt, load_seed())
             t0 = time.perf_counter()
@@ -101,8 +101,8 @@ def offline_fps(model: Path, seconds: float, cfg: Config) -> float:
             rt.close()
 
 
-def _runtime(model: Path, cfg: Config):  # FactRuntime or ProcessRuntime, as [model] says
-    return open_runtime(cfg.model, model)
+def _runtime(model: Path, cfg: Config, live: bool = True):  # as [model] says, for a show
+    return open_runtime(cfg.model, model, live)
 
 
 def realtime(model: Path, seconds: float, cfg: Config, window: bool = False) -> dict:

@@ -43,6 +43,9 @@ log = logging.getLogger(__name__)
 VIGOUR_SPAN = 3.0
 
 
+PROCESS_MARGIN = 1.25  # (90-s bench engine runs here: stride 6, 9, 10 at 1.25, 1.5, 2; 0 held)
+
+
 @dataclass
 class Stats:
     ticks: int = 0
@@ -128,7 +131,11 @@ class Engine:
             tempo_min=tempo_range[0],
             tempo_max=tempo_range[1],
         )
-        self.tuner = StrideTuner(fps, cfg.n_pred, lo=stride_min)
+        # A model in its own process does not share the show's interpreter: it may take
+        # more of a core (margin PROCESS_MARGIN, not the tuner's 2) without the tick,
+        # audio and window threads queueing behind it.
+        margin = PROCESS_MARGIN if getattr(runtime, "own_process", False) else 2.0
+        self.tuner = StrideTuner(fps, cfg.n_pred, lo=stride_min, margin=margin)
         self.motion = MotionState(runtime, seed, stride or OFFLINE_STRIDE)
         self.outputs = outputs
         self.controls = Controls(stride=stride)

@@ -76,6 +76,8 @@ def _serve(path: str, provider: str, threads: int, spin: bool, conn: Connection)
 class ProcessRuntime:
     """A FactRuntime run in a child process, restarted when it dies."""
 
+    own_process = True  # (the engine's stride tuner gives it more of a core)
+
     def __init__(
         self,
         path: str | Path,
@@ -242,12 +244,12 @@ class ProcessRuntime:
         self.close()
 
 
-def open_runtime(m, path: str | Path):  # (ModelConfig, model file) -> a runtime
-    """The runtime [model] asks for: in a process of its own (`process`), or in the show's."""
-    if m.process:
+def open_runtime(m, path: str | Path, live: bool = True):  # (ModelConfig, model file)
+    """The runtime [model] asks for: in a process of its own (`process`) for a live show,
+    or in this one (offline runs are one thread: a second process only adds its pipe)."""
+    if m.process and live:
         return ProcessRuntime(path, m.provider, threads=m.threads, spin=m.spin)
     return FactRuntime(path, m.provider, threads=m.threads, spin=m.spin)
-
 
 if __name__ == "__main__":  # the model process: fd path provider threads spin
     fd, path, provider, threads, spin = sys.argv[1:6]

@@ -56,7 +56,8 @@ def open_engine(
 ):
     """The show's engine from `cfg`: the model, the seeds, the audio input `input_spec`
     opened, and OSC to `targets` (the engine itself: `engine.build.build_engine`)."""
-    rt = open_runtime(cfg.model, model or cfg.model.path or default_model_path())
+    live = realtime and cfg.audio.realtime
+    rt = open_runtime(cfg.model, model or cfg.model.path or default_model_path(), live)
     rt.check_features(cfg.features.fps)
     if cfg.model.style:
         try:
