@@ -25,6 +25,8 @@ class Pose:
     trans: np.ndarray  # (3,)
     euler: np.ndarray | None  # (24, 3) local, degrees, extrinsic xyz (TouchDesigner)
     held: bool  # no forecast for this frame: the last available pose was held
+    seconds: float = 0.0  # the audio clock's time of `frame` (OSC's seconds)
+    phase: float = 0.0  # the beat phase (0..1) when it was shown
 
 
 def pose_from_vector(

@@ -318,15 +318,17 @@ class Engine:
         made smooth by the display clock, read off the timeline, then the pose filters."""
         lat = self.latency_frames()
         f = max(self.audio_frame + lat, 0)  # ticks before the first hop: frame 0, never -1
-        frozen = self.filters.frozen(self.controls)
-        if frozen is not None:
-            return frozen
-        t = self.display.show(self.sync.ahead(lat), self.sync.step, exact=self._offline)
-        self.display_t = t
-        vec, held, blend = self.motion.vector_at_time(t)
-        if held and self.motion.steps:  # (before the first forecast lands, the seed stands)
-            self.stats.held_frames += 1
-        return self.filters(vec, f, held, blend, self.controls, self._want_euler)
+        pose = self.filters.frozen(self.controls)
+        if pose is None:
+            t = self.display.show(self.sync.ahead(lat), self.sync.step, exact=self._offline)
+            self.display_t = t
+            vec, held, blend = self.motion.vector_at_time(t)
+            if held and self.motion.steps:  # (before the first forecast lands, the seed stands)
+                self.stats.held_frames += 1
+            pose = self.filters(vec, f, held, blend, self.controls, self._want_euler)
+        pose.seconds = pose.frame / self.fps
+        pose.phase = self.beat_phase()
+        return pose
 
     def smoothing_lag_ms(self) -> float:
         """The latency the smoothing adds at most (0 when off)."""

@@ -29,6 +29,7 @@ import struct
 
 import numpy as np
 
+from livedance.engine.pose import Pose
 from livedance.motion.rigs import VRM_BONES
 from livedance.motion.skeleton import SMPL_JOINT_NAMES, SMPL_SKELETON
 
@@ -208,27 +209,19 @@ class PoseEncoder:
                 gather += [8 + 7 * k + c for c in range(7)]
             self._bundles.append((BundleTemplate(msgs), np.array(gather, np.intp)))
 
-    def encode(
-        self,
-        frame: int,
-        seconds: float,
-        phase: float,
-        positions: np.ndarray,
-        quats: np.ndarray,
-        trans: np.ndarray,
-        euler: np.ndarray | None = None,
-        tracking: bool = True,
-    ) -> list[bytearray]:
+    def encode(self, pose: Pose, tracking: bool = True) -> list[bytearray]:
+        """The datagrams of one pose in this profile (its Euler angles where the profile
+        sends them and the pose has them)."""
         if self.profile == "vmc":
-            return self._encode_vmc(seconds, positions, quats, tracking)
+            return self._encode_vmc(pose.seconds, pose.positions, pose.quats, tracking)
         f = self._flat
-        f[0], f[1] = seconds, phase
-        f[2:74] = positions.reshape(-1)
-        f[74:170] = quats.reshape(-1)
-        f[170:173] = trans
-        if euler is not None:
-            f[173:245] = euler.reshape(-1)
-        self._frame_int[0] = frame
+        f[0], f[1] = pose.seconds, pose.phase
+        f[2:74] = pose.positions.reshape(-1)
+        f[74:170] = pose.quats.reshape(-1)
+        f[170:173] = pose.trans
+        if pose.euler is not None and self.needs_euler:
+            f[173:245] = pose.euler.reshape(-1)
+        self._frame_int[0] = pose.frame
         out = []
         for tmpl, gather in self._bundles:
             out.append(tmpl.fill(f[gather], self._frame_int if len(tmpl.int_slots) else None))

@@ -93,21 +93,11 @@ class OscOutput:
     def __call__(self, pose: Pose, engine) -> None:  # an Engine
         if self._source is None:
             self._source = engine.source
-        seconds = pose.frame / engine.fps
         tracking = not (pose.held or engine.controls.freeze)  # VMC's tracking flag
         if tracking != self._tracking:  # first pose and every change: receivers and takes
             self._tracking = tracking  # learn it before the pose it applies to
             self.osc.send_event("/livedance/tracking", "i", (int(tracking),))
-        self.osc.send_pose(
-            pose.frame,
-            seconds,
-            engine.beat_phase(),
-            pose.positions,
-            pose.quats,
-            pose.trans,
-            pose.euler,
-            tracking,
-        )
+        self.osc.send_pose(pose, tracking)
         while engine.events:
             address, types, args = engine.events.popleft()
             self.osc.send_event(address, types, args)

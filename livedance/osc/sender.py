@@ -12,8 +12,7 @@ import socket
 import threading
 from dataclasses import dataclass
 
-import numpy as np
-
+from livedance.engine.pose import Pose
 from livedance.errors import ConfigError
 from livedance.osc.encode import PROFILES, PoseEncoder, message
 from livedance.resource import Closing
@@ -115,31 +114,13 @@ class OscOut(Closing):
                 t.errors,
             )
 
-    def send_pose(
-        self,
-        frame: int,
-        seconds: float,
-        phase: float,
-        positions: np.ndarray,
-        quats: np.ndarray,
-        trans: np.ndarray,
-        euler: np.ndarray | None,
-        tracking: bool = True,
-    ) -> None:
+    def send_pose(self, pose: Pose, tracking: bool = True) -> None:
+        """One pose to every target in its profile's encoding (and to the taps first)."""
         with self._lock:
             for tap in self.taps:
-                tap.pose(frame, seconds, phase, positions, quats, trans, euler)
+                tap.pose(pose)
             for profile, enc in self.encoders.items():
-                datagrams = enc.encode(
-                    frame,
-                    seconds,
-                    phase,
-                    positions,
-                    quats,
-                    trans,
-                    euler if enc.needs_euler else None,
-                    tracking,
-                )
+                datagrams = enc.encode(pose, tracking)
                 for t in self.targets:
                     if t.profile == profile:
                         for d in datagrams:

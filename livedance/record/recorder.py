@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from livedance import __version__
+from livedance.engine.pose import Pose
 from livedance.record.stream import (
     CONTROL,
     EVENT,
@@ -239,29 +240,20 @@ class Recorder(Closing):
         self.stop(now=True)
 
     # -- taps (real-time threads: append only) --
-    def pose(
-        self,
-        frame: int,
-        seconds: float,
-        phase: float,
-        positions: np.ndarray,
-        quats: np.ndarray,
-        trans: np.ndarray,
-        euler: np.ndarray | None,
-    ) -> None:
+    def pose(self, pose: Pose) -> None:
         if self._active:
-            self._last_t = seconds
+            self._last_t = pose.seconds
             self._q.append(
                 (
                     "p",
-                    frame,
-                    seconds,
+                    pose.frame,
+                    pose.seconds,
                     time.monotonic() - self._t0,
-                    phase,
-                    positions,
-                    quats,
-                    trans,
-                    euler,
+                    pose.phase,
+                    pose.positions,
+                    pose.quats,
+                    pose.trans,
+                    pose.euler,
                 )
             )
 

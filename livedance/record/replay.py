@@ -7,6 +7,7 @@ from __future__ import annotations
 import threading
 import time
 
+from livedance.engine.pose import Pose
 from livedance.record.session import Session
 from livedance.render.stage import StageFrame
 
@@ -61,9 +62,8 @@ def replay(
             delay = (p.wall - base) / speed - (time.monotonic() - start)
             if delay > 0 and stop.wait(delay):
                 break
-            osc.send_pose(
-                p.frame, p.seconds, p.phase, p.positions, p.quats, p.trans, p.euler, tracking
-            )
+            pose = Pose(p.frame, p.positions, p.quats, p.trans, p.euler, False, p.seconds, p.phase)
+            osc.send_pose(pose, tracking)
             for ev in session.events[i]:
                 osc.send_event(*ev)
                 note(ev)

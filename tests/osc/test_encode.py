@@ -7,9 +7,15 @@ import pytest
 from helpers import udp_port_taken, wait_until
 from pythonosc.osc_bundle import OscBundle
 
+from livedance.engine.pose import Pose
 from livedance.motion.skeleton import SMPL_JOINT_NAMES
 from livedance.osc.encode import MAX_DATAGRAM, PoseEncoder, message
 from livedance.osc.sender import parse_target
+
+
+def _pose(frame, seconds, phase, pos, quats, trans, euler=None):
+    return Pose(frame, pos, quats, trans, euler, False, seconds, phase)
+
 
 RNG = np.random.default_rng(0)
 POS = RNG.normal(size=(24, 3)).astype(np.float32)
@@ -24,7 +30,7 @@ def parse(datagrams):
 
 
 def test_core_profile_schema_and_values():
-    dg = PoseEncoder("core").encode(42, 1.5, 0.25, POS, Q, TRANS)
+    dg = PoseEncoder("core").encode(_pose(42, 1.5, 0.25, POS, Q, TRANS))
     assert len(dg) == 3 and all(len(d) <= MAX_DATAGRAM for d in dg)
     msgs = parse(dg)
     frames = [p for a, p in msgs if a == "/livedance/frame"]
@@ -42,7 +48,7 @@ def test_core_profile_schema_and_values():
 
 
 def test_td_and_packed_profiles():
-    dg = PoseEncoder("td").encode(1, 0.0, 0.0, POS, Q, TRANS, EUL)
+    dg = PoseEncoder("td").encode(_pose(1, 0.0, 0.0, POS, Q, TRANS, EUL))
     assert all(len(d) <= MAX_DATAGRAM for d in dg)
     counts = [len(list(OscBundle(bytes(d)))) for d in dg]
     assert max(counts) <= 40 and sum(counts) == 24 * 6
@@ -50,7 +56,7 @@ def test_td_and_packed_profiles():
     j = SMPL_JOINT_NAMES.index("left_wrist")
     assert by["/livedance/p1/left_wrist:ty"] == pytest.approx([POS[j, 1]], abs=1e-6)
     assert by["/livedance/p1/left_wrist:rz"] == pytest.approx([EUL[j, 2]], abs=1e-4)
-    (packed,) = PoseEncoder("packed").encode(3, 0.05, 0.5, POS, Q, TRANS)
+    (packed,) = PoseEncoder("packed").encode(_pose(3, 0.05, 0.5, POS, Q, TRANS))
     by = dict(parse([packed]))
     assert len(packed) <= MAX_DATAGRAM
     assert by["/livedance/p1/pos"] == pytest.approx(POS.reshape(-1), abs=1e-6)
@@ -59,8 +65,8 @@ def test_td_and_packed_profiles():
 
 def test_encoding_reuses_buffers():
     enc = PoseEncoder("core")
-    a = enc.encode(1, 0, 0, POS, Q, TRANS)
-    b = enc.encode(2, 0, 0, POS * 2, Q, TRANS)
+    a = enc.encode(_pose(1, 0, 0, POS, Q, TRANS))
+    b = enc.encode(_pose(2, 0, 0, POS * 2, Q, TRANS))
     assert a[0] is b[0]  # prebuilt templates filled in place, no per-frame building
     assert dict(parse(b))["/livedance/p1/pelvis/pos"] == pytest.approx(POS[0] * 2, abs=1e-6)
 
@@ -81,7 +87,7 @@ def test_independent_receiver_oscdump_reads_the_stream():
     try:
         assert wait_until(lambda: udp_port_taken(port), 10)  # oscdump listens
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        for d in PoseEncoder("core").encode(7, 0.5, 0.25, POS, Q, TRANS):
+        for d in PoseEncoder("core").encode(_pose(7, 0.5, 0.25, POS, Q, TRANS)):
             sock.sendto(d, ("127.0.0.1", port))
         sock.sendto(message("/livedance/beat", "if", (3, 120.0)), ("127.0.0.1", port))
         time.sleep(0.5)

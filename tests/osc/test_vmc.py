@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from helpers import livedance_cmd, udp_port_taken, wait_until
 
+from livedance.engine.pose import Pose
 from livedance.motion.kinematics import forward_kinematics
 from livedance.motion.rotations import axis_angle_to_matrix, matrix_to_quaternion
 from livedance.motion.skeleton import SMPL_JOINT_NAMES
@@ -116,7 +117,7 @@ def unity_world(bones, root):
 def test_vmc_frames_carry_every_bone_in_unity_frame_and_fit_a_datagram():
     pos, quats, trans = pose_with_left_arm_raised()
     enc = PoseEncoder("vmc")
-    grams = [bytes(d) for d in enc.encode(5, 1.25, 0.0, pos, quats, trans)]
+    grams = [bytes(d) for d in enc.encode(Pose(5, pos, quats, trans, None, False, 1.25, 0.0))]
     assert len(grams) == 2 and all(len(d) <= MAX_DATAGRAM for d in grams)
     v = read_vmc(grams)
     assert v["/VMC/Ext/OK"] == [1, 3, 0, 1] and abs(v["/VMC/Ext/T"][0] - 1.25) < 1e-6
@@ -133,7 +134,12 @@ def test_vmc_frames_carry_every_bone_in_unity_frame_and_fit_a_datagram():
     assert shoulder[0] < w["Hips"][0][0]  # the avatar's left side is -x in Unity
     assert abs(hand[0] - shoulder[0]) < 0.05  # straight up, not out to the side
     # Held or frozen: tracking 0.
-    v = read_vmc([bytes(d) for d in enc.encode(6, 1.3, 0.0, pos, quats, trans, tracking=False)])
+    v = read_vmc(
+        [
+            bytes(d)
+            for d in enc.encode(Pose(6, pos, quats, trans, None, False, 1.3, 0.0), tracking=False)
+        ]
+    )
     assert v["/VMC/Ext/OK"][3] == 0
 
 

@@ -20,6 +20,7 @@ from helpers import livedance_cmd
 from udp_peer import UdpPeer
 from x_screen import dancer_on_screen
 
+from livedance.engine.pose import Pose
 from livedance.record.session import open_session
 
 
@@ -431,7 +432,7 @@ def test_a_take_with_nan_poses_and_malformed_events_replays_what_is_sound(tmp_pa
         p = pos + f * 0.01
         if f in (3, 5):
             p = p * np.nan
-        rec.pose(f, f / 60, 0.0, p, quat, np.zeros(3, np.float32), None)
+        rec.pose(Pose(f, p, quat, np.zeros(3, np.float32), None, False, f / 60, 0.0))
         rec.event("/livedance/beat", "if", (f, 120.0))
         rec.event("/livedance/beat", "if", ("x", 120.0))  # wrong type
         rec.event("/livedance/onset", "ff", (1.0,))  # too few values
@@ -475,7 +476,18 @@ def test_a_session_json_with_wrong_types_is_named_and_the_take_still_reads(tmp_p
     rec.start()
     quat = np.tile(np.array([0, 0, 0, 1], np.float32), (24, 1))
     for f in range(4):
-        rec.pose(f, f / 60, 0.0, np.zeros((24, 3), np.float32), quat, np.zeros(3, np.float32), None)
+        rec.pose(
+            Pose(
+                f,
+                np.zeros((24, 3), np.float32),
+                quat,
+                np.zeros(3, np.float32),
+                None,
+                False,
+                f / 60,
+                0.0,
+            )
+        )
         rec.control("osc", "energy", 1.5)
         rec.control("osc", 7, 1.5)  # a name that is not a string
         time.sleep(0.05)

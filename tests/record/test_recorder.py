@@ -11,6 +11,7 @@ import time
 import numpy as np
 import pytest
 
+from livedance.engine.pose import Pose
 from livedance.record.recorder import Recorder
 from livedance.record.session import open_session
 from livedance.record.stream import CONTROL, POSE, StreamReader
@@ -28,7 +29,7 @@ def test_duration_is_the_takes_length_and_controls_are_one_a_tick(tmp_path):
     for f in range(60):  # 60 poses over 1 s, on an audio clock that reads 3.6 s
         while time.monotonic() < t0 + f / 60:
             time.sleep(0.001)
-        rec.pose(f, 2.633 + f / 60, 0.0, POS, QUAT, TRANS, None)
+        rec.pose(Pose(f, POS, QUAT, TRANS, None, False, 2.633 + f / 60, 0.0))
         for k in range(100):
             rec.control("param", "energy", k / 100)
         rec.control("action", "next_seed", None)
