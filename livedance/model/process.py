@@ -251,6 +251,7 @@ def open_runtime(m, path: str | Path, live: bool = True):  # (ModelConfig, model
         return ProcessRuntime(path, m.provider, threads=m.threads, spin=m.spin)
     return FactRuntime(path, m.provider, threads=m.threads, spin=m.spin)
 
+
 if __name__ == "__main__":  # the model process: fd path provider threads spin
     fd, path, provider, threads, spin = sys.argv[1:6]
     _serve(path, provider, int(threads), spin == "1", Connection(int(fd)))
