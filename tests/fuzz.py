@@ -71,6 +71,20 @@ def run_cases(
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+def _peak_rss_mb(resource) -> float:
+    """This process's own peak RSS. Linux's ru_maxrss carries the parent's across the
+    spawn (the mm it was forked from: a pytest holding CUDA torch is over 1 GB), so the
+    kernel's high-water mark of this image is read where it exists."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 def _child() -> None:
     import contextlib
     import io
@@ -113,7 +127,7 @@ def _child() -> None:
         res["stderr"] = err.getvalue()[-4000:]
         res["stdout_len"] = len(out.getvalue())
         results.append(res)
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    peak = _peak_rss_mb(resource)
     for r in results:
         r["peak_mb"] = peak
     os.write(1, ("\n" + json.dumps(results) + "\n").encode())
