@@ -6,6 +6,7 @@ from __future__ import annotations
 import functools
 import importlib.machinery
 import os
+import select
 import shutil
 import subprocess
 import sys
@@ -153,12 +154,22 @@ def x_display() -> str:
     if display and _x_up(display):
         yield display
         return
-    display = ":97"
-    proc = _start_service(
-        ["Xvfb", display, "-screen", "0", "1920x1080x24", "-nolisten", "tcp"],
-        lambda: _x_up(display),
-        f"Xvfb {display}",
+    # A free display number, Xvfb's pick (-displayfd: it writes the number once it
+    # answers), so that runs side by side on one machine never share one server.
+    r, w = os.pipe()
+    proc = subprocess.Popen(
+        ["Xvfb", "-displayfd", str(w), "-screen", "0", "1920x1080x24", "-nolisten", "tcp"],
+        pass_fds=(w,),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
     )
+    os.close(w)
+    with os.fdopen(r) as pipe:
+        ready = select.select([pipe], [], [], 15)[0]
+        number = pipe.readline().strip() if ready else ""
+    assert number, f"Xvfb did not come up (exit {proc.poll()})"
+    display = f":{number}"
+    assert _x_up(display), f"Xvfb {display} does not answer"
     yield display
     proc.terminate()
     proc.wait(10)
