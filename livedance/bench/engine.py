@@ -34,6 +34,8 @@ from livedance.model.process import open_runtime
 from livedance.osc.output import OscOutput
 from livedance.osc.sender import OscOut, parse_target
 from livedance.progress import say
+from livedance.render.window import PoseSlot
+from livedance.show.harness import open_window, show_control, stage_settings, with_window
 
 
 def _rss_mb() -> float:
@@ -149,9 +151,6 @@ def realtime(model: Path, seconds: float, cfg: Config, window: bool = False) -> 
 def _with_window(eng, cfg: Config, seconds: float) -> dict:
     """Run the engine for `seconds` with the projection window open, as the show does
     (the window on this thread, the engine's tick on another): what the window drew."""
-    from livedance.render.window import PoseSlot
-    from livedance.show.harness import open_window, show_control, stage_settings, with_window
-
     settings, monitor = stage_settings(cfg)
     win = open_window(cfg, settings, monitor, show_control(eng, settings))
     if win is None:
