@@ -35,7 +35,7 @@ def build_engine(
         stride_min=cfg.model.stride_min,
         tempo_range=(cfg.features.tempo_min_bpm, cfg.features.tempo_max_bpm),
     )
-    eng.leash.radius = e.stage_radius_m
+    eng.filters.leash.radius = e.stage_radius_m
     eng.motion.crossfade_frames = e.crossfade_frames
     eng.motion.forecast_smoothing = e.forecast_smoothing
     eng.sync.enabled = e.beat_sync

@@ -147,7 +147,6 @@ class Engine:
         self.audio_taps: list = []  # tap.audio(hop, frame, features) per hop (recorder)
         self.tempo = None  # ExternalTempo (MIDI clock, tap tempo) or None
         self.filters = PoseFilters(fps)  # the pose side, in order (engine/filters.py)
-        self.leash = self.filters.leash  # keeps the root on stage (what is shown only)
         self.sync = BeatSync(fps)  # motion clock: plays the dance onto the beat
         self.reviver = Reviver(fps)  # re-seeds a dancer who winds down, on a bar line
         self.music_level = MusicLevel(fps)  # the music's level against the piece's (the guard)

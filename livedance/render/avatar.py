@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from livedance.errors import InputError
-from livedance.motion.retarget import CMU_MAP
+from livedance.motion.retarget import CMU_MAP, REQUIRED_JOINTS
 from livedance.motion.rigs import MIXAMO_BONES, VRM_BONES
 from livedance.motion.rotations import quaternion_to_matrix, rotation_between
 from livedance.motion.skeleton import SMPL_JOINT_NAMES, SMPL_PARENTS, SMPL_SKELETON
@@ -56,23 +56,8 @@ AVATAR_CHOICES = (*BUILTIN, CAPSULES)
 SUFFIXES = (".glb", ".gltf", ".vrm")
 
 _J = {n: i for i, n in enumerate(SMPL_JOINT_NAMES)}
-# Without these the figure cannot dance: hips, a spine, both arms and both legs, the head.
-REQUIRED = (
-    "pelvis",
-    "left_hip",
-    "right_hip",
-    "left_knee",
-    "right_knee",
-    "left_ankle",
-    "right_ankle",
-    "left_shoulder",
-    "right_shoulder",
-    "left_elbow",
-    "right_elbow",
-    "left_wrist",
-    "right_wrist",
-    "head",
-)
+# Without these the figure cannot dance: what a retarget needs (hips, legs, arms), the head.
+REQUIRED = (*REQUIRED_JOINTS, "head")
 SPINE = ("spine1", "spine2", "spine3")
 _TRUNK_LEGS = {
     SMPL_JOINT_NAMES.index(n)

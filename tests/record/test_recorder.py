@@ -63,7 +63,10 @@ def full_disk(tmp_path):
             ["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(d)], capture_output=True
         ).returncode
     ):
-        pytest.skip("mounting a tmpfs needs root")
+        why = "mounting a tmpfs needs root (and mount(8))"
+        if os.environ.get("CI", "").lower() not in ("", "0", "false", "no"):
+            pytest.fail(f"{why}: CI runs every test as root", pytrace=False)
+        pytest.skip(why)
     (d / "filler").write_bytes(b"\0" * (200 << 10))
     yield d
     subprocess.run(["umount", "-l", str(d)], check=False)
