@@ -281,6 +281,61 @@ class RecordConfig:
     autostart: bool = _f(True, "start recording with the show (else on a MIDI/OSC action)")
 
 
+FORMATIONS = ("line", "arc", "v", "circle", "facing")
+ROLES = ("unison", "canon", "free")
+MAX_DANCERS = 8
+
+
+@dataclass
+class DancerConfig:
+    """One dancer of a crew ([crew.dancer.K], K = 1..dancers): each setting is relative
+    to the show's, so a dancer with no table dances as the show says."""
+
+    style: str = _f("", "dance style; empty = the show's ([model] style)")
+    seed: str = _f("", "named seed motion; empty = one of its own (the seeds in turn)")
+    vigour: float = _f(
+        0.0, "added to the show's vigour (and to [crew] spread's share)", range=(-4.0, 4.0)
+    )
+    energy: float = _f(1.0, "times the show's energy", range=(0.0, 2.0))
+    avatar: str = _f("", "avatar in the window; empty = the show's ([render] avatar)")
+
+
+@dataclass
+class CrewConfig:
+    dancers: int = _f(1, "dancers on stage (1 = a solo show)", range=(1, MAX_DANCERS))
+    role: str = _f(
+        "free",
+        "unison: all dance one forecast; canon: each canon_beats after the one before; "
+        "free: each its own forecast (one batched model step for all)",
+        choices=ROLES,
+    )
+    formation: str = _f("line", "where the dancers stand", choices=FORMATIONS)
+    spacing_m: float = _f(1.8, "distance between neighbours in a formation (m)", range=(1.4, 5.0))
+    move_bars: float = _f(
+        2.0, "bars a formation change takes (the dancers walk to their places)", range=(0.5, 8.0)
+    )
+    canon_beats: float = _f(1.0, "canon: beats between one dancer and the next", range=(0.25, 8.0))
+    spread: float = _f(
+        0.6,
+        "free: the dancers' vigour spread about the show's (dancer K asks for a different "
+        "vigour, so a model with several hypotheses dances each its own way)",
+        range=(0.0, 3.0),
+    )
+    stage_radius_m: float = _f(
+        0.45,
+        "each dancer's own leash about its place in the formation (m): neighbours then "
+        "never meet (pelvises stay >= 0.6 m apart)",
+        range=(0.1, 2.0),
+    )
+    dancer: dict[str, DancerConfig] = field(
+        default_factory=dict, metadata={"help": "[crew.dancer.K] tables: each dancer's own settings"}
+    )
+
+    def of(self, k: int) -> DancerConfig:
+        """Dancer k's settings (1-based): its table, or the show's defaults."""
+        return self.dancer.get(str(k), DancerConfig())
+
+
 @dataclass
 class Config:
     audio: AudioConfig = field(default_factory=AudioConfig)
@@ -293,6 +348,7 @@ class Config:
     midi: MidiConfig = field(default_factory=MidiConfig)
     tempo: TempoConfig = field(default_factory=TempoConfig)
     record: RecordConfig = field(default_factory=RecordConfig)
+    crew: CrewConfig = field(default_factory=CrewConfig)
 
     def validate(self, where: str = "config") -> None:
         """Checks that span keys (each value alone was checked on load)."""
@@ -318,6 +374,12 @@ class Config:
                 f'{where}: [tempo] source = "link" and [midi] clock = true '
                 "both claim the tempo: choose one"
             )
+        for k in self.crew.dancer:
+            if int(k) > self.crew.dancers:
+                raise ConfigError(
+                    f"{where}: [crew.dancer.{k}]: the crew has {self.crew.dancers} "
+                    f"dancer{'s' if self.crew.dancers > 1 else ''} ([crew] dancers)"
+                )
         if len(self.render.keystone) != 8:
             raise ConfigError(
                 f"{where}: [render] keystone: expected 8 numbers (4 corners), "
@@ -417,22 +479,44 @@ def _apply_table(cfg: Config, data: dict[str, Any], where: str) -> None:
         if not isinstance(table, dict):
             raise ConfigError(f"{where}: [{name}] must be a table, got {_shown(table)}")
         section = getattr(cfg, name)
-        hints = typing.get_type_hints(type(section))
-        fields = {f.name: f for f in dataclasses.fields(section)}
-        for key, value in table.items():
-            if (name, key) in REMOVED:
-                raise ConfigError(
-                    f"{where}: [{name}] {key} is no longer a setting: {REMOVED[name, key]}"
-                )
-            if key not in fields:
-                raise ConfigError(
-                    f"{where}: [{name}] unknown key {_shown(key)}; keys are {', '.join(fields)}"
-                )
-            setattr(
-                section,
-                key,
-                _convert(value, hints[key], fields[key].metadata, f"{where}: [{name}] {key}"),
+        if name == "crew" and "dancer" in table:
+            table = dict(table)
+            _apply_dancers(cfg.crew, table.pop("dancer"), where)
+        _apply_fields(section, name, table, where)
+
+
+def _apply_dancers(crew: CrewConfig, tables: Any, where: str) -> None:
+    """[crew.dancer.K] tables (K = 1..MAX_DANCERS), each checked like a section."""
+    if not isinstance(tables, dict):
+        raise ConfigError(f"{where}: [crew] dancer must be tables [crew.dancer.K]")
+    for k, table in tables.items():
+        if not (isinstance(k, str) and k.isdigit() and 1 <= int(k) <= MAX_DANCERS):
+            raise ConfigError(
+                f"{where}: [crew.dancer.{str(k)[:20]}]: dancers are numbered 1 to {MAX_DANCERS}"
             )
+        if not isinstance(table, dict):
+            raise ConfigError(f"{where}: [crew.dancer.{k}] must be a table, got {_shown(table)}")
+        d = crew.dancer.setdefault(str(int(k)), DancerConfig())
+        _apply_fields(d, f"crew.dancer.{int(k)}", table, where)
+
+
+def _apply_fields(section: Any, name: str, table: dict[str, Any], where: str) -> None:
+    hints = typing.get_type_hints(type(section))
+    fields = {f.name: f for f in dataclasses.fields(section) if f.name != "dancer"}
+    for key, value in table.items():
+        if (name, key) in REMOVED:
+            raise ConfigError(
+                f"{where}: [{name}] {key} is no longer a setting: {REMOVED[name, key]}"
+            )
+        if key not in fields:
+            raise ConfigError(
+                f"{where}: [{name}] unknown key {_shown(key)}; keys are {', '.join(fields)}"
+            )
+        setattr(
+            section,
+            key,
+            _convert(value, hints[key], fields[key].metadata, f"{where}: [{name}] {key}"),
+        )
 
 
 def read_toml(path: Path, what: str = "config file") -> tuple[str, dict[str, Any]]:
@@ -481,7 +565,14 @@ def apply_overrides(cfg: Config, overrides: list[str], where: str = "command lin
             raise ConfigError(f"{where}: override {item!r}: expected section.key=value")
         dotted, text = item.split("=", 1)
         section, key = dotted.strip().split(".", 1)
-        _apply_table(cfg, {section: {key: _parse_value(text.strip())}}, where)
+        value = _parse_value(text.strip())
+        if section == "crew" and key.startswith("dancer."):  # crew.dancer.K.key=value
+            parts = key.split(".")
+            if len(parts) != 3:
+                raise ConfigError(f"{where}: override {item!r}: expected crew.dancer.K.key=value")
+            _apply_table(cfg, {"crew": {"dancer": {parts[1]: {parts[2]: value}}}}, where)
+            continue
+        _apply_table(cfg, {section: {key: value}}, where)
     cfg.validate(where)
     return cfg
 
@@ -496,11 +587,21 @@ def to_toml(cfg: Config) -> str:
     for sec in dataclasses.fields(cfg):
         section = getattr(cfg, sec.name)
         out.append(f"[{sec.name}]")
-        for f in dataclasses.fields(section):
-            out.append(f"# {f.metadata['help']}")
-            out.append(f"{f.name} = {_toml_value(getattr(section, f.name))}")
+        out += _toml_fields(section)
         out.append("")
+        for k, d in sorted(getattr(section, "dancer", {}).items(), key=lambda kv: int(kv[0])):
+            out += [f"[{sec.name}.dancer.{k}]", *_toml_fields(d), ""]
     return "\n".join(out)
+
+
+def _toml_fields(section: Any) -> list[str]:
+    out = []
+    for f in dataclasses.fields(section):
+        if f.name == "dancer":
+            continue
+        out.append(f"# {f.metadata['help']}")
+        out.append(f"{f.name} = {_toml_value(getattr(section, f.name))}")
+    return out
 
 
 def _toml_value(v: Any) -> str:

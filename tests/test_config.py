@@ -182,3 +182,27 @@ def test_audio_channels_are_checked_with_the_config(tmp_path):
     with pytest.raises(ConfigError, match=r"c.toml: \[audio\] channels"):
         load_config(tmp_path / "c.toml")
     assert apply_overrides(Config(), ["audio.channels=[1, 2]"]).audio.channels == [1, 2]
+
+
+def test_crew_dancer_tables_load_override_and_round_trip(tmp_path):
+    from livedance.errors import ConfigError
+
+    p = tmp_path / "crew.toml"
+    p.write_text('[crew]\ndancers = 3\n[crew.dancer.2]\nstyle = "salsa"\nenergy = 0.5\n')
+    cfg = load_config(p)
+    assert cfg.crew.of(2).style == "salsa" and cfg.crew.of(2).energy == 0.5
+    assert cfg.crew.of(3).style == ""  # no table: the show's
+    apply_overrides(cfg, ["crew.dancer.3.vigour=1.5"])
+    assert cfg.crew.of(3).vigour == 1.5
+    (tmp_path / "again.toml").write_text(to_toml(cfg))
+    assert load_config(tmp_path / "again.toml") == cfg
+    for bad, says in [
+        ("crew.dancer.9.style=salsa", r"\[crew.dancer.9\]: dancers are numbered 1 to 8"),
+        ("crew.dancer.2.colour=red", r"\[crew.dancer.2\] unknown key 'colour'"),
+        ("crew.dancer.2.energy=5", r"\[crew.dancer.2\] energy: expected a number from 0 to 2"),
+        ("crew.dancer.2=1", r"expected crew.dancer.K.key=value"),
+    ]:
+        with pytest.raises(ConfigError, match=says):
+            apply_overrides(load_config(p), [bad])
+    with pytest.raises(ConfigError, match=r"\[crew.dancer.2\]: the crew has 1 dancer"):
+        apply_overrides(Config(), ["crew.dancer.2.style=salsa"])

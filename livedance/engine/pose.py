@@ -27,6 +27,15 @@ class Pose:
     held: bool  # no forecast for this frame: the last available pose was held
     seconds: float = 0.0  # the audio clock's time of `frame` (OSC's seconds)
     phase: float = 0.0  # the beat phase (0..1) when it was shown
+    dancer: int = 1  # which dancer of the crew (1-based; a solo show has dancer 1 only)
+    # A crew's tick: every dancer's pose, dancer 1's first (this pose is crew[0]); empty
+    # for a solo show. Outputs that know crews send each; the rest send this one.
+    crew: tuple[Pose, ...] = ()
+
+    @property
+    def dancers(self) -> tuple[Pose, ...]:
+        """Every dancer's pose at this tick (just this one in a solo show)."""
+        return self.crew or (self,)
 
 
 def pose_from_vector(
