@@ -328,7 +328,8 @@ class CrewConfig:
         range=(0.1, 2.0),
     )
     dancer: dict[str, DancerConfig] = field(
-        default_factory=dict, metadata={"help": "[crew.dancer.K] tables: each dancer's own settings"}
+        default_factory=dict,
+        metadata={"help": "[crew.dancer.K] tables: each dancer's own settings"},
     )
 
     def of(self, k: int) -> DancerConfig:

@@ -200,6 +200,20 @@ def _measure(
     # The same model and session options timed alone first: what a step costs without
     # the show around it.
     alone = time_steps(eng.runtime, eng.motion.history, n=20)
+    crew = eng.crew
+    crew_info: dict | None = None
+    if crew is not None:
+        # A crew's batched step beside one dancer's, in this run (issue 33's ratio).
+        many = time_steps(eng.runtime, eng.motion.history, n=20, batch=crew.n)
+        crew_info = {
+            "dancers": crew.n,
+            "role": crew.role,
+            "step_one_alone_ms": _pct(alone, 50),
+            "step_crew_alone_ms": _pct(many, 50),
+            "crew_over_one": round(_pct(many, 50) / max(_pct(alone, 50), 1e-9), 2),
+        }
+        if crew.free:
+            alone = many  # (what the show steps)
     strides: list[int] = []
     eng.outputs.append(lambda _pose, e: strides.append(e.motion.stride))
     rss0, cpu0, wall0 = _rss_mb(), _cpu_s(), time.monotonic()
@@ -293,6 +307,10 @@ def _measure(
             "audio_to_osc_ms": {"p50": _pct(lat, 50), "p99": _pct(lat, 99)},
             "clicks_detected": f"{len(lat)}/{max(len(clicks) - 2, 0)}",
         }
+        if crew is not None and crew_info is not None:
+            crew_info["role_at_end"] = crew.role
+            crew_info["fallbacks"] = crew.fallbacks
+            result["crew"] = crew_info
     finally:
         osc.close()
         eng.runtime.close()
@@ -336,6 +354,13 @@ def format_bench(res: dict) -> str:
             f"{r['rss_mb']['start']} -> {r['rss_mb']['end']} MB, audio-in to OSC-out p50 "
             f"{r['audio_to_osc_ms']['p50']} / p99 {r['audio_to_osc_ms']['p99']} ms "
             f"({r['clicks_detected']} clicks)"
+        )
+    c = r.get("crew")
+    if c:
+        head += (
+            f"\ncrew of {c['dancers']} ({c['role']}, at the end {c['role_at_end']}): batched "
+            f"step alone {c['step_crew_alone_ms']} ms, {c['crew_over_one']}x one dancer's "
+            f"{c['step_one_alone_ms']} ms; fell back to unison {c['fallbacks']} times"
         )
     w = r.get("window")
     if w:

@@ -22,10 +22,16 @@ stage; anything else is logged and ignored.
 | /livedance/ctl/blackout, hud, beat_accents | i 0/1 | switches |
 | /livedance/ctl/trail_length | i 0..600 | motion trail length (frames) |
 | /livedance/ctl/keystone | ffffffff | corner-pin x y: bottom-left, -right, top-right, -left |
+| /livedance/ctl/formation | s line/arc/v/circle/facing | a crew's formation (they walk there) |
+| /livedance/ctl/role | s unison/canon/free | a crew's role |
+| /livedance/ctl/dancer/K/style, seed | s name | dancer K's style or seed ("" style: the show's) |
+| /livedance/ctl/dancer/K/vigour, energy | f | dancer K's vigour (added) and energy (times) |
+| /livedance/ctl/dancer/K/reseed | (none) | re-seed dancer K |
 | /livedance/ctl/<action> | (none) | an action (below) |
 
 Actions: next_seed, prev_seed, next_style, prev_style, freeze_toggle, blackout_toggle,
-next_camera, next_theme, next_avatar, record_start, record_stop, record_toggle, tap_tempo.
+next_camera, next_theme, next_avatar, record_start, record_stop, record_toggle, tap_tempo,
+next_formation, next_role.
 """
 
 from __future__ import annotations
@@ -223,9 +229,26 @@ class ControlServer(Closing):
         )
 
     def _handle(self, client: tuple, addr: str, *args: Any) -> None:
-        name = addr.rsplit("/", 1)[-1]
+        parts = addr.split("/")[3:]  # (after /livedance/ctl/)
+        name = parts[-1]
         try:
-            if name == "keystone":
+            if parts[0] == "dancer":
+                if len(parts) != 3:
+                    return self._reject(addr, "expected /livedance/ctl/dancer/K/<setting>")
+                if name == "reseed":
+                    if len(args) > 1 or (args and args[0] not in (0, 1)):
+                        raise ValueError("reseed: an action takes no argument (or 1)")
+                    if not args or args[0] == 1:
+                        self.show.set_dancer(parts[1], "reseed")
+                else:
+                    if len(args) != 1:
+                        raise ValueError(
+                            f"dancer {parts[1]} {name}: expected one value, got {args!r}"
+                        )
+                    self.show.set_dancer(parts[1], name, args[0])
+            elif len(parts) != 1:
+                return self._reject(addr, "unknown control")
+            elif name == "keystone":
                 if len(args) != 8 or not all(
                     isinstance(a, (int, float)) and not isinstance(a, bool) for a in args
                 ):

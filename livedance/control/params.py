@@ -7,7 +7,8 @@ seed, style, camera, orbit, theme, avatar, dimmer, blackout, hud, trail_length, 
 keystone (8 floats) and keystone_x/keystone_y (the selected corner). Actions: reseed,
 freeze_toggle, next_seed, prev_seed, next_style, prev_style, blackout_toggle, record_toggle,
 record_start, record_stop, tap_tempo, tempo_auto (back to the audio tracker), next_camera,
-next_theme, next_avatar, keystone_corner.
+next_theme, next_avatar, keystone_corner, next_formation, next_role. A crew's dancer K:
+`set_dancer(K, name, value)` for style, seed, vigour and energy, and reseed.
 """
 
 from __future__ import annotations
@@ -20,7 +21,15 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from livedance.config import EngineConfig, ModelConfig, OutputConfig, RenderConfig
+from livedance.config import (
+    FORMATIONS,
+    ROLES,
+    DancerConfig,
+    EngineConfig,
+    ModelConfig,
+    OutputConfig,
+    RenderConfig,
+)
 from livedance.render.avatar import AVATAR_CHOICES, is_avatar_spec
 from livedance.render.camera import PRESETS
 from livedance.render.keystone import check_corners
@@ -73,7 +82,16 @@ PARAMS: dict[str, Param] = {
         setting("smoothing_min_cutoff", OutputConfig, "min_cutoff"),
         setting("smoothing_beta", OutputConfig, "beta"),
         Param("keystone_y", "float", -1.0, 2.0, "y of the selected keystone corner"),
+        Param("formation", "choice", doc="the crew's formation (the dancers walk there)"),
+        Param("role", "choice", doc="the crew's role: unison, canon or free"),
     )
+}
+# A crew's dancer K: /livedance/ctl/dancer/K/<name> (and the action reseed).
+DANCER_PARAMS: dict[str, Param] = {
+    "style": Param("style", "choice", doc="the dancer's style (empty: the show's)"),
+    "seed": Param("seed", "choice", doc="the dancer's seed motion (switching reseeds)"),
+    "vigour": setting("vigour", DancerConfig),
+    "energy": setting("energy", DancerConfig),
 }
 ACTIONS = (
     "reseed",
@@ -92,6 +110,8 @@ ACTIONS = (
     "next_theme",
     "next_avatar",
     "keystone_corner",
+    "next_formation",
+    "next_role",
 )
 
 
@@ -118,6 +138,7 @@ class ShowControl:
         self.themes = list(THEMES)
         self.recorder: Any = None
         self.tempo: Any = None
+        self.crew: Any = None  # the engine's Crew (engine/crew.py) when dancers > 1
         self.keystone_corner = 0
         # Avatar files the show has danced (the config's, OSC's): next_avatar comes back
         # to them after the built-in ones.
@@ -134,6 +155,8 @@ class ShowControl:
             "camera": self.cameras,
             "theme": self.themes,
             "avatar": list(AVATAR_CHOICES),
+            "formation": list(FORMATIONS),
+            "role": list(ROLES),
         }[name]
 
     def check(self, name: str, value: Any) -> Any:
@@ -184,6 +207,10 @@ class ShowControl:
             setattr(c, name, v)
         elif name == "seed":
             c.seed_name, c.reseed = v, True
+        elif name in ("formation", "role"):
+            crew = self._crew(name)
+            if crew is not None:
+                crew.set_formation(v) if name == "formation" else crew.set_role(v)
         elif s is None:
             log.debug("%s: no stage (headless), ignored", name)
         elif name == "avatar":
@@ -247,6 +274,13 @@ class ShowControl:
                 )
         elif name == "keystone_corner":
             self.keystone_corner = (self.keystone_corner + 1) % 4
+        elif name in ("next_formation", "next_role"):
+            crew = self._crew(name)
+            if crew is not None:
+                if name == "next_formation":
+                    crew.next_formation()
+                else:
+                    crew.set_role(ROLES[(ROLES.index(crew.role) + 1) % len(ROLES)])
         elif name in ("record_toggle", "record_start", "record_stop"):
             r = self.recorder
             if r is None:
@@ -263,6 +297,56 @@ class ShowControl:
         else:
             raise ValueError(f"unknown action {name!r}; actions: {', '.join(ACTIONS)}")
         self._event("action", name, None)
+
+    def _crew(self, name: str) -> Any:
+        if self.crew is None:
+            self._warn(name, "%s: a solo show has no crew (set [crew] dancers)", name)
+        return self.crew
+
+    def set_dancer(self, k: Any, name: str, value: Any = None) -> Any:
+        """Dancer k's setting `name` (DANCER_PARAMS, or the action reseed), checked: an
+        unknown name, a dancer out of range or a bad value raises ValueError."""
+        if self.crew is None:
+            raise ValueError(f"dancer {k!r}: a solo show has no crew (set [crew] dancers)")
+        if isinstance(k, str) and k.isdigit():
+            k = int(k)
+        d = self.crew.dancer(k)
+        if name == "reseed":
+            if k == 1:
+                self.controls.reseed = True
+            else:
+                d.reseed = True
+            self._event("action", f"dancer/{k}/reseed", None)
+            return None
+        p = DANCER_PARAMS.get(name)
+        if p is None:
+            raise ValueError(
+                f"dancer {k}: unknown setting {name!r}; settings: {', '.join(DANCER_PARAMS)}, "
+                "reseed"
+            )
+        if p.kind == "choice":
+            options = self.styles if name == "style" else self.seeds
+            if not isinstance(value, str) or (value not in options and value != ""):
+                raise ValueError(
+                    f"dancer {k} {name}: {value!r} is not one of {', '.join(options)} "
+                    "(or empty: the show's)"
+                )
+            v: Any = value
+        else:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"dancer {k} {name}: expected a number, got {value!r}")
+            if not (math.isfinite(value) and p.lo <= value <= p.hi):
+                raise ValueError(f"dancer {k} {name}: {value!r} is outside {p.lo:g}..{p.hi:g}")
+            v = float(value)
+        if name == "seed":
+            if k == 1:
+                self.controls.seed_name, self.controls.reseed = v, True
+            else:
+                d.seed_name, d.reseed = v, True
+        else:
+            setattr(d, name, v)
+        self._event("param", f"dancer/{k}/{name}", v)
+        return v
 
     def _tap(self) -> None:
         now = time.monotonic()

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from livedance.config import Config
+from livedance.engine.crew import Crew
 from livedance.engine.runner import Engine, Output
 
 
@@ -47,4 +48,6 @@ def build_engine(
     c.style = runtime.style or ""
     c.smoothing = o.smoothing == "one_euro"
     c.smoothing_min_cutoff, c.smoothing_beta = o.min_cutoff, o.beta
+    if cfg.crew.dancers > 1:
+        eng.crew = Crew(eng, cfg.crew, seeds or {})
     return eng

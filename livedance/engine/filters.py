@@ -42,10 +42,12 @@ class PoseFilters:
         blend: bool,
         c: Controls,
         want_euler: bool = False,
+        energy: float | None = None,
     ) -> Pose:
         """The pose shown for the motion vector `vec` (`blend`: a mix of two frames, its
-        rotations need projecting) at audio frame `frame`."""
-        pose = pose_from_vector(vec, frame, held, c.energy, want_euler=want_euler, project=blend)
+        rotations need projecting) at audio frame `frame`; `energy` None: the controls'."""
+        e = c.energy if energy is None else energy
+        pose = pose_from_vector(vec, frame, held, e, want_euler=want_euler, project=blend)
         off = self.leash.update(pose.trans)
         if off.any():
             pose.positions += off

@@ -121,6 +121,16 @@ class MotionState:
         self._slow_blend = bool(keep)
         self.reseeds += 1
 
+    def follow(self, other: MotionState) -> None:
+        """Take on another dancer's motion as it stands (a crew's dancer going free starts
+        from the motion it was shown dancing)."""
+        self.history = other.history.copy()
+        self.c = other.c
+        first, frames = other._tl
+        self._tl = (first, frames.copy())
+        self.stride = other.stride
+        self._seed_input = False
+
     def needs_step(self, lands_at: float) -> bool:
         """Whether to ask for a forecast now, given the motion time the display will have
         reached when it lands: it must land before the display leaves the committed
@@ -142,10 +152,18 @@ class MotionState:
     def predict(self, music: np.ndarray, start: int) -> Forecast | None:
         """The forecast from the input window advanced to `start` (>= c); None if the model
         broke (then the dancer was re-seeded)."""
+        window = self.prepare(start)
+        return self.finish(self.runtime.predict(window, music), window)
+
+    def prepare(self, start: int) -> np.ndarray:
+        """The model's input window advanced to `start` (>= c): what a step continues (a
+        crew steps every dancer's in one batched run, then `finish`es each)."""
         self._advance_to(max(start, self.c))
-        window = self.history
-        pred = self.runtime.predict(window, music)
         self._seed_input = False  # taken: a re-seed from here on is the next one
+        return self.history
+
+    def finish(self, pred: np.ndarray, window: np.ndarray) -> Forecast | None:
+        """The forecast from the model's output `pred` for `window` (from `prepare`)."""
         if broken(pred):
             log.warning("model output was not finite or exploded; re-seeding")
             self.reseed()

@@ -26,6 +26,7 @@ import numpy as np
 
 from livedance.engine.clock import BeatSync, DisplayClock
 from livedance.engine.controls import Controls
+from livedance.engine.crew import Crew
 from livedance.engine.filters import PoseFilters
 from livedance.engine.forecast import Forecast, MotionState
 from livedance.engine.guard import RESEED_WHY, MusicLevel, Reviver
@@ -64,14 +65,19 @@ class Stats:
 Output = Callable[[Pose, "Engine"], None]
 
 
-def time_steps(runtime, history: np.ndarray, n: int = 5) -> list[float]:
-    """Milliseconds of `n` model steps on this machine now (after one untimed warm-up)."""
+def time_steps(runtime, history: np.ndarray, n: int = 5, batch: int = 1) -> list[float]:
+    """Milliseconds of `n` model steps on this machine now (after one untimed warm-up);
+    `batch` > 1: a crew's batched step for that many dancers."""
     cfg = runtime.config
     music = np.zeros((cfg.audio_frames, cfg.audio_dim), np.float32)
+    many = np.repeat(history[None], batch, 0) if batch > 1 else None
     times = []
     for _ in range(n + 1):
         t0 = time.perf_counter()
-        runtime.predict(history, music)
+        if many is not None:
+            runtime.predict_many(many, music)
+        else:
+            runtime.predict(history, music)
         times.append((time.perf_counter() - t0) * 1000)
     return times[1:]
 
@@ -163,12 +169,13 @@ class Engine:
         self.display_t = -1.0  # the motion time the display showed last (tick thread)
         self.display = DisplayClock()  # what the tick shows of the motion clock
         self._handoff: tuple[np.ndarray, int] | None = None  # (music window, start)
-        self._pending: tuple[Forecast | None, int] | None = None  # offline: (forecast, hop)
+        self._pending: tuple[list[Forecast | None], int] | None = None  # offline: (forecasts, hop)
         self._wake = threading.Event()
         self._stop = threading.Event()
         self._want_euler = False
         self._event_sinks: list = []
         self.thread_ids: dict[str, int] = {}  # native thread id of each engine thread (live)
+        self.crew: Crew | None = None  # the dancers, when [crew] dancers > 1
 
     def _prepare(self) -> None:
         # Decided once per run, not on every tick: does any output need Euler angles?
@@ -211,6 +218,8 @@ class Engine:
         self._event(("/livedance/audio/rms", "f", (ex.info.rms,)))
         self.music_level.update(ex.info.rms)
         self.mtime = self.sync.advance(self.beat_phase(), self.bpm(), self.beat_count())
+        if self.crew is not None:
+            self.crew.set_tempo(self.bpm())
         self.motion_frame = int(np.floor(self.mtime))
         self.audio_frame = a
 
@@ -237,9 +246,15 @@ class Engine:
 
     def _warmup(self) -> None:
         """Time a few steps before the show: the self-tuning stride starts from them."""
-        times = time_steps(self.runtime, self.motion.history)
+        crew = self.crew
+        batch = crew.n if crew is not None and crew.free else 1
+        times = time_steps(self.runtime, self.motion.history, batch=batch)
         self.motion.stride = self.tuner.warmup(times)
         log.info("model step %.1f ms here: stride %d", float(np.median(times)), self.tuner.stride)
+        if crew is not None and batch > 1 and self.tuner.over_budget():
+            crew.fall_back(f"a step for {batch} dancers takes {np.median(times):.0f} ms here")
+            self.tuner.times.clear()  # (the crew's step times are not the one dancer's)
+            self._warmup()
 
     def _apply_controls(self) -> None:
         c = self.controls
@@ -269,6 +284,8 @@ class Engine:
                 "re-seeded: the dance %s",
                 RESEED_WHY.get(self.reviver.reason, f"wound down for {self.reviver.bars:g} bars"),
             )
+        if self.crew is not None:
+            self.crew.apply(bar_line, self.motion.stride)
 
     def vigour_now(self) -> float:
         """The vigour asked of the model now: the control, lowered by up to VIGOUR_SPAN as
@@ -324,9 +341,13 @@ class Engine:
             vec, held, blend = self.motion.vector_at_time(t)
             if held and self.motion.steps:  # (before the first forecast lands, the seed stands)
                 self.stats.held_frames += 1
-            pose = self.filters(vec, f, held, blend, self.controls, self._want_euler)
-        pose.seconds = pose.frame / self.fps
-        pose.phase = self.beat_phase()
+            if self.crew is not None:
+                pose = self.crew.poses(t, (vec, held, blend), f, self.controls, self._want_euler)
+            else:
+                pose = self.filters(vec, f, held, blend, self.controls, self._want_euler)
+        seconds, phase = pose.frame / self.fps, self.beat_phase()
+        for p in pose.dancers:
+            p.seconds, p.phase = seconds, phase
         return pose
 
     def smoothing_lag_ms(self) -> float:
@@ -355,11 +376,16 @@ class Engine:
         rate): the model is asked early enough that the forecast is there in time."""
         return self.sync.ahead(self.latency_frames() + self.lead_frames())
 
-    def _predict_step(self, window: np.ndarray, start: int) -> Forecast | None:
+    def _predict_step(self, window: np.ndarray, start: int) -> list[Forecast | None]:
+        """The step's forecasts: dancer 1's, then (a free crew) every other dancer's."""
         t0 = time.perf_counter()
-        fc = None
+        fc: list[Forecast | None] = [None]
         try:
-            fc = self.motion.predict(window, start)
+            crew = self.crew
+            if crew is None:
+                fc = [self.motion.predict(window, start)]
+            else:
+                fc = crew.predict(window, start, self.controls.style, self.runtime.vigour)
         except ModelUnavailable:  # (its own process is restarting: hold, nothing is wrong)
             self.stats.model_unavailable += 1
         except Exception as exc:  # noqa: BLE001 - a failing step degrades, never stops
@@ -372,12 +398,18 @@ class Engine:
             self._lead = int(np.ceil(p95 * self.fps / 1000.0)) + 1
         if dt > self.motion.stride / self.fps:
             self.stats.model_overruns += 1
+        crew = self.crew
+        if crew is not None and crew.free and not self._offline and self.tuner.over_budget():
+            crew.fall_back(f"a step for {crew.n} dancers takes {dt * 1000:.0f} ms here")
+            self.tuner.times.clear()  # (the crew's step times are not the one dancer's)
         return fc
 
-    def _land_step(self, fc: Forecast | None, shown_at: float) -> None:
+    def _land_step(self, fc: list[Forecast | None], shown_at: float) -> None:
         try:
-            if fc is not None:
-                self.motion.land(fc, shown_at)
+            if fc[0] is not None:
+                self.motion.land(fc[0], shown_at)
+            if self.crew is not None:
+                self.crew.land(fc, shown_at, self.bpm(), self.music_level.relative)
             self.sync.update_beats(self.motion)
             self.reviver.update(
                 self.motion.speed,

@@ -58,6 +58,14 @@ class StrideTuner:
             and self.times[-1] * self.fps / 1000.0 > self.stride
         )
 
+    def over_budget(self) -> bool:
+        """Even the longest stride does not fit the recent steps with the margin (a crew
+        then falls back to one forecast before frames are held)."""
+        if not self.times:
+            return False
+        recent = float(np.percentile(self.times, 95))
+        return recent * self.margin * self.fps / 1000.0 > self.n_pred
+
     def update(self, step_ms: float) -> int:
         """After each step: the stride to use from now on."""
         self.times.append(step_ms)

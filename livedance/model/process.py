@@ -33,6 +33,7 @@ from livedance.model.runtime import FactRuntime, check_features
 log = logging.getLogger(__name__)
 
 START_TIMEOUT_S = 60.0  # a cold start imports numpy and onnxruntime and loads the model
+MAX_BATCH = 8  # a crew's dancers in one step (config.MAX_DANCERS)
 
 
 class ModelUnavailable(LivedanceError):
@@ -45,10 +46,10 @@ def _serve(path: str, provider: str, threads: int, spin: bool, conn: Connection)
     rt = FactRuntime(path, provider, threads=threads, spin=spin, check=False)
     cfg = rt.config
     # (flat: recv_bytes_into sizes a buffer by its first dimension)
-    motion_buf = np.empty(cfg.motion_frames * cfg.motion_dim, np.float32)
+    motion_buf = np.empty(MAX_BATCH * cfg.motion_frames * cfg.motion_dim, np.float32)
     audio_buf = np.empty(cfg.audio_frames * cfg.audio_dim, np.float32)
-    motion = motion_buf.reshape(cfg.motion_frames, cfg.motion_dim)
     audio = audio_buf.reshape(cfg.audio_frames, cfg.audio_dim)
+    one = cfg.motion_frames * cfg.motion_dim
     conn.send(("ready", None))
     while True:
         try:
@@ -57,15 +58,21 @@ def _serve(path: str, provider: str, threads: int, spin: bool, conn: Connection)
             return
         if head is None:
             return
-        style, vigour = head
+        style, vigour, batch = head  # (a crew: a style and a vigour per dancer)
         conn.recv_bytes_into(motion_buf)
         conn.recv_bytes_into(audio_buf)
         try:
-            if style is not None:
-                rt.set_style(style)
-            if vigour is not None:
-                rt.set_vigour(vigour)
-            pred = np.ascontiguousarray(rt.predict(motion, audio), np.float32)
+            if batch is None:
+                if style is not None:
+                    rt.set_style(style)
+                if vigour is not None:
+                    rt.set_vigour(vigour)
+                motion = motion_buf[:one].reshape(cfg.motion_frames, cfg.motion_dim)
+                pred = rt.predict(motion, audio)
+            else:
+                many = motion_buf[: batch * one].reshape(batch, cfg.motion_frames, -1)
+                pred = rt.predict_many(many, audio, style, vigour)
+            pred = np.ascontiguousarray(pred, np.float32)
         except Exception as exc:  # noqa: BLE001 - reported to the show, which degrades
             conn.send(("error", f"{type(exc).__name__}: {exc}"))
             continue
@@ -96,7 +103,7 @@ class ProcessRuntime:
         self._args = (str(self.path), provider, threads, spin)
         self.step_timeout_s = step_timeout_s
         cfg = self.config
-        self._out = np.empty(cfg.n_pred * cfg.motion_dim, np.float32)  # (flat, as the child's)
+        self._out = np.empty(MAX_BATCH * cfg.n_pred * cfg.motion_dim, np.float32)  # (flat)
         self._proc: subprocess.Popen | None = None
         self._conn: Connection | None = None
         self._starting: threading.Thread | None = None
@@ -148,12 +155,37 @@ class ProcessRuntime:
     def predict(self, motion: np.ndarray, audio: np.ndarray) -> np.ndarray:
         """One step, (motion_frames, 219) and (audio_frames, 35) -> (n_pred, 219); raises
         ModelUnavailable while the process is gone (a new one is starting)."""
+        out = self._step((self._style_name, self._vigour, None), motion, audio, 1)
+        return out.reshape(self.config.n_pred, self.config.motion_dim)
+
+    def predict_many(
+        self,
+        motion: np.ndarray,
+        audio: np.ndarray,
+        styles: list[str] | None = None,
+        vigours: list[float] | None = None,
+    ) -> np.ndarray:
+        """A crew's step (FactRuntime.predict_many) in the model's process."""
+        b = len(motion)
+        if not 1 <= b <= MAX_BATCH:
+            raise LivedanceError(f"a crew step takes 1 to {MAX_BATCH} dancers, got {b}")
+        names = [s or self._style_name for s in styles] if styles is not None else None
+        if names is not None and self.config.styles:
+            for n in names:
+                if n is not None:
+                    FactRuntime.check_style(self.config, self.path, n)
+        head = (names, list(map(float, vigours)) if vigours is not None else None, b)
+        out = self._step(head, motion, audio, b)
+        return out.reshape(b, self.config.n_pred, self.config.motion_dim)
+
+    def _step(self, head: tuple, motion: np.ndarray, audio: np.ndarray, b: int) -> np.ndarray:
         conn = self._conn
         if conn is None or not self.alive:
             self._lost("is not running")
         assert conn is not None
+        n = b * self.config.n_pred * self.config.motion_dim
         try:
-            conn.send((self._style_name, self._vigour))
+            conn.send(head)
             conn.send_bytes(np.ascontiguousarray(motion, np.float32).data)
             conn.send_bytes(np.ascontiguousarray(audio, np.float32).data)
             if not conn.poll(self.step_timeout_s):
@@ -164,7 +196,7 @@ class ProcessRuntime:
             conn.recv_bytes_into(self._out)
         except (EOFError, OSError):  # (a reset or broken pipe: the process is gone)
             self._lost("ended")
-        return self._out.reshape(self.config.n_pred, self.config.motion_dim).copy()
+        return self._out[:n].copy()
 
     def _lost(self, why: str) -> None:
         with self._lock:

@@ -292,3 +292,32 @@ class FactRuntime:
             feed["vigour"] = np.repeat(self._vigour, len(m))
         out = self.session.run(["pred"], feed)[0]
         return out[0] if single else out
+
+    def style_index(self, name: str | None) -> int:
+        """The style input for `name` (None or "": the style set now)."""
+        if not name:
+            return int(self._style[0]) if self._style is not None else 0
+        self.check_style(self.config, self.path, name)
+        return self.config.styles.index(name)
+
+    def predict_many(
+        self,
+        motion: np.ndarray,
+        audio: np.ndarray,
+        styles: list[str] | None = None,
+        vigours: list[float] | None = None,
+    ) -> np.ndarray:
+        """A crew's step in one run: motion windows (B, motion_frames, 219), the one music
+        window (audio_frames, 35) they all hear, a style and a vigour per row (None: the
+        ones set now) -> (B, n_pred, 219)."""
+        b = len(motion)
+        m = np.ascontiguousarray(motion, dtype=np.float32)
+        a = np.ascontiguousarray(np.broadcast_to(audio, (b, *audio.shape)), dtype=np.float32)
+        feed = {"motion": m, "audio": a}
+        if self._style is not None:
+            names = styles if styles is not None else [None] * b
+            feed["style"] = np.array([self.style_index(n) for n in names], np.int64)
+        if self._vigour is not None:
+            v = vigours if vigours is not None else [float(self._vigour[0])] * b
+            feed["vigour"] = np.asarray(v, np.float32)
+        return self.session.run(["pred"], feed)[0]

@@ -111,13 +111,15 @@ def stage_settings(cfg: Config):
 def show_control(eng, settings) -> ShowControl:
     """What OSC, MIDI and the window's keys change in the show: the engine's controls and
     the stage settings, with the seeds, strides and styles this engine has."""
-    return ShowControl(
+    show = ShowControl(
         eng.controls,
         settings,
         seeds=list(eng.seeds),
         max_stride=eng.runtime.config.n_pred,
         styles=eng.runtime.styles,
     )
+    show.crew = eng.crew
+    return show
 
 
 def open_window(cfg: Config, settings, monitor: str, show):

@@ -13,7 +13,7 @@ import pytest
 from livedance.audio.demo import DemoSource
 from livedance.config import Config
 from livedance.engine.build import build_engine
-from livedance.model.defaults import default_model_path, load_seed
+from livedance.model.defaults import DEFAULT_MODEL, default_model_path, load_seed
 from livedance.model.process import ModelUnavailable, ProcessRuntime, open_runtime
 from livedance.model.runtime import FactRuntime
 
@@ -36,6 +36,24 @@ def test_the_process_runtime_predicts_what_the_runtime_predicts():
         assert remote.styles == local.styles and remote.style == "salsa"
         with pytest.raises(Exception, match="knows modern, salsa"):
             remote.set_style("tango")
+        # A crew's batched step: a style and a vigour per dancer, one music window.
+        many = np.stack([motion, motion[::-1].copy(), motion])
+        styles, vigours = ["modern", "salsa", "salsa"], [0.0, 1.0, 2.0]
+        got = remote.predict_many(many, audio, styles, vigours)
+        np.testing.assert_array_equal(got, local.predict_many(many, audio, styles, vigours))
+        assert got.shape == (3, cfg.n_pred, cfg.motion_dim)
+        # In the fp32 model a batch row is that row alone (int8's dynamic quantisation
+        # scales by the whole batch: rows differ by its tolerance).
+        fp32 = FactRuntime(DEFAULT_MODEL)
+        fp32.set_style("salsa")
+        fp32.set_vigour(2.0)
+        row = fp32.predict_many(many, audio, styles, vigours)[2]
+        np.testing.assert_allclose(row, fp32.predict(motion, audio), atol=1e-4)
+        assert not np.allclose(got[0], got[2], atol=1e-3)  # another style and vigour
+        with pytest.raises(Exception, match="knows modern, salsa"):
+            remote.predict_many(many, audio, ["modern", "tango", "salsa"], vigours)
+        with pytest.raises(Exception, match="a crew step takes 1 to 8 dancers, got 9"):
+            remote.predict_many(np.repeat(motion[None], 9, 0), audio)
     finally:
         remote.close()
     assert not remote.alive
