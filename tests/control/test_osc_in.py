@@ -119,3 +119,47 @@ def test_style_control_from_oscsend_is_validated():
         assert c.style == "modern"
     finally:
         srv.stop()
+
+
+@pytest.mark.requires("liblo")
+def test_crew_controls_from_oscsend_reach_each_dancer(tiny_model):
+    from livedance.audio.demo import DemoSource
+    from livedance.config import Config, apply_overrides
+    from livedance.control.params import ShowControl
+    from livedance.engine.build import build_engine
+    from livedance.model.defaults import load_seed, seed_names
+    from livedance.model.runtime import FactRuntime
+
+    seeds = {n: load_seed(n) for n in seed_names()}
+    cfg = apply_overrides(Config(), ["crew.dancers=3"])
+    src = DemoSource("house", seed=2, realtime=False, seconds=1)
+    eng = build_engine(cfg, src, FactRuntime(tiny_model), seeds[seed_names()[0]], seeds=seeds)
+    show = ShowControl(eng.controls, None, seeds=list(seeds), styles=["modern", "salsa"])
+    show.crew = eng.crew
+    srv = ControlServer(eng.controls, 0, show=show).start()
+    try:
+        p = srv.port
+        oscsend(p, "/livedance/ctl/dancer/2/style", "s", "salsa")
+        oscsend(p, "/livedance/ctl/dancer/3/energy", "f", 0.5)
+        oscsend(p, "/livedance/ctl/dancer/3/reseed")
+        oscsend(p, "/livedance/ctl/formation", "s", "circle")
+        oscsend(p, "/livedance/ctl/role", "s", "canon")
+        assert wait_until(lambda: srv.applied == 5)
+        crew = eng.crew
+        assert crew.dancer(2).style == "salsa" and crew.dancer(3).energy == 0.5
+        assert crew.dancer(3).reseed and crew.role == "canon"
+        assert crew._formation_wanted == "circle"
+        assert eng.controls.style == "" and eng.controls.energy == 1.0  # the show's: untouched
+        # Refused, counted, and the show goes on: a dancer out of range, an unknown style,
+        # formation or role, a path that is not a dancer's setting.
+        oscsend(p, "/livedance/ctl/dancer/4/style", "s", "salsa")
+        oscsend(p, "/livedance/ctl/dancer/2/style", "s", "tango")
+        oscsend(p, "/livedance/ctl/formation", "s", "square")
+        oscsend(p, "/livedance/ctl/role", "s", "solo")
+        oscsend(p, "/livedance/ctl/dancer/2", "f", 1.0)
+        oscsend(p, "/livedance/ctl/foo/style", "s", "salsa")
+        assert wait_until(lambda: srv.ignored == 6)
+        assert crew.dancer(2).style == "salsa" and crew.role == "canon"
+        assert eng.controls.style == ""
+    finally:
+        srv.stop()
