@@ -7,6 +7,7 @@ import argparse
 import json
 from pathlib import Path
 
+from livedance.bench import crew as crew_bench
 from livedance.bench import engine as engine_bench
 from livedance.bench import features as features_bench
 from livedance.bench import model as model_bench
@@ -92,6 +93,29 @@ def bench_dancer(args: argparse.Namespace) -> int:
         show_cfg=cfg,
     )
     return _print(args, res, format_report)
+
+
+def bench_crew(args: argparse.Namespace) -> int:
+    data = default_data_dir()
+    motion = (
+        Path(args.motion) if args.motion else (data / "motion" / "cmu_subject05" if data else None)
+    )
+    if motion is None or not motion.is_dir():
+        raise InputError("give --motion DIR (the CMU subject 05 BVH folder)")
+    cfg = load_cli_config(args)
+    if cfg.crew.dancers < 2:
+        cfg.crew.dancers = 4
+    try:
+        res = crew_bench.crew_report(
+            args.model or cfg.model.path or default_model_path(),
+            motion,
+            cfg,
+            seconds=args.seconds,
+            step_latency_ms=parse_step_latency(args.step_latency),
+        )
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    return _print(args, res, crew_bench.format_crew)
 
 
 def _common(p: argparse.ArgumentParser, quick: bool = True) -> None:
@@ -216,3 +240,17 @@ def register(sub) -> None:  # argparse's subparsers action
     _music(t)
     add_config_args(t)
     t.set_defaults(func=bench_dancer)
+
+    t = targets.add_parser(
+        "crew",
+        help="a crew as the show plays it: the batched step beside one dancer's, each "
+        "dancer's smoothness, how different they dance, pelvis gaps through formation "
+        "changes, unison and canon (default --set crew.dancers=4)",
+    )
+    _common(t, quick=False)
+    t.add_argument("--model", metavar="MODEL.onnx", help="default: the shipped one")
+    t.add_argument("--motion", metavar="DIR", help="CMU subject 05 BVH folder")
+    t.add_argument("--seconds", type=float, default=20.0, help="length of each take (s)")
+    step_latency_flag(t)
+    add_config_args(t)
+    t.set_defaults(func=bench_crew)

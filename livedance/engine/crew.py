@@ -20,6 +20,7 @@ pelvises closer than MIN_GAP_M apart (`separate`)."""
 
 from __future__ import annotations
 
+import copy
 import logging
 import math
 
@@ -112,6 +113,13 @@ class Crew:
         )  # fmt: skip
         self._formation_wanted: str | None = None
         self.formation_name = cfg.formation
+        # A formation change is planned off the tick (it can take tens of ms): the tick
+        # hands a copy of the formation to the model thread, which plans the walk; the
+        # tick catches the plan up on the ticks since and takes it.
+        self._to_plan: tuple[Formation, int, str] | None = None
+        self._planned: tuple[Formation, int] | None = None
+        self._plan_busy = False
+        self._form_ticks = 0
         names = sorted(seeds)
         # The followers' own seeds, in turn: not dancer 1's (the same start, style and
         # music would dance the same dance).
@@ -201,7 +209,13 @@ class Crew:
             d.reviver.update(m.speed, bpm, m.stride, m.pelvis_y, level)
 
     def apply(self, bar_line: bool, stride: int) -> None:
-        """Before a step (model thread): strides, re-seeds asked for, the guards."""
+        """Before a step (model thread): a formation change to plan, strides, re-seeds
+        asked for, the guards."""
+        job, self._to_plan = self._to_plan, None
+        if job is not None:
+            snap, at, name = job
+            snap.change(name, self._move_frames())
+            self._planned = (snap, at)
         names = sorted(self.seeds)
         for d in self.dancers[1:]:
             d.motion.stride = stride
@@ -245,11 +259,7 @@ class Crew:
             for d in self.dancers[1:]:
                 d.handover(total)
             self._role_shown = role
-        wanted, self._formation_wanted = self._formation_wanted, None
-        if wanted is not None and wanted != self.formation_name:
-            self.formation.change(wanted, self._move_frames(c))
-            self.formation_name = wanted
-        places = self.formation.tick()
+        places = self._formation_tick()
         vec0 = lead[0]
         self._ring[self._ticks % len(self._ring)] = vec0
         self._ring_blend[self._ticks % len(self._ring)] = lead[2]
@@ -280,7 +290,27 @@ class Crew:
             p.crew = crew
         return crew[0]
 
-    def _move_frames(self, c: Controls) -> int:
+    def _formation_tick(self) -> np.ndarray:
+        """The places this tick: a change asked for goes to the model thread to plan; a
+        plan that came back is caught up and taken."""
+        planned, self._planned = self._planned, None
+        if planned is not None:
+            snap, at = planned
+            for _ in range(self._form_ticks - at):
+                snap.tick()
+            self.formation = snap
+            self._plan_busy = False
+        wanted = self._formation_wanted
+        if wanted is not None and not self._plan_busy:
+            self._formation_wanted = None
+            if wanted != self.formation_name:
+                self._plan_busy = True
+                self._to_plan = (copy.copy(self.formation), self._form_ticks, wanted)
+                self.formation_name = wanted
+        self._form_ticks += 1
+        return self.formation.tick()
+
+    def _move_frames(self) -> int:
         bpm = self._bpm if self._bpm > 0 else 120.0
         return int(round(self.cfg.move_bars * 4 * 60.0 / bpm * self.fps))
 

@@ -175,3 +175,28 @@ def test_placing_a_pose_turns_its_root_with_its_joints():
     assert not np.allclose(moved.positions, pose.positions)
     bone = lambda p: np.linalg.norm(p[1:] - p[[0] * 23], axis=-1)  # noqa: E731
     assert np.allclose(bone(moved.positions), bone(pose.positions), atol=1e-5)
+
+
+def test_a_formation_change_walks_the_crew_there_apart(tiny_model):
+    from livedance.engine.formation import layout
+
+    def change(eng, tick):
+        if tick == 30:
+            eng.crew.set_formation("circle")
+
+    pos, trans, _, eng = crew_take(
+        tiny_model, seconds=6.0, sets=["crew.dancers=4", "crew.move_bars=1"], during=change
+    )
+    places = eng.crew.formation.places
+    assert not eng.crew.formation.moving and eng.crew.formation_name == "circle"
+    want = layout("circle", 4, eng.crew.formation.spacing)[:, :2]
+    mirror = want * np.array([-1.0, 1.0])
+    got = places[:, :2][np.argsort(eng.crew.formation.slots)]
+    assert np.allclose(got, want, atol=1e-6) or np.allclose(got, mirror, atol=1e-6)
+    xz = trans[:, :, [0, 2]]
+    gaps = np.linalg.norm(xz[:, :, None] - xz[:, None], axis=-1)
+    gaps[:, np.arange(4), np.arange(4)] = np.inf
+    assert gaps.min() >= MIN_GAP_M - 1e-4
+    # The walk: no root jumps more than a walking step (1.5 m/s) plus the dance's own.
+    root_step = np.linalg.norm(np.diff(xz, axis=0), axis=-1).max()
+    assert root_step < 0.12
