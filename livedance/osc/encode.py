@@ -21,6 +21,16 @@ Profiles (docs/osc.md):
   in Unity's left-handed frame: x mirrored, so an avatar facing +z keeps its left side
   on its left (position (-x, y, z), quaternion (x, -y, -z, w), as UniVRM converts).
   Two bundles a frame, each under 1472 bytes.
+
+A crew (Pose.crew: every dancer's pose at the tick): core, td and packed send each dancer
+K's bundles as dancer 1's with /livedance/pK in place of /livedance/p1, dancer 1 first,
+every bundle as its own datagram (the same "immediately" time tag); the bundles that open
+with /livedance/frame carry the tick's frame, seconds and phase (dancer 1's) for every
+dancer. A VMC receiver takes one avatar: a vmc encoder sends one dancer (`dancer`), and
+nothing at a tick whose crew has no such dancer.
+
+All dancers' bundles live in one buffer and are filled by one gather and one scatter per
+tick (the datagrams are memoryviews of it), so a crew of 8 costs little more than one.
 """
 
 from __future__ import annotations
@@ -133,52 +143,144 @@ class BundleTemplate:
         return self.buf
 
 
+# The flat per-dancer vector the bundles gather from:
+# [seconds, phase, pos (72), quat (96), trans (3), euler (72)].
+FLAT = 2 + 72 + 96 + 3 + 72
+O_POS, O_QUAT, O_TRANS, O_EUL = 2, 74, 170, 173
+
+
+def _dancer_bundles(profile: str, k: int) -> list[tuple[list[tuple], list[int]]]:
+    """Dancer k's bundles in `profile` (core, td, packed): (messages, gather into its
+    flat vector) each, under /livedance/pK."""
+    p = f"/livedance/p{k}"
+    idx = {n: i for i, n in enumerate(SMPL_JOINT_NAMES)}
+    frame = ("/livedance/frame", "iff")
+    out: list[tuple[list[tuple], list[int]]] = []
+    if profile == "core":
+        for group in (TORSO, ARMS, LEGS):
+            msgs, gather = [frame], [0, 1]
+            if group is TORSO:
+                msgs.append((f"{p}/root/trans", "fff"))
+                gather += [O_TRANS, O_TRANS + 1, O_TRANS + 2]
+            for name in group:
+                j = idx[name]
+                msgs += [(f"{p}/{name}/pos", "fff"), (f"{p}/{name}/rot", "ffff")]
+                gather += [O_POS + 3 * j + c for c in range(3)]
+                gather += [O_QUAT + 4 * j + c for c in range(4)]
+            out.append((msgs, gather))
+    elif profile == "td":
+        names = list(SMPL_JOINT_NAMES)
+        for start in range(0, 24, 4):  # 4 joints x 6 channels: 24 messages, < 1472 B
+            msgs, gather = [], []
+            for name in names[start : start + 4]:
+                j = idx[name]
+                for c, ch in enumerate(TD_CHANNELS):
+                    msgs.append((f"{p}/{name}:{ch}", "f"))
+                    gather.append(O_POS + 3 * j + c if c < 3 else O_EUL + 3 * j + c - 3)
+            out.append((msgs, gather))
+    else:  # packed
+        msgs = [frame, (f"{p}/pos", "f" * 72), (f"{p}/rot", "f" * 96)]
+        gather = [0, 1] + list(range(O_POS, O_POS + 72)) + list(range(O_QUAT, O_QUAT + 96))
+        out.append((msgs, gather))
+    return out
+
+
 class PoseEncoder:
     """Encodes one pose frame for a profile; `encode` returns the datagrams (buffers
-    reused by the next call)."""
+    reused by the next call). core, td and packed send every dancer of the pose's crew
+    (prepared for `dancers`, grown once if a crew brings more); vmc sends dancer
+    `dancer` (1-based) only."""
 
-    def __init__(self, profile: str = "core", performer: int = 1) -> None:
+    def __init__(self, profile: str = "core", dancers: int = 1, dancer: int = 1) -> None:
         if profile not in PROFILES:
             raise ValueError(f"OSC profile {profile!r}: expected one of {', '.join(PROFILES)}")
+        if dancer < 1 or (dancer > 1 and profile != "vmc"):
+            raise ValueError(f"OSC profile {profile!r}: dancer {dancer} (vmc only, 1 or more)")
         self.profile = profile
-        p = f"/livedance/p{performer}"
-        idx = {n: i for i, n in enumerate(SMPL_JOINT_NAMES)}
-        frame = ("/livedance/frame", "iff")
-        self._bundles: list[tuple[BundleTemplate, np.ndarray]] = []
-        # Each bundle's floats are gathered from one flat per-frame vector by an index:
-        # [seconds, phase, pos (72), quat (96), trans (3), euler (72)].
-        self._flat = np.zeros(2 + 72 + 96 + 3 + 72, dtype=np.float32)
-        o_pos, o_quat, o_trans, o_eul = 2, 74, 170, 173
-        if profile == "core":
-            for group in (TORSO, ARMS, LEGS):
-                msgs, gather = [frame], [0, 1]
-                if group is TORSO:
-                    msgs.append((f"{p}/root/trans", "fff"))
-                    gather += [o_trans, o_trans + 1, o_trans + 2]
-                for name in group:
-                    j = idx[name]
-                    msgs += [(f"{p}/{name}/pos", "fff"), (f"{p}/{name}/rot", "ffff")]
-                    gather += [o_pos + 3 * j + k for k in range(3)]
-                    gather += [o_quat + 4 * j + k for k in range(4)]
-                self._bundles.append((BundleTemplate(msgs), np.array(gather, np.intp)))
-        elif profile == "td":
-            names = list(SMPL_JOINT_NAMES)
-            for start in range(0, 24, 4):  # 4 joints x 6 channels: 24 messages, < 1472 B
-                msgs, gather = [], []
-                for name in names[start : start + 4]:
-                    j = idx[name]
-                    for c, ch in enumerate(TD_CHANNELS):
-                        msgs.append((f"{p}/{name}:{ch}", "f"))
-                        gather.append(o_pos + 3 * j + c if c < 3 else o_eul + 3 * j + c - 3)
-                self._bundles.append((BundleTemplate(msgs), np.array(gather, np.intp)))
-        elif profile == "packed":
-            msgs = [frame, (f"{p}/pos", "f" * 72), (f"{p}/rot", "f" * 96)]
-            gather = [0, 1] + list(range(o_pos, o_pos + 72)) + list(range(o_quat, o_quat + 96))
-            self._bundles.append((BundleTemplate(msgs), np.array(gather, np.intp)))
-        else:
-            self._vmc_setup(idx)
-        self._frame_int = np.zeros(1, dtype=np.int32)
+        self.dancer = dancer
         self.needs_euler = profile == "td"
+        self.capacity = 0
+        self._bundles: list[tuple[BundleTemplate, np.ndarray]] = []  # vmc
+        self._none: list[bytearray] = []
+        if profile == "vmc":
+            self._vmc_setup({n: i for i, n in enumerate(SMPL_JOINT_NAMES)})
+        else:
+            self._prepare(max(1, dancers))
+
+    def _prepare(self, capacity: int) -> None:
+        """Build the bundles of dancers 1..capacity into one buffer: their float slots,
+        the flat-vector index each one takes (dancer k's flat is row k-1), and, for each
+        crew size n, how many slots and which datagrams its n dancers fill."""
+        parts: list[bytes] = []
+        fslots: list[np.ndarray] = []
+        gathers: list[np.ndarray] = []
+        islots: list[np.ndarray] = []
+        spans: list[tuple[int, int]] = []
+        fcut, icut, dcut = [0], [0], [0]
+        pos = 0
+        for k in range(1, capacity + 1):
+            for msgs, gather in _dancer_bundles(self.profile, k):
+                t = BundleTemplate(msgs)
+                parts.append(bytes(t.buf))
+                fslots.append(t.float_slots + pos // 4)
+                islots.append(t.int_slots + pos // 4)
+                gathers.append(np.asarray(gather, np.intp) + (k - 1) * FLAT)
+                spans.append((pos, pos + len(t.buf)))
+                pos += len(t.buf)
+            fcut.append(sum(len(a) for a in fslots))
+            icut.append(sum(len(a) for a in islots))
+            dcut.append(len(spans))
+        self._buf = bytearray(b"".join(parts))
+        self._f = np.frombuffer(self._buf, dtype=">f4")
+        self._i = np.frombuffer(self._buf, dtype=">i4")
+        self._fslots = np.concatenate(fslots)
+        self._islots = np.concatenate(islots)
+        self._gather = np.concatenate(gathers)
+        # Big-endian throughout, as the slots are: gather and scatter copy, never convert
+        # (a converting fancy-index copy allocates a buffer on every call).
+        self._scratch = np.zeros(len(self._gather), ">f4")
+        self._flats = np.zeros((capacity, FLAT), ">f4")
+        self._flat_all = self._flats.reshape(-1)
+        view = memoryview(self._buf)
+        grams = [view[a:b] for a, b in spans]
+        # Per crew size n (1..capacity): the slot count, the int slot count and the
+        # datagrams of dancers 1..n (views sliced once, here, not per tick).
+        self._fcut, self._icut = fcut, icut
+        self._grams = [grams[: dcut[n]] for n in range(capacity + 1)]
+        self.capacity = capacity
+
+    def encode(self, pose: Pose, tracking: bool = True) -> list:
+        """The datagrams of one tick in this profile: every dancer of the pose's crew
+        (vmc: its dancer, or none if the crew has no such dancer), with Euler angles
+        where the profile sends them and the poses have them."""
+        dancers = pose.dancers
+        if self.profile == "vmc":
+            if self.dancer > len(dancers):
+                return self._none
+            d = dancers[self.dancer - 1]
+            return self._encode_vmc(pose.seconds, d.positions, d.quats, tracking)
+        n = len(dancers)
+        if n > self.capacity:  # a crew larger than prepared for: once, then as usual
+            self._prepare(n)
+        flats = self._flats
+        flats[:n, 0] = pose.seconds
+        flats[:n, 1] = pose.phase
+        euler = self.needs_euler
+        for k in range(n):
+            d, row = dancers[k], flats[k]
+            row[O_POS:O_QUAT] = d.positions.reshape(-1)
+            row[O_QUAT:O_TRANS] = d.quats.reshape(-1)
+            row[O_TRANS:O_EUL] = d.trans
+            if euler and d.euler is not None:
+                row[O_EUL:] = d.euler.reshape(-1)
+        c = self._fcut[n]
+        scratch = self._scratch[:c]
+        np.take(self._flat_all, self._gather[:c], out=scratch, mode="clip")  # unbuffered
+        self._f[self._fslots[:c]] = scratch
+        ci = self._icut[n]
+        if ci:
+            self._i[self._islots[:ci]] = pose.frame
+        return self._grams[n]
 
     def _vmc_setup(self, idx: dict[str, int]) -> None:
         """VMC: flat = [seconds, root pos (3), root quat (4), then per bone local pos (3)
@@ -187,7 +289,7 @@ class PoseEncoder:
         names = list(VMC_BONES)
         self._vmc_joints = np.array([idx[n] for n in names], np.intp)
         offsets = SMPL_SKELETON.offsets[self._vmc_joints].astype(np.float32) * VMC_POS_SIGN
-        self._vmc = np.zeros(8 + 7 * len(names), np.float32)
+        self._vmc = np.zeros(8 + 7 * len(names), ">f4")  # as the slots: copies, no casts
         self._vmc_bone = self._vmc[8:].reshape(len(names), 7)
         self._vmc_bone[:, :3] = offsets  # bone positions: the rest offsets (Hips: per frame)
         self._vmc[7] = 1.0  # root rotation: identity (the hips carry the turn)
@@ -208,24 +310,8 @@ class PoseEncoder:
                 msgs.append((bone, "sfffffff", (VMC_BONES[n],)))
                 gather += [8 + 7 * k + c for c in range(7)]
             self._bundles.append((BundleTemplate(msgs), np.array(gather, np.intp)))
-
-    def encode(self, pose: Pose, tracking: bool = True) -> list[bytearray]:
-        """The datagrams of one pose in this profile (its Euler angles where the profile
-        sends them and the pose has them)."""
-        if self.profile == "vmc":
-            return self._encode_vmc(pose.seconds, pose.positions, pose.quats, tracking)
-        f = self._flat
-        f[0], f[1] = pose.seconds, pose.phase
-        f[2:74] = pose.positions.reshape(-1)
-        f[74:170] = pose.quats.reshape(-1)
-        f[170:173] = pose.trans
-        if pose.euler is not None and self.needs_euler:
-            f[173:245] = pose.euler.reshape(-1)
-        self._frame_int[0] = pose.frame
-        out = []
-        for tmpl, gather in self._bundles:
-            out.append(tmpl.fill(f[gather], self._frame_int if len(tmpl.int_slots) else None))
-        return out
+        self._vmc_grams = [t.buf for t, _ in self._bundles]
+        self._vmc_scratch = [np.zeros(len(g), ">f4") for _, g in self._bundles]
 
     def _encode_vmc(
         self, seconds: float, positions: np.ndarray, quats: np.ndarray, tracking: bool
@@ -237,7 +323,8 @@ class PoseEncoder:
         self._vmc_bone[:, 3:] = quats[self._vmc_joints] * VMC_QUAT_SIGN
         self._vmc_bone[0, :3] = (0.0, pelvis[1], 0.0)  # hips above the root
         self._vmc_ok[3] = 1 if tracking else 0
-        out = []
         for n, (tmpl, gather) in enumerate(self._bundles):
-            out.append(tmpl.fill(v[gather], self._vmc_ok if n == 0 else None))
-        return out
+            scratch = self._vmc_scratch[n]
+            np.take(v, gather, out=scratch, mode="clip")  # unbuffered
+            tmpl.fill(scratch, self._vmc_ok if n == 0 else None)
+        return self._vmc_grams

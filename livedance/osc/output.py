@@ -8,7 +8,12 @@ audio it comes from is more than STALE_S behind the wall clock, against the lag 
 for this show (the least lag seen; a lag that holds steady, as after audio the device
 dropped, becomes the new normal within a window or two). Dropped events are counted
 (`stale_events`) and logged at most every few seconds; they are not recorded either
-(a take holds what was sent)."""
+(a take holds what was sent).
+
+A crew: `/livedance/crew ,i N` (the dancers on stage) goes out before the first tick of a
+crew and on every change of its size (as /livedance/tracking does: receivers and takes
+learn it before the poses it applies to), and again after each status, for a receiver
+that joins late. A solo show never sends it (its OSC is as before crews)."""
 
 from __future__ import annotations
 
@@ -67,6 +72,7 @@ class OscOutput:
         self._last_status = 0.0
         self._ticks_at_status = 0
         self._tracking: bool | None = None
+        self._crew = 0  # crew size last announced (0: none yet; a solo show announces none)
         self._source = None  # the engine's audio source, known from the first tick
         self.stale = StaleClock()
         self.stale_events = 0
@@ -97,6 +103,10 @@ class OscOutput:
         if tracking != self._tracking:  # first pose and every change: receivers and takes
             self._tracking = tracking  # learn it before the pose it applies to
             self.osc.send_event("/livedance/tracking", "i", (int(tracking),))
+        crew = len(pose.crew)
+        if crew != self._crew and (crew or self._crew):  # a crew, or the end of one
+            self._crew = crew
+            self.osc.send_event("/livedance/crew", "i", (max(crew, 1),))
         self.osc.send_pose(pose, tracking)
         while engine.events:
             address, types, args = engine.events.popleft()
@@ -124,4 +134,6 @@ class OscOutput:
                     st.revivals,
                 ),
             )
+            if self._crew:
+                self.osc.send_event("/livedance/crew", "i", (self._crew,))
             self._last_status, self._ticks_at_status = now, st.ticks
