@@ -72,8 +72,19 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def cmd_export_motion(args: argparse.Namespace) -> int:
-    print(export_motion(args.source, args.out, args.skeleton))
+    print(export_motion(args.source, args.out, args.skeleton, args.dancer, args.all))
     return EXIT_OK
+
+
+def _dancer(text: str) -> int:
+    """--dancer K: a whole number 1 or more (the take says how many it holds)."""
+    try:
+        k = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a dancer number (1, 2, ...)") from None
+    if k < 1:
+        raise argparse.ArgumentTypeError(f"{k}: dancers are numbered from 1")
+    return k
 
 
 def register(sub) -> None:  # argparse's subparsers action
@@ -148,5 +159,19 @@ def register(sub) -> None:  # argparse's subparsers action
         "...) or VRM's humanoid bones (Hips, Spine, Chest ...); all three "
         "rest in a T-pose, so Blender's BVH import drives such a rig by "
         "name",
+    )
+    who = p.add_mutually_exclusive_group()
+    who.add_argument(
+        "--dancer",
+        type=_dancer,
+        default=1,
+        metavar="K",
+        help="a crew's take: export dancer K (default 1, the only one of a solo take)",
+    )
+    who.add_argument(
+        "--all",
+        action="store_true",
+        help="a crew's take: every dancer, each to its own file named OUT-dancerK "
+        "(dance.bvh -> dance-dancer1.bvh, dance-dancer2.bvh, ...)",
     )
     p.set_defaults(func=cmd_export_motion)

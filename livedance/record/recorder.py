@@ -4,13 +4,15 @@ callback and the output tick only append to queues (no I/O, no locks held).
 A take (DIR/take-NNN/) holds:
 - session.json: format, livedance version, fps, sample rate, start time, model, and at a
   stop "complete": true with the duration (the take's wall time, first pose to last)
-  and the poses kept;
+  and the poses kept (ticks); a crew's take is format 2 with "dancers": N (written
+  before its first crew tick reaches the stream; a solo take stays format 1, as before);
 - config.toml: the effective configuration; the model used is named by its SHA-256 and
   stored once per recording folder, content-addressed (DIR/models/SHA.onnx), after the
   first poses are written and only where the disk keeps room for MODEL_ROOM_S more of the
   take (a small disk keeps the poses; session.json then names the model by hash only);
 - audio.wav: the input audio (float32), header patched at every flush;
-- stream.ldr: poses with audio-clock and wall timestamps, every OSC event (beats with
+- stream.ldr: poses with audio-clock and wall timestamps (a crew's tick: one record with
+  every dancer's pose), every OSC event (beats with
   tempo, onsets, levels, status), control events (the last value of each parameter per
   tick: a flood of one control is one record a tick), features (see record/stream.py).
 Everything is flushed every 0.25 s and fsynced every second: a SIGKILL at any moment
@@ -45,10 +47,12 @@ from livedance import __version__
 from livedance.engine.pose import Pose
 from livedance.record.stream import (
     CONTROL,
+    CREW_COUNT,
     EVENT,
     MAGIC,
     POSE_FLOATS,
     POSE_HEAD,
+    crew_record,
     features_record,
     json_record,
     pose_record,
@@ -61,6 +65,7 @@ log = logging.getLogger(__name__)
 FLUSH_S = 0.25
 FSYNC_S = 1.0
 FORMAT = 1
+CREW_FORMAT = 2  # a take with a crew (session.json "dancers", CREW records)
 MIN_TAKE_S = 1.0
 # session.json is written padded to this size, so that closing a take on a full disk can
 # rewrite it in place (no new blocks) when a new copy does not fit.
@@ -118,8 +123,12 @@ class Recorder(Closing):
         config_toml: str = "",
         model_path: str | Path | None = None,
         record_audio: bool = True,
+        dancers: int = 1,
     ) -> None:
+        """`dancers`: the crew the show starts with, for the free-space estimate (the
+        take's format and dancer count come from the poses themselves)."""
         self.root = Path(root)
+        self.dancers = max(1, dancers)
         self.sample_rate, self.fps, self.channels = sample_rate, fps, channels
         self.config_toml = config_toml
         self.model_path = Path(model_path) if model_path else None
@@ -149,7 +158,8 @@ class Recorder(Closing):
 
     def bytes_per_second(self) -> float:
         """What a take writes a second: poses and the rest of the stream, and the audio."""
-        pose = 9 + POSE_HEAD.size + 4 * POSE_FLOATS
+        n = self.dancers
+        pose = 9 + POSE_HEAD.size + 4 * POSE_FLOATS * n + (CREW_COUNT.size if n > 1 else 0)
         audio = 4 * self.sample_rate * self.channels if self.record_audio else 0
         return self.fps * (pose + STREAM_EXTRA) + audio
 
@@ -254,6 +264,7 @@ class Recorder(Closing):
                     pose.quats,
                     pose.trans,
                     pose.euler,
+                    pose.crew,
                 )
             )
 
@@ -410,13 +421,18 @@ class Recorder(Closing):
             item = q.popleft()
             tag = item[0]
             if tag == "p":
-                _, frame, seconds, w, phase, pos, quat, trans, euler = item
+                _, frame, seconds, w, phase, pos, quat, trans, euler, crew = item
                 if pending:
                     out.extend(pending.values())
                     pending.clear()
-                if euler is None:
-                    euler = np.zeros((24, 3), np.float32)
-                out.append(pose_record(frame, seconds, w, phase, pos, quat, trans, euler))
+                if len(crew) > 1:
+                    if len(crew) > self._meta.get("dancers", 1):
+                        self._crew_meta(len(crew))  # before its first record is written
+                    out.append(crew_record(frame, seconds, w, phase, [_arrays(d) for d in crew]))
+                else:
+                    if euler is None:
+                        euler = np.zeros((24, 3), np.float32)
+                    out.append(pose_record(frame, seconds, w, phase, pos, quat, trans, euler))
                 if poses == 0:
                     self._wall0 = w
                 poses, wall = poses + 1, w
@@ -449,6 +465,13 @@ class Recorder(Closing):
             _write_all(stream, data)
             self._stream_good += len(data)
         self.poses, self._wall = poses, wall
+
+    def _crew_meta(self, n: int) -> None:
+        """The take holds a crew of `n` (format 2): session.json says so before the
+        stream holds a record an older reader would skip."""
+        self._meta.update(format=CREW_FORMAT, dancers=n)
+        self.dancers = max(self.dancers, n)
+        self._write_meta()
 
     def _model_digest(self, path: Path) -> str:
         st = path.stat()
@@ -512,6 +535,12 @@ class Recorder(Closing):
                 )
         self._meta["model"] = ref
         self._write_meta()
+
+
+def _arrays(pose: Pose) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A crew dancer's arrays as recorded (no Euler angles: zeros, as for a solo pose)."""
+    euler = pose.euler if pose.euler is not None else np.zeros((24, 3), np.float32)
+    return pose.positions, pose.quats, pose.trans, euler
 
 
 def _write_file(path: Path, data: bytes) -> None:

@@ -1,6 +1,7 @@
 """Replay a recorded take: the recorded poses and events go out over OSC (and to the
 window) at their recorded timing. The values are those the live run handed to the OSC
-encoder, so the datagrams are byte for byte those of the live run."""
+encoder, so the datagrams are byte for byte those of the live run; a crew's take sends
+every dancer as the live run did (the window draws dancer 1)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import time
 
 from livedance.engine.pose import Pose
 from livedance.record.session import Session
+from livedance.record.stream import PoseRec
 from livedance.render.stage import StageFrame
 
 
@@ -62,8 +64,7 @@ def replay(
             delay = (p.wall - base) / speed - (time.monotonic() - start)
             if delay > 0 and stop.wait(delay):
                 break
-            pose = Pose(p.frame, p.positions, p.quats, p.trans, p.euler, False, p.seconds, p.phase)
-            osc.send_pose(pose, tracking)
+            osc.send_pose(_pose(p), tracking)
             for ev in session.events[i]:
                 osc.send_event(*ev)
                 note(ev)
@@ -82,3 +83,15 @@ def replay(
         if len(idx) < 2:  # nothing to pace a loop by: one frame would loop at full speed
             stop.wait(1.0 / session.fps)
     return sent
+
+
+def _pose(p: PoseRec) -> Pose:
+    """A recorded tick as the outputs take it: dancer 1's pose, with the crew's poses."""
+    pose = Pose(p.frame, p.positions, p.quats, p.trans, p.euler, False, p.seconds, p.phase)
+    if p.crew:
+        others = [
+            Pose(p.frame, d.positions, d.quats, d.trans, d.euler, False, p.seconds, p.phase, k)
+            for k, d in enumerate(p.crew[1:], start=2)
+        ]
+        pose.crew = (pose, *others)
+    return pose

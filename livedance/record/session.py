@@ -1,5 +1,9 @@
 """Opening a recorded take: find it (a take folder, or the newest take in a folder of
-takes), read its metadata and stream up to any damage, and turn it into motion."""
+takes), read its metadata and stream up to any damage, and turn it into motion.
+
+Formats: 1 (a solo take, and every take before crews), 2 (a crew's: session.json
+"dancers", one CREW record a tick holding every dancer). Each pose of `Session.poses` is
+one tick, dancer 1's, with the crew's records in `crew` (record/stream.py)."""
 
 from __future__ import annotations
 
@@ -13,12 +17,22 @@ import numpy as np
 from livedance.errors import InputError
 from livedance.motion.motion import SmplMotion
 from livedance.motion.rotations import quaternion_to_matrix
-from livedance.record.stream import CONTROL, EVENT, FEATURES, POSE, Damage, PoseRec, StreamReader
+from livedance.record.stream import (
+    CONTROL,
+    CREW,
+    EVENT,
+    FEATURES,
+    POSE,
+    Damage,
+    PoseRec,
+    StreamReader,
+)
 
 log = logging.getLogger(__name__)
 # A quaternion shorter than this is no rotation (a zero written by a broken pose): it would
 # normalise to NaN.
 MIN_QUAT_NORM = 1e-6
+READS_FORMAT = 2  # the newest take format this livedance reads
 
 
 @dataclass
@@ -42,6 +56,31 @@ class Session:
     def duration(self) -> float:
         return self.poses[-1].wall - self.poses[0].wall if self.poses else 0.0
 
+    @property
+    def dancers(self) -> int:
+        """The dancers the take holds (the largest crew of any tick; 1 for a solo take)."""
+        return max((len(p.dancers) for p in self.poses), default=1)
+
+    def dancer(self, k: int) -> list[PoseRec]:
+        """Dancer k's poses (1-based), one per tick that has the dancer; an InputError
+        naming the take and its dancers for a k it does not hold."""
+        n = self.dancers
+        if not 1 <= k <= n:
+            raise InputError(
+                f"{self.path}: no dancer {k}: the take holds {n} dancer{'s' if n > 1 else ''}"
+                + (f" (1 to {n})" if n > 1 else " (a solo take: dancer 1)")
+            )
+        out = [p.dancers[k - 1] for p in self.poses if len(p.dancers) >= k]
+        if len(out) < len(self.poses):
+            log.warning(
+                "%s: dancer %d is on stage in %d of the take's %d ticks; using those",
+                self.path,
+                k,
+                len(out),
+                len(self.poses),
+            )
+        return out
+
     def describe_damage(self) -> str | None:
         d = self.damage
         if d is None:
@@ -51,18 +90,20 @@ class Session:
             f"records, {d.seconds:.2f} s of audio clock); using what comes before"
         )
 
-    def motion(self):  # SmplMotion
-        """The dance as shown: one frame per output tick, local rotations and root."""
+    def motion(self, dancer: int = 1):  # SmplMotion
+        """The dance as shown: one frame per output tick, local rotations and root (of
+        dancer `dancer` in a crew's take: its place on the stage included)."""
 
         if not self.poses:
             raise InputError(f"{self.path}: the take holds no poses")
-        quats = np.stack([p.quats for p in self.poses]).astype(np.float64)
+        poses = self.dancer(dancer)
+        quats = np.stack([p.quats for p in poses]).astype(np.float64)
         quats /= np.linalg.norm(quats, axis=-1, keepdims=True)
-        trans = np.stack([p.trans for p in self.poses]).astype(np.float64)
+        trans = np.stack([p.trans for p in poses]).astype(np.float64)
         return SmplMotion(quaternion_to_matrix(quats), trans, self.fps)
 
-    def positions(self) -> np.ndarray:
-        return np.stack([p.positions for p in self.poses])
+    def positions(self, dancer: int = 1) -> np.ndarray:
+        return np.stack([p.positions for p in self.dancer(dancer)])
 
 
 def resolve_take(path: str | Path) -> Path:
@@ -132,9 +173,10 @@ def _check_meta(meta, mp: Path) -> dict:
     fmt = meta.get("format", 1)
     if not isinstance(fmt, int) or isinstance(fmt, bool):
         raise InputError(f"{mp}: format {fmt!r} is not a format number")
-    if fmt > 1:
+    if fmt > READS_FORMAT:
         raise InputError(
-            f"{mp}: format {fmt} is newer than this livedance reads (1); upgrade livedance"
+            f"{mp}: format {fmt} is newer than this livedance reads ({READS_FORMAT}); "
+            "upgrade livedance"
         )
     out = dict(meta)
     fps = meta.get("fps", 60.0)
@@ -180,17 +222,26 @@ def open_session(path: str | Path) -> Session:
     reader = StreamReader(take / "stream.ldr")
     skipped = {"non-finite poses": 0, "malformed events": 0, "malformed control records": 0}
     held: list[int] = []  # frames whose zero quaternions took the last good pose's rotations
-    good_quats = np.tile(np.array([0, 0, 0, 1], np.float32), (24, 1))
+    identity = np.tile(np.array([0, 0, 0, 1], np.float32), (24, 1))
+    good_quats: list[np.ndarray] = []  # each dancer's last good rotations
     for kind, rec in reader:
-        if kind == POSE:
-            if not all(np.isfinite(a).all() for a in (rec.positions, rec.quats, rec.trans)):
+        if kind in (POSE, CREW):
+            if not all(
+                np.isfinite(a).all() for d in rec.dancers for a in (d.positions, d.quats, d.trans)
+            ):
                 skipped["non-finite poses"] += 1  # never sent on, never written to a BVH
                 continue
-            zero = np.linalg.norm(rec.quats.astype(np.float64), axis=-1) < MIN_QUAT_NORM
-            if zero.any():  # no rotation: hold the last good one (identity before any)
-                rec.quats = np.where(zero[:, None], good_quats, rec.quats)
+            repaired = False
+            for k, d in enumerate(rec.dancers):
+                if k == len(good_quats):
+                    good_quats.append(identity)
+                zero = np.linalg.norm(d.quats.astype(np.float64), axis=-1) < MIN_QUAT_NORM
+                if zero.any():  # no rotation: hold the last good one (identity before any)
+                    d.quats = np.where(zero[:, None], good_quats[k], d.quats)
+                    repaired = True
+                good_quats[k] = d.quats
+            if repaired:
                 held.append(rec.frame)
-            good_quats = rec.quats
             s.poses.append(rec)
             s.events.append([])
         elif kind == EVENT:

@@ -11,6 +11,10 @@ kind and payload). Kinds:
 - EVENT: JSON {"t", "a", "ty", "v"}: an OSC event as sent (beat, onset, rms, status).
 - CONTROL: JSON {"t", "kind", "name", "value"}: a control change or action (OSC, MIDI, keys).
 - FEATURES: `<q` frame + 35 float32: the music features of one hop.
+- CREW (a crew's tick, in place of POSE; format 2 takes): `<qddf` as POSE, `<I` the
+  number of dancers N (2..MAX_DANCERS), then N x 243 float32, each dancer's as in POSE,
+  dancer 1 first. One record a tick, so a cut never splits a tick's crew. A reader that
+  predates crews skips the kind (session.json's format 2 has it refuse the take first).
 """
 
 from __future__ import annotations
@@ -26,10 +30,13 @@ from typing import Any
 
 import numpy as np
 
+from livedance.config import MAX_DANCERS
+
 MAGIC = b"LDSTREAM1\n"
 HEAD = struct.Struct("<IIB")
-POSE, EVENT, CONTROL, FEATURES = 1, 2, 3, 4
+POSE, EVENT, CONTROL, FEATURES, CREW = 1, 2, 3, 4, 5
 POSE_HEAD = struct.Struct("<qddf")
+CREW_COUNT = struct.Struct("<I")
 POSE_FLOATS = 72 + 96 + 3 + 72
 MAX_RECORD = 1 << 20
 # A pose's frame goes out as an OSC int32; its wall time (seconds since the take started)
@@ -62,6 +69,23 @@ def pose_record(
     )
 
 
+def crew_record(
+    frame: int,
+    seconds: float,
+    wall: float,
+    phase: float,
+    dancers: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]],
+) -> bytes:
+    """A crew's tick: every dancer's (positions, quats, trans, euler), dancer 1 first."""
+    floats = np.concatenate([np.asarray(a, np.float32).ravel() for d in dancers for a in d])
+    return _frame(
+        CREW,
+        POSE_HEAD.pack(int(frame), float(seconds), float(wall), float(phase))
+        + CREW_COUNT.pack(len(dancers))
+        + floats.tobytes(),
+    )
+
+
 def json_record(kind: int, obj: dict) -> bytes:
     return _frame(kind, json.dumps(obj, separators=(",", ":")).encode())
 
@@ -85,6 +109,13 @@ class PoseRec:
     quats: np.ndarray  # (24, 4)
     trans: np.ndarray  # (3,)
     euler: np.ndarray  # (24, 3)
+    # A crew's tick (on dancer 1's record): every dancer's record, this one first; empty
+    # for a solo take and on the others, which share this one's frame, times and phase.
+    crew: tuple[PoseRec, ...] = ()
+
+    @property
+    def dancers(self) -> tuple[PoseRec, ...]:
+        return self.crew or (self,)
 
 
 @dataclass
@@ -134,7 +165,7 @@ class StreamReader:
             except (ValueError, struct.error, json.JSONDecodeError) as exc:
                 self.damage = Damage(pos, n, last_t, f"bad record of kind {kind}: {exc}")
                 return
-            if kind == POSE:
+            if kind in (POSE, CREW):
                 last_t = rec.seconds
             n += 1
             pos = end
@@ -142,28 +173,48 @@ class StreamReader:
                 yield kind, rec
 
 
+def _pose_rec(frame: int, seconds: float, wall: float, phase: float, f: np.ndarray) -> PoseRec:
+    return PoseRec(
+        frame,
+        seconds,
+        wall,
+        phase,
+        f[:72].reshape(24, 3),
+        f[72:168].reshape(24, 4),
+        f[168:171],
+        f[171:].reshape(24, 3),
+    )
+
+
 def _decode(kind: int, payload: bytes):
-    if kind == POSE:
+    if kind in (POSE, CREW):
         frame, seconds, wall, phase = POSE_HEAD.unpack_from(payload)
-        f = np.frombuffer(payload, np.float32, offset=POSE_HEAD.size)
-        if f.size != POSE_FLOATS:
-            raise ValueError(f"pose record holds {f.size} floats, expected {POSE_FLOATS}")
+        n, offset = 1, POSE_HEAD.size
+        if kind == CREW:
+            (n,) = CREW_COUNT.unpack_from(payload, offset)
+            offset += CREW_COUNT.size
+            if not 2 <= n <= MAX_DANCERS:
+                raise ValueError(f"crew record of {n} dancers (a crew has 2 to {MAX_DANCERS})")
+        f = np.frombuffer(payload, np.float32, offset=offset)
+        if f.size != n * POSE_FLOATS:
+            raise ValueError(
+                f"{'crew' if kind == CREW else 'pose'} record holds {f.size} floats, "
+                f"expected {n * POSE_FLOATS}"
+            )
         if not FRAME_RANGE[0] <= frame <= FRAME_RANGE[1]:
             raise ValueError(f"pose frame {frame} is out of range (an OSC int32)")
         if not all(math.isfinite(x) for x in (seconds, wall, phase)):
             raise ValueError(f"pose times {seconds:g} / {wall:g} / {phase:g} are not finite")
         if not 0.0 <= wall <= MAX_WALL_S:
             raise ValueError(f"pose wall time {wall:g} s is out of range (0 to {MAX_WALL_S:g})")
-        return PoseRec(
-            frame,
-            seconds,
-            wall,
-            phase,
-            f[:72].reshape(24, 3),
-            f[72:168].reshape(24, 4),
-            f[168:171],
-            f[171:].reshape(24, 3),
-        )
+        if kind == POSE:
+            return _pose_rec(frame, seconds, wall, phase, f)
+        recs = [
+            _pose_rec(frame, seconds, wall, phase, f[k * POSE_FLOATS : (k + 1) * POSE_FLOATS])
+            for k in range(n)
+        ]
+        recs[0].crew = tuple(recs)
+        return recs[0]
     if kind in (EVENT, CONTROL):
         return json.loads(payload)
     if kind == FEATURES:
