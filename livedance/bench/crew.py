@@ -35,7 +35,7 @@ FPS = 60
 SR = 48000
 MUSIC = (("house", 1050, 124.0), ("funk", 1052, 104.0))  # held out (seeds >= 1000)
 HELD_OUT = ("05_15", "05_16")
-PIECE_S = 10.0  # Dist_k compares pieces this long: the dancers' last, real clips cut so
+PIECE_S = 4.0  # Dist_k compares pieces this long (the CMU clips are 4-10 s: one each)
 
 
 def _take(rt, cfg: Config, audio: np.ndarray, latency: int, during=None):
@@ -64,7 +64,8 @@ def _local(pos: np.ndarray, trans: np.ndarray) -> np.ndarray:
 
 
 def _real_clips(motion_dir: Path, seconds: float) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """(every modern clip cut into `seconds` pieces, the held-out ones whole)."""
+    """(the first `seconds` of every modern clip that long: one piece per clip, so two
+    pieces are two different dances; the held-out clips whole)."""
     pieces, held = [], []
     n = int(seconds * FPS)
     for p in sorted(motion_dir.glob("*.bvh")):
@@ -73,7 +74,8 @@ def _real_clips(motion_dir: Path, seconds: float) -> tuple[list[np.ndarray], lis
         j = load_motion(p, fps=FPS).joints()
         if p.stem in HELD_OUT:
             held.append(j)
-        pieces += [j[i : i + n] for i in range(0, len(j) - n + 1, n)]
+        if len(j) >= n:
+            pieces.append(j[:n])
     return pieces, held
 
 
@@ -152,10 +154,12 @@ def crew_report(
         pos, trans, _, eng = _take(rt, play, audio[: int(seconds * SR)], latency, during=move)
         for k in range(n):
             per_dancer[k].append(pos[:, k])
-        lo, me, rm = _dist_k([_local(pos, trans)[-piece:, k] for k in range(n)], pieces)
-        least.append(lo)
-        mean.append(me)
-        rmean.append(rm)
+        loc = _local(pos, trans)
+        for end in range(len(loc), piece * 2 - 1, -piece):  # the take's pieces, the first left
+            lo, me, rm = _dist_k([loc[end - piece : end, k] for k in range(n)], pieces)
+            least.append(lo)
+            mean.append(me)
+            rmean.append(rm)
         xz = trans[:, :, [0, 2]]
         d = np.linalg.norm(xz[:, :, None] - xz[:, None], axis=-1)
         d[:, np.arange(n), np.arange(n)] = np.inf

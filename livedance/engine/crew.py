@@ -125,7 +125,11 @@ class Crew:
         # music would dance the same dance).
         own = [n for n in names if not np.array_equal(seeds[n][-1], eng.motion.seed[-1])]
         own = own or names
+        # Each dancer dances about its place: its root starts over it, its leash holds it
+        # there (not wherever its seed began).
         eng.filters.leash.radius = cfg.stage_radius_m
+        eng.filters.leash.origin = np.zeros(3, np.float32)
+        eng.motion.recentre()
         self.dancers = [
             Dancer(1, eng.motion, eng.filters, eng.reviver, cfg.of(1), cfg.of(1).vigour)
         ]
@@ -142,6 +146,8 @@ class Crew:
             motion.forecast_smoothing = eng.motion.forecast_smoothing
             filters = PoseFilters(eng.fps)
             filters.leash.radius = cfg.stage_radius_m
+            filters.leash.origin = np.zeros(3, np.float32)
+            motion.recentre()
             vigour = d.vigour + cfg.spread * SPREAD[k - 1]
             dancer = Dancer(k, motion, filters, Reviver(eng.fps), d, vigour)
             dancer.seed_name = name

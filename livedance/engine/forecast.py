@@ -121,6 +121,20 @@ class MotionState:
         self._slow_blend = bool(keep)
         self.reseeds += 1
 
+    def recentre(self) -> None:
+        """Move the dance so the root stands over the stage origin now (x = z = 0): a
+        crew's dancer dances about its place in the formation, whatever its seed's
+        start."""
+        off = self.history[-1, [0, 2]].copy()
+        self.history = self.history.copy()
+        self.history[:, [0, 2]] -= off
+        first, frames = self._tl
+        frames = frames.copy()
+        frames[:, [0, 2]] -= off
+        self._tl = (first, frames)
+        self.seed = self.seed.copy()
+        self.seed[:, [0, 2]] -= self.seed[-1, [0, 2]]
+
     def follow(self, other: MotionState) -> None:
         """Take on another dancer's motion as it stands (a crew's dancer going free starts
         from the motion it was shown dancing)."""
