@@ -27,6 +27,7 @@ How a character is made to dance:
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import re
 from dataclasses import dataclass, field
@@ -48,6 +49,10 @@ MAX_TRIANGLES = 300_000
 MAX_FILE_BYTES = 256 * 1024 * 1024
 MAX_NODES = 10_000
 ANKLE_HEIGHT = 0.07  # m: sole below the ankle joint (the data stands on ankles 5-6 cm up)
+# The far mesh a crew's dancers small on screen are drawn with (simplified): vertices within
+# one cell of this size (m, in the bind pose) are merged; a mannequin's 13.8k triangles
+# become 4.2k, its silhouette 200-400 px tall the same to 1 % of its pixels.
+FAR_CELL = 0.02
 
 DATA_DIR = Path(__file__).resolve().parents[1] / "data" / "avatars"
 BUILTIN = {"mannequin": "human-male.glb", "mannequin-female": "human-female.glb"}
@@ -726,6 +731,52 @@ def _vertex_normals(pos: np.ndarray, tri: np.ndarray) -> np.ndarray:
     return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-12)
 
 
+def simplified(avatar: Avatar, cell: float = FAR_CELL) -> Avatar:
+    """`avatar` with fewer triangles, for drawing small: vertex clustering in the bind pose
+    (the vertices in each `cell`-sized cube become one, at their mean, with the skin
+    weights and shade of the one nearest it and their mean normal); triangles that
+    collapse are dropped, and one left facing against its vertices' normals (a fold) is
+    turned over, so back faces can still be culled."""
+    v = avatar.vertices.astype(np.float64)
+    _, cl, counts = np.unique(
+        np.floor(v / cell).astype(np.int64), axis=0, return_inverse=True, return_counts=True
+    )
+    cl = cl.reshape(-1)
+    k = len(counts)
+    mean = np.zeros((k, 3))
+    np.add.at(mean, cl, v)
+    mean /= counts[:, None]
+    d = np.linalg.norm(v - mean[cl], axis=1)
+    order = np.lexsort((d, cl))  # by cluster, nearest its mean first
+    first = np.ones(len(order), bool)
+    first[1:] = cl[order][1:] != cl[order][:-1]
+    rep = order[first]  # each cluster's representative, in cluster order
+    nrm = np.zeros((k, 3))
+    np.add.at(nrm, cl, avatar.normals.astype(np.float64))
+    length = np.linalg.norm(nrm, axis=1, keepdims=True)
+    nrm = np.where(length > 1e-6, nrm / np.maximum(length, 1e-9), avatar.normals[rep])
+    tri = cl[avatar.indices.astype(np.int64)]
+    tri = tri[(tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])]
+    _, first_of = np.unique(np.sort(tri, axis=1), axis=0, return_index=True)
+    tri = tri[np.sort(first_of)]
+    face = np.cross(mean[tri[:, 1]] - mean[tri[:, 0]], mean[tri[:, 2]] - mean[tri[:, 0]])
+    fold = np.einsum("ij,ij->i", face, nrm[tri].sum(axis=1)) < 0
+    tri[fold] = tri[fold][:, ::-1]
+    pos = mean.astype(np.float32)
+    return dataclasses.replace(
+        avatar,
+        name=f"{avatar.name} (far)",
+        vertices=pos,
+        normals=nrm.astype(np.float32),
+        joints=avatar.joints[rep],
+        weights=avatar.weights[rep],
+        shade=avatar.shade[rep],
+        indices=tri.astype(np.uint32),
+        source_vertices=pos,
+        notes=[],
+    )
+
+
 # -- posing --
 def world_rotations(quats: np.ndarray) -> np.ndarray:
     """(24, 3, 3) world rotations from local SMPL quaternions (24, 4) x y z w."""
@@ -807,6 +858,26 @@ def _two_axis(p: np.ndarray, j: int, fallback: np.ndarray) -> np.ndarray:
     if np.linalg.norm(np.cross(a, b)) < 1e-9:
         return fallback
     return _frame(a, b) @ _frame(s[m] - s[j], s[left] - s[right]).T
+
+
+def world_rotations_many(quats: np.ndarray) -> np.ndarray:
+    """(n, 24, 3, 3) world_rotations of n dancers at once (quats (n, 24, 4)), one matrix
+    product a level of the joint tree for all of them."""
+    local = quaternion_to_matrix(np.asarray(quats, np.float64))
+    out = np.empty_like(local)
+    out[:, 0] = local[:, 0]
+    for lv in _LEVELS:
+        out[:, lv] = out[:, _PAR[lv]] @ local[:, lv]
+    return out
+
+
+def joint_matrices_many(positions: np.ndarray, world: np.ndarray) -> np.ndarray:
+    """(n, 24, 4, 4) joint_matrices of n dancers: positions (n, 24, 3), world (n, 24, 3, 3)."""
+    m = np.zeros((*world.shape[:2], 4, 4))
+    m[..., :3, :3] = world
+    m[..., :3, 3] = np.asarray(positions, np.float64) - np.einsum("njab,jb->nja", world, SMPL_REST)
+    m[..., 3, 3] = 1.0
+    return m
 
 
 def joint_matrices(positions: np.ndarray, world: np.ndarray) -> np.ndarray:
