@@ -1,5 +1,5 @@
 // The stage floor: an anti-aliased grid that fades with distance and a faint glow under
-// the dancer (shadows and the beat ring are decals drawn on top: decal.glsl).
+// each dancer (shadows and the beat ring are decals drawn on top: decal.glsl).
 #if defined VERTEX_SHADER
 in vec2 in_xz;
 #include "stage.glsl"
@@ -17,7 +17,8 @@ in vec2 v_xz;
 uniform vec2 u_centre;
 uniform float u_extent;
 uniform vec3 u_grid;            // theme: grid line colour
-uniform vec2 u_root;            // dancer's root on the floor
+uniform vec2 u_roots[8];        // the dancers' roots on the floor (MAX_DANCERS)
+uniform int u_n_roots;          // how many dance
 out vec4 f_color;
 
 float grid_line(vec2 p, float spacing) {
@@ -34,7 +35,9 @@ void main() {
     float fade = 1.0 - smoothstep(0.35, 1.0, dist);
     float g = max(grid_line(v_xz, 0.5) * 0.55, grid_line(v_xz, 2.0));
     vec3 c = u_grid * g * fade;
-    c += vec3(0.02) * (1.0 - smoothstep(0.0, 1.0, length(v_xz - u_root) / 1.2)) * fade;
+    for (int k = 0; k < u_n_roots; k++) {
+        c += vec3(0.02) * (1.0 - smoothstep(0.0, 1.0, length(v_xz - u_roots[k]) / 1.2)) * fade;
+    }
     f_color = vec4(c * u_dimmer, 1.0);
 }
 #endif
