@@ -5,9 +5,13 @@ The engine hands poses to a PoseSlot (one reference swap per tick, no locks); th
 reads the newest whenever it draws, so a slow GPU drops render frames, never output ticks.
 
 Keys: 1-4 camera presets (front, three-quarter, orbit, top), C next camera, T next theme,
-A next avatar (mannequin, mannequin-female, capsules, then the show's own files), B beat
-accents, H HUD, L trails, Space blackout, +/- dimmer, F fullscreen, K keystone edit (Tab
-next corner, arrows move it, Shift = fine, R reset, S save), Esc/Q close.
+A next avatar (mannequin, mannequin-female, capsules, then the show's own files), G next
+formation of a crew, B beat accents, H HUD, L trails, Space blackout, +/- dimmer, F
+fullscreen, K keystone edit (Tab next corner, arrows move it, Shift = fine, R reset, S
+save), Esc/Q close.
+
+A crew's tick (`Pose.crew`, every dancer's pose in stage space) reaches the stage whole:
+every dancer is drawn and the camera frames them all.
 """
 
 from __future__ import annotations
@@ -41,7 +45,8 @@ def rest_pose() -> np.ndarray:
 
 
 class PoseSlot:
-    """Engine output: keeps the newest pose as a StageFrame for the window."""
+    """Engine output: keeps the newest pose as a StageFrame for the window (a crew's
+    tick with every dancer's pose)."""
 
     needs_euler = False
 
@@ -62,6 +67,7 @@ class PoseSlot:
             self._fps += (1000.0 / max(iv[-1], 1e-3) - self._fps) * 0.05
         ex = engine.ex
         pos, beats = engine.beat_in_bar()
+        crew = getattr(pose, "crew", ())
         self.frame = StageFrame(
             pose.positions,
             quats=pose.quats,
@@ -73,6 +79,7 @@ class PoseSlot:
             latency_ms=engine.latency_frames() * 1000.0 / engine.fps,
             level=float(ex.info.rms),
             time=pose.frame / engine.fps,
+            crew=tuple((d.positions, d.quats) for d in crew) if len(crew) > 1 else (),
         )
 
 
@@ -270,6 +277,7 @@ class StageWindow(Closing):
         "C": ("next_camera", None),
         "T": ("next_theme", None),
         "A": ("next_avatar", None),
+        "G": ("next_formation", None),  # a crew's formation (the engine walks them there)
         "B": ("beat_accents", lambda s: not s.beat_accents),
         "H": ("hud", lambda s: not s.hud),
         "L": ("trail_length", lambda s: 0 if s.trail_length else 60),
