@@ -3,7 +3,9 @@ dancing, beat accents on, default theme and camera) at 1280x720 and 1920x1080, a
 render scale the window's frame budget settles on at each size (render/budget.py), with
 the largest scale that still draws 60 FPS; then the same for each shipped avatar (the
 skinned mannequins), with its frame time as a ratio to the capsules' at the same scale
-(the scale the budget picks for the avatar)."""
+(the scale the budget picks for the avatar); then a crew of mannequins (1, 4 and 8 dancing
+in a line, the camera framing them all) at 1280x720 and full scale, each crew's median
+frame time and its ratio to one dancer's."""
 
 from __future__ import annotations
 
@@ -21,6 +23,85 @@ from livedance.render.offscreen import OffscreenStage
 from livedance.render.stage import StageFrame, StageSettings
 
 TARGET_FPS = 60.0
+CREW_SPACING = 1.8  # m between neighbours in the crew's line (the [crew] default)
+
+
+def crew_line(
+    joints: np.ndarray, quats: np.ndarray | None, i: int, n: int, spacing: float = CREW_SPACING
+) -> tuple[tuple[np.ndarray, np.ndarray | None], ...]:
+    """A crew of `n` at frame `i`: dancer k dances `joints` (T, 24, 3) 17 k frames on,
+    its pelvis moved to its place in a line along x (centred on the origin)."""
+    out = []
+    for k in range(n):
+        f = (i + 17 * k) % len(joints)
+        p = joints[f].copy()
+        p[:, [0, 2]] -= p[0, [0, 2]]
+        p[:, 0] += (k - (n - 1) / 2) * spacing
+        out.append((p, None if quats is None else quats[f]))
+    return tuple(out)
+
+
+def _timed_crew(off, joints, quats, n: int, frames: int, start: int = 0) -> list[float]:
+    """Frame times (ms, to completion) of a crew of `n` (n = 1: a solo show's frame)."""
+    times = []
+    for i in range(start, start + frames):
+        crew = crew_line(joints, quats, i, n)
+        t0 = time.perf_counter()
+        off.stage.draw(
+            StageFrame(
+                crew[0][0],
+                quats=crew[0][1],
+                crew=crew if n > 1 else (),
+                beat_phase=(i % 30) / 30,
+                time=i / 60,
+            ),
+            off.fbo,
+            1 / 60,
+        )
+        off.ctx.finish()
+        times.append((time.perf_counter() - t0) * 1000)
+    return times
+
+
+def crew_bench(
+    frames: int = 120,
+    crews: tuple[int, ...] = (1, 4, 8),
+    size: tuple[int, int] = (1280, 720),
+    avatar: str = "mannequin",
+    motion: tuple[np.ndarray, np.ndarray] | None = None,
+) -> dict:
+    """{n: {frame_ms_p50, frame_ms_p90, ratio_to_solo}}: the stage drawing a crew of n at
+    full scale, `frames` frames each, in interleaved blocks so that the machine's other
+    load falls on every crew alike."""
+    if motion is None:
+        m = SmplMotion.from_vector(load_seed("cmu05_02"))
+        motion = m.joints().astype(np.float32), matrix_to_quaternion(m.rotations).astype(np.float32)
+    joints, quats = motion
+    stages = {n: OffscreenStage(size, StageSettings(avatar=avatar)) for n in crews}
+    try:
+        times: dict[int, list[float]] = {n: [] for n in crews}
+        for n, off in stages.items():  # warm up: shader JIT; the camera settles on the crew
+            for i in range(120):
+                c = crew_line(joints, None, i, n)
+                off.stage.rig.update(c[0][0][0], 0.0, 1 / 60, np.array([x[0][0] for x in c]))
+            _timed_crew(off, joints, quats, n, 10)
+        blocks = 4
+        for b in range(blocks):
+            for n, off in stages.items():
+                k = max(1, frames // blocks)
+                times[n] += _timed_crew(off, joints, quats, n, k, b * k)
+    finally:
+        for off in stages.values():
+            off.release()
+    solo = float(np.median(times[crews[0]]))
+    return {
+        str(n): {
+            "frame_ms_p50": round(float(np.median(t)), 2),
+            "frame_ms_p90": round(float(np.percentile(t, 90)), 2),
+            "ratio_to_solo": round(float(np.median(t)) / max(solo, 1e-3), 2),
+        }
+        for n, t in times.items()
+    }
 
 
 def _timed(
@@ -63,6 +144,7 @@ def run_bench(
     frames: int = 240,
     sizes=((1280, 720), (1920, 1080)),
     avatars: tuple[str, ...] = tuple(BUILTIN),
+    crews: tuple[int, ...] = (1, 4, 8),
 ) -> dict:
     motion = SmplMotion.from_vector(load_seed("cmu05_02"))
     joints = motion.joints().astype(np.float32)
@@ -75,6 +157,7 @@ def run_bench(
         "scale_for_60fps": {},
         "auto_scale": {},
         "avatars": {},
+        "crew": {},
     }
     for w, h in sizes:
         say(f"bench render: {w}x{h}")
@@ -134,6 +217,16 @@ def run_bench(
             }
             av.release()
         off.release()
+    if crews:
+        w, h = sizes[0]
+        say(f"bench render: {w}x{h}, crews of {', '.join(map(str, crews))} mannequins")
+        out["crew"] = {
+            "size": f"{w}x{h}",
+            "avatar": "mannequin",
+            "dancers": crew_bench(
+                max(40, frames // 2), crews, (w, h), "mannequin", (joints, quats)
+            ),
+        }
     return out
 
 
@@ -159,5 +252,13 @@ def format_bench(res: dict) -> str:
                 f"ms, {a['triangles']} triangles); the budget picks {a['auto_scale']:.3f}, "
                 f"{a['fps_at_auto_scale']:.1f} FPS there, {a['ratio_to_capsules']:.2f}x the "
                 f"capsules' frame time at that scale ({a['capsules_ms_at_that_scale']:.2f} ms)"
+            )
+    crew = res.get("crew") or {}
+    if crew:
+        lines.append(f"  a crew of {crew['avatar']}s at {crew['size']}, full scale:")
+        for n, c in crew["dancers"].items():
+            lines.append(
+                f"  {n:>4s} dancing: frame p50 {c['frame_ms_p50']:.2f} ms (p90 "
+                f"{c['frame_ms_p90']:.2f}), {c['ratio_to_solo']:.2f}x one dancer's"
             )
     return "\n".join(lines)
