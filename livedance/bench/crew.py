@@ -43,7 +43,9 @@ def _take(rt, cfg: Config, audio: np.ndarray, latency: int, during=None):
     seeds = {n: load_seed(n) for n in seed_names()}
     eng = build_engine(cfg, ArraySource(audio, SR), rt, seeds[DEFAULT_SEED], seeds=seeds)
     eng.step_latency_frames = latency
-    pos, trans, lags = [], [], []
+    pos: list = []
+    trans: list = []
+    lags: list = []
 
     def keep(pose, e) -> None:
         if during is not None:

@@ -104,7 +104,7 @@ def stage_settings(cfg: Config):
     r = cfg.render
     saved = load_state()
     return StageSettings.from_config(
-        r, keystone=list(saved.get("keystone", r.keystone))
+        r, crew=cfg.crew, keystone=list(saved.get("keystone", r.keystone))
     ), saved.get("monitor", r.monitor)
 
 
