@@ -106,6 +106,11 @@ class Crew:
         self.seeds = seeds
         self.role = cfg.role
         self._role_shown = cfg.role  # what the tick plays (it starts a handover on change)
+        # Followers step their own forecasts (model thread): set when the crew goes free,
+        # after they took dancer 1's motion on (`_go_free`, counted in `_free_epoch`).
+        self._stepping_free = cfg.role == "free"
+        self._free_epoch = 0
+        self._epoch_shown = 0
         self.fallbacks = 0
         self.formation = Formation(
             n, cfg.spacing_m, fps=eng.fps, min_gap=MIN_GAP_M, leash=cfg.stage_radius_m,
@@ -190,6 +195,7 @@ class Crew:
         """Too many free dancers for the machine: one forecast for all (unison)."""
         if self.role == "free":
             self.role = "unison"
+            self._stepping_free = False  # (on the model thread: from its next step)
             self.fallbacks += 1
             log.warning("crew of %d falls back to unison: %s", self.n, why)
 
@@ -197,7 +203,7 @@ class Crew:
     def predict(self, music: np.ndarray, start: int, style: str, vigour: float | None) -> list:
         """Every dancer's forecast from one batched run (free), or dancer 1's alone."""
         lead = self.dancers[0].motion
-        if not self.free:
+        if not self._stepping_free:
             return [lead.predict(music, start)]
         wins = [d.motion.prepare(start) for d in self.dancers]
         styles = [d.style or style for d in self.dancers] if self.runtime.styles else None
@@ -217,6 +223,11 @@ class Crew:
     def apply(self, bar_line: bool, stride: int) -> None:
         """Before a step (model thread): a formation change to plan, strides, re-seeds
         asked for, the guards."""
+        if self.role == "free" and not self._stepping_free:
+            self._go_free()
+            self._stepping_free = True
+        elif self.role != "free":
+            self._stepping_free = False
         job, self._to_plan = self._to_plan, None
         if job is not None:
             snap, at, name = job
@@ -225,7 +236,7 @@ class Crew:
         names = sorted(self.seeds)
         for d in self.dancers[1:]:
             d.motion.stride = stride
-            if not self.free:
+            if not self._stepping_free:
                 continue
             if d.reseed:
                 d.reseed = False
@@ -243,6 +254,7 @@ class Crew:
         for d in self.dancers[1:]:
             d.motion.follow(lead)
             d.motion.reseed(self.seeds.get(d.seed_name), crossfade=True)
+        self._free_epoch += 1
 
     # -- the tick (tick thread) --
     def poses(
@@ -256,10 +268,12 @@ class Crew:
         """Every dancer's pose for motion time `t` (dancer 1's vector `lead` given), placed
         in the formation: dancer 1's Pose, the crew in its `crew`."""
         role = self.role
+        if role == "free" and not self._stepping_free:
+            role = self._role_shown  # (until the model thread has the followers free)
         total = max(int(HANDOVER_S * self.fps), 1)
-        if role != self._role_shown:
-            if role == "free":
-                self._go_free()
+        epoch = self._free_epoch
+        if role != self._role_shown or epoch != self._epoch_shown:
+            self._epoch_shown = epoch
             if role == "canon":
                 self._lag[:] = 0  # (from unison: the lags grow from nothing, no jump)
             for d in self.dancers[1:]:
