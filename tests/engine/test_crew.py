@@ -200,3 +200,25 @@ def test_a_formation_change_walks_the_crew_there_apart(tiny_model):
     # The walk: no root jumps more than a walking step (1.5 m/s) plus the dance's own.
     root_step = np.linalg.norm(np.diff(xz, axis=0), axis=-1).max()
     assert root_step < 0.12
+
+
+def test_a_crew_runs_live_on_its_threads(tiny_model):
+    """The real-time engine (audio, model and tick threads) with a free crew of 3 and a
+    formation change: every tick carries every dancer, nothing fails or holds."""
+    cfg = apply_overrides(Config(), ["crew.dancers=3", "crew.move_bars=0.5"])
+    src = DemoSource("house", seed=2, realtime=True, seconds=3)
+    rt = CountingRuntime(tiny_model)
+    eng = build_engine(cfg, src, rt, SEEDS[seed_names()[0]], seeds=SEEDS, input_latency_s=0.0)
+    ticks = []
+
+    def keep(pose, e):
+        ticks.append(len(pose.dancers))
+        if len(ticks) == 30:
+            e.crew.set_formation("v")
+
+    eng.outputs.append(keep)
+    eng.run(2.5)
+    assert len(ticks) >= 120 and set(ticks) == {3}
+    assert eng.stats.step_errors == 0 and eng.stats.dropped_ticks <= 2
+    assert rt.batches and set(rt.batches) == {3}
+    assert eng.crew.formation_name == "v" and eng.crew._planned is None
