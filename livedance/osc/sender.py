@@ -178,12 +178,7 @@ class OscOut(Closing):
 
     def check_crew(self, dancers: int) -> None:
         """Refuse (ConfigError) a vmc target whose dancer a crew of `dancers` lacks."""
-        for t in self.targets:
-            if t.dancer > dancers:
-                raise ConfigError(
-                    f"OSC target {t.spec!r}: dancer {t.dancer}, but the show has "
-                    f"{dancers} dancer{'s' if dancers > 1 else ''} ([crew] dancers)"
-                )
+        check_crew(self.targets, dancers)
 
     def send_pose(self, pose: Pose, tracking: bool = True) -> None:
         """One tick to every target in its profile's encoding (every dancer of a crew;
@@ -223,3 +218,13 @@ class OscOut(Closing):
         self.sock.close()
         if self.sock6 is not None:
             self.sock6.close()
+
+
+def check_crew(targets, dancers: int) -> None:
+    """Refuse (ConfigError) a vmc target whose dancer a crew of `dancers` lacks."""
+    for t in targets:
+        if t.dancer > dancers:
+            raise ConfigError(
+                f"OSC target {t.spec!r}: dancer {t.dancer}, but the show has "
+                f"{dancers} dancer{'s' if dancers > 1 else ''} ([crew] dancers)"
+            )

@@ -64,13 +64,15 @@ def replay(
             delay = (p.wall - base) / speed - (time.monotonic() - start)
             if delay > 0 and stop.wait(delay):
                 break
-            osc.send_pose(_pose(p), tracking)
+            pose = _pose(p)
+            osc.send_pose(pose, tracking)
             for ev in session.events[i]:
                 osc.send_event(*ev)
                 note(ev)
             if slot is not None:
                 slot.frame = StageFrame(
                     p.positions,
+                    crew=tuple((d.positions, d.quats) for d in pose.crew),
                     beat_phase=p.phase,
                     bpm=bpm,
                     beat_in_bar=bar,

@@ -35,7 +35,7 @@ from livedance.model.defaults import (
 )
 from livedance.model.process import open_runtime
 from livedance.osc.output import OscOutput
-from livedance.osc.sender import OscOut, parse_target
+from livedance.osc.sender import OscOut, check_crew, parse_target
 from livedance.record.recorder import Recorder
 from livedance.record.replay import replay
 from livedance.record.session import open_session
@@ -57,6 +57,8 @@ def open_engine(
     """The show's engine from `cfg`: the model, the seeds, the audio input `input_spec`
     opened, and OSC to `targets` (the engine itself: `engine.build.build_engine`)."""
     live = realtime and cfg.audio.realtime
+    parsed = [parse_target(t, cfg.osc.profile) for t in targets]
+    check_crew(parsed, cfg.crew.dancers)  # (a VMC target for a dancer the show lacks)
     rt = open_runtime(cfg.model, model or cfg.model.path or default_model_path(), live)
     rt.check_features(cfg.features.fps)
     if cfg.model.style:
@@ -92,7 +94,7 @@ def open_engine(
         block_size=cfg.audio.block_size,
         channels=cfg.audio.channels or None,
     )
-    osc = OscOut([parse_target(t, cfg.osc.profile) for t in targets])
+    osc = OscOut(parsed)
     eng = build_engine(cfg, source, rt, seed, [OscOutput(osc)], seeds=seeds)
     return eng, osc
 
@@ -202,6 +204,7 @@ def run_show(
                     config_toml=to_toml(cfg),
                     model_path=eng.runtime.path,
                     record_audio=cfg.record.audio,
+                    dancers=cfg.crew.dancers,
                 )
             )
             osc.taps.append(recorder)

@@ -139,10 +139,7 @@ def test_a_crew_shows_take_replays_byte_for_byte(tiny_model, tmp_path):
         "osc.control_port=0",
         "--set",
         "crew.dancers=3",
-        "--osc",
-        "127.0.0.1:9/vmc?dancer=5",
     )
-    assert "'127.0.0.1:9/vmc?dancer=5': dancer 5, but this tick has 3 dancers" in show.stderr
     take = tmp_path / "rec" / "take-001"
     s = open_session(take)
     meta = json.loads((take / "session.json").read_text())
@@ -277,3 +274,13 @@ def test_the_recorder_estimates_a_crews_rate():
     crew = Recorder("/nonexistent", 48000, 60, record_audio=False, dancers=8)
     per_pose = 4 * 243
     assert crew.bytes_per_second() - solo.bytes_per_second() == 60 * (7 * per_pose + 4)
+
+
+def test_a_vmc_target_for_a_dancer_the_show_lacks_is_refused_at_start():
+    from livedance.config import Config, apply_overrides
+    from livedance.errors import ConfigError
+    from livedance.show.harness import open_engine
+
+    cfg = apply_overrides(Config(), ["crew.dancers=2"])
+    with pytest.raises(ConfigError, match=r"dancer 3, but the show has 2 dancers"):
+        open_engine(cfg, "demo", None, ["127.0.0.1:39539/vmc?dancer=3"], realtime=False)
