@@ -66,7 +66,8 @@ def export_onnx(
     extra: dict[str, Any] | None = None,
 ) -> list[Path]:
     """Write `out` (fp32) and, with `int8`, `out` with an `.int8.onnx` suffix. The batch
-    dimension is dynamic. Returns the written paths."""
+    dimension is dynamic, the audio's apart (1 or the motion's). Returns the written
+    paths."""
     out = Path(out)
     cfg = model.cfg
     wrapped = FactIO(model, norm).eval()
@@ -75,7 +76,9 @@ def export_onnx(
     audio = torch.zeros(1, cfg.audio_frames, cfg.audio_dim)
     kwargs: dict[str, torch.Tensor] = {}
     names = ["motion", "audio"]
-    axes = {"motion": {0: "batch"}, "audio": {0: "batch"}, "pred": {0: "batch"}}
+    # The audio's batch is its own: 1 (a crew's one music window, encoded once and
+    # broadcast in the graph) or the motion's (one window per row, as before).
+    axes = {"motion": {0: "batch"}, "audio": {0: "audio_batch"}, "pred": {0: "batch"}}
     if cfg.styles:  # style index per batch row
         kwargs["style"] = torch.zeros(1, dtype=torch.long)
     if cfg.takes_vigour:  # vigour per batch row (conditioning or the choice of hypothesis)

@@ -33,9 +33,15 @@ class Attention(nn.Module):
         dim = cfg.hidden if cfg.attention_scale == "hidden" else cfg.head_dim
         self.scale = 1.0 / math.sqrt(dim)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, n_out: int | None = None) -> torch.Tensor:
+        """(B, T, C) -> (B, T, C); with `n_out`, only the first n_out tokens' outputs
+        (their queries against the keys and values of all T tokens) -> (B, n_out, C)."""
         b, t, c = x.shape
         q, k, v = self.qkv(x).view(b, t, 3, self.heads, c // self.heads).permute(2, 0, 3, 1, 4)
+        if n_out is not None:
+            # The projection stays one whole MatMul (the file's weight layout, which
+            # import_onnx reads back); only the unused queries' rows go.
+            q, t = q[:, :, :n_out], n_out
         att = torch.softmax((q @ k.transpose(-2, -1)) * self.scale, dim=-1)
         y = (self.drop(att) @ v).transpose(1, 2).reshape(b, t, c)
         return self.drop(self.proj(y))
@@ -54,8 +60,14 @@ class Block(nn.Module):
             nn.Dropout(cfg.dropout),
         )
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        x = x + self.attn(self.ln1(x))
+    def forward(self, x: torch.Tensor, n_out: int | None = None) -> torch.Tensor:
+        """(B, T, C) -> (B, T, C), or only the first `n_out` tokens' outputs (every token
+        still a key and a value): the same numbers for those tokens, a fraction of the
+        work when n_out << T."""
+        if n_out is None:
+            x = x + self.attn(self.ln1(x))
+        else:
+            x = x[:, :n_out] + self.attn(self.ln1(x), n_out)
         return x + self.mlp(self.ln2(x))
 
 
@@ -109,16 +121,20 @@ class FACT(nn.Module):
         style: torch.Tensor | None = None,
         vigour: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """(B, motion_frames, motion_dim), (B, audio_frames, audio_dim) [, (B,) style index]
-        [, (B,) vigour] -> (B, n_pred, motion_dim): the next n_pred frames (normalised);
-        with several hypotheses (B, hypotheses, n_pred, motion_dim)."""
+        """(B, motion_frames, motion_dim), (B or 1, audio_frames, audio_dim) [, (B,) style
+        index] [, (B,) vigour] -> (B, n_pred, motion_dim): the next n_pred frames
+        (normalised); with several hypotheses (B, hypotheses, n_pred, motion_dim). Audio
+        of batch 1 is music every row hears (a crew): its encoder runs once."""
         cfg = self.cfg
         k = cfg.frames_per_token
         b = motion.shape[0]
+        music = self.audio(audio.reshape(audio.shape[0], cfg.audio_frames // k, -1))
         x = torch.cat(
             [
                 self.motion(motion.reshape(b, cfg.motion_frames // k, -1)),
-                self.audio(audio.reshape(b, cfg.audio_frames // k, -1)),
+                # Broadcast after the encoder (a view when the batches are equal); the
+                # style and vigour below are added per motion row.
+                music.expand(b, -1, -1),
             ],
             dim=1,
         )
@@ -130,9 +146,13 @@ class FACT(nn.Module):
             if vigour is None:
                 vigour = torch.zeros(b, device=motion.device)
             x = x + self.vigour(vigour[:, None].to(x.dtype))[:, None]
-        for blk in self.cross:
-            x = blk(x)
         h, t = cfg.hypotheses, cfg.n_pred // k
+        last = len(self.cross) - 1
+        for i, blk in enumerate(self.cross):
+            # The head reads only the first t tokens, so the last block computes only
+            # theirs (exact; a quarter of its work remains at 20 of 360 tokens). Training
+            # keeps the full block: the same numbers, and the same dropout draws.
+            x = blk(x, t if i == last and not self.training else None)
         # The paper's head: the first output positions (those of the oldest motion tokens).
         out = self.head(x[:, :t])  # per token: hypotheses x frames_per_token x dim
         if h == 1:

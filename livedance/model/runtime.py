@@ -209,6 +209,9 @@ class FactRuntime:
                 f"{cfg.audio_frames}x{cfg.audio_dim})"
             )
         self.provider = provider
+        # A graph whose audio batch is its own dim (not the motion's) takes a crew's one
+        # music window as batch 1 and encodes it once; older files want it repeated.
+        self._shared_audio = shapes["audio"][0] != shapes["motion"][0]
         self._style = np.zeros(1, np.int64) if cfg.styles else None
         self._vigour = np.zeros(1, np.float32) if cfg.takes_vigour else None
         if check:
@@ -312,7 +315,8 @@ class FactRuntime:
         ones set now) -> (B, n_pred, 219)."""
         b = len(motion)
         m = np.ascontiguousarray(motion, dtype=np.float32)
-        a = np.ascontiguousarray(np.broadcast_to(audio, (b, *audio.shape)), dtype=np.float32)
+        rows = 1 if self._shared_audio else b
+        a = np.ascontiguousarray(np.broadcast_to(audio, (rows, *audio.shape)), dtype=np.float32)
         feed = {"motion": m, "audio": a}
         if self._style is not None:
             names = styles if styles is not None else [None] * b
