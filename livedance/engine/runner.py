@@ -44,6 +44,9 @@ log = logging.getLogger(__name__)
 VIGOUR_SPAN = 3.0
 
 
+# The stride past which the shipped model's dance is clearly calmer (bench crew, a crew's
+# dancer 1 at stride 12: speed 0.38x real dance's; a solo show at stride 4-6: 0.8-1.0x).
+LIVELY_STRIDE = 8
 PROCESS_MARGIN = 1.25  # (90-s bench engine runs here: stride 6, 9, 10 at 1.25, 1.5, 2; 0 held)
 
 
@@ -255,6 +258,15 @@ class Engine:
             crew.fall_back(f"a step for {batch} dancers takes {np.median(times):.0f} ms here")
             self.tuner.times.clear()  # (the crew's step times are not the one dancer's)
             self._warmup()
+        elif crew is not None and batch > 1 and self.tuner.stride > LIVELY_STRIDE:
+            log.warning(
+                "a free crew of %d steps at stride %d here: it dances calmer than one dancer "
+                "(a forecast's later frames are calmer; stride %d or less dances lively); "
+                "role canon or unison dances one forecast at one dancer's stride",
+                batch,
+                self.tuner.stride,
+                LIVELY_STRIDE,
+            )
 
     def _apply_controls(self) -> None:
         c = self.controls
