@@ -67,18 +67,19 @@ def _local(pos: np.ndarray, trans: np.ndarray) -> np.ndarray:
 
 def _real_clips(motion_dir: Path, seconds: float) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """(the first `seconds` of every modern clip that long: one piece per clip, so two
-    pieces are two different dances; the held-out clips whole)."""
-    pieces, held = [], []
+    pieces are two different dances; the smoothness reference: every modern clip but the
+    held-out ones, whole, as `bench dancer` takes it)."""
+    pieces, ref = [], []
     n = int(seconds * FPS)
     for p in sorted(motion_dir.glob("*.bvh")):
         if p.stem == "05_01":  # a walk, not dance
             continue
         j = load_motion(p, fps=FPS).joints()
-        if p.stem in HELD_OUT:
-            held.append(j)
+        if p.stem not in HELD_OUT:
+            ref.append(j)
         if len(j) >= n:
             pieces.append(j[:n])
-    return pieces, held
+    return pieces, ref
 
 
 def _dist_k(takes: list[np.ndarray], real: list[np.ndarray]) -> tuple[float, float, float]:
@@ -125,7 +126,7 @@ def crew_report(
     ms = step_latency_ms if step_latency_ms is not None else (step_many if free else step_one)
     latency = latency_frames(ms, FPS)
     play = replace(cfg, model=replace(cfg.model, stride=stride))
-    pieces, held = _real_clips(motion_dir, min(PIECE_S, seconds))
+    pieces, real = _real_clips(motion_dir, min(PIECE_S, seconds))
     piece = int(min(PIECE_S, seconds) * FPS)
     out: dict = {
         "model": str(model),
@@ -173,7 +174,7 @@ def crew_report(
             key: sm[key]
             for key in ("pops_per_s", "speed_over_real", "accel_over_real", "jerk_over_real")
         }
-        for k, sm in enumerate(smoothness_vs_real(per_dancer[k], held, FPS) for k in range(n))
+        for k, sm in enumerate(smoothness_vs_real(per_dancer[k], real, FPS) for k in range(n))
     }
     out["dist_k"] = {
         "least_pair": round(float(np.mean(least)), 3),
