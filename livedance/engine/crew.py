@@ -28,7 +28,7 @@ import numpy as np
 
 from livedance.config import FORMATIONS, ROLES, CrewConfig, DancerConfig
 from livedance.engine.controls import Controls
-from livedance.engine.filters import PoseFilters
+from livedance.engine.filters import PoseFilters, filter_many
 from livedance.engine.forecast import Forecast, MotionState
 from livedance.engine.formation import Formation, separate
 from livedance.engine.guard import Reviver
@@ -286,7 +286,8 @@ class Crew:
         self._ticks += 1
         if role == "canon":
             self._update_lags()
-        out = []
+        vecs = np.empty((self.n, len(vec0)), np.float32)
+        held_all, blend_any = [], False
         for i, d in enumerate(self.dancers):
             if i == 0:
                 vec, held, blend = lead
@@ -297,11 +298,13 @@ class Crew:
                 held = False
             else:
                 vec, held, blend = vec0, lead[1], lead[2]
-            vec, handing = d.shown(vec, total)
-            pose = d.filters(
-                vec, frame, held, blend or handing, c, want_euler, energy=c.energy * d.energy
-            )
-            out.append(place(pose, places[i]))
+            vecs[i], handing = d.shown(vec, total)
+            held_all.append(held)
+            blend_any |= blend or handing
+        energy = [c.energy * d.energy for d in self.dancers]
+        filters = [d.filters for d in self.dancers]
+        shown = filter_many(filters, vecs, frame, held_all, blend_any, c, want_euler, energy)
+        out = [place(p, places[i]) for i, p in enumerate(shown)]
         self._separate(out)
         for i, p in enumerate(out):
             p.dancer = i + 1

@@ -17,7 +17,7 @@ import numpy as np
 
 from livedance.engine.controls import Controls
 from livedance.engine.leash import StageLeash
-from livedance.engine.pose import Pose, pose_from_vector
+from livedance.engine.pose import Pose, pose_from_vector, poses_from_vectors
 from livedance.engine.smoothing import PoseSmoother
 from livedance.motion.kinematics import forward_kinematics
 from livedance.motion.rotations import matrix_to_euler, quaternion_to_matrix
@@ -48,6 +48,10 @@ class PoseFilters:
         rotations need projecting) at audio frame `frame`; `energy` None: the controls'."""
         e = c.energy if energy is None else energy
         pose = pose_from_vector(vec, frame, held, e, want_euler=want_euler, project=blend)
+        return self.after_pose(pose, c)
+
+    def after_pose(self, pose: Pose, c: Controls) -> Pose:
+        """Steps 2-3 (the leash, smoothing) on a pose made from its vector (step 1)."""
         off = self.leash.update(pose.trans)
         if off.any():
             pose.positions += off
@@ -76,3 +80,19 @@ class PoseFilters:
             euler,
             pose.held,
         )
+
+
+def filter_many(
+    filters: list[PoseFilters],
+    vecs: np.ndarray,
+    frame: int,
+    held: list[bool],
+    blend: bool,
+    c: Controls,
+    want_euler: bool,
+    energy: list[float],
+) -> list[Pose]:
+    """The same filters, in the same order, for a crew's dancers (each its own leash and
+    smoother), the vector-to-pose step done for all of them at once."""
+    poses = poses_from_vectors(vecs, frame, held, energy, want_euler=want_euler, project=blend)
+    return [f.after_pose(p, c) for f, p in zip(filters, poses, strict=True)]

@@ -66,3 +66,38 @@ def pose_from_vector(
         euler,
         held,
     )
+
+
+def poses_from_vectors(
+    vecs: np.ndarray,
+    frame: int,
+    held: list[bool],
+    energy: list[float],
+    want_euler: bool = False,
+    project: bool = False,
+) -> list[Pose]:
+    """`pose_from_vector` for several dancers' vectors (N, 219) at one tick, in one
+    vectorised pass (a crew's tick: forward kinematics, projection and quaternions once
+    for all, not once per dancer)."""
+    trans, rots = from_motion_vector(vecs, project=project)
+    for i, e in enumerate(energy):
+        if abs(e - 1.0) > 1e-6:  # (as pose_from_vector: each joint's rotation from rest)
+            q = matrix_to_quaternion(rots[i, 1:])
+            ident = np.zeros_like(q)
+            ident[:, 3] = 1.0
+            rots[i, 1:] = quaternion_to_matrix(slerp(ident, q, e))
+    pos, _ = forward_kinematics(rots, trans)
+    quats = matrix_to_quaternion(rots).astype(np.float32)
+    euler = matrix_to_euler(rots, "xyz") if want_euler else None
+    pos32, trans32 = pos.astype(np.float32), trans.astype(np.float32)
+    return [
+        Pose(
+            frame,
+            pos32[i],
+            quats[i],
+            trans32[i],
+            euler[i] if euler is not None else None,
+            held[i],
+        )
+        for i in range(len(vecs))
+    ]
