@@ -222,3 +222,17 @@ def test_a_crew_runs_live_on_its_threads(tiny_model):
     assert eng.stats.step_errors == 0 and eng.stats.dropped_ticks <= 2
     assert rt.batches and set(rt.batches) == {3}
     assert eng.crew.formation_name == "v" and eng.crew._planned is None
+
+
+def test_a_crews_poses_in_one_pass_equal_each_dancers_own():
+    from livedance.engine.pose import poses_from_vectors
+
+    names = seed_names()
+    vecs = np.stack([SEEDS[names[k]][40 + 7 * k] for k in range(3)])
+    energy = [1.0, 0.6, 1.4]
+    many = poses_from_vectors(vecs, 5, [False, True, False], energy, want_euler=True, project=True)
+    for k, p in enumerate(many):
+        one = pose_from_vector(vecs[k], 5, k == 1, energy[k], want_euler=True, project=True)
+        assert p.held == one.held and p.frame == 5
+        for a in ("positions", "quats", "trans", "euler"):
+            np.testing.assert_allclose(getattr(p, a), getattr(one, a), atol=1e-5, err_msg=a)
