@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import functools
 import importlib.machinery
+import json
 import os
 import select
 import shutil
@@ -131,6 +132,27 @@ def tiny_model(tmp_path_factory) -> Path:
     return export_onnx(
         FACT(cfg).eval(), identity_norm(cfg), tmp_path_factory.mktemp("tiny") / "tiny.onnx"
     )[0]
+
+
+@pytest.fixture(scope="session")
+def bench_model_quick():
+    """`livedance bench model --preset tiny --quick --json`, run once for the tests that
+    read it (its stages on stderr, its JSON on stdout): the same command twice was twice
+    the cost for nothing."""
+    from helpers import run_cli
+
+    return run_cli("bench", "model", "--preset", "tiny", "--quick", "--json")
+
+
+@pytest.fixture(scope="session")
+def bench_render_quick() -> dict:
+    """`livedance bench render --json --quick`'s report, run once for the tests that read
+    it (offscreen frames at two sizes, with capsules and each avatar, on llvmpipe: the
+    longest command in the suite on 2 cores)."""
+    from helpers import run_cli
+
+    require("egl")
+    return json.loads(run_cli("bench", "render", "--json", "--quick").stdout)
 
 
 def _x_up(display: str) -> bool:

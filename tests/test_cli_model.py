@@ -190,8 +190,8 @@ def test_eval_cli(trained, tmp_path):
     assert 0 <= res["BeatAlign"]["motion_to_music"] <= 1
 
 
-def test_bench_model_json():
-    res = json.loads(run("bench", "model", "--preset", "tiny", "--quick", "--json").stdout)
+def test_bench_model_json(bench_model_quick):
+    res = json.loads(bench_model_quick.stdout)  # `bench model --preset tiny --quick --json`
     r = res["presets"]["tiny"]
     assert set(r["step_ms"]) == {"onnx_fp32", "onnx_int8", "torch_eager"}
     assert set(r["max_fps"]) == {str(k) for k in range(1, 11)}  # every stride of n_pred 10

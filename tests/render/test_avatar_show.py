@@ -4,7 +4,6 @@ on the X screen; `bench render` reports the mannequins beside the capsules."""
 
 from __future__ import annotations
 
-import json
 import os
 import re
 import subprocess
@@ -13,7 +12,6 @@ import time
 import numpy as np
 import pytest
 from helpers import livedance_cmd
-from helpers import run_cli as run
 from x_screen import dancer_on_screen
 
 DURATION = 12.0
@@ -67,8 +65,8 @@ def test_a_show_with_the_avatar_keeps_60_ticks_a_second_with_the_window_open(
 
 
 @pytest.mark.requires("egl")
-def test_bench_render_reports_the_avatars_beside_the_capsules():
-    res = json.loads(run("bench", "render", "--json", "--quick").stdout)
+def test_bench_render_reports_the_avatars_beside_the_capsules(bench_render_quick):
+    res = bench_render_quick  # `bench render --json --quick`, run once (conftest)
     for name in ("mannequin", "mannequin-female"):
         for key in ("1280x720", "1920x1080"):
             a = res["avatars"][name][key]

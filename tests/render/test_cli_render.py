@@ -104,8 +104,8 @@ def test_render_video_png_sequence_and_mp4_with_music(tiny_model, tmp_path):
 
 
 @pytest.mark.requires("egl")
-def test_bench_render_json():
-    res = json.loads(run("bench", "render", "--json", "--quick").stdout)
+def test_bench_render_json(bench_render_quick):
+    res = bench_render_quick  # `bench render --json --quick`, run once (conftest)
     assert "llvmpipe" in res["renderer"] or res["renderer"]
     assert set(res["offscreen_fps"]) == {"1280x720", "1920x1080"}
     assert all(v > 0 for v in res["offscreen_fps"].values())
