@@ -48,6 +48,21 @@ def opts(**kw):
     return TrainOptions(**base)
 
 
+@pytest.fixture(scope="module")
+def base_run(pairs_dir, tmp_path_factory):
+    """One plain 20-step run of the tiny config: (its folder, train's result). The tests
+    that fine-tune from a trained model start from it (copied: theirs to change); it is
+    what each of them trained first (seeded runs repeat: test_seeded_runs_repeat)."""
+    run = tmp_path_factory.mktemp("base") / "a"
+    return run, train(pairs_dir, load_model_config("tiny"), run, opts(steps=20), quiet=True)
+
+
+def _base(base_run, tmp_path):
+    """The base run copied to tmp_path / "a"."""
+    shutil.copytree(base_run[0], tmp_path / "a")
+    return tmp_path / "a"
+
+
 def test_pairs_windows_and_normalization(pairs_dir, tmp_path):
     cfg = load_model_config("tiny")
     train_pairs, val_pairs = load_pairs(pairs_dir, cfg, cache=tmp_path / "cache")
@@ -122,15 +137,14 @@ def test_training_learns_checkpoints_and_resumes(pairs_dir, tmp_path):
     assert log[-1]["step"] == 160 and "steps_per_s" in log[-1]
 
 
-def test_fine_tune_from_an_exported_model_starts_where_it_left_off(pairs_dir, tmp_path):
+def test_fine_tune_from_an_exported_model_starts_where_it_left_off(pairs_dir, base_run, tmp_path):
     from livedance.model.export import export_onnx, import_onnx
     from livedance.model.fact import FACT, FactIO
     from livedance.model.runtime import FactRuntime
     from livedance.train.loop import model_from_checkpoint
 
     cfg = load_model_config("tiny")
-    train(pairs_dir, cfg, tmp_path / "a", opts(steps=20), quiet=True)
-    ck = load_checkpoint(tmp_path / "a")
+    ck = load_checkpoint(_base(base_run, tmp_path))
     fp32, int8 = export_onnx(model_from_checkpoint(ck), ck["norm"], tmp_path / "m.onnx", int8=True)
     # The exported graph gives back the weights: same config, same predictions.
     got_cfg, sd, norm = import_onnx(fp32)
@@ -199,7 +213,7 @@ def test_a_fine_tune_re_expresses_the_model_in_its_data_normalisation(pairs_dir)
         assert float((FactIO(model, old)(x, music) - before).abs().max()) > 1e-2
 
 
-def test_a_vigour_input_is_trained_exported_and_asked_for_live(pairs_dir, tmp_path):
+def test_a_vigour_input_is_trained_exported_and_asked_for_live(pairs_dir, base_run, tmp_path):
     """`--vigour` on a fine-tune adds the input (without effect at first), with the
     training windows' spread of motion in the normalisation; the exported model takes it
     and the runtime's vigour changes the prediction; a model without it ignores it."""
@@ -211,8 +225,7 @@ def test_a_vigour_input_is_trained_exported_and_asked_for_live(pairs_dir, tmp_pa
     from livedance.train.loop import model_from_checkpoint
 
     cfg = load_model_config("tiny")
-    train(pairs_dir, cfg, tmp_path / "a", opts(steps=20), quiet=True)
-    ck = load_checkpoint(tmp_path / "a")
+    ck = load_checkpoint(_base(base_run, tmp_path))
     plain = export_onnx(model_from_checkpoint(ck), ck["norm"], tmp_path / "plain.onnx")[0]
     train(
         pairs_dir,
@@ -241,7 +254,9 @@ def test_a_vigour_input_is_trained_exported_and_asked_for_live(pairs_dir, tmp_pa
     assert old.vigour is None and old.predict(x, music).shape == a.shape
 
 
-def test_hypotheses_split_from_a_one_future_model_and_the_vigour_picks_one(pairs_dir, tmp_path):
+def test_hypotheses_split_from_a_one_future_model_and_the_vigour_picks_one(
+    pairs_dir, base_run, tmp_path
+):
     """`--hypotheses 3` on a fine-tune copies the one-future head three times (each starts
     as the old dance); winner-takes-all pulls them apart; the exported graph returns the
     hypothesis whose vigour is nearest the one asked for, so the runtime's vigour chooses
@@ -254,8 +269,7 @@ def test_hypotheses_split_from_a_one_future_model_and_the_vigour_picks_one(pairs
     from livedance.train.loop import model_from_checkpoint
 
     cfg = load_model_config("tiny")
-    train(pairs_dir, cfg, tmp_path / "a", opts(steps=20), quiet=True)
-    one = model_from_checkpoint(load_checkpoint(tmp_path / "a"))
+    one = model_from_checkpoint(load_checkpoint(_base(base_run, tmp_path)))
     init = str(tmp_path / "a" / "checkpoint.pt")
     train(
         pairs_dir,
@@ -372,11 +386,12 @@ def test_an_adapter_fine_tune_trains_one_style_and_keeps_the_old_dance(pairs_dir
         train(data, None, tmp_path / "u", opts(steps=1, init=path, train_only=("wings",)))
 
 
-def test_seeded_runs_repeat(pairs_dir, tmp_path):
-    cfg = load_model_config("tiny")
-    a = train(pairs_dir, cfg, tmp_path / "a", opts(steps=30), quiet=True)["history"]
-    b = train(pairs_dir, cfg, tmp_path / "b", opts(steps=30), quiet=True)["history"]
-    assert [h["loss"] for h in a] == [h["loss"] for h in b]
+def test_seeded_runs_repeat(pairs_dir, base_run, tmp_path):
+    """A run repeats the base run (trained earlier in this process, other tests between)
+    loss for loss."""
+    a = base_run[1]["history"]
+    b = train(pairs_dir, load_model_config("tiny"), tmp_path / "b", opts(steps=20), quiet=True)
+    assert len(a) >= 2 and [h["loss"] for h in a] == [h["loss"] for h in b["history"]]
 
 
 def test_no_usable_pairs_is_a_clear_error(tmp_path):
@@ -445,7 +460,9 @@ def test_torchrun_ddp_on_cpu(pairs_dir, tmp_path):
     assert load_checkpoint(tmp_path / "ddp")["step"] == 20
 
 
-def test_frames_per_token_refolds_a_one_frame_model_into_a_faster_one(pairs_dir, tmp_path):
+def test_frames_per_token_refolds_a_one_frame_model_into_a_faster_one(
+    pairs_dir, base_run, tmp_path
+):
     """`--frames-per-token 2` on a fine-tune of a one-frame-per-token model: the refolded
     model (each token the mean of its two frames' embeddings, the head's frame copied)
     starts close to the old model's forecast, at half the tokens; it trains and exports.
@@ -456,8 +473,7 @@ def test_frames_per_token_refolds_a_one_frame_model_into_a_faster_one(pairs_dir,
     from livedance.train.loop import model_from_checkpoint
 
     cfg = load_model_config("tiny")
-    train(pairs_dir, cfg, tmp_path / "a", opts(steps=20), quiet=True)
-    init = str(tmp_path / "a" / "checkpoint.pt")
+    init = str(_base(base_run, tmp_path) / "checkpoint.pt")
     train(
         pairs_dir,
         None,
