@@ -1,6 +1,7 @@
 """Ableton Link as the tempo source, against a real second Link peer in this process
 (Link finds peers over the machine's own network stack, as two apps on a laptop do)."""
 
+import signal
 import time
 
 import link as ableton_link
@@ -113,6 +114,10 @@ def test_a_show_follows_a_link_session_and_falls_back_when_it_ends(peer, tiny_mo
         peer.enabled = False  # the session ends: the show goes on with its own tracker
         time.sleep(6.0)
         alone = osc.messages(time.monotonic() - 2.5, "/livedance/beat")
+        # Seen what we came for: Ctrl-C ends the show (exit 0, as on time) instead of
+        # waiting out its 20 s.
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
         _, stderr = proc.communicate(timeout=30)
     finally:
         if proc.poll() is None:

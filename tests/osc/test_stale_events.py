@@ -84,6 +84,10 @@ def test_no_event_burst_after_sigstop_and_sigcont(tiny_model):
         os.kill(show.pid, signal.SIGCONT)
         time.sleep(2.0)
         before = peer.messages(since=resumed - 2.5, address="/livedance/beat")
+        # Seen what we came for: Ctrl-C ends the show (exit 0, as on time) instead of
+        # waiting out its 14 s.
+        if show.poll() is None:
+            show.send_signal(signal.SIGINT)
         out, err = show.communicate(timeout=60)
     finally:
         if show.poll() is None:
