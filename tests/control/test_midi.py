@@ -42,9 +42,11 @@ def turns_to(osc, since: float, rest: bool, timeout: float = 20.0) -> bool:
     return wait_until(check, timeout)
 
 
-@pytest.fixture
-def show(jack_server, tiny_model, tmp_path):
-    """A running show with MIDI in from a virtual JACK MIDI port the test owns."""
+@pytest.fixture(scope="module")
+def show(jack_server, tiny_model):
+    """A running show with MIDI in from a virtual JACK MIDI port the tests own: one show
+    for the module's three tests (a start-up each was most of their time). Each leaves it
+    as it found it: moving, its port open (test_lost_port_is_reopened_by_name reopens it)."""
     b = jack_backend()
     port_name = f"ldtest{os.getpid()}"
     out = b.open_output(port_name, virtual=True)
@@ -58,7 +60,7 @@ def show(jack_server, tiny_model, tmp_path):
         "--no-window",
         "-q",
         "--duration",
-        "40",
+        "90",
         "--osc",
         f"127.0.0.1:{osc.port}",
         "--set",
@@ -106,11 +108,14 @@ def test_cc_sets_energy_and_note_freezes_seen_in_osc(show):
     t2 = time.monotonic()
     out.send(mido.Message("note_on", note=37, velocity=100))  # freeze_toggle
 
-    def held() -> bool:  # the last 30 poses identical: the pose holds
-        pos = osc.messages(t2, "/livedance/p1/pelvis/pos")[-30:]
-        return len(pos) == 30 and np.ptp(np.array(pos), axis=0).max() < 1e-6
+    def held(since: float, still: bool = True) -> bool:  # the last 30 poses (not) identical
+        pos = osc.messages(since, "/livedance/p1/pelvis/pos")[-30:]
+        return len(pos) == 30 and (np.ptp(np.array(pos), axis=0).max() < 1e-6) == still
 
-    assert wait_until(held, 20)
+    assert wait_until(lambda: held(t2), 20)  # the pose holds
+    t3 = time.monotonic()
+    out.send(mido.Message("note_on", note=37, velocity=100))  # toggled back: it moves again
+    assert wait_until(lambda: held(t3, still=False), 20)
 
 
 def test_midi_clock_sets_the_bpm(show):
