@@ -53,24 +53,28 @@ def test_convert_every_cmu_bvh_to_npz_and_back(tmp_path, cmu_bvh_files):
         assert motion.fps == 60.0
         assert abs(len(motion) - source.num_frames * 60 / source.fps) <= 1
         out = bvh_dir / (src.stem + ".bvh")
-        # An independent parser finds the frame count, joint names and hierarchy.
+        # An independent parser finds the frame count, joint names and hierarchy (in its
+        # file structure: its posed hierarchy, 4x slower, is read once, below).
         parsed = bvhio.readAsBvh(str(out))
         assert parsed.FrameCount == len(motion)
         assert parsed.FrameTime == pytest.approx(1 / 60, abs=1e-7)
-        root = bvhio.readAsHierarchy(str(out))
-        joints = {j.Name: j for j, _, _ in root.layout()}
-        assert set(joints) == set(SMPL_JOINT_NAMES)
+        layout = [j for j, _, _ in parsed.Root.layout()]
+        assert {j.Name for j in layout} == set(SMPL_JOINT_NAMES) and len(layout) == 24
+        parent = {c.Name: j.Name for j in layout for c in j.Children}
         for k, name in enumerate(SMPL_JOINT_NAMES[1:], start=1):
-            assert joints[name].Parent.Name == SMPL_JOINT_NAMES[SMPL_PARENTS[k]]
+            assert parent[name] == SMPL_JOINT_NAMES[SMPL_PARENTS[k]]
         # FK of the npz equals the written BVH's own FK (read by our reader, in cm).
-        pos, _ = read_bvh(out).forward_kinematics()
-        names = read_bvh(out).skeleton.names
+        written = read_bvh(out)
+        pos, _ = written.forward_kinematics()
+        names = written.skeleton.names
         order = [names.index(n) for n in SMPL_JOINT_NAMES]
         assert np.abs(pos[:, order] / 100.0 - motion.joints()).max() < 1e-4
     # ...and so does the independent parser's FK, on one file, at a few frames.
     stored = np.load(npzs[5])["joints"]
     root = bvhio.readAsHierarchy(str(bvh_dir / (cmu_bvh_files[5].stem + ".bvh")))
     joints = {j.Name: j for j, _, _ in root.layout()}
+    for k, name in enumerate(SMPL_JOINT_NAMES[1:], start=1):  # its posed hierarchy too
+        assert joints[name].Parent.Name == SMPL_JOINT_NAMES[SMPL_PARENTS[k]]
     for f in (0, len(stored) // 2, len(stored) - 1):
         root.loadPose(f)
         ref = np.array([list(joints[n].PositionWorld) for n in SMPL_JOINT_NAMES]) / 100.0

@@ -44,7 +44,9 @@ def header_mutants(data: bytes, rng: np.random.Generator) -> list[bytes]:
 
 def test_mutated_wav_files_end_in_features_or_a_named_error(shared_data, tmp_path):
     src = shared_data / "music" / "Kevin_MacLeod_-_Vibe_Ace.ogg"
-    audio, sr = sf.read(src, frames=3 * 22050, dtype="float32", always_2d=True)
+    # 1 s of it: the 230 cases end as those of 3 s did (exit 0: 153, exit 3: 77), in 2/3
+    # of the time
+    audio, sr = sf.read(src, frames=1 * 22050, dtype="float32", always_2d=True)
     pcm, flt = tmp_path / "pcm.wav", tmp_path / "float.wav"
     sf.write(pcm, audio[:, 0], sr, subtype="PCM_16")
     sf.write(flt, np.repeat(audio[:, :1], 2, axis=1), sr, subtype="FLOAT")

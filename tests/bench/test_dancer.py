@@ -14,7 +14,8 @@ def test_long_run_tells_breakdown_windows_from_the_rest(tiny_model):
     seeds = {n: load_seed(n) for n in seed_names()}
     seed = load_seed()[-rt.config.motion_frames :]
     real = [np.cumsum(np.random.default_rng(0).normal(0, 0.01, (600, 24, 3)), axis=0)]
-    r = long_run(rt, seed, seeds, real, Play(Config(), 4), 70.0)
+    # 61 s: the six whole 10-s windows (0-60 s) and a frame to spare
+    r = long_run(rt, seed, seeds, real, Play(Config(), 4), 61.0)
     # 122 BPM: bars 24-31 (47.2-63.0 s) are the first breakdown; only 50-60 s is mostly in it
     assert r["breakdown_windows"] == [5]
     outside = [w for i, w in enumerate(r["speed_per_10s"]) if i != 5]

@@ -21,7 +21,9 @@ from livedance.record.stream import CONTROL, POSE, StreamReader
 # even the old per-datagram limit held only 3 frames of 720 under this flood (28 of 713
 # with this one).
 MODEL = Path(__file__).resolve().parents[2] / "livedance" / "data" / "default.int8.onnx"
-DURATION = 12.0
+# The flood ends ~7 s after the control port is up; 10.5 s keeps 600+ ticks, so that the
+# held-frame bound (0.5 % of the ticks) still allows 3 frames, as 12 s did.
+DURATION = 10.5
 FLOOD_S = 5.0
 RATE = 200  # datagrams a second
 
@@ -61,8 +63,14 @@ def toggle_bundle() -> bytes:
     return bundle([_osc_string("/livedance/ctl/record_toggle") + _osc_string(",")] * 256)
 
 
-def _show(tmp_path, name: str, flood: list[bytes] | None, record: bool = True):
-    """A show of DURATION s; with `flood`, its datagrams are sent in turn at RATE a
+def _show(
+    tmp_path,
+    name: str,
+    flood: list[bytes] | None,
+    record: bool = True,
+    duration: float = DURATION,
+):
+    """A show of `duration` s; with `flood`, its datagrams are sent in turn at RATE a
     second for FLOOD_S, starting 2 s after its control port is up. Returns (ticks,
     held, stderr lines, the take or None, datagrams sent)."""
     port = _free_port()
@@ -75,7 +83,7 @@ def _show(tmp_path, name: str, flood: list[bytes] | None, record: bool = True):
         "--no-window",
         "-q",
         "--duration",
-        DURATION,
+        duration,
         "--set",
         f"osc.control_port={port}",
     ]
@@ -108,7 +116,7 @@ def _show(tmp_path, name: str, flood: list[bytes] | None, record: bool = True):
                 sock.sendto(flood[sent % len(flood)], ("127.0.0.1", port))
                 sent += 1
             sock.close()
-        out, err = show.communicate(timeout=DURATION + 90)
+        out, err = show.communicate(timeout=duration + 90)
     finally:
         if show.poll() is None:
             show.kill()
@@ -120,7 +128,9 @@ def _show(tmp_path, name: str, flood: list[bytes] | None, record: bool = True):
 
 
 def test_a_bundle_flood_leaves_the_show_its_frames_the_log_short_and_the_take_small(tmp_path):
-    q_ticks, q_held, q_err, q_take, _ = _show(tmp_path, "quiet", None)
+    # The quiet show is the baseline of a take's bytes a pose and of the log's start-up
+    # lines, which do not grow with its length: 4 s of it tell them as well as 10.5 s.
+    q_ticks, q_held, q_err, q_take, _ = _show(tmp_path, "quiet", None, duration=4.0)
     energy = [energy_bundle(k) for k in range(8)]
     assert len(energy[0]) < 65507
     f_ticks, f_held, f_err, f_take, sent = _show(tmp_path, "flood", energy)

@@ -40,13 +40,14 @@ def test_streaming_equals_offline_on_a_file(clip):
     offline = extract_features(path, SR)
     assert offline.shape[1] == FEATURE_DIM == 35 and offline.dtype == np.float32
     assert len(offline) == pytest.approx(12 * 60, abs=1)
-    # Live: the file paced in real time by the sample clock, arriving in 256-frame device
-    # blocks through the ring buffer, re-cut into hops by the reader.
+    # Live: the file arriving in 256-frame device blocks through the ring buffer, re-cut
+    # into hops by the reader. Read as fast as possible: pacing by the sample clock gives
+    # the same samples (tests/audio/test_filesource.py) and only made this take 12 s.
     ex = FeatureExtractor(SR)
     ring = RingBuffer(SR, 1)
     hop = np.zeros((ex.hop, 1), dtype=np.float32)
     live = []
-    with FileSource(path, SR, realtime=True) as src:
+    with FileSource(path, SR, realtime=False) as src:
         while (block := src.read(256)) is not None:
             ring.write(block[:, None])
             while ring.read_into(hop):

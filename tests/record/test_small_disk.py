@@ -1,4 +1,4 @@
-"""Recording onto a small disk: a real 3 MB and 6 MB tmpfs (root), else a fake one, a
+"""Recording onto a small disk: a real 2 MB and 5 MB tmpfs (root), else a fake one, a
 per-file size limit (RLIMIT_FSIZE: writes fail with EFBIG, the same error path; the
 free-space check at the start cannot see it), said so in the test's output.
 
@@ -59,7 +59,10 @@ def _disk(path: Path, size_mb: int):
     return preexec, lambda: None, False
 
 
-@pytest.mark.parametrize(("size_mb", "duration"), [(3, 16.0), (6, 27.0)])
+# 2 MB: the model (4.3 MiB) cannot fit; 5 MB: it would, leaving less than its room for the
+# take. Each show runs the time the disk takes to fill (about 270 kB a second: 7.8 and
+# 19.4 s) and ~4 s more, for the record_start on the full disk.
+@pytest.mark.parametrize(("size_mb", "duration"), [(2, 12.0), (5, 23.0)])
 def test_a_small_disk_keeps_the_poses_leaves_nothing_partial_and_says_what_is_true(
     tmp_path, size_mb, duration
 ):
