@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 import resource
 import shutil
+import socket
 import subprocess
 import tempfile
 import threading
@@ -107,11 +108,47 @@ def _runtime(model: Path, cfg: Config, live: bool = True):  # as [model] says, f
     return open_runtime(cfg.model, model, live)
 
 
+class OnsetProbe:
+    """The OSC receiver that times onsets: a plain UDP socket read by one thread, each
+    datagram stamped as it arrives and only those holding /livedance/onset kept. (A
+    parsing server with a thread per datagram could not keep up with a crew's pose
+    stream, a dozen bundles a tick, and held the show's interpreter lock doing it: its
+    onsets came in 180 ms late.)"""
+
+    def __init__(self, onsets: list[float]) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.2)
+        self.server_address = self.sock.getsockname()
+        self.onsets = onsets
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        buf = bytearray(65536)
+        while not self._stop.is_set():
+            try:
+                n = self.sock.recv_into(buf)
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            t = time.monotonic()
+            if buf.find(b"/livedance/onset", 0, n) >= 0:
+                self.onsets.append(t)
+
+    def shutdown(self) -> None:
+        self._stop.set()
+        self._thread.join(2)
+
+    def server_close(self) -> None:
+        self.sock.close()
+
+
 def realtime(model: Path, seconds: float, cfg: Config, window: bool = False) -> dict:
     sr = cfg.audio.sample_rate
-    from pythonosc.dispatcher import Dispatcher
-    from pythonosc.osc_server import ThreadingOSCUDPServer
-
     server = os.environ.get("JACK_DEFAULT_SERVER", "")
     jackd = None
     if not server or not jack_server_running(server):
@@ -129,10 +166,7 @@ def realtime(model: Path, seconds: float, cfg: Config, window: bool = False) -> 
             time.sleep(0.1)
     os.environ["JACK_DEFAULT_SERVER"] = server
     onsets: list[float] = []
-    d = Dispatcher()
-    d.map("/livedance/onset", lambda *a: onsets.append(time.monotonic()))
-    rx = ThreadingOSCUDPServer(("127.0.0.1", 0), d)
-    threading.Thread(target=rx.serve_forever, daemon=True).start()
+    rx = OnsetProbe(onsets)
     # The click player: a 4 ms noise burst every 0.6 s over a faint noise floor.
     rng = np.random.default_rng(0)
     every = int(0.6 * sr)

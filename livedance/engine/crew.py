@@ -23,6 +23,7 @@ from __future__ import annotations
 import copy
 import logging
 import math
+import time
 
 import numpy as np
 
@@ -40,6 +41,7 @@ log = logging.getLogger(__name__)
 MIN_GAP_M = 0.6  # no two pelvises closer than this, ever
 HANDOVER_S = 0.6  # a role change: the old motion decays into the new over this long
 MAX_LAG_S = 30.0  # canon: the longest lag the shown-motion ring holds
+RETRY_S = 30.0  # after a fall-back to unison: how often to see if free fits again
 # Free dancers' vigour about the show's, in units of [crew] spread: dancer K asks for
 # another vigour, so a model with several hypotheses picks another future for each.
 SPREAD = (0.0, 1.0, -1.0, 2.0, -2.0, 0.5, -0.5, 1.5)
@@ -112,6 +114,7 @@ class Crew:
         self._free_epoch = 0
         self._epoch_shown = 0
         self.fallbacks = 0
+        self.fell_back_at: float | None = None  # (monotonic; None: never, or set by hand)
         self.formation = Formation(
             n, cfg.spacing_m, fps=eng.fps, min_gap=MIN_GAP_M, leash=cfg.stage_radius_m,
             name=cfg.formation,
@@ -175,6 +178,7 @@ class Crew:
         if role not in ROLES:
             raise ValueError(f"crew role {role!r}: expected one of {', '.join(ROLES)}")
         self.role = role
+        self.fell_back_at = None  # (asked for: no automatic return)
 
     def set_formation(self, name: str) -> None:
         if name not in FORMATIONS:
@@ -197,7 +201,22 @@ class Crew:
             self.role = "unison"
             self._stepping_free = False  # (on the model thread: from its next step)
             self.fallbacks += 1
+            self.fell_back_at = time.monotonic()
             log.warning("crew of %d falls back to unison: %s", self.n, why)
+
+    def may_go_free(self, single_ms: float, fits) -> bool:
+        """After a fall-back (and the role not changed since), every RETRY_S: whether one
+        dancer's recent step times the crew (a batched step costs at most that) fits a
+        stride with room to spare (`fits(ms)`); if so the crew goes free again."""
+        t = self.fell_back_at
+        if t is None or self.role != "unison" or time.monotonic() - t < RETRY_S:
+            return False
+        self.fell_back_at = time.monotonic()
+        if not fits(single_ms * self.n):
+            return False
+        self.role = "free"
+        log.warning("crew of %d: the machine has room again, each dances its own", self.n)
+        return True
 
     # -- the model step (model thread) --
     def predict(self, music: np.ndarray, start: int, style: str, vigour: float | None) -> list:

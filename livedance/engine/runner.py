@@ -44,10 +44,8 @@ log = logging.getLogger(__name__)
 VIGOUR_SPAN = 3.0
 
 
-# The stride past which the shipped model's dance is clearly calmer (bench crew, a crew's
-# dancer 1 at stride 12: speed 0.38x real dance's; a solo show at stride 4-6: 0.8-1.0x).
-LIVELY_STRIDE = 8
 PROCESS_MARGIN = 1.25  # (90-s bench engine runs here: stride 6, 9, 10 at 1.25, 1.5, 2; 0 held)
+AUDIO_PRIORITY = 5  # SCHED_FIFO level of the audio thread (the tick's is 10)
 
 
 @dataclass
@@ -91,19 +89,20 @@ def live_stride(runtime, history: np.ndarray, lo: int, fps: float = 60.0) -> int
     return StrideTuner(fps, runtime.config.n_pred, lo=lo).warmup(time_steps(runtime, history))
 
 
-def _realtime_priority():  # a restore function or None
-    """Put the calling thread in SCHED_FIFO (Linux; needs CAP_SYS_NICE or an rtprio
-    limit, as audio users usually have); returns how to undo it, or None if not allowed."""
+def _realtime_priority(level: int = 10):  # a restore function or None
+    """Put the calling thread in SCHED_FIFO at `level` (Linux; needs CAP_SYS_NICE or an
+    rtprio limit, as audio users usually have); returns how to undo it, or None if not
+    allowed."""
     if not hasattr(os, "sched_setscheduler"):
         return None
     tid = threading.get_native_id()
     try:
         old = os.sched_getscheduler(tid), os.sched_getparam(tid)
-        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(10))
+        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(level))
     except (OSError, AttributeError) as exc:
-        log.debug("tick thread stays at normal priority: %s", exc)
+        log.debug("%s stays at normal priority: %s", threading.current_thread().name, exc)
         return None
-    log.debug("tick thread runs SCHED_FIFO 10")
+    log.debug("%s runs SCHED_FIFO %d", threading.current_thread().name, level)
 
     def restore() -> None:
         try:
@@ -258,15 +257,6 @@ class Engine:
             crew.fall_back(f"a step for {batch} dancers takes {np.median(times):.0f} ms here")
             self.tuner.times.clear()  # (the crew's step times are not the one dancer's)
             self._warmup()
-        elif crew is not None and batch > 1 and self.tuner.stride > LIVELY_STRIDE:
-            log.warning(
-                "a free crew of %d steps at stride %d here: it dances calmer than one dancer "
-                "(a forecast's later frames are calmer; stride %d or less dances lively); "
-                "role canon or unison dances one forecast at one dancer's stride",
-                batch,
-                self.tuner.stride,
-                LIVELY_STRIDE,
-            )
 
     def _apply_controls(self) -> None:
         c = self.controls
@@ -414,6 +404,11 @@ class Engine:
         if crew is not None and crew.free and not self._offline and self.tuner.over_budget():
             crew.fall_back(f"a step for {crew.n} dancers takes {dt * 1000:.0f} ms here")
             self.tuner.times.clear()  # (the crew's step times are not the one dancer's)
+        elif crew is not None and not self._offline and len(self.tuner.times) >= 10:
+            p95 = float(np.percentile(self.tuner.times, 95))
+            n_pred = self.runtime.config.n_pred
+            if crew.may_go_free(p95, lambda ms: self.tuner.affordable(ms) <= 0.75 * n_pred):
+                self.tuner.times.clear()  # (from now on the crew's steps are timed)
         return fc
 
     def _land_step(self, fc: list[Forecast | None], shown_at: float) -> None:
@@ -507,6 +502,16 @@ class Engine:
 
     def _audio_loop(self) -> None:
         self.thread_ids["audio"] = threading.get_native_id()
+        # The audio thread is the master clock: it also runs real-time (below the tick),
+        # so neither the model's process nor anything else on the machine starves it.
+        restore = _realtime_priority(AUDIO_PRIORITY) if self.tick_priority else None
+        try:
+            self._audio_steps()
+        finally:
+            if restore is not None:
+                restore()
+
+    def _audio_steps(self) -> None:
         hop = self.ex.hop
         while not self._stop.is_set():
             block = self.source.read(hop, timeout=1.0)

@@ -17,7 +17,6 @@ kilobytes, no pickling of arrays.
 from __future__ import annotations
 
 import logging
-import os
 import socket
 import subprocess
 import sys
@@ -35,11 +34,6 @@ log = logging.getLogger(__name__)
 
 START_TIMEOUT_S = 60.0  # a cold start imports numpy and onnxruntime and loads the model
 MAX_BATCH = 8  # a crew's dancers in one step (config.MAX_DANCERS)
-# The model process runs this much nicer than the show: where the two compete for a core,
-# the show's audio thread (the master clock, feeding the features) and tick go first, and
-# the stride tuner gives the model more frames instead. (A crew's batched step on a busy
-# 2-core machine had starved the audio thread: events 240 ms late.)
-MODEL_NICE = 5
 
 
 class ModelUnavailable(LivedanceError):
@@ -49,10 +43,6 @@ class ModelUnavailable(LivedanceError):
 
 def _serve(path: str, provider: str, threads: int, spin: bool, conn: Connection) -> None:
     """The model process: load the model, then answer steps until told to stop."""
-    try:
-        os.nice(MODEL_NICE)
-    except OSError:  # (not allowed here: it runs at the show's priority)
-        pass
     rt = FactRuntime(path, provider, threads=threads, spin=spin, check=False)
     cfg = rt.config
     # (flat: recv_bytes_into sizes a buffer by its first dimension)

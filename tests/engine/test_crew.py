@@ -135,6 +135,18 @@ def test_a_crew_too_big_for_the_machine_falls_back_to_unison(tiny_model, caplog)
     assert eng.crew.role == "unison" and eng.crew.fallbacks == 1
     assert "falls back to unison" in caplog.text
     assert len(eng._predict_step(window, 0)) == 1  # from now on, one forecast
+    # The machine gets room again: after RETRY_S the crew goes free once more.
+    eng.tuner.times.extend([5.0] * 10)
+    eng._predict_step(window, 0)
+    assert eng.crew.role == "unison"  # (not before RETRY_S)
+    eng.crew.fell_back_at -= 31.0
+    eng._predict_step(window, 0)
+    assert eng.crew.role == "free" and "has room again" in caplog.text
+    # A role set by hand is never changed back.
+    eng.crew.set_role("unison")
+    eng.tuner.times.extend([5.0] * 10)
+    eng._predict_step(window, 0)
+    assert eng.crew.role == "unison"
 
 
 def test_crew_controls_are_checked_and_refused_by_name(tiny_model):
