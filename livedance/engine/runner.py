@@ -504,7 +504,10 @@ class Engine:
         self.thread_ids["audio"] = threading.get_native_id()
         # The audio thread is the master clock: it also runs real-time (below the tick),
         # so neither the model's process nor anything else on the machine starves it.
-        restore = _realtime_priority(AUDIO_PRIORITY) if self.tick_priority else None
+        # (Not a source read as fast as possible: a real-time thread that never waits
+        # would starve the machine.)
+        paced = getattr(self.source, "realtime", True)
+        restore = _realtime_priority(AUDIO_PRIORITY) if self.tick_priority and paced else None
         try:
             self._audio_steps()
         finally:
