@@ -113,9 +113,7 @@ def test_role_changes_hand_over_without_a_jump(tiny_model):
         if tick in roles:
             eng.crew.set_role(roles[tick])
 
-    pos, trans, _, eng = crew_take(
-        tiny_model, seconds=4.0, sets=["crew.dancers=3"], during=switch
-    )
+    pos, trans, _, eng = crew_take(tiny_model, seconds=4.0, sets=["crew.dancers=3"], during=switch)
     step = np.linalg.norm(np.diff(pos, axis=0), axis=-1).max(axis=-1)  # (T-1, N): worst joint
     calm = np.percentile(step[:50], 99)
     for tick in roles:
