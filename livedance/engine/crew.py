@@ -128,6 +128,12 @@ class Crew:
         self._planned: tuple[Formation, int] | None = None
         self._plan_busy = False
         self._form_ticks = 0
+        self.move_bars, self.canon_beats = cfg.move_bars, cfg.canon_beats
+        tables = cfg.dancer  # [crew.dancer.K]: each dancer's own settings, else the show's
+
+        def of(k: int) -> DancerConfig:
+            return tables.get(str(k), DancerConfig())
+
         names = sorted(seeds)
         # The followers' own seeds, in turn: not dancer 1's (the same start, style and
         # music would dance the same dance).
@@ -138,11 +144,9 @@ class Crew:
         eng.filters.leash.radius = cfg.stage_radius_m
         eng.filters.leash.origin = np.zeros(3, np.float32)
         eng.motion.recentre()
-        self.dancers = [
-            Dancer(1, eng.motion, eng.filters, eng.reviver, cfg.of(1), cfg.of(1).vigour)
-        ]
+        self.dancers = [Dancer(1, eng.motion, eng.filters, eng.reviver, of(1), of(1).vigour)]
         for k in range(2, n + 1):
-            d = cfg.of(k)
+            d = of(k)
             name = d.seed or (own[(k - 2) % len(own)] if own else "")
             if name and name not in seeds:
                 raise ValueError(
@@ -354,7 +358,7 @@ class Crew:
 
     def _move_frames(self) -> int:
         bpm = self._bpm if self._bpm > 0 else 120.0
-        return int(round(self.cfg.move_bars * 4 * 60.0 / bpm * self.fps))
+        return int(round(self.move_bars * 4 * 60.0 / bpm * self.fps))
 
     _bpm = 120.0
 
@@ -365,7 +369,7 @@ class Crew:
     def _update_lags(self) -> None:
         """Each canon dancer's lag follows the tempo by at most a tick every 4 ticks."""
         beat = 60.0 / self._bpm * self.fps
-        want = np.round(np.arange(self.n) * self.cfg.canon_beats * beat).astype(np.int64)
+        want = np.round(np.arange(self.n) * self.canon_beats * beat).astype(np.int64)
         want = np.minimum(want, len(self._ring) - 1)
         if self._ticks % 4 == 0:
             self._lag += np.sign(want - self._lag)
@@ -373,7 +377,7 @@ class Crew:
     def start_canon(self) -> None:
         """Lags at their tempo's values at once (the show starts in canon)."""
         beat = 60.0 / self._bpm * self.fps
-        self._lag = np.round(np.arange(self.n) * self.cfg.canon_beats * beat).astype(np.int64)
+        self._lag = np.round(np.arange(self.n) * self.canon_beats * beat).astype(np.int64)
 
     def _ring_at(self, lag: int) -> tuple[np.ndarray, bool]:
         """Dancer 1's vector shown `lag` ticks ago (the first one, before that), and

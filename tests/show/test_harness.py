@@ -105,6 +105,14 @@ NOT_IN_THIS_SHOW = {
     "render.max_fps",
     "render.scale",
     "render.min_scale",  # headless
+    "crew.role",
+    "crew.formation",
+    "crew.spacing_m",
+    "crew.move_bars",
+    "crew.canon_beats",
+    "crew.spread",
+    "crew.stage_radius_m",
+    "crew.dancer",  # a solo show ([crew] dancers = 1)
 }
 
 
@@ -127,3 +135,11 @@ def test_every_setting_is_read_by_the_show_it_configures(tiny_model):
         for k in dataclasses.fields(getattr(cfg, s.name))
     }
     assert every - log == NOT_IN_THIS_SHOW
+    # A crew's show reads every crew key.
+    log.clear()
+    cfg.crew.dancers = 2
+    for f in dataclasses.fields(Config):
+        setattr(proxy, f.name, _Reads(f.name, getattr(cfg, f.name), log))
+    run_show(proxy, "demo", str(tiny_model), ["127.0.0.1:9"], 0.5, quiet=True, window=False)
+    crew = {k for k in every if k.startswith("crew.")}
+    assert crew - log == set()
