@@ -209,9 +209,15 @@ def test_the_shipped_dancer_does_not_pop_when_its_forecasts_land_late():
         eng.outputs.append(lambda pose, _e, keep=rows: keep.append(pose.positions.copy()))
         eng.run_offline()
         j = np.array(rows)[60:]
-        # (a fast move in a calm passage may count as a pop by the metric's 3x-median rule)
-        assert len(pop_frames(j)) <= 3, f"late={late}: pops at {pop_frames(j)}"
-        assert frame_speed(j).max() < 4.0, "the whole body jumped in a frame"
+        # A fast move in a calm passage may count as pops by the metric's 3x-median rule
+        # (the re-exported int8 model swings an arm at 2.5-3.8 m/s over frames 154-157 of
+        # this take: four in a row); a jump is one frame much faster than both of its
+        # neighbours, and there is none.
+        assert len(pop_frames(j)) <= 5, f"late={late}: pops at {pop_frames(j)}"
+        s = frame_speed(j)
+        spike = (s[1:-1] > 1.5) & (s[1:-1] > 2.0 * np.maximum(s[:-2], s[2:]))
+        assert not spike.any(), f"late={late}: one-frame jumps at {np.flatnonzero(spike) + 1}"
+        assert s.max() < 4.0, "the whole body jumped in a frame"
         # on time nothing is held; 6 frames late, a fast stretch of the beat-sync clock
         # may run past the old forecast for a frame or so
         assert eng.stats.held_frames <= (0.01 * len(rows) if late else 0), late
