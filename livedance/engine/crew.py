@@ -69,7 +69,6 @@ class Dancer:
         self.seed_name = cfg.seed
         self.vigour = vigour
         self.energy = cfg.energy
-        self.avatar = cfg.avatar
         self.reseed = False  # asked for (a control): re-seed on the next step
         self.revivals = 0
         self._from: np.ndarray | None = None  # the handover: (old - new) at its start
@@ -168,6 +167,8 @@ class Crew:
         self._ring = np.zeros((int(MAX_LAG_S * eng.fps), eng.motion.history.shape[1]), np.float32)
         self._ring_blend = np.zeros(len(self._ring), bool)  # (a blend needs projecting)
         self._ticks = 0
+        self._vecs = np.empty((n, eng.motion.history.shape[1]), np.float32)
+        self._bpm = 120.0  # the tempo the canon's lags and a walk's length follow
         self._lag = np.zeros(n, np.int64)
         if cfg.role == "canon":
             self.start_canon()
@@ -309,7 +310,7 @@ class Crew:
         self._ticks += 1
         if role == "canon":
             self._update_lags()
-        vecs = np.empty((self.n, len(vec0)), np.float32)
+        vecs = self._vecs  # (filled and read within this tick)
         held_all, blend_any = [], False
         for i, d in enumerate(self.dancers):
             if i == 0:
@@ -357,10 +358,7 @@ class Crew:
         return self.formation.tick()
 
     def _move_frames(self) -> int:
-        bpm = self._bpm if self._bpm > 0 else 120.0
-        return int(round(self.move_bars * 4 * 60.0 / bpm * self.fps))
-
-    _bpm = 120.0
+        return int(round(self.move_bars * 4 * 60.0 / self._bpm * self.fps))
 
     def set_tempo(self, bpm: float) -> None:
         if bpm > 0 and math.isfinite(bpm):
