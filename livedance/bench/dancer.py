@@ -24,11 +24,9 @@ import numpy as np
 
 from livedance.audio.demo import DemoTrack
 from livedance.audio.filesource import read_audio
-from livedance.bench.showtake import held_out_set, play_show
+from livedance.bench.showtake import ShowTake, held_out_set, play_show
 from livedance.config import Config
 from livedance.engine.offline import dance
-from livedance.engine.runner import live_stride as stride_here
-from livedance.engine.runner import time_steps
 from livedance.eval.metrics import (
     beat_align,
     evaluate,
@@ -103,11 +101,13 @@ def _paper_loop(rt, audio: np.ndarray, seed: np.ndarray, frames: int) -> np.ndar
 class Play:
     """How the report's offline takes play: the show's config (what `bench dancer
     --config/--set` give), the stride, and the show's step latency (a forecast lands that
-    long after it is asked for)."""
+    long after it is asked for), or the ask-to-land delays of a real-time take here
+    (`land_frames`: each step draws one)."""
 
     cfg: Config
     stride: int
     step_latency_ms: float = 0.0
+    land_frames: tuple[int, ...] = ()
 
 
 def _live(
@@ -134,13 +134,27 @@ def _live(
         frames=frames,
         style=style,
         step_latency_ms=play.step_latency_ms,
+        land_frames=play.land_frames or None,
     )
 
 
-def step_latency_here(rt, seed: np.ndarray) -> float:
-    """This machine's model step now (ms, the median of a few timed alone): what `auto`
-    stands for."""
-    return float(np.median(time_steps(rt, seed[-rt.config.motion_frames :])))
+SHOW_TIMING_S = 12.0  # the real-time take `auto` times the show by
+
+
+def show_timing_here(model: str | Path, cfg: Config) -> ShowTake:
+    """What `auto` stands for: a short real-time take through the show's own engine
+    (`livedance run --input file:...`, self-tuning stride, the model where the show runs
+    it) on held-out demo music; its strides and ask-to-land delays are the show's timing
+    on this machine now."""
+    import tempfile
+
+    import soundfile as sf
+
+    audio, _ = DemoTrack("funk", seed=1090, bpm=112.0).render(SHOW_TIMING_S + 1)
+    with tempfile.TemporaryDirectory() as td:
+        wav = Path(td) / "timing.wav"
+        sf.write(wav, audio, SR)
+        return play_show(cfg, wav, SHOW_TIMING_S, realtime=True, model=model)
 
 
 def _untrained(cfg, tmp: Path) -> Path:
@@ -213,14 +227,16 @@ def dancer_report(
     cfg = rt.config
     if style:
         rt.set_style(style)  # (an unknown one is a clear error before any work)
-    if not live_stride:  # as the show would start on this machine (its warm-up)
-        live_stride = stride_here(
-            rt, load_seed()[-cfg.motion_frames :], lo=(show_cfg or Config()).model.stride_min
-        )
-    if step_latency_ms is None:
-        step_latency_ms = step_latency_here(rt, load_seed())
+    land: tuple[int, ...] = ()
+    if step_latency_ms is None or not live_stride:  # auto: as the show plays here, now
+        timing = show_timing_here(model, show_cfg or Config())
+        if not live_stride:
+            live_stride = int(np.median(timing.stride[len(timing.stride) // 2 :]))
+        if step_latency_ms is None:
+            land = tuple(int(x) for x in timing.land_frames)
+            step_latency_ms = float(np.median(land)) * 1000.0 / FPS if land else 0.0
     stride = live_stride
-    play = Play(show_cfg or Config(), stride, float(step_latency_ms))
+    play = Play(show_cfg or Config(), stride, float(step_latency_ms), land)
     seconds = 20.0 if quick else 60.0
     dirs = [motion_dir] + ([salsa_dir] if salsa_dir is not None and salsa_dir.is_dir() else [])
     clips = _real_dance(dirs)
@@ -295,6 +311,8 @@ def dancer_report(
         "style": main_style,
         "crossfade_frames": play.cfg.engine.crossfade_frames,
         "step_latency_ms": round(float(step_latency_ms), 1),
+        # auto: the ask-to-land delays (audio frames) of a real-time take here, drawn from
+        "step_latency_frames_drawn": np.bincount(land).tolist() if land else [],
         "vigour": play.cfg.engine.vigour if rt.vigour is not None else None,
         "held_out_music": [n for n, _, _ in music],
         "real_dance_clips": len(real),
@@ -474,8 +492,16 @@ def _live_vs_offline(
         cfg.model.style = style
     live = play_show(cfg, wav, seconds, realtime=True, model=model)
     cfg.model.stride = int(np.median(live.stride)) if live.stride else 0
+    # Offline with the live run's own timing: each step lands after a latency drawn from
+    # the live run's ask-to-land delays (their spread, not only their median).
     off = play_show(
-        cfg, wav, seconds, realtime=False, model=model, step_latency_ms=live.step_ms_p50
+        cfg,
+        wav,
+        seconds,
+        realtime=False,
+        model=model,
+        step_latency_ms=live.step_ms_p50,
+        land_frames=live.land_frames,
     )
     res = {
         "live": _take_figures(live, style_real, beats),

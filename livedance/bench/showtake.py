@@ -30,6 +30,7 @@ class ShowTake:
     step_ms_p50: float
     late_frames: int  # frames forecasts landed after their start was shown, summed
     revivals: int
+    land_frames: list[int]  # live: audio frames from asking for each forecast to its landing
 
 
 def held_out_set(
@@ -74,10 +75,12 @@ def play_show(
     realtime: bool = True,
     model: str | Path | None = None,
     step_latency_ms: float = 0.0,
+    land_frames: list[int] | None = None,
 ) -> ShowTake:
     """The show's engine (`livedance run --input file:WAV`) on `wav`: in real time, or
     offline as fast as possible with forecasts landing `step_latency_ms` after they are
-    asked for. Every pose the outputs get is kept."""
+    asked for, or (`land_frames`, a live take's) each after a latency drawn from a live
+    run's. Every pose the outputs get is kept."""
     eng, osc = open_engine(cfg, f"file:{wav}", model, [], realtime=realtime)
     rows: list[np.ndarray] = []
     strides: list[int] = []
@@ -92,6 +95,8 @@ def play_show(
             eng.run(seconds)
         else:
             eng.step_latency_frames = int(round(step_latency_ms * eng.fps / 1000.0))
+            if land_frames:
+                eng.step_latency_draws = np.asarray(land_frames, np.int64)
             eng.run_offline(None if seconds is None else int(seconds * eng.fps))
     finally:
         osc.close()
@@ -106,4 +111,5 @@ def play_show(
         float(np.median(st.step_ms)) if st.step_ms else 0.0,
         eng.motion.late_frames,
         st.revivals,
+        list(st.land_frames),
     )

@@ -71,12 +71,14 @@ def dance(
     frames: int | None = None,
     style: str = "",
     step_latency_ms: float = 0.0,
+    land_frames: list[int] | tuple[int, ...] | None = None,
 ) -> Take:
     """The engine's dance to `audio` (mono samples at `sample_rate`, None: [audio]
     sample_rate), offline, as `cfg` (None: the defaults) configures the show; `stride`
     None: [model] stride (0, self-tuning, is OFFLINE_STRIDE offline); `style` "": the
     runtime's. Each forecast lands `step_latency_ms` after it is asked for, as a live step
-    lands after its compute time (0: at once)."""
+    lands after its compute time (0: at once); with `land_frames` (a live run's
+    `stats.land_frames`) after a latency drawn from those, seeded."""
     cfg = cfg or Config()
     if stride is not None:
         cfg = replace(cfg, model=replace(cfg.model, stride=stride))
@@ -85,4 +87,6 @@ def dance(
     src = ArraySource(audio, sample_rate or cfg.audio.sample_rate)
     eng = build_engine(cfg, src, runtime, seed, seeds=seeds)
     eng.step_latency_frames = latency_frames(step_latency_ms, cfg.features.fps)
+    if land_frames:
+        eng.step_latency_draws = np.asarray(land_frames, np.int64)
     return play(eng, frames)

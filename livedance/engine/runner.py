@@ -44,7 +44,9 @@ log = logging.getLogger(__name__)
 VIGOUR_SPAN = 3.0
 
 
-PROCESS_MARGIN = 1.25  # (90-s bench engine runs here: stride 6, 9, 10 at 1.25, 1.5, 2; 0 held)
+# A model in its own process may have one core (its step's p95 fits the stride's time):
+# on 2 cores the other is the show's. bench engine there: stride 4-5, 0 held; 6 at 1.25.
+PROCESS_MARGIN = 1.0
 AUDIO_PRIORITY = 5  # SCHED_FIFO level of the audio thread (the tick's is 10)
 
 
@@ -59,6 +61,9 @@ class Stats:
     model_unavailable: int = 0  # steps with the model's own process gone or restarting
     tick_intervals_ms: deque = field(default_factory=lambda: deque(maxlen=36000))
     step_ms: deque = field(default_factory=lambda: deque(maxlen=36000))
+    # Audio frames from asking for each forecast to its landing (live): the show's own
+    # timing, which an offline run can play with (`Engine.step_latency_draws`).
+    land_frames: deque = field(default_factory=lambda: deque(maxlen=36000))
     beats: int = 0
     bars: int = 0  # downbeats
 
@@ -167,10 +172,15 @@ class Engine:
         # Offline: a step's forecast lands this many audio frames after it was asked for,
         # as a live step lands after its compute time (0: at once).
         self.step_latency_frames = 0
+        # ... or, when set, each step's latency (frames) drawn from these: a live run's
+        # own `stats.land_frames`, so offline plays that run's spread of step times, not
+        # only its median (seeded: offline stays deterministic).
+        self.step_latency_draws: np.ndarray | None = None
+        self._latency_rng = np.random.default_rng(0)
         self._lead = 1  # live: audio frames a step takes to land (`lead_frames`)
         self.display_t = -1.0  # the motion time the display showed last (tick thread)
         self.display = DisplayClock()  # what the tick shows of the motion clock
-        self._handoff: tuple[np.ndarray, int] | None = None  # (music window, start)
+        self._handoff: tuple[np.ndarray, int, int] | None = None  # (music, start, asked at)
         self._pending: tuple[list[Forecast | None], int] | None = None  # offline: (forecasts, hop)
         self._wake = threading.Event()
         self._stop = threading.Event()
@@ -369,6 +379,9 @@ class Engine:
         step latency it plays with, live the recent steps' time (p95), and a frame of
         margin (the clock's rate changes meanwhile)."""
         if self._offline:
+            draws = self.step_latency_draws
+            if draws is not None and len(draws):  # (as live: the p95 of the steps' times)
+                return int(np.ceil(np.percentile(draws, 95))) + 1
             return self.step_latency_frames + 1 if self.step_latency_frames > 0 else 0
         return self._lead  # (updated after each step, not on every hop of the audio thread)
 
@@ -466,10 +479,14 @@ class Engine:
         if not self.motion.needs_step(at):  # one try per hop
             return
         fc = self._predict_step(self.ex.window.view(), self.motion.start_for(at))
-        if self.step_latency_frames <= 0:
+        latency = self.step_latency_frames
+        draws = self.step_latency_draws
+        if draws is not None and len(draws):
+            latency = int(draws[self._latency_rng.integers(len(draws))])
+        if latency <= 0:
             self._land_step(fc, self.sync.ahead(self.latency_frames()))
         else:
-            self._pending = (fc, hop + self.step_latency_frames)
+            self._pending = (fc, hop + latency)
 
     # -- real time: three threads --
     def run(self, duration: float | None = None) -> None:
@@ -525,7 +542,8 @@ class Engine:
             if self._handoff is None:
                 at = self.lands_at()
                 if self.motion.needs_step(at):
-                    self._handoff = (self.ex.window.view().copy(), self.motion.start_for(at))
+                    window = self.ex.window.view().copy()
+                    self._handoff = (window, self.motion.start_for(at), self.audio_frame)
                     self._wake.set()
 
     def _model_loop(self) -> None:
@@ -537,11 +555,12 @@ class Engine:
             if handoff is None:
                 continue
             self._apply_controls()
-            window, start = handoff
+            window, start, asked = handoff
             fc = self._predict_step(window, start)  # (never before the committed frame)
             # It lands with the display where the tick last put it (the tick reads on
             # from there: the takeover starts at the first frame not yet shown).
             self._land_step(fc, self.display_t)
+            self.stats.land_frames.append(self.audio_frame - asked)
             self._handoff = None
 
     def _tick_loop(self, duration: float | None) -> None:

@@ -16,6 +16,10 @@ from collections import deque
 
 import numpy as np
 
+# A shorter stride must fit this much more than the margin, for settle_s, before the
+# tuner takes it (no flapping; a change is smooth either way: the takeover). At 1.25 a
+# show whose steps fit stride 4 nineteen times in twenty stayed at 5.
+DOWN_MARGIN = 1.1
 OFFLINE_STRIDE = 4  # offline runs (render, bench) are deterministic: a fixed stride
 
 
@@ -74,7 +78,7 @@ class StrideTuner:
         if want > self.stride:
             self.stride, self._down_s = want, 0.0
             self.changes += 1
-        elif self.affordable(recent, self.margin * 1.25) < self.stride:
+        elif self.affordable(recent, self.margin * DOWN_MARGIN) < self.stride:
             self._down_s += self.stride / self.fps
             if self._down_s >= self.settle_s:
                 self.stride -= 1

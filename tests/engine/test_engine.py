@@ -518,3 +518,34 @@ def test_realtime_engine_tunes_its_stride_to_the_machine(tiny_model):
     assert eng.stride_now() == eng.motion.stride == t.stride
     assert 2 <= t.stride <= max(2, t.affordable(max(t.times)))
     assert eng.motion.steps > 0 and len(t.times) == min(t.times.maxlen, eng.motion.steps + 5)
+    # Every landed step's ask-to-land delay is on record, in audio frames: the show's
+    # own timing, which an offline run can replay (`step_latency_draws`).
+    lf = list(eng.stats.land_frames)
+    assert 0 < len(lf) <= eng.motion.steps + 1
+    assert min(lf) >= 0 and max(lf) < 60, lf  # (a tiny model's step: well under a second)
+
+
+def test_offline_plays_a_live_runs_spread_of_step_latencies(tiny_model):
+    """Offline with `step_latency_draws` each forecast lands after a latency drawn from a
+    live run's record, seeded: one draw is a fixed latency exactly, a spread plays
+    differently from either end of it, and the run repeats to the bit."""
+    rt = FactRuntime(tiny_model)
+
+    def take(fixed: int = 0, draws: list[int] | None = None) -> tuple[np.ndarray, Engine]:
+        src = DemoSource("house", seed=5, realtime=False, seconds=6)
+        eng = Engine(src, rt, load_seed(), [], stride=4)
+        eng.step_latency_frames = fixed
+        if draws is not None:
+            eng.step_latency_draws = np.asarray(draws)
+        rows: list[np.ndarray] = []
+        eng.outputs.append(lambda pose, _e: rows.append(pose.positions.copy()))
+        eng.run_offline()
+        return np.array(rows), eng
+
+    two, _ = take(fixed=2)
+    six, _ = take(fixed=6)
+    np.testing.assert_array_equal(take(draws=[2])[0], two)
+    spread, eng = take(draws=[2, 6])
+    assert eng.lead_frames() == 7  # asked as early as the slow draws need (p95 + 1)
+    assert not np.array_equal(spread, two) and not np.array_equal(spread, six)
+    np.testing.assert_array_equal(take(draws=[2, 6])[0], spread)
