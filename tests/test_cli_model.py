@@ -134,11 +134,15 @@ def test_render_reads_at_the_configured_sample_rate(trained, tmp_path):
         out = tmp_path / f"d{len(extra)}.npz"
         run(
             "render", music, "--model", model, "--out", out, "--video", tmp_path / f"v{len(extra)}",
-            "--size", "160x90", "--set", "audio.sample_rate=44100", "--duration", "2", *extra,
+            "--size", "160x90", "--set", "audio.sample_rate=44100", "--duration", "2",
+            "--step-latency", "30", *extra,
         )  # fmt: skip
         assert len(load_npz(out)) == 120
         assert len(list((tmp_path / f"v{len(extra)}").glob("*.png"))) == 120
-    run("render", music, "--model", model, "--out", tmp_path / "d48.npz", "--duration", "2")
+    run(
+        "render", music, "--model", model, "--out", tmp_path / "d48.npz", "--duration", "2",
+        "--step-latency", "30",
+    )  # fmt: skip
     assert len(load_npz(tmp_path / "d48.npz")) == 120
 
 

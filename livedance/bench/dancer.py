@@ -24,9 +24,10 @@ import numpy as np
 
 from livedance.audio.demo import DemoTrack
 from livedance.audio.filesource import read_audio
-from livedance.bench.showtake import ShowTake, held_out_set, play_show
+from livedance.bench.showtake import held_out_set, play_show
 from livedance.config import Config
 from livedance.engine.offline import dance
+from livedance.engine.runner import time_steps
 from livedance.eval.metrics import (
     beat_align,
     evaluate,
@@ -47,6 +48,7 @@ from livedance.motion.skeleton import SMPL_PARENTS
 from livedance.progress import say
 from livedance.render.offscreen import contact_sheet, save_png
 from livedance.render.stage import StageSettings
+from livedance.show.timing import show_timing
 from livedance.train.pairing import warp_to_music
 
 FPS = 60
@@ -138,25 +140,6 @@ def _live(
     )
 
 
-SHOW_TIMING_S = 12.0  # the real-time take `auto` times the show by
-
-
-def show_timing_here(model: str | Path, cfg: Config) -> ShowTake:
-    """What `auto` stands for: a short real-time take through the show's own engine
-    (`livedance run --input file:...`, self-tuning stride, the model where the show runs
-    it) on held-out demo music; its strides and ask-to-land delays are the show's timing
-    on this machine now."""
-    import tempfile
-
-    import soundfile as sf
-
-    audio, _ = DemoTrack("funk", seed=1090, bpm=112.0).render(SHOW_TIMING_S + 1)
-    with tempfile.TemporaryDirectory() as td:
-        wav = Path(td) / "timing.wav"
-        sf.write(wav, audio, SR)
-        return play_show(cfg, wav, SHOW_TIMING_S, realtime=True, model=model)
-
-
 def _untrained(cfg, tmp: Path) -> Path:
     import torch
 
@@ -229,12 +212,16 @@ def dancer_report(
         rt.set_style(style)  # (an unknown one is a clear error before any work)
     land: tuple[int, ...] = ()
     if step_latency_ms is None or not live_stride:  # auto: as the show plays here, now
-        timing = show_timing_here(model, show_cfg or Config())
+        timing = show_timing(model, show_cfg or Config())
         if not live_stride:
-            live_stride = int(np.median(timing.stride[len(timing.stride) // 2 :]))
+            live_stride = timing.stride or (show_cfg or Config()).model.stride_min
         if step_latency_ms is None:
             land = tuple(int(x) for x in timing.land_frames)
-            step_latency_ms = float(np.median(land)) * 1000.0 / FPS if land else 0.0
+            if land:
+                step_latency_ms = float(np.median(land)) * 1000.0 / FPS
+            else:  # (no step landed in real time: the step timed alone)
+                seed = load_seed()[-cfg.motion_frames :]
+                step_latency_ms = float(np.median(time_steps(rt, seed)))
     stride = live_stride
     play = Play(show_cfg or Config(), stride, float(step_latency_ms), land)
     seconds = 20.0 if quick else 60.0

@@ -77,7 +77,8 @@ def step_latency_flag(p: argparse.ArgumentParser) -> None:
         metavar="auto|MS",
         default="auto",
         help="offline takes play with the show's timing: each forecast lands this long "
-        "after it is asked for (auto: this machine's model step, timed before the run; "
+        "after it is asked for (auto: as the show plays here now, timed by a 12-s "
+        "real-time take through its engine first: its stride and each step's delay; "
         "0: at once, as no show can)",
     )
 

@@ -40,6 +40,7 @@ from livedance.render.offscreen import parse_size, render_motion_frames, save_pn
 from livedance.render.stage import StageSettings
 from livedance.render.themes import theme
 from livedance.show.harness import open_engine, run_replay, run_show
+from livedance.show.timing import SHOW_TIMING_S, show_timing
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -141,15 +142,24 @@ def cmd_render(args: argparse.Namespace) -> int:
     else:  # the live engine's own path, offline: what the show plays
         if args.stride:
             conf.model.stride = args.stride
+        ms = parse_step_latency(args.step_latency)
+        timing = None
+        if ms is None:  # auto: as the show plays here, now (its strides and step delays)
+            say(f"render: timing the show here ({SHOW_TIMING_S:.0f} s in real time)")
+            timing = show_timing(model, conf)
         eng, osc = open_engine(conf, f"file:{args.music}", model, [], realtime=False, seed=seed)
         osc.close()
-        ms = parse_step_latency(args.step_latency)
-        if ms is None:  # auto: this machine's step, as the show would take it
-            ms = float(np.median(time_steps(eng.runtime, eng.motion.history)))
-        eng.step_latency_frames = latency_frames(ms, cfg.fps)
-        if not conf.model.stride:  # self-tuning: the stride the show starts with here
+        if timing is not None and timing.land_frames:
+            eng.step_latency_draws = np.asarray(timing.land_frames, np.int64)
+            ms = float(np.median(timing.land_frames)) * 1000.0 / cfg.fps
+        else:  # (a latency given, or no step landed in real time: the step timed alone)
+            if ms is None:
+                ms = float(np.median(time_steps(eng.runtime, eng.motion.history)))
+            eng.step_latency_frames = latency_frames(ms, cfg.fps)
+        if not conf.model.stride:  # self-tuning: the stride the show settled at here
             lo = conf.model.stride_min
-            eng.controls.stride = live_stride(eng.runtime, eng.motion.history, lo)
+            got = timing.stride if timing is not None else 0
+            eng.controls.stride = got or live_stride(eng.runtime, eng.motion.history, lo)
         say(f"render: dancing to {args.music} as the live engine would")
         take = play(eng, None if args.duration is None else int(args.duration * cfg.fps))
         if not len(take.positions):
@@ -157,7 +167,7 @@ def cmd_render(args: argparse.Namespace) -> int:
         motion = take.motion()
         how = (
             f"as played live: stride {take.stride}, forecasts landing {ms:.0f} ms after "
-            f"they are asked for, beat sync "
+            f"they are asked for{' (median of the show timed here)' if timing else ''}, beat sync "
             f"{'on' if conf.engine.beat_sync else 'off'}, stage leash "
             f"{conf.engine.stage_radius_m:g} m, {take.revivals} re-seeds"
         )

@@ -56,7 +56,8 @@ def test_snapshot_writes_a_png_with_the_dancer(motion_npz, tmp_path):
 def test_render_video_png_sequence_and_mp4_with_music(tiny_model, tmp_path):
     music = tmp_path / "m.wav"
     sf.write(music, DemoTrack("house", seed=1, bpm=124).render(5.0)[0], 48000)
-    run(
+    # auto timing: the show timed in real time here first, then played with its delays
+    proc = run(
         "render",
         music,
         "--model",
@@ -68,6 +69,7 @@ def test_render_video_png_sequence_and_mp4_with_music(tiny_model, tmp_path):
         "--duration",
         "4.5",
     )
+    assert "timing the show here" in proc.stderr
     frames = sorted((tmp_path / "frames").glob("frame_*.png"))
     assert len(frames) == 270  # 4.5 s at 60 fps
     mp4 = tmp_path / "dance.mp4"
@@ -78,6 +80,8 @@ def test_render_video_png_sequence_and_mp4_with_music(tiny_model, tmp_path):
         tiny_model,
         "--video",
         mp4,
+        "--step-latency",
+        "30",
         "--size",
         "160x90",
         "--duration",

@@ -60,7 +60,7 @@ def test_a_model_with_a_longer_window_than_the_seeds_plays(long_window_model, tm
         out = tmp_path / "out.npz"
         proc = run_cli(
             "render", music, "--model", long_window_model, "--out", out, "--duration", "1",
-            *extra, check=False, timeout=120,
+            "--step-latency", "30", *extra, check=False, timeout=120,
         )  # fmt: skip
         assert proc.returncode == 0, proc.stderr[-800:]
         assert "first pose held" in proc.stderr
