@@ -143,7 +143,7 @@ class EngineConfig:
         range=(-2.0, 3.0),
     )
     crossfade_frames: int = _f(
-        10,
+        8,
         "each model step's forecast takes over from the pose being shown when it lands "
         "(pose and velocity matched, a C1 cubic) within this many frames, whatever the "
         "stride; shorter: livelier and jerkier, longer: smoother and calmer; 0 = "
