@@ -479,8 +479,9 @@ def _live_vs_offline(
         cfg.model.style = style
     live = play_show(cfg, wav, seconds, realtime=True, model=model)
     cfg.model.stride = int(np.median(live.stride)) if live.stride else 0
-    # Offline with the live run's own timing: each step lands after a latency drawn from
-    # the live run's ask-to-land delays (their spread, not only their median).
+    # Offline with the live run's own timing: each step at the stride the live run's
+    # step of that number had, landing after a delay drawn from the live run's
+    # ask-to-land delays (their spread, not only their median).
     off = play_show(
         cfg,
         wav,
@@ -489,6 +490,7 @@ def _live_vs_offline(
         model=model,
         step_latency_ms=live.step_ms_p50,
         land_frames=live.land_frames,
+        step_strides=live.step_strides,
     )
     res = {
         "live": _take_figures(live, style_real, beats),

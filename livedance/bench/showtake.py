@@ -31,6 +31,7 @@ class ShowTake:
     late_frames: int  # frames forecasts landed after their start was shown, summed
     revivals: int
     land_frames: list[int]  # live: audio frames from asking for each forecast to its landing
+    step_strides: list[int]  # live: the stride each landed step was committed at
 
 
 def held_out_set(
@@ -76,11 +77,13 @@ def play_show(
     model: str | Path | None = None,
     step_latency_ms: float = 0.0,
     land_frames: list[int] | None = None,
+    step_strides: list[int] | None = None,
 ) -> ShowTake:
     """The show's engine (`livedance run --input file:WAV`) on `wav`: in real time, or
     offline as fast as possible with forecasts landing `step_latency_ms` after they are
     asked for, or (`land_frames`, a live take's) each after a latency drawn from a live
-    run's. Every pose the outputs get is kept."""
+    run's; `step_strides` (a live take's) plays each step at that take's stride for it.
+    Every pose the outputs get is kept."""
     eng, osc = open_engine(cfg, f"file:{wav}", model, [], realtime=realtime)
     rows: list[np.ndarray] = []
     strides: list[int] = []
@@ -97,6 +100,9 @@ def play_show(
             eng.step_latency_frames = int(round(step_latency_ms * eng.fps / 1000.0))
             if land_frames:
                 eng.step_latency_draws = np.asarray(land_frames, np.int64)
+            if step_strides:
+                eng.controls.stride = 0
+                eng.stride_plan = np.asarray(step_strides, np.int64)
             eng.run_offline(None if seconds is None else int(seconds * eng.fps))
     finally:
         osc.close()
@@ -112,4 +118,5 @@ def play_show(
         eng.motion.late_frames,
         st.revivals,
         list(st.land_frames),
+        list(st.step_strides),
     )

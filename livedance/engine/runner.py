@@ -64,6 +64,7 @@ class Stats:
     # Audio frames from asking for each forecast to its landing (live): the show's own
     # timing, which an offline run can play with (`Engine.step_latency_draws`).
     land_frames: deque = field(default_factory=lambda: deque(maxlen=36000))
+    step_strides: deque = field(default_factory=lambda: deque(maxlen=36000))  # (each landing's)
     beats: int = 0
     bars: int = 0  # downbeats
 
@@ -177,6 +178,9 @@ class Engine:
         # only its median (seeded: offline stays deterministic).
         self.step_latency_draws: np.ndarray | None = None
         self._latency_rng = np.random.default_rng(0)
+        # Offline, with auto stride: the stride of each step in turn (a live run's
+        # `stats.step_strides`: the tuner's choices), the last kept once they run out.
+        self.stride_plan: np.ndarray | None = None
         self._lead = 1  # live: audio frames a step takes to land (`lead_frames`)
         self.display_t = -1.0  # the motion time the display showed last (tick thread)
         self.display = DisplayClock()  # what the tick shows of the motion clock
@@ -248,7 +252,12 @@ class Engine:
         c = self.controls.stride
         if c:
             return c
-        return OFFLINE_STRIDE if self._offline else self.tuner.stride
+        if not self._offline:
+            return self.tuner.stride
+        plan = self.stride_plan
+        if plan is not None and len(plan):
+            return int(plan[min(self.motion.steps, len(plan) - 1)])
+        return OFFLINE_STRIDE
 
     def strained(self) -> bool:
         """Whether the self-tuning stride has run out of room (even the longest stride no
@@ -561,6 +570,7 @@ class Engine:
             # from there: the takeover starts at the first frame not yet shown).
             self._land_step(fc, self.display_t)
             self.stats.land_frames.append(self.audio_frame - asked)
+            self.stats.step_strides.append(self.motion.stride)
             self._handoff = None
 
     def _tick_loop(self, duration: float | None) -> None:

@@ -549,3 +549,31 @@ def test_offline_plays_a_live_runs_spread_of_step_latencies(tiny_model):
     assert eng.lead_frames() == 7  # asked as early as the slow draws need (p95 + 1)
     assert not np.array_equal(spread, two) and not np.array_equal(spread, six)
     np.testing.assert_array_equal(take(draws=[2, 6])[0], spread)
+
+
+def test_offline_plays_a_live_runs_strides_step_by_step(tiny_model):
+    """`stride_plan` (a live run's `stats.step_strides`) gives each offline step the
+    stride of the live step of that number, with auto stride: one stride throughout is
+    that fixed stride exactly; the live run's changes play differently."""
+    rt = FactRuntime(tiny_model)
+
+    def take(stride: int, plan: list[int] | None = None) -> tuple[np.ndarray, list[int]]:
+        src = DemoSource("house", seed=5, realtime=False, seconds=6)
+        eng = Engine(src, rt, load_seed(), [], stride=stride)
+        eng.step_latency_frames = 2
+        if plan is not None:
+            eng.stride_plan = np.asarray(plan)
+        rows: list[np.ndarray] = []
+        used: list[int] = []
+        eng.outputs.append(
+            lambda pose, e: (rows.append(pose.positions.copy()), used.append(e.motion.stride))
+        )
+        eng.run_offline()
+        return np.array(rows), used
+
+    fixed, _ = take(3)
+    np.testing.assert_array_equal(take(0, [3] * 500)[0], fixed)
+    plan = [3] * 20 + [6] * 20 + [2]  # (then 2 to the end)
+    changed, used = take(0, plan)
+    assert not np.array_equal(changed, fixed)
+    assert {3, 6, 2} <= set(used) and used[-1] == 2
