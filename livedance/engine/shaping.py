@@ -15,7 +15,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from livedance.motion.rotations import matrix_to_quaternion, quaternion_to_matrix, slerp
+from livedance.motion.rotations import (
+    matrix_to_quaternion,
+    quaternion_multiply,
+    quaternion_to_matrix,
+    slerp,
+)
 from livedance.motion.vector import from_motion_vector, to_motion_vector
 
 # The fastest a joint may turn and the root may travel in one frame (60 FPS) as shown:
@@ -25,6 +30,11 @@ from livedance.motion.vector import from_motion_vector, to_motion_vector
 # pops (and were most of the foot skating measured: PFC 3.5x real dance's -> 1.3x).
 MAX_TURN_DEG = 20.0
 MAX_STEP_M = 0.06
+# A joint that turns further than this in one frame flipped (no dancer turns a quarter
+# turn in 17 ms): the flip is dropped from that frame and every later one, as a root jump
+# is. Followed at MAX_TURN_DEG instead, a persistent 180-degree flip of the root played
+# as a whole-body spin in 9 frames (hands at 18 m/s), live about once a minute.
+FLIP_DEG = 90.0
 
 
 def takeover(new: np.ndarray, at: np.ndarray, vel: np.ndarray, span: int) -> np.ndarray:
@@ -52,10 +62,11 @@ def takeover(new: np.ndarray, at: np.ndarray, vel: np.ndarray, span: int) -> np.
 
 def limit_motion(pred: np.ndarray, last: np.ndarray) -> np.ndarray:
     """`pred` (N, 219) following the frame `last`, with no joint turning more than
-    MAX_TURN_DEG in a frame (a faster turn is followed at that rate: a flip becomes a
-    quick turn, a one-frame flip is mostly ignored) and no horizontal root step over
-    MAX_STEP_M (the excess is taken off that frame and every later one: a jump of the
-    root is an error about where the dancer stands, not a move, so it is dropped)."""
+    MAX_TURN_DEG in a frame (a faster turn is followed at that rate; a turn over FLIP_DEG
+    in a frame is a flip of the output, taken off that frame and every later one of the
+    joint) and no horizontal root step over MAX_STEP_M (the excess is taken off that
+    frame and every later one: a jump of the root is an error about where the dancer
+    stands, not a move, so it is dropped)."""
     trans, rots = from_motion_vector(pred, project=False)
     t0, r0 = from_motion_vector(last[None], project=False)
     steps = np.diff(np.concatenate([t0, trans]), axis=0)
@@ -67,11 +78,18 @@ def limit_motion(pred: np.ndarray, last: np.ndarray) -> np.ndarray:
         trans[:, [0, 2]] -= np.cumsum(excess * steps[:, [0, 2]], axis=0)
     q = matrix_to_quaternion(rots)
     prev = matrix_to_quaternion(r0[0])
-    cap = np.radians(MAX_TURN_DEG)
+    cap, flip_at = np.radians(MAX_TURN_DEG), np.radians(FLIP_DEG)
     changed = over.any()
     for i in range(len(q)):
         dot = np.abs(np.sum(prev * q[i], axis=-1))
         angle = 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
+        flip = angle > flip_at
+        if flip.any():  # the joint's rotation from here on, without the flip
+            inv_prev = prev * np.array([-1.0, -1.0, -1.0, 1.0])
+            undo = quaternion_multiply(q[i], inv_prev) * np.array([-1.0, -1.0, -1.0, 1.0])
+            q[i:, flip] = quaternion_multiply(undo[flip], q[i:, flip])
+            angle = np.where(flip, 0.0, angle)
+            changed = True
         fast = angle > cap
         if fast.any():
             frac = np.where(fast, cap / np.maximum(angle, 1e-9), 1.0)

@@ -1,5 +1,6 @@
 """What the audience sees stays continuous: a re-seed crossfades instead of cutting to the
-seed's own past, and a predicted flip or root jump is limited to a plausible turn or step."""
+seed's own past, a predicted flip or root jump is dropped, and a fast turn is limited to a
+plausible one."""
 
 import numpy as np
 
@@ -32,11 +33,14 @@ def test_ordinary_motion_passes_unchanged():
     assert np.array_equal(limit_motion(v[1:], v[0]), v[1:])
 
 
-def test_a_flip_becomes_a_quick_turn_and_a_root_jump_is_dropped():
+def test_a_flip_and_a_root_jump_are_dropped_and_a_fast_turn_is_followed():
     v = _walk()
     trans, rots = from_motion_vector(v)
+    good = rots.copy()
     flip = axis_angle_to_matrix(np.array([0.0, np.pi * 0.9, 0.0]))
     rots[8:, 0] = flip @ rots[8:, 0]  # the pelvis turns 162 degrees at frame 8, and stays
+    turn = axis_angle_to_matrix(np.array([np.radians(60.0), 0.0, 0.0]))
+    rots[4:, 3] = turn @ rots[4:, 3]  # the spine turns 60 degrees at frame 4, and stays
     rots[12, 5] = axis_angle_to_matrix(np.array([np.pi * 0.8, 0.0, 0.0]))  # a one-frame knee flip
     trans[5:, 0] += 0.7  # the root jumps 0.7 m at frame 5
     bad = to_motion_vector(trans, rots).astype(np.float32)
@@ -48,10 +52,17 @@ def test_a_flip_becomes_a_quick_turn_and_a_root_jump_is_dropped():
     assert steps.max() <= MAX_STEP_M + 1e-6
     # the motion after the jump keeps its own steps (the jump is dropped, not smeared)
     assert np.allclose(np.diff(t_out[6:, 0]), np.diff(trans[6:, 0]), atol=1e-5)
-    # the lasting turn is followed: within ceil(162 / 20) = 9 frames of it, the pelvis is there
+
+    def gap_deg(a: np.ndarray, b: np.ndarray) -> float:
+        g = np.einsum("ba,bc->ac", a, b)
+        return float(np.degrees(np.arccos(np.clip((np.trace(g) - 1) / 2, -1, 1))))
+
+    # the flip is dropped, not played as a spin: the pelvis turns on as it did before it
+    # (2 degrees behind: the frame of the flip holds, its own turn goes with the flip)
+    assert max(gap_deg(r_out[k, 0], good[k, 0]) for k in range(len(good))) < 2.5
+    # a fast turn short of a flip is followed: within ceil(60 / 20) = 3 frames it is there
     _, r_bad = from_motion_vector(bad, project=False)
-    gap = np.einsum("ba,bc->ac", r_out[-1, 0], r_bad[-1, 0])
-    assert np.degrees(np.arccos(np.clip((np.trace(gap) - 1) / 2, -1, 1))) < 1.0
+    assert gap_deg(r_out[7, 3], r_bad[7, 3]) < 1.0
 
 
 def test_a_crossfaded_reseed_keeps_the_frames_being_shown(tiny_model):
