@@ -101,7 +101,12 @@ class ModelConfig:
         range=(0, 20),
         auto=0,
     )
-    stride_min: int = _f(2, "smallest stride the self-tuning picks", range=(1, 20))
+    stride_min: int = _f(
+        4,
+        "smallest stride the self-tuning picks (the shipped model dances calmer below 4: "
+        "each forecast's first frames move least)",
+        range=(1, 20),
+    )
     seed_motion: str = _f("", "named seed motion; empty = the default one")
     style: str = _f(
         "", "dance style of a styled model (livedance info MODEL lists them); empty = its first"
