@@ -218,7 +218,7 @@ def dancer_report(
         if step_latency_ms is None:
             land = tuple(int(x) for x in timing.land_frames)
             if land:
-                step_latency_ms = float(np.median(land)) * 1000.0 / FPS
+                step_latency_ms = timing.latency_ms(FPS)
             else:  # (no step landed in real time: the step timed alone)
                 seed = load_seed()[-cfg.motion_frames :]
                 step_latency_ms = float(np.median(time_steps(rt, seed)))

@@ -151,7 +151,7 @@ def cmd_render(args: argparse.Namespace) -> int:
         osc.close()
         if timing is not None and timing.land_frames:
             eng.step_latency_draws = np.asarray(timing.land_frames, np.int64)
-            ms = float(np.median(timing.land_frames)) * 1000.0 / cfg.fps
+            ms = timing.latency_ms(cfg.fps)
         else:  # (a latency given, or no step landed in real time: the step timed alone)
             if ms is None:
                 ms = float(np.median(time_steps(eng.runtime, eng.motion.history)))

@@ -178,6 +178,7 @@ class Engine:
         # only its median (seeded: offline stays deterministic).
         self.step_latency_draws: np.ndarray | None = None
         self._latency_rng = np.random.default_rng(0)
+        self._draws_lead: tuple[np.ndarray | None, int] = (None, 0)  # (draws, their lead)
         # Offline, with auto stride: the stride of each step in turn (a live run's
         # `stats.step_strides`: the tuner's choices), the last kept once they run out.
         self.stride_plan: np.ndarray | None = None
@@ -390,7 +391,9 @@ class Engine:
         if self._offline:
             draws = self.step_latency_draws
             if draws is not None and len(draws):  # (as live: the p95 of the steps' times)
-                return int(np.ceil(np.percentile(draws, 95))) + 1
+                if self._draws_lead[0] is not draws:  # (once per set of draws, not per hop)
+                    self._draws_lead = (draws, int(np.ceil(np.percentile(draws, 95))) + 1)
+                return self._draws_lead[1]
             return self.step_latency_frames + 1 if self.step_latency_frames > 0 else 0
         return self._lead  # (updated after each step, not on every hop of the audio thread)
 

@@ -29,6 +29,10 @@ class ShowTiming:
         s = self.strides[len(self.strides) // 2 :]
         return int(np.median(s)) if s else 0
 
+    def latency_ms(self, fps: float) -> float:
+        """The median ask-to-land delay in ms (0: no step landed)."""
+        return float(np.median(self.land_frames)) * 1000.0 / fps if self.land_frames else 0.0
+
 
 def show_timing(
     model: str | Path | None, cfg: Config, seconds: float = SHOW_TIMING_S
