@@ -67,6 +67,11 @@ class FactConfig:
     # dance instead of the average of the possible ones, which is a still one. The graph
     # plays the hypothesis whose vigour is nearest the one asked for (a vigour input).
     hypotheses: int = 1
+    # The motion window in the dancer's own frame at its last input frame (standing at the
+    # origin, facing +z) and the output as changes from that frame, turned back to the
+    # world in the graph: forecasts start where the dancer is, a model that predicts no
+    # change holds still, and the dance looks the same whichever way the dancer faces.
+    relative: bool = False
 
     def __post_init__(self) -> None:
         self.validate()
@@ -111,7 +116,7 @@ class FactConfig:
         for key in ("motion_frames", "audio_frames", "n_pred"):
             if getattr(self, key) % k:
                 raise bad(key, f"{getattr(self, key)} is not a multiple of frames_per_token = {k}")
-        for key in ("vigour",):
+        for key in ("vigour", "relative"):
             if not isinstance(getattr(self, key), bool):
                 raise bad(key, f"expected true or false, got {getattr(self, key)!r}")
         if not (

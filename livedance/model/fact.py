@@ -8,9 +8,9 @@ everywhere, pre-LayerNorm blocks, QKV without bias, GELU (tanh), no final LayerN
 in the reference code. Torch is only needed for training and export.
 
 Options beyond the paper (FactConfig): frames stacked per token (a 30 Hz transformer on
-60 Hz data), a style embedding, a vigour input and several hypotheses per step, and
-`FactIO`, the raw-in/raw-out wrapper that training and the exported graph share:
-normalisation, and the choice among hypotheses.
+60 Hz data), a style embedding, a vigour input, several hypotheses per step, the dancer's
+own frame (`relative`), and `FactIO`, the raw-in/raw-out wrapper that training and the
+exported graph share: normalisation, the dancer's frame, and the choice among hypotheses.
 """
 
 from __future__ import annotations
@@ -100,6 +100,9 @@ class FACT(nn.Module):
         self.cross = nn.ModuleList(Block(cfg) for _ in range(cfg.cross_layers))
         self.head = nn.Linear(cfg.hidden, cfg.motion_dim * k * cfg.hypotheses)
         self.apply(self._init)
+        if cfg.relative:  # predicts changes: an untrained head (nearly) holds the last
+            # frame; not exactly zero, so winner-takes-all can tell the hypotheses apart
+            nn.init.normal_(self.head.weight, std=1e-3)
         if self.vigour is not None:  # starts without effect: a fine-tune begins as the old dance
             nn.init.zeros_(self.vigour.weight)
 
@@ -166,6 +169,47 @@ class FACT(nn.Module):
         return sum(p.numel() for p in self.parameters())
 
 
+def dancer_frame(ref: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """Where a motion vector (..., 219) stands and faces: (cos, sin) of the pelvis's yaw
+    about +y (its facing, root rotation column 2, as `engine.shaping.heading`) and its x, z
+    on the floor, each (..., 1), to broadcast over a window's frames."""
+    fx, fz = ref[..., 5:6], ref[..., 11:12]
+    norm = torch.sqrt(fx * fx + fz * fz + 1e-8)  # (a pelvis facing straight up: yaw 0)
+    return fz / norm, fx / norm, ref[..., 0:1], ref[..., 2:3]
+
+
+def to_dancer(x: torch.Tensor, frame: tuple[torch.Tensor, ...]) -> torch.Tensor:
+    """World motion vectors (B, T, 219) -> the dancer's frame `frame` (`dancer_frame` of
+    a (B, 1, 219) reference): the floor position taken out and the facing turned to +z.
+    Only the root translation and rotation change (the joints' rotations are local)."""
+    c, s, ox, oz = frame
+    tx, ty, tz = x[..., 0:1] - ox, x[..., 1:2], x[..., 2:3] - oz
+    r0, r1, r2 = x[..., 3:6], x[..., 6:9], x[..., 9:12]  # the root rotation's rows
+    return torch.cat(
+        [c * tx - s * tz, ty, s * tx + c * tz, c * r0 - s * r2, r1, s * r0 + c * r2, x[..., 12:]],
+        dim=-1,
+    )
+
+
+def from_dancer(x: torch.Tensor, frame: tuple[torch.Tensor, ...]) -> torch.Tensor:
+    """The inverse of `to_dancer`: the dancer's frame back to the world."""
+    c, s, ox, oz = frame
+    tx, ty, tz = x[..., 0:1], x[..., 1:2], x[..., 2:3]
+    r0, r1, r2 = x[..., 3:6], x[..., 6:9], x[..., 9:12]
+    return torch.cat(
+        [
+            c * tx + s * tz + ox,
+            ty,
+            -s * tx + c * tz + oz,
+            c * r0 + s * r2,
+            r1,
+            -s * r0 + c * r2,
+            x[..., 12:],
+        ],
+        dim=-1,
+    )
+
+
 def velocity_scale(velocity_std: torch.Tensor) -> torch.Tensor:
     """Each dimension's unit of frame-to-frame change: its own spread, but no smaller than
     the median one's (dims that barely move would otherwise weigh most)."""
@@ -205,6 +249,8 @@ class FactIO(nn.Module):
             )
 
     def inputs(self, motion: torch.Tensor, audio: torch.Tensor) -> tuple:
+        """Normalised (motion, music) windows; a `relative` model's motion already in the
+        dancer's frame (`to_dancer`)."""
         return (
             (motion - self.motion_mean) / self.motion_std,
             (audio - self.audio_mean) / self.audio_std,
@@ -228,11 +274,29 @@ class FactIO(nn.Module):
         style: torch.Tensor | None = None,
         vigour: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        m, a = self.inputs(motion, audio)
-        out = self.model(m, a, style, vigour)
+        if not self.model.cfg.relative:
+            m, a = self.inputs(motion, audio)
+            out = self.model(m, a, style, vigour)
+            if self.model.cfg.hypotheses == 1:
+                return self.outputs(out)
+            return self.choose(motion, self.outputs(out), vigour)
+        # In the dancer's frame at the last input frame, as changes from that frame: the
+        # network neither copies where the dancer stands and faces nor its pose, and a
+        # head that outputs nothing holds the last frame (no jump).
+        frame = dancer_frame(motion[:, -1:])
+        mc = to_dancer(motion, frame)
+        m, a = self.inputs(mc, audio)
+        out = self.continued(self.model(m, a, style, vigour), m)
         if self.model.cfg.hypotheses == 1:
-            return self.outputs(out)
-        return self.choose(motion, self.outputs(out), vigour)
+            return from_dancer(self.outputs(out), frame)
+        picked = self.choose(mc, self.outputs(out), vigour)
+        return from_dancer(picked, frame)
+
+    def continued(self, out: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+        """A `relative` model's network output (B, [H,] n, D): changes from the last frame
+        of the normalised input window `m`, made poses (normalised)."""
+        base = m[:, -1:]
+        return out + (base[:, None] if out.dim() == 4 else base)
 
     def choose(
         self, motion: torch.Tensor, hyps: torch.Tensor, vigour: torch.Tensor | None
