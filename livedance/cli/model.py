@@ -49,6 +49,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         hypotheses=args.hypotheses,
         frames_per_token=args.frames_per_token,
         train_only=tuple(args.train_only or ()),
+        blend=args.blend,
     )
     res = train(args.data, cfg, args.out, opts, quiet=args.quiet)
     print(
@@ -203,6 +204,14 @@ def register(sub) -> None:  # argparse's subparsers action
         default=T.speed_weight,
         help="weight of the phase-free speed term: how much each dimension "
         "moves over the predicted window, whenever it moves (0: off)",
+    )
+    p.add_argument(
+        "--blend",
+        type=int,
+        default=T.blend,
+        metavar="FRAMES",
+        help="a relative model's targets start from the window's own last frame and fade "
+        "into the real continuation over this many frames",
     )
     p.add_argument(
         "--snapshot-every",

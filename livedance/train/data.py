@@ -185,7 +185,9 @@ def _make_pair(
 class WindowSampler:
     """Random training clips from a list of pairs: raw motion vectors long enough for a
     motion window, `rollout` model steps of `stride` frames and the n_pred targets, with
-    the music window of each step and the pair's style index (`styles`)."""
+    the music window of each step and the pair's style index (`styles`). Clips are drawn
+    in proportion to their length, each style's in all as often as another's with
+    `balance_styles`."""
 
     def __init__(
         self,
@@ -194,6 +196,7 @@ class WindowSampler:
         seed: int = 0,
         max_rollout: int = 0,
         stride: int | None = None,
+        balance_styles: bool = False,
     ) -> None:
         self.pairs = pairs
         self.cfg = cfg
@@ -206,7 +209,14 @@ class WindowSampler:
                 f"no pair is {self.max_len} frames long (motion window, "
                 f"{max_rollout} rollout steps and the targets)"
             )
-        self.weights = np.maximum(w, 0) / np.maximum(w, 0).sum()
+        w = np.maximum(w, 0)
+        if balance_styles:  # every style as much as the others (2 min of modern, 15 of salsa)
+            labels = np.array([p.style for p in pairs])
+            for lab in set(labels):
+                mass = w[labels == lab].sum()
+                if mass > 0:
+                    w[labels == lab] /= mass
+        self.weights = w / w.sum()
         self.styles = list(cfg.styles)
 
     def batch(self, size: int, rollout: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -35,7 +35,9 @@ from livedance.model.config import FactConfig
 from livedance.model.fact import (
     FACT,
     FactIO,
+    dancer_frame,
     log_motion,
+    to_dancer,
     velocity_scale,
 )
 from livedance.train.data import WindowSampler, load_pairs
@@ -120,11 +122,21 @@ def model_from_checkpoint(ck: dict) -> FACT:
     return model.eval()
 
 
+def in_frame(cfg: FactConfig, m: torch.Tensor, ref: int) -> torch.Tensor:
+    """Raw motion clips (B, L, 219) as the model sees them: a `relative` model's in the
+    dancer's frame at clip frame `ref` (the last input frame), a world model's as they are."""
+    if not cfg.relative:
+        return m
+    return to_dancer(m, dancer_frame(m[:, ref : ref + 1]))
+
+
 def normalization(sampler: WindowSampler, cfg: FactConfig, n: int = 4000) -> dict:
     """Per-dimension mean and std of motion and music over `n` random training windows
-    (std floored: constant dims)."""
+    (std floored: constant dims), a `relative` model's in the dancer's frame."""
     m, a, _ = sampler.batch(n)
-    mt = torch.from_numpy(m[:, : cfg.motion_frames + cfg.n_pred])
+    mt = in_frame(
+        cfg, torch.from_numpy(m[:, : cfg.motion_frames + cfg.n_pred]), cfg.motion_frames - 1
+    )
     vel = torch.diff(mt, dim=1).reshape(-1, cfg.motion_dim).numpy()
     flat = mt.reshape(-1, cfg.motion_dim).numpy()
     at = a[:, 0].reshape(-1, cfg.audio_dim)
@@ -143,7 +155,7 @@ def vigour_stats(sampler: WindowSampler, cfg: FactConfig, norm: dict, n: int = 2
     m, _, _ = sampler.batch(n)
     mf = cfg.motion_frames
     z = log_motion(
-        torch.from_numpy(m[:, mf - 1 : mf + cfg.n_pred]),
+        in_frame(cfg, torch.from_numpy(m[:, mf - 1 : mf + cfg.n_pred]), 0),
         velocity_scale(torch.as_tensor(norm["velocity_std"])),
     ).numpy()
     return {
@@ -164,6 +176,14 @@ def project_rotations(x: torch.Tensor) -> torch.Tensor:
     return torch.cat([x[..., :3], rot.reshape(*x.shape[:-1], 216)], dim=-1)
 
 
+def continuation_weights(n: int, blend: int, device: torch.device) -> torch.Tensor:
+    """(n, 1): how much of the window's own last frame's offset from the real one a
+    target frame keeps (1 -> 0 along a smoothstep over `blend` frames; 0 from then on)."""
+    t = torch.arange(1, n + 1, device=device, dtype=torch.float32) / (blend + 1)
+    u = torch.clamp(t, 0.0, 1.0)
+    return (1.0 - u * u * (3.0 - 2.0 * u))[:, None]
+
+
 def clip_loss(
     io: FactIO,
     m: torch.Tensor,
@@ -175,14 +195,22 @@ def clip_loss(
     velocity_weight: float,
     gen: torch.Generator | None = None,
     speed_weight: float = 0.0,
+    blend: int = 0,
+    report: dict | None = None,
 ) -> torch.Tensor:
-    """The loss on one batch of clips (see the module docstring)."""
+    """The loss on one batch of clips (see the module docstring). A `relative` model's
+    target continues the window it was given: the real continuation, in the dancer's
+    frame, plus the window's last frame's offset from the real last frame (a self-fed or
+    noised window) fading out over `blend` frames. `report`, if given, gets the batch's
+    first-frame jump and forecast speed against the target's (normalised units)."""
     cfg = io.model.cfg
     mf, n = cfg.motion_frames, cfg.n_pred
 
     def vigour(r: int) -> torch.Tensor | None:  # the real continuation's, at step r
         s = mf + r * stride
-        return io.vigour_of(m[:, s - 1 : s + n]) if cfg.takes_vigour else None
+        if not cfg.takes_vigour:
+            return None
+        return io.vigour_of(in_frame(cfg, m[:, s - 1 : s + n], 0))
 
     win = m[:, :mf]
     if rollout:
@@ -192,20 +220,34 @@ def clip_loss(
                 pred = project_rotations(io(win, a[:, r], st, vigour(r))[:, :stride])
                 win = torch.cat([win[:, stride:], pred], dim=1)
             io.train()
-    mi, ai = io.inputs(win, a[:, rollout])
+    start = mf + rollout * stride
+    if cfg.relative:
+        real = in_frame(cfg, m[:, start - 1 : start + n], 0)  # the real last frame, then n
+        mi, ai = io.inputs(in_frame(cfg, win, mf - 1), a[:, rollout])
+    else:
+        real = m[:, start - 1 : start + n]
+        mi, ai = io.inputs(win, a[:, rollout])
+    clean_last = mi[:, -1:]
     if noise:
         sd = torch.rand(mi.shape[0], 1, 1, generator=gen, device=mi.device) * noise
         mi = mi + sd * torch.randn(mi.shape, generator=gen, device=mi.device)
     out = io.model(mi, ai, st, vigour(rollout))
     if cfg.hypotheses == 1:
         out = out[:, None]
-    start = mf + rollout * stride
-    y = io.targets(m[:, start : start + n])[:, None]  # (B, 1, n, D) against (B, H, n, D)
+    y = io.targets(real[:, 1:])  # (B, n, D)
+    if cfg.relative:
+        out = io.continued(out, mi)
+        last = mi[:, -1:]  # the (noised) last frame the forecast continues
+        # the window's offset from the real last frame: a self-fed window's, and the noise
+        y = y + (last - io.targets(real[:, :1])) * continuation_weights(n, blend, y.device)
+    else:
+        last = clean_last  # the clean last input frame
+    y = y[:, None]  # (B, 1, n, D) against (B, H, n, D)
     per = torch.mean((out - y) ** 2, dim=(2, 3))  # per clip and hypothesis
-    if velocity_weight or speed_weight:
-        last = io.targets(win[:, -1:])[:, None]  # the clean last input frame
-        v_out = torch.diff(torch.cat([last.expand(-1, out.shape[1], -1, -1), out], 2), dim=2)
-        v_y = torch.diff(torch.cat([last, y], 2), dim=2)
+    if velocity_weight or speed_weight or report is not None:
+        last4 = last[:, None]
+        v_out = torch.diff(torch.cat([last4.expand(-1, out.shape[1], -1, -1), out], 2), dim=2)
+        v_y = torch.diff(torch.cat([last4, y], 2), dim=2)
         # In units of the data's own frame-to-frame spread: per-frame differences are
         # ~100x smaller than poses, so a term in pose units would weigh nothing.
         if hasattr(io, "velocity_std"):  # dims that barely move weigh like the median one
@@ -216,6 +258,12 @@ def clip_loss(
         if speed_weight:
             sp = v_out.abs().mean(2) - v_y.abs().mean(2)  # per clip, hypothesis and dimension
             per = per + speed_weight * torch.mean(sp**2, dim=2)
+        if report is not None:
+            best = per.argmin(dim=1)
+            vb = v_out[torch.arange(out.shape[0], device=out.device), best]
+            report["jump"] = float(vb[:, 0].abs().mean() / v_y[:, 0, 0].abs().mean())
+            report["speed"] = float(vb.abs().mean() / v_y.abs().mean())
+            report["spread"] = float(out.std(dim=1).mean()) if out.shape[1] > 1 else 0.0
     # (one hypothesis: its min and mean are the same, so this is the plain mean)
     return ((1 - WTA_EPS) * per.min(dim=1).values + WTA_EPS * per.mean(dim=1)).mean()
 
@@ -404,6 +452,7 @@ def train(
         for k, v in (
             ("hypotheses", opts.hypotheses),
             ("frames_per_token", opts.frames_per_token),
+            ("relative", opts.relative),
         )
         if v
     }
@@ -428,6 +477,7 @@ def train(
         seed=opts.seed * 1000 + rank + (ck["step"] if ck else 0),
         max_rollout=opts.rollout,
         stride=stride,
+        balance_styles=opts.balance_styles,
     )
     # A fine-tune normalises by its own data (the init model re-expressed in it, below):
     # new data may move what the old held still.
@@ -488,6 +538,7 @@ def train(
     history = []
     tty = sys.stderr.isatty()
     last_val = float("nan")
+    val_report: dict = {}
     while step < opts.steps:
         for g in opt.param_groups:
             g["lr"] = _lr(step, opts) * g.get("lr_scale", 1.0)
@@ -505,6 +556,7 @@ def train(
             opts.velocity_weight,
             gen,
             opts.speed_weight,
+            opts.blend,
         )
         opt.zero_grad(set_to_none=True)
         loss.backward()
@@ -513,7 +565,7 @@ def train(
         step += 1
         timed_out = opts.max_minutes and (time.monotonic() - t0) > opts.max_minutes * 60
         if main and (step % opts.val_every == 0 or step == opts.steps or timed_out):
-            last_val = _validate(io, val_batches, device)
+            last_val, val_report = _validate(io, val_batches, device)
             if last_val < best:
                 best = last_val
                 save_checkpoint(out / "best.pt", model, opt, step, cfg, norm, best)
@@ -539,6 +591,10 @@ def train(
                 "step": step,
                 "loss": round(loss.item(), 5),
                 "val": None if math.isnan(last_val) else round(last_val, 5),
+                # from real validation windows: the first frame's step and the forecast's
+                # speed over the real continuation's (1 continues; 0 holds still), and how
+                # far apart the hypotheses are (normalised units)
+                **{f"val_{k}": round(v, 4) for k, v in val_report.items()},
                 "lr": _lr(step, opts),
                 "steps_per_s": round(rate, 2),
                 "elapsed_s": round(el, 1),
@@ -574,15 +630,22 @@ def train(
 
 
 @torch.no_grad()
-def _validate(io: FactIO, batches: list, device: torch.device) -> float:
-    """L2 on the next n_pred frames from real windows (normalised units)."""
+def _validate(io: FactIO, batches: list, device: torch.device) -> tuple[float, dict]:
+    """L2 on the next n_pred frames from real windows (normalised units), and the means
+    of `clip_loss`'s report: first-frame jump, forecast speed, hypothesis spread."""
     io.eval()
     losses = []
+    reports: list[dict] = []
     styled = bool(io.model.cfg.styles)
     for m, a, st in batches:
         m, a, st = (torch.from_numpy(x).to(device) for x in (m, a, st))
-        losses.append(float(clip_loss(io, m, a, st if styled else None, 0, 0, 0.0, 0.0)))
-    return float(np.mean(losses))
+        rep: dict = {}
+        losses.append(
+            float(clip_loss(io, m, a, st if styled else None, 0, 0, 0.0, 0.0, report=rep))
+        )
+        reports.append(rep)
+    mean = {k: float(np.mean([r[k] for r in reports])) for k in reports[0]}
+    return float(np.mean(losses)), mean
 
 
 def _config_toml(cfg: FactConfig) -> str:

@@ -25,11 +25,16 @@ class TrainOptions:
     rollout_stride: int = 0  # frames kept per self-fed step (0 = n_pred)
     velocity_weight: float = 1.0  # weight of the frame-difference term
     speed_weight: float = 0.0  # weight of the phase-free speed term (module docstring)
+    # A relative model's target keeps a self-fed or noised window's offset from the real
+    # last frame and fades it out over this many frames (0: the real continuation)
+    blend: int = 10
+    balance_styles: bool = True  # each style drawn as often as the others, whatever its length
     snapshot_every: int = 0  # also keep the weights of every Nth step (snapshots/)
     init: str = ""  # fine-tune from this .onnx model or .pt checkpoint (weights, norm)
     vigour: bool = False  # give the model a vigour input (FactConfig.vigour)
     hypotheses: int = 0  # futures per step (FactConfig.hypotheses); 0: the config's
     frames_per_token: int = 0  # frames stacked per token (FactConfig); 0: the config's
+    relative: bool = False  # the dancer's own frame and changes out (FactConfig.relative)
     # An adapter fine-tune: only these parameters learn (names or prefixes, "style.NAME"
     # for one style's row); the rest, and the init model's vigour scale, stay as they were.
     train_only: tuple[str, ...] = ()

@@ -530,3 +530,46 @@ def test_the_train_command_and_train_options_share_their_defaults():
         "frames_per_token",
     ):
         assert getattr(args, field) == getattr(base, field), field
+
+
+def test_a_rollout_target_continues_the_window_it_was_given(pairs_dir):
+    """A relative model's target starts from the window's own last frame (a self-fed or
+    noised one) and fades into the real continuation; from a real window it is the real
+    continuation itself."""
+    import torch
+
+    from livedance.model.config import FactConfig
+    from livedance.model.fact import FACT, FactIO
+    from livedance.train.loop import clip_loss, continuation_weights
+
+    w = continuation_weights(20, 10, torch.device("cpu"))[:, 0]
+    assert w[0] > 0.95 and bool((w[1:] <= w[:-1]).all()) and float(w[10:].abs().max()) == 0
+    cfg = FactConfig.from_dict(dict(load_model_config("tiny").to_dict(), relative=True))
+    pairs, _ = load_pairs(pairs_dir, cfg)
+    sampler = WindowSampler(pairs, cfg, seed=1, max_rollout=2, stride=4)
+    io = FactIO(FACT(cfg), normalization(sampler, cfg, n=200))
+    m, a, _ = (torch.from_numpy(x) for x in sampler.batch(4, 2))
+    # An untrained head holds the last frame: against a target that continues from the
+    # self-fed window (a still one here) the first frames cost ~nothing, against the real
+    # continuation (blend 0: where the dancer really was) they would cost the gap.
+    io.eval()  # (no dropout: the two losses see the same forecast)
+    held = float(clip_loss(io, m, a, None, 2, 4, 0.0, 0.0, blend=10))
+    gap = float(clip_loss(io, m, a, None, 2, 4, 0.0, 0.0, blend=0))
+    assert held < 0.8 * gap
+    # from real windows the two targets are the same
+    real = float(clip_loss(io, m[:, :-8], a[:, :1], None, 0, 4, 0.0, 0.0, blend=10))
+    assert real == pytest.approx(float(clip_loss(io, m[:, :-8], a[:, :1], None, 0, 4, 0.0, 0.0)))
+
+
+def test_a_relative_run_learns_to_continue(pairs_dir, tmp_path):
+    cfg = load_model_config("tiny")
+    cfg = type(cfg).from_dict(dict(cfg.to_dict(), relative=True, hypotheses=2))
+    res = train(
+        pairs_dir, cfg, tmp_path / "r", opts(steps=60, rollout=1, rollout_stride=4), quiet=True
+    )
+    hist = res["history"]
+    assert hist[-1]["loss"] < hist[0]["loss"]
+    # validation reports continuation, not only L2: the first frame's step against the
+    # real one's and the forecast's speed against the real continuation's
+    assert {"val_jump", "val_speed", "val_spread"} <= set(hist[-1])
+    assert 0 < hist[-1]["val_speed"]
