@@ -6,8 +6,10 @@ Figures: the batched step beside one dancer's (side by side, in this run); per d
 smooth-live figures (pops per second; speed, acceleration and jerk over real modern
 dance's); how different the free dancers are (Dist_k, the paper's kinetic diversity,
 between every two dancers' takes against the same between real clips of the same
-length); the closest two pelvises come through a formation change every few seconds;
-and whether unison dancers match to the frame and canon dancers at their lag.
+length; and their body poses' distance frame by frame, `eval.variety.unlikeness`,
+against two different real clips'); the closest two pelvises come through a formation
+change every few seconds; and whether unison dancers match to the frame and canon
+dancers at their lag.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from livedance.engine.offline import latency_frames
 from livedance.engine.runner import PROCESS_MARGIN, time_steps
 from livedance.engine.stride import StrideTuner
 from livedance.eval.metrics import kinetic_features, smoothness_vs_real
+from livedance.eval.variety import crew_unlikeness, reference
 from livedance.model.defaults import DEFAULT_SEED, load_seed, seed_names
 from livedance.model.runtime import FactRuntime
 from livedance.motion.files import load_motion
@@ -140,6 +143,7 @@ def crew_report(
         "crew_over_one": round(step_many / max(step_one, 1e-9), 2),
     }
     per_dancer: list[list[np.ndarray]] = [[] for _ in range(n)]
+    unlike = []
     least, mean, rmean = [], [], []
     changes = {
         int(FPS * seconds * (i + 1) / (len(FORMATIONS) + 1)): f
@@ -157,6 +161,7 @@ def crew_report(
         pos, trans, _, eng = _take(rt, play, audio[: int(seconds * SR)], latency, during=move)
         for k in range(n):
             per_dancer[k].append(pos[:, k])
+        unlike.append(crew_unlikeness([pos[:, k] for k in range(n)], reference(real)))
         loc = _local(pos, trans)
         for end in range(len(loc), piece * 2 - 1, -piece):  # the take's pieces, the first left
             lo, me, rm = _dist_k([loc[end - piece : end, k] for k in range(n)], pieces)
@@ -181,6 +186,14 @@ def crew_report(
         "mean_pair": round(float(np.mean(mean)), 3),
         "real_pair": round(float(np.mean(rmean)), 3),
         "least_over_real": round(float(np.mean(least)) / max(float(np.mean(rmean)), 1e-9), 3),
+    }
+    out["unlikeness"] = {
+        "most_alike_over_real": round(
+            float(np.mean([u["most_alike_over_real"] for u in unlike])), 3
+        ),
+        "mean_over_real": round(float(np.mean([u["mean_over_real"] for u in unlike])), 3),
+        "real_clips_m": unlike[0]["real_clips_m"],
+        "per_piece": unlike,
     }
     out["formations"] = list(FORMATIONS)
     out["closest_pelvises_m"] = round(min(gaps), 3)
@@ -222,6 +235,11 @@ def format_crew(r: dict) -> str:
     lines.append(
         f"Dist_k between two dancers: least {dk['least_pair']}, mean {dk['mean_pair']}; "
         f"between real clips {dk['real_pair']} (least/real {dk['least_over_real']})"
+    )
+    u = r["unlikeness"]
+    lines.append(
+        f"body poses apart, frame by frame: the most alike pair {u['most_alike_over_real']}x, "
+        f"the mean pair {u['mean_over_real']}x two real clips' ({u['real_clips_m']} m)"
     )
     lines.append(
         f"closest pelvises through {', '.join(r['formations'])}: {r['closest_pelvises_m']} m"

@@ -37,6 +37,7 @@ from livedance.eval.metrics import (
     pop_frames,
     smoothness_vs_real,
 )
+from livedance.eval.variety import reference, variety
 from livedance.features.extractor import FeatureExtractor, track_audio
 from livedance.model.defaults import load_seed, seed_names
 from livedance.model.generate import generate
@@ -399,6 +400,7 @@ def long_run(
         "nan": bool(~np.isfinite(j).all()),
         "bone_length_max_std_m": round(float(bones.std(axis=0).max()), 6),
         "smoothness": smoothness_vs_real([j], style_real or real, FPS),
+        "variety": variety(j, reference(style_real or real)),
     }
 
 
@@ -453,6 +455,7 @@ def _take_figures(take, style_real: list[np.ndarray], beats: np.ndarray) -> dict
         segs += 1
     return {
         **smoothness_vs_real([j], style_real, FPS),
+        "variety": variety(j, reference(style_real)),
         "BeatAlign": round(own, 4),
         "BeatAlign_half_beat_shifted": round(shifted, 4),
         "tempo_locked_fraction": round(locked / max(segs, 1), 3),
