@@ -147,6 +147,16 @@ class EngineConfig:
         "with several hypotheses plays the one nearest it); a model without one ignores it",
         range=(-2.0, 3.0),
     )
+    variation: float = _f(
+        1.0,
+        "each phrase the vigour asked moves by a new seeded draw within +-this, held "
+        "through the phrase: a model with several hypotheses dances another of its "
+        "futures each phrase instead of always the one nearest the vigour; 0 = off",
+        range=(0.0, 3.0),
+    )
+    variation_bars: int = _f(
+        8, "bars in a phrase of the variation (drawn anew on its first bar line)", range=(1, 64)
+    )
     crossfade_frames: int = _f(
         8,
         "each model step's forecast takes over from the pose being shown when it lands "

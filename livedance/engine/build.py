@@ -39,6 +39,7 @@ def build_engine(
     eng.filters.leash.radius = e.stage_radius_m
     eng.motion.crossfade_frames = e.crossfade_frames
     eng.motion.forecast_smoothing = e.forecast_smoothing
+    eng.variation_span, eng.variation_bars = e.variation, e.variation_bars
     eng.sync.enabled = e.beat_sync
     eng.tick_priority = e.realtime_priority
     eng.tick_spin_s = e.tick_spin_ms / 1000.0

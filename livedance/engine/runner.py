@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from livedance.config import EngineConfig
 from livedance.engine.clock import BeatSync, DisplayClock
 from livedance.engine.controls import Controls
 from livedance.engine.crew import Crew
@@ -165,6 +166,14 @@ class Engine:
         self.reviver = Reviver(fps)  # re-seeds a dancer who winds down, on a bar line
         self.music_level = MusicLevel(fps)  # the music's level against the piece's (the guard)
         self._bar_line = False  # set by the audio thread on a downbeat, taken by the model
+        # A phrase line (every [engine] variation_bars bars, set like the bar line): the
+        # vigour's variation is drawn anew there and held through the phrase (seeded).
+        self._phrase_line = False
+        self._bars_seen = 0
+        self.variation = 0.0  # the phrase's, added to the vigour asked
+        self.variation_span = EngineConfig.variation  # drawn within +-this (0: off)
+        self.variation_bars = EngineConfig.variation_bars
+        self._variation_rng = np.random.default_rng(0)
         self.mtime = -1.0  # motion time of the current audio frame
         self.motion_frame = -1
         self.tick_spin_s = 0.0015  # wait the last 1.5 ms of each tick period awake
@@ -228,8 +237,13 @@ class Engine:
                 self.stats.bars += 1
                 self._event(("/livedance/bar", "ii", (self.stats.bars, per_bar)))
             # A bar line: the downbeat once the bar is known, every 4th beat until then.
-            if self.reviver.due and (down if pos else count % 4 == 0):
+            bar = down if pos else count % 4 == 0
+            if self.reviver.due and bar:
                 self._bar_line = True
+            if bar:
+                self._bars_seen += 1
+                if self._bars_seen % max(1, self.variation_bars) == 0:
+                    self._phrase_line = True
         if ex.info.onset:
             self._event(("/livedance/onset", "f", (ex.frame[0],)))
         self._event(("/livedance/audio/rms", "f", (ex.info.rms,)))
@@ -297,6 +311,10 @@ class Engine:
             seed = self.seeds.get(c.seed_name) if c.seed_name else None
             self.motion.reseed(seed, crossfade=True)
         bar_line, self._bar_line = self._bar_line, False
+        phrase, self._phrase_line = self._phrase_line, False
+        if phrase:
+            span = self.variation_span
+            self.variation = float(self._variation_rng.uniform(-span, span)) if span else 0.0
         if self.reviver.fire(bar_line):
             names = sorted(self.seeds)
             seed = self.seeds[names[self.reviver.count % len(names)]] if names else None
@@ -312,9 +330,10 @@ class Engine:
     def vigour_now(self) -> float:
         """The vigour asked of the model now: the control, lowered by up to VIGOUR_SPAN as
         the music quietens (the music's level from the guard's loud level to its quiet
-        one), so the dance follows the music's energy through the model's own futures."""
+        one), so the dance follows the music's energy through the model's own futures,
+        plus the phrase's variation (another of its futures for each phrase)."""
         w = Reviver.loudness(self.music_level.relative)
-        return self.controls.vigour - VIGOUR_SPAN * (1.0 - w)
+        return self.controls.vigour - VIGOUR_SPAN * (1.0 - w) + self.variation
 
     def beat_phase(self) -> float:
         ext = self.tempo

@@ -368,11 +368,57 @@ def test_the_vigour_control_reaches_a_model_with_a_vigour_input(tmp_path):
     from livedance.engine.runner import VIGOUR_SPAN
 
     eng.controls.vigour = 1.0
+    eng.variation_span = eng.variation = 0.0  # (the phrase's variation: the next test)
     for level, want in ((1.0, 1.0), (0.2, 1.0 - VIGOUR_SPAN), (0.55, 1.0 - VIGOUR_SPAN / 2)):
         eng.music_level.now, eng.music_level.ref = level, 1.0
         assert eng.vigour_now() == pytest.approx(want)
         eng._apply_controls()
         assert eng.runtime.vigour == pytest.approx(want)
+
+
+def test_each_phrase_asks_for_another_vigour_held_through_the_phrase(tmp_path):
+    """[engine] variation: on every variation_bars-th bar line the vigour asked moves by
+    a new seeded draw within +-variation, and stays there until the next phrase."""
+    cfg = load_model_config("tiny")
+    cfg = type(cfg).from_dict(dict(cfg.to_dict(), hypotheses=3))
+    torch.manual_seed(4)
+    path = export_onnx(FACT(cfg).eval(), identity_norm(cfg), tmp_path / "h.onnx")[0]
+    asked: list[tuple[int, float]] = []
+    eng = Engine(
+        DemoSource("house", seed=2, realtime=False, seconds=12),
+        FactRuntime(path),
+        load_seed(),
+        [],
+        stride=4,
+    )
+    eng.variation_span, eng.variation_bars = 1.5, 2
+    eng.outputs.append(lambda pose, e: asked.append((e.stats.bars, e.variation)))
+    eng.run_offline()
+    values = [v for _, v in asked]
+    changes = [i for i in range(1, len(values)) if values[i] != values[i - 1]]
+    # 12 s of 120-BPM house: ~6 bars, a new phrase every 2: two or three draws, each
+    # within the span, each held for about two bars (240 frames at 2 s a bar)
+    assert 2 <= len(changes) <= 4, changes
+    assert all(abs(v) <= 1.5 for v in values) and len(set(values)) >= 3
+    assert min(np.diff(changes)) > 150
+    eng.music_level.now, eng.music_level.ref = 1.0, 1.0  # loud: the control's vigour
+    assert eng.vigour_now() == pytest.approx(eng.controls.vigour + values[-1])
+    again: list[float] = []
+    eng2 = Engine(
+        DemoSource("house", seed=2, realtime=False, seconds=12),
+        FactRuntime(path),
+        load_seed(),
+        [],
+        stride=4,
+    )
+    eng2.variation_span, eng2.variation_bars = 1.5, 2
+    eng2.outputs.append(lambda pose, e: again.append(e.variation))
+    eng2.run_offline()
+    assert again == values  # seeded: offline repeats
+    eng2.variation_span = 0.0
+    eng2._phrase_line = True
+    eng2._apply_controls()
+    assert eng2.variation == 0.0  # off: nothing added
 
 
 def test_a_dancer_gone_wild_is_reseeded_at_once():
