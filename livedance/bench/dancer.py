@@ -401,6 +401,7 @@ def long_run(
         "bone_length_max_std_m": round(float(bones.std(axis=0).max()), 6),
         "smoothness": smoothness_vs_real([j], style_real or real, FPS),
         "variety": variety(j, reference(style_real or real)),
+        "shaping": take.shaping,
     }
 
 

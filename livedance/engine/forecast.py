@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,6 +49,7 @@ class Forecast:
 
 
 KEEP_PAST = 64  # frames the timeline keeps before the committed frame (beat sync reads 60)
+SHAPING_KEPT = 4096  # landed forecasts whose shaping is kept (`MotionState.shaping`)
 
 
 class MotionState:
@@ -82,6 +84,10 @@ class MotionState:
         self.late_frames = 0  # frames forecasts landed after their start was shown, summed
         self.speed = 0.0  # mean joint speed of the frames committed lately (m/s, smoothed)
         self.pelvis_y = 1.0  # height of the last committed frame's pelvis (m)
+        # How far the engine moved each landed forecast (the last SHAPING_KEPT): the
+        # placement (root moved, m, and turned, degrees, at its first frame) and the
+        # takeover with the motion limit (mean joint distance over its frames, m)
+        self.shaping: deque[tuple[float, float, float]] = deque(maxlen=SHAPING_KEPT)
 
     @property
     def stride(self) -> int:
@@ -208,12 +214,15 @@ class MotionState:
         # of cm off and turned; decaying that glided the dancer across the floor and
         # spun the pelvis at the 20-degree-a-frame limit), and its own steps and turns
         # carry on from there. The stage leash keeps the root on stage.
+        raw0 = new[0]
         new = place(new, 0, old_at[[0, 2]], heading(old_at))
+        placed = new
         span = self.crossfade_frames + 1 if self.crossfade_frames > 0 else self.n
         if fc.slow:
             span = max(2 * span, self.n)  # a new dance comes in gently
         new = takeover(new, old_at, old_at - old_prev, span)
         new = limit_motion(new, old_prev)
+        self._note_shaping(raw0, placed, new)
         keep = frames[: max(s - first, 0)]
         if len(keep) < s - first:  # the display ran past the old forecast: it held there
             keep = np.concatenate([keep, np.repeat(keep[-1:], s - first - len(keep), 0)])
@@ -230,6 +239,17 @@ class MotionState:
         self.c = c
         self.steps += 1
         self._track_speed(max(k, 1))
+
+    def _note_shaping(self, raw0: np.ndarray, placed: np.ndarray, shown: np.ndarray) -> None:
+        moved = float(np.linalg.norm(placed[0, [0, 2]] - raw0[[0, 2]]))
+        turn = math.degrees(heading(placed[0]) - heading(raw0))
+        turn = abs((turn + 180.0) % 360.0 - 180.0)
+        both = np.concatenate([placed, shown])
+        trans, rots = from_motion_vector(both, project=False)
+        pos, _ = forward_kinematics(rots, trans)
+        n = len(placed)
+        changed = float(np.linalg.norm(pos[n:] - pos[:n], axis=-1).mean())
+        self.shaping.append((moved, turn, changed))
 
     def _track_speed(self, k: int) -> None:
         trans, rots = from_motion_vector(self.history[-k - 1 :], project=False)

@@ -25,6 +25,9 @@ class Take:
     fps: float
     revivals: int  # re-seeds by the low-energy guard
     stride: int
+    # medians over the landed forecasts of how far the engine moved them (MotionState
+    # .shaping): placement (root moved cm, turned degrees), takeover + limit (cm per joint)
+    shaping: dict | None = None
 
     def motion(self) -> SmplMotion:
         return SmplMotion(quaternion_to_matrix(self.quats), self.trans, self.fps)
@@ -57,7 +60,23 @@ def play(engine: Engine, frames: int | None = None) -> Take:
         engine.fps,
         engine.stats.revivals,
         engine.stride_now(),
+        shaping_summary(engine),
     )
+
+
+def shaping_summary(engine: Engine) -> dict:
+    """How far the engine's shaping moved the forecasts it landed (medians and p90s)."""
+    sh = np.array(engine.motion.shaping, np.float64).reshape(-1, 3)
+    if not len(sh):
+        return {}
+    med, p90 = np.median(sh, axis=0), np.percentile(sh, 90, axis=0)
+    return {
+        "forecasts": len(sh),
+        "placement_moved_cm": round(100 * float(med[0]), 2),
+        "placement_turned_deg": round(float(med[1]), 2),
+        "takeover_changed_cm": round(100 * float(med[2]), 2),
+        "takeover_changed_cm_p90": round(100 * float(p90[2]), 2),
+    }
 
 
 def dance(
