@@ -50,6 +50,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         frames_per_token=args.frames_per_token,
         train_only=tuple(args.train_only or ()),
         blend=args.blend,
+        drift=args.drift,
     )
     res = train(args.data, cfg, args.out, opts, quiet=args.quiet)
     print(
@@ -212,6 +213,14 @@ def register(sub) -> None:  # argparse's subparsers action
         metavar="FRAMES",
         help="a relative model's targets start from the window's own last frame and fade "
         "into the real continuation over this many frames",
+    )
+    p.add_argument(
+        "--drift",
+        type=float,
+        default=T.drift,
+        metavar="SD",
+        help="a relative model learns to come back: each window drifts off the real poses "
+        "by an offset growing to U(0, SD) (normalised) at its last frame",
     )
     p.add_argument(
         "--snapshot-every",

@@ -197,12 +197,16 @@ def clip_loss(
     speed_weight: float = 0.0,
     blend: int = 0,
     report: dict | None = None,
+    drift: float = 0.0,
 ) -> torch.Tensor:
     """The loss on one batch of clips (see the module docstring). A `relative` model's
     target continues the window it was given: the real continuation, in the dancer's
     frame, plus the window's last frame's offset from the real last frame (a self-fed or
     noised window) fading out over `blend` frames. `report`, if given, gets the batch's
-    first-frame jump and forecast speed against the target's (normalised units)."""
+    first-frame jump and forecast speed against the target's (normalised units). `drift`
+    adds to each clip's window an offset that grows from nothing at its oldest frame to
+    a random one (std drawn from U(0, drift), normalised) at its last: a dancer that has
+    drifted off the real poses, which the target then brings back over `blend` frames."""
     cfg = io.model.cfg
     mf, n = cfg.motion_frames, cfg.n_pred
 
@@ -231,6 +235,12 @@ def clip_loss(
     if noise:
         sd = torch.rand(mi.shape[0], 1, 1, generator=gen, device=mi.device) * noise
         mi = mi + sd * torch.randn(mi.shape, generator=gen, device=mi.device)
+    if drift:
+        b, t, d = mi.shape
+        sd = torch.rand(b, 1, 1, generator=gen, device=mi.device) * drift
+        off = sd * torch.randn((b, 1, d), generator=gen, device=mi.device)
+        ramp = torch.linspace(0.0, 1.0, t, device=mi.device)[None, :, None]
+        mi = mi + off * ramp
     out = io.model(mi, ai, st, vigour(rollout))
     if cfg.hypotheses == 1:
         out = out[:, None]
@@ -557,6 +567,7 @@ def train(
             gen,
             opts.speed_weight,
             opts.blend,
+            drift=opts.drift if cfg.relative else 0.0,
         )
         opt.zero_grad(set_to_none=True)
         loss.backward()

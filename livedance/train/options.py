@@ -28,6 +28,9 @@ class TrainOptions:
     # A relative model's target keeps a self-fed or noised window's offset from the real
     # last frame and fades it out over this many frames (0: the real continuation)
     blend: int = 10
+    # ... and a window drifted off the real poses by an offset growing to U(0, drift) std
+    # (normalised) at its last frame, brought back over `blend` frames (a relative model)
+    drift: float = 0.0
     balance_styles: bool = True  # each style drawn as often as the others, whatever its length
     snapshot_every: int = 0  # also keep the weights of every Nth step (snapshots/)
     init: str = ""  # fine-tune from this .onnx model or .pt checkpoint (weights, norm)
