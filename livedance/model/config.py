@@ -72,6 +72,11 @@ class FactConfig:
     # world in the graph: forecasts start where the dancer is, a model that predicts no
     # change holds still, and the dance looks the same whichever way the dancer faces.
     relative: bool = False
+    # ... with the root's height and rotation (in the dancer's frame: its tilt and its
+    # turn since the last input frame) predicted as values rather than changes, the first
+    # frame's offset from the last input frame fading out (fact.ROOT_FADE): the root's
+    # errors do not add up from step to step.
+    absolute_root: bool = False
 
     def __post_init__(self) -> None:
         self.validate()
@@ -116,7 +121,7 @@ class FactConfig:
         for key in ("motion_frames", "audio_frames", "n_pred"):
             if getattr(self, key) % k:
                 raise bad(key, f"{getattr(self, key)} is not a multiple of frames_per_token = {k}")
-        for key in ("vigour", "relative"):
+        for key in ("vigour", "relative", "absolute_root"):
             if not isinstance(getattr(self, key), bool):
                 raise bad(key, f"expected true or false, got {getattr(self, key)!r}")
         if not (
@@ -125,6 +130,8 @@ class FactConfig:
             and len(set(self.styles)) == len(self.styles)
         ):
             raise bad("styles", f"expected a list of distinct non-empty names, got {self.styles!r}")
+        if self.absolute_root and not self.relative:
+            raise bad("absolute_root", "needs relative = true (the dancer's own frame)")
         if self.alignment not in ALIGNMENTS:
             raise bad("alignment", f"expected one of {ALIGNMENTS}, got {self.alignment!r}")
 

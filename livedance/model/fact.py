@@ -169,6 +169,12 @@ class FACT(nn.Module):
         return sum(p.numel() for p in self.parameters())
 
 
+# An `absolute_root` model's root height and rotation (motion vector dims 1 and 3..11):
+# predicted as values, their offset from the last input frame fading over ROOT_FADE frames.
+ROOT_DIMS = [1, *range(3, 12)]
+ROOT_FADE = 10
+
+
 def dancer_frame(ref: torch.Tensor) -> tuple[torch.Tensor, ...]:
     """Where a motion vector (..., 219) stands and faces: (cos, sin) of the pelvis's yaw
     about +y (its facing, root rotation column 2, as `engine.shaping.heading`) and its x, z
@@ -235,6 +241,8 @@ class FactIO(nn.Module):
     audio_std: torch.Tensor
     velocity_std: torch.Tensor
     velocity_scale: torch.Tensor  # (derived from velocity_std, not saved)
+    root_mask: torch.Tensor  # (an absolute_root model: its root dims, and their fade)
+    root_fade: torch.Tensor
     vigour_mean: torch.Tensor  # (a model with a vigour input)
     vigour_std: torch.Tensor
 
@@ -243,6 +251,14 @@ class FactIO(nn.Module):
         self.model = model
         for k, v in norm.items():
             self.register_buffer(k, torch.as_tensor(v, dtype=torch.float32).clone())
+        if model.cfg.absolute_root:  # constants of the graph (`continued`)
+            root = torch.zeros(model.cfg.motion_dim)
+            root[ROOT_DIMS] = 1.0
+            t = torch.arange(1, model.cfg.n_pred + 1, dtype=torch.float32) / (ROOT_FADE + 1)
+            fade = torch.clamp(1.0 - t, 0.0)
+            fade = fade * fade * (3.0 - 2.0 * fade)  # smoothstep, 1 -> 0
+            self.register_buffer("root_mask", root, persistent=False)
+            self.register_buffer("root_fade", fade[:, None], persistent=False)
         if "velocity_std" in norm:  # a constant of the graph (ONNX has no median)
             self.register_buffer(
                 "velocity_scale", velocity_scale(self.velocity_std), persistent=False
@@ -294,9 +310,18 @@ class FactIO(nn.Module):
 
     def continued(self, out: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
         """A `relative` model's network output (B, [H,] n, D): changes from the last frame
-        of the normalised input window `m`, made poses (normalised)."""
+        of the normalised input window `m`, made poses (normalised). With `absolute_root`
+        the root's height and rotation are values instead, their first frame's offset from
+        the last input frame fading out over ROOT_FADE frames: nothing the root gets
+        wrong adds up from step to step (a dancer who rose or tilted a little each step
+        flew and tumbled within a minute)."""
         base = m[:, -1:]
-        return out + (base[:, None] if out.dim() == 4 else base)
+        if out.dim() == 4:
+            base = base[:, None]
+        if not self.model.cfg.absolute_root:
+            return out + base
+        root, fade = self.root_mask, self.root_fade
+        return out + base * (1.0 - root) + (base - out[..., :1, :]) * fade * root
 
     def choose(
         self, motion: torch.Tensor, hyps: torch.Tensor, vigour: torch.Tensor | None

@@ -114,3 +114,25 @@ def test_a_relative_model_exports_and_runs_as_torch_does(dance, tmp_path):
             torch.from_numpy(x), torch.from_numpy(a), None, torch.full((3,), 0.5)
         ).numpy()
     assert np.abs(rt.predict(x, a) - ref).max() <= 1e-4
+
+
+def test_an_absolute_root_starts_at_the_last_frame_and_then_is_the_networks(dance, tmp_path):
+    """absolute_root: the root's height and rotation are the network's values, their first
+    frame's offset from the last input frame fading out; the joints stay changes."""
+    torch.manual_seed(5)
+    cfg = _tiny(hypotheses=2, absolute_root=True, n_pred=20)  # (longer than the fade)
+    io = FactIO(FACT(cfg).eval(), _norm(cfg)).eval()
+    m = torch.from_numpy(dance[None, 50 : 50 + cfg.motion_frames])
+    net = torch.randn(1, 2, cfg.n_pred, 219)
+    mi, _ = io.inputs(m, torch.zeros(1, cfg.audio_frames, 35))
+    out = io.continued(net, mi)
+    base = mi[:, None, -1]
+    assert float((out[..., 0, 1] - base[..., 1]).abs().max()) < 0.05 * float(
+        (net[..., 0, 1] - base[..., 1]).abs().max()
+    )
+    assert torch.allclose(out[..., -1, 3:12], net[..., -1, 3:12])  # faded out: the values
+    assert torch.allclose(out[..., 50], net[..., 50] + base[..., None, 50])  # a joint: change
+    fp32, _ = export_onnx(io.model, _norm(cfg), tmp_path / "abs.onnx", int8=True)
+    assert FactRuntime(fp32).config.absolute_root
+    with pytest.raises(Exception, match="absolute_root"):
+        FactConfig.from_dict(dict(cfg.to_dict(), relative=False))
