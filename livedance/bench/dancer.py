@@ -198,6 +198,7 @@ def dancer_report(
     step_latency_ms: float | None = None,
     realtime: bool = False,
     show_cfg: Config | None = None,
+    realtime_seconds: float = 0.0,
 ) -> dict:
     """The report, every take played as `show_cfg` (None: the defaults) configures the
     show; `style` is the one the long run, tempo, energy and music sections
@@ -314,7 +315,12 @@ def dancer_report(
     if realtime:
         say("bench dancer: the long run and a DJ set through the real-time engine, and offline")
         out["realtime"] = realtime_takes(
-            model, 60.0 if quick else 600.0, main_style, main_real, music_dir, play.cfg
+            model,
+            realtime_seconds or (60.0 if quick else 600.0),
+            main_style,
+            main_real,
+            music_dir,
+            play.cfg,
         )
     say("bench dancer: tempo cuts and a ramp")
     out["tempo"] = tempo_following(

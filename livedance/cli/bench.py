@@ -91,6 +91,7 @@ def bench_dancer(args: argparse.Namespace) -> int:
         step_latency_ms=parse_step_latency(args.step_latency),
         realtime=args.realtime,
         show_cfg=cfg,
+        realtime_seconds=args.realtime_seconds,
     )
     return _print(args, res, format_report)
 
@@ -236,6 +237,13 @@ def register(sub) -> None:  # argparse's subparsers action
         action="store_true",
         help="also play the long run through the real-time engine (a file source at real "
         "speed) and offline with its measured timing, and compare their smoothness",
+    )
+    t.add_argument(
+        "--realtime-seconds",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="how long each real-time take lasts (default: 60 with --quick, else 600)",
     )
     _music(t)
     add_config_args(t)

@@ -24,6 +24,13 @@ def test_long_run_tells_breakdown_windows_from_the_rest(tiny_model):
     assert len(r["speed_per_10s"]) == 6 and not r["nan"]
     # the body's own motion and the root's travel are each part of the whole speed
     assert 0 < r["body_speed_mean"] <= r["speed_mean"] + r["root_travel_speed_mean"] + 1e-3
+    # variety against the reference dance, per minute, and how far the engine moved the
+    # forecasts (every landed one counted)
+    v = r["variety"]
+    assert len(v["pose_spread_per_minute_over_real"]) == 1
+    assert v["pose_spread_m"] > 0 and 1 <= v["facing_sectors"] <= 8
+    sh = r["shaping"]
+    assert sh["forecasts"] > 61 * 60 / 4 * 0.7 and sh["takeover_changed_cm"] >= 0
 
 
 def test_one_step_measures_the_forecast_against_the_real_continuation(tiny_model):
