@@ -77,6 +77,9 @@ class FactConfig:
     # frame's offset from the last input frame fading out (fact.ROOT_FADE): the root's
     # errors do not add up from step to step.
     absolute_root: bool = False
+    # ... and every dimension so (the joints' rotations too): the forecast starts where
+    # the dancer is and fades into the network's own poses, which cannot drift away.
+    absolute_pose: bool = False
 
     def __post_init__(self) -> None:
         self.validate()
@@ -121,7 +124,7 @@ class FactConfig:
         for key in ("motion_frames", "audio_frames", "n_pred"):
             if getattr(self, key) % k:
                 raise bad(key, f"{getattr(self, key)} is not a multiple of frames_per_token = {k}")
-        for key in ("vigour", "relative", "absolute_root"):
+        for key in ("vigour", "relative", "absolute_root", "absolute_pose"):
             if not isinstance(getattr(self, key), bool):
                 raise bad(key, f"expected true or false, got {getattr(self, key)!r}")
         if not (
@@ -130,8 +133,9 @@ class FactConfig:
             and len(set(self.styles)) == len(self.styles)
         ):
             raise bad("styles", f"expected a list of distinct non-empty names, got {self.styles!r}")
-        if self.absolute_root and not self.relative:
-            raise bad("absolute_root", "needs relative = true (the dancer's own frame)")
+        for key in ("absolute_root", "absolute_pose"):
+            if getattr(self, key) and not self.relative:
+                raise bad(key, "needs relative = true (the dancer's own frame)")
         if self.alignment not in ALIGNMENTS:
             raise bad("alignment", f"expected one of {ALIGNMENTS}, got {self.alignment!r}")
 

@@ -251,9 +251,9 @@ class FactIO(nn.Module):
         self.model = model
         for k, v in norm.items():
             self.register_buffer(k, torch.as_tensor(v, dtype=torch.float32).clone())
-        if model.cfg.absolute_root:  # constants of the graph (`continued`)
+        if model.cfg.absolute_root or model.cfg.absolute_pose:  # constants of `continued`
             root = torch.zeros(model.cfg.motion_dim)
-            root[ROOT_DIMS] = 1.0
+            root[slice(None) if model.cfg.absolute_pose else ROOT_DIMS] = 1.0
             t = torch.arange(1, model.cfg.n_pred + 1, dtype=torch.float32) / (ROOT_FADE + 1)
             fade = torch.clamp(1.0 - t, 0.0)
             fade = fade * fade * (3.0 - 2.0 * fade)  # smoothstep, 1 -> 0
@@ -318,7 +318,7 @@ class FactIO(nn.Module):
         base = m[:, -1:]
         if out.dim() == 4:
             base = base[:, None]
-        if not self.model.cfg.absolute_root:
+        if not (self.model.cfg.absolute_root or self.model.cfg.absolute_pose):
             return out + base
         root, fade = self.root_mask, self.root_fade
         return out + base * (1.0 - root) + (base - out[..., :1, :]) * fade * root
