@@ -80,6 +80,12 @@ class FactConfig:
     # ... and every dimension so (the joints' rotations too): the forecast starts where
     # the dancer is and fades into the network's own poses, which cannot drift away.
     absolute_pose: bool = False
+    # A relative model's joints drawn toward the training windows' mean pose, by up to
+    # this share of their offset from it at the forecast's last frame (a ramp from its
+    # first): the errors of a model fed its own output cannot carry it away step after
+    # step (without it the relative dancers crouched, folded and ran away within 5-20 s;
+    # with 0.3 they stay upright for minutes). Baked into the graph; 0: none.
+    pull: float = 0.0
 
     def __post_init__(self) -> None:
         self.validate()
@@ -136,6 +142,10 @@ class FactConfig:
         for key in ("absolute_root", "absolute_pose"):
             if getattr(self, key) and not self.relative:
                 raise bad(key, "needs relative = true (the dancer's own frame)")
+        if not (isinstance(self.pull, (int, float)) and 0.0 <= self.pull <= 1.0):
+            raise bad("pull", f"expected a number in [0, 1], got {self.pull!r}")
+        if self.pull and not self.relative:
+            raise bad("pull", "needs relative = true (a model that predicts changes)")
         if self.alignment not in ALIGNMENTS:
             raise bad("alignment", f"expected one of {ALIGNMENTS}, got {self.alignment!r}")
 

@@ -243,6 +243,7 @@ class FactIO(nn.Module):
     velocity_scale: torch.Tensor  # (derived from velocity_std, not saved)
     root_mask: torch.Tensor  # (an absolute_root model: its root dims, and their fade)
     root_fade: torch.Tensor
+    pull_ramp: torch.Tensor  # (a model with a pull: its share at each forecast frame)
     vigour_mean: torch.Tensor  # (a model with a vigour input)
     vigour_std: torch.Tensor
 
@@ -251,6 +252,10 @@ class FactIO(nn.Module):
         self.model = model
         for k, v in norm.items():
             self.register_buffer(k, torch.as_tensor(v, dtype=torch.float32).clone())
+        if model.cfg.pull:  # the pull's ramp over the forecast (`continued`)
+            n = model.cfg.n_pred
+            ramp = torch.arange(1, n + 1, dtype=torch.float32)[:, None] / n
+            self.register_buffer("pull_ramp", model.cfg.pull * ramp, persistent=False)
         if model.cfg.absolute_root or model.cfg.absolute_pose:  # constants of `continued`
             root = torch.zeros(model.cfg.motion_dim)
             root[slice(None) if model.cfg.absolute_pose else ROOT_DIMS] = 1.0
@@ -310,7 +315,8 @@ class FactIO(nn.Module):
 
     def continued(self, out: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
         """A `relative` model's network output (B, [H,] n, D): changes from the last frame
-        of the normalised input window `m`, made poses (normalised). With `absolute_root`
+        of the normalised input window `m`, made poses (normalised), drawn toward the mean
+        pose by `pull` (a ramp over the forecast) where the config has one. With `absolute_root`
         the root's height and rotation are values instead, their first frame's offset from
         the last input frame fading out over ROOT_FADE frames: nothing the root gets
         wrong adds up from step to step (a dancer who rose or tilted a little each step
@@ -318,10 +324,17 @@ class FactIO(nn.Module):
         base = m[:, -1:]
         if out.dim() == 4:
             base = base[:, None]
-        if not (self.model.cfg.absolute_root or self.model.cfg.absolute_pose):
-            return out + base
+        cfg = self.model.cfg
+        if not (cfg.absolute_root or cfg.absolute_pose):
+            res = out + base
+            if cfg.pull:  # toward the mean pose: 0 in normalised units
+                res = res - self.pull_ramp * base
+            return res
         root, fade = self.root_mask, self.root_fade
-        return out + base * (1.0 - root) + (base - out[..., :1, :]) * fade * root
+        res = out + base * (1.0 - root) + (base - out[..., :1, :]) * fade * root
+        if cfg.pull:  # the joints toward the mean pose (the root is a value already)
+            res = res - self.pull_ramp * base * (1.0 - root)
+        return res
 
     def choose(
         self, motion: torch.Tensor, hyps: torch.Tensor, vigour: torch.Tensor | None

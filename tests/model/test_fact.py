@@ -26,7 +26,7 @@ def random_norm(cfg):
 
 
 def test_presets_and_paper_size():
-    assert {"paper", "live", "tiny"} <= set(preset_names())
+    assert {"paper", "live", "dancer", "tiny"} <= set(preset_names())
     paper = load_model_config("paper")
     assert (
         paper.hidden,
@@ -39,8 +39,8 @@ def test_presets_and_paper_size():
     assert paper.attention_scale == "hidden" and paper.alignment == "paper"
     live = load_model_config("live")
     assert live.alignment == "causal"
-    # The preset called "live" is the shipped model's architecture (its fine-tunes add
-    # styles and hypotheses, not layers).
+    # The preset called "dancer" is the shipped model's architecture (its training data
+    # adds the styles).
     from livedance.model.defaults import default_model_path
     from livedance.model.runtime import FactRuntime
 
@@ -59,8 +59,14 @@ def test_presets_and_paper_size():
         "alignment",
         "attention_scale",
         "fps",
+        "relative",
+        "absolute_root",
+        "absolute_pose",
+        "pull",
+        "hypotheses",
     )
-    assert {k: shipped[k] for k in keys} == {k: live.to_dict()[k] for k in keys}
+    dancer = load_model_config("dancer")
+    assert {k: shipped[k] for k in keys} == {k: dancer.to_dict()[k] for k in keys}
     n = FACT(paper).num_params()
     assert 115e6 < n < 125e6  # "about 120 M parameters"
 
@@ -126,7 +132,7 @@ def test_bad_model_configs(tmp_path):
     f.write_text("[model]\nhiden = 5\n")
     with pytest.raises(ConfigError, match="m.toml: unknown key 'hiden'"):
         load_model_config(f)
-    with pytest.raises(ConfigError, match="presets: live, paper, tiny"):
+    with pytest.raises(ConfigError, match="presets: dancer, live, paper, tiny"):
         load_model_config("huge")
 
 

@@ -136,3 +136,25 @@ def test_an_absolute_root_starts_at_the_last_frame_and_then_is_the_networks(danc
     assert FactRuntime(fp32).config.absolute_root
     with pytest.raises(Exception, match="absolute_root"):
         FactConfig.from_dict(dict(cfg.to_dict(), relative=False))
+
+
+def test_a_pull_draws_the_joints_toward_the_mean_pose_more_as_the_forecast_goes_on(dance):
+    torch.manual_seed(6)
+    cfg = _tiny(hypotheses=2, absolute_root=True, pull=0.3)
+    io = FactIO(FACT(cfg).eval(), _norm(cfg)).eval()
+    free = FactIO(FACT(FactConfig.from_dict(dict(cfg.to_dict(), pull=0.0))).eval(), _norm(cfg))
+    m = torch.from_numpy(dance[None, 50 : 50 + cfg.motion_frames])
+    mi, _ = io.inputs(m, torch.zeros(1, cfg.audio_frames, 35))
+    net = torch.randn(1, 2, cfg.n_pred, 219)
+    pulled, plain = io.continued(net, mi), free.continued(net, mi)
+    base = mi[:, None, -1:]
+    # a joint's dimension: (1 - 0.3 t/n) of the way from the mean (0, normalised) to the
+    # plain forecast's base; the root's height and rotation (values) are not pulled
+    k = 50
+    want = plain[..., k] - 0.3 * torch.arange(1, cfg.n_pred + 1) / cfg.n_pred * base[..., k]
+    assert torch.allclose(pulled[..., k], want, atol=1e-6)
+    assert torch.allclose(pulled[..., 1], plain[..., 1]) and torch.allclose(
+        pulled[..., 3:12], plain[..., 3:12]
+    )
+    with pytest.raises(Exception, match="pull"):
+        FactConfig.from_dict(dict(cfg.to_dict(), pull=1.5))
