@@ -102,9 +102,9 @@ class ModelConfig:
         auto=0,
     )
     stride_min: int = _f(
-        4,
-        "smallest stride the self-tuning picks (the shipped model dances calmer below 4: "
-        "each forecast's first frames move least)",
+        2,
+        "smallest stride the self-tuning picks (the shipped model's forecasts continue "
+        "the dance, so a small stride dances as lively as a large one)",
         range=(1, 20),
     )
     seed_motion: str = _f("", "named seed motion; empty = the default one")
