@@ -99,6 +99,8 @@ def cmd_export(args: argparse.Namespace) -> int:
     run = Path(args.run)
     src = run / "best.pt" if run.is_dir() and (run / "best.pt").exists() and not args.last else run
     ck = load_checkpoint(src)
+    if args.pull is not None:  # a stabiliser of the played graph, not of the training
+        ck = dict(ck, config=dict(ck["config"], pull=args.pull))
     model = model_from_checkpoint(ck)
     paths = export_onnx(
         model,
@@ -304,6 +306,15 @@ def register(sub) -> None:  # argparse's subparsers action
         "--last",
         action="store_true",
         help="export checkpoint.pt (the last step) instead of best.pt",
+    )
+    p.add_argument(
+        "--pull",
+        type=float,
+        default=None,
+        metavar="P",
+        help="a relative model's joints drawn toward the training mean pose by up to P "
+        "(0-1) over each forecast, baked into the graph (FactConfig.pull; the shipped "
+        "dancer: 0.3); default: the run's",
     )
     p.set_defaults(func=cmd_export)
 
