@@ -553,12 +553,14 @@ def test_a_rollout_target_continues_the_window_it_was_given(pairs_dir):
     # self-fed window (a still one here) the first frames cost ~nothing, against the real
     # continuation (blend 0: where the dancer really was) they would cost the gap.
     io.eval()  # (no dropout: the two losses see the same forecast)
-    held = float(clip_loss(io, m, a, None, 2, 4, 0.0, 0.0, blend=10))
-    gap = float(clip_loss(io, m, a, None, 2, 4, 0.0, 0.0, blend=0))
+    with torch.no_grad():
+        held = float(clip_loss(io, m, a, None, 2, 4, 0.0, 0.0, blend=10))
+        gap = float(clip_loss(io, m, a, None, 2, 4, 0.0, 0.0, blend=0))
+        # from real windows the two targets are the same
+        real = float(clip_loss(io, m[:, :-8], a[:, :1], None, 0, 4, 0.0, 0.0, blend=10))
+        plain = float(clip_loss(io, m[:, :-8], a[:, :1], None, 0, 4, 0.0, 0.0))
     assert held < 0.8 * gap
-    # from real windows the two targets are the same
-    real = float(clip_loss(io, m[:, :-8], a[:, :1], None, 0, 4, 0.0, 0.0, blend=10))
-    assert real == pytest.approx(float(clip_loss(io, m[:, :-8], a[:, :1], None, 0, 4, 0.0, 0.0)))
+    assert real == pytest.approx(plain)
 
 
 def test_a_relative_run_learns_to_continue(pairs_dir, tmp_path):
