@@ -144,6 +144,7 @@ def crew_report(
     }
     per_dancer: list[list[np.ndarray]] = [[] for _ in range(n)]
     unlike = []
+    real_ref = reference(real)  # (the same for every piece)
     least, mean, rmean = [], [], []
     changes = {
         int(FPS * seconds * (i + 1) / (len(FORMATIONS) + 1)): f
@@ -161,7 +162,7 @@ def crew_report(
         pos, trans, _, eng = _take(rt, play, audio[: int(seconds * SR)], latency, during=move)
         for k in range(n):
             per_dancer[k].append(pos[:, k])
-        unlike.append(crew_unlikeness([pos[:, k] for k in range(n)], reference(real)))
+        unlike.append(crew_unlikeness([pos[:, k] for k in range(n)], real_ref))
         loc = _local(pos, trans)
         for end in range(len(loc), piece * 2 - 1, -piece):  # the take's pieces, the first left
             lo, me, rm = _dist_k([loc[end - piece : end, k] for k in range(n)], pieces)

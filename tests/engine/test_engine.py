@@ -383,18 +383,24 @@ def test_each_phrase_asks_for_another_vigour_held_through_the_phrase(tmp_path):
     cfg = type(cfg).from_dict(dict(cfg.to_dict(), hypotheses=3))
     torch.manual_seed(4)
     path = export_onnx(FACT(cfg).eval(), identity_norm(cfg), tmp_path / "h.onnx")[0]
-    asked: list[tuple[int, float]] = []
-    eng = Engine(
-        DemoSource("house", seed=2, realtime=False, seconds=12),
-        FactRuntime(path),
-        load_seed(),
-        [],
-        stride=4,
-    )
-    eng.variation_span, eng.variation_bars = 1.5, 2
-    eng.outputs.append(lambda pose, e: asked.append((e.stats.bars, e.variation)))
-    eng.run_offline()
-    values = [v for _, v in asked]
+
+    def phrased() -> tuple[Engine, list[float]]:
+        """12 s of house offline, a new variation within +-1.5 every 2 bars: the engine,
+        and the variation at each output tick."""
+        eng = Engine(
+            DemoSource("house", seed=2, realtime=False, seconds=12),
+            FactRuntime(path),
+            load_seed(),
+            [],
+            stride=4,
+        )
+        eng.variation_span, eng.variation_bars = 1.5, 2
+        seen: list[float] = []
+        eng.outputs.append(lambda pose, e: seen.append(e.variation))
+        eng.run_offline()
+        return eng, seen
+
+    eng, values = phrased()
     changes = [i for i in range(1, len(values)) if values[i] != values[i - 1]]
     # 12 s of 120-BPM house: ~6 bars, a new phrase every 2: two or three draws, each
     # within the span, each held for about two bars (240 frames at 2 s a bar)
@@ -403,17 +409,7 @@ def test_each_phrase_asks_for_another_vigour_held_through_the_phrase(tmp_path):
     assert min(np.diff(changes)) > 150
     eng.music_level.now, eng.music_level.ref = 1.0, 1.0  # loud: the control's vigour
     assert eng.vigour_now() == pytest.approx(eng.controls.vigour + values[-1])
-    again: list[float] = []
-    eng2 = Engine(
-        DemoSource("house", seed=2, realtime=False, seconds=12),
-        FactRuntime(path),
-        load_seed(),
-        [],
-        stride=4,
-    )
-    eng2.variation_span, eng2.variation_bars = 1.5, 2
-    eng2.outputs.append(lambda pose, e: again.append(e.variation))
-    eng2.run_offline()
+    eng2, again = phrased()
     assert again == values  # seeded: offline repeats
     eng2.variation_span = 0.0
     eng2._phrase_line = True
