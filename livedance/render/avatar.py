@@ -40,14 +40,15 @@ from livedance.motion.retarget import CMU_MAP, REQUIRED_JOINTS
 from livedance.motion.rigs import MIXAMO_BONES, VRM_BONES
 from livedance.motion.rotations import quaternion_to_matrix, rotation_between
 from livedance.motion.skeleton import SMPL_JOINT_NAMES, SMPL_PARENTS, SMPL_SKELETON
+from livedance.render.gltf_file import read_gltf
 
 log = logging.getLogger(__name__)
 
 MAX_BONES = 128  # the size of u_bones[] in shaders/skin.glsl
 MAX_VERTICES = 200_000  # a bigger mesh is refused (its size named), never drawn slowly
 MAX_TRIANGLES = 300_000
-MAX_FILE_BYTES = 256 * 1024 * 1024
 MAX_NODES = 10_000
+MAX_TEXTURE_PIXELS = 4096 * 4096  # a bigger base colour texture is left out (unshaded)
 ANKLE_HEIGHT = 0.07  # m: sole below the ankle joint (the data stands on ankles 5-6 cm up)
 # The far mesh a crew's dancers small on screen are drawn with (simplified): vertices within
 # one cell of this size (m, in the bind pose) are merged; a mannequin's 13.8k triangles
@@ -196,40 +197,12 @@ _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
 
 
 class _Reader:
-    def __init__(self, path: Path) -> None:
-        import pygltflib
+    """An avatar file read within bounds (render/gltf_file.py), and its accessors."""
 
+    def __init__(self, path: Path) -> None:
         self.path = path
-        try:
-            size = path.stat().st_size
-        except OSError as exc:
-            raise InputError(f"{path}: cannot read: {exc.strerror or exc}") from None
-        if size > MAX_FILE_BYTES:
-            raise InputError(
-                f"{path}: {size / 2**20:.0f} MB is too big for an avatar "
-                f"(at most {MAX_FILE_BYTES // 2**20} MB)"
-            )
-        with open(path, "rb") as f:
-            head = f.read(64)
-        if not (head[:4] == b"glTF" or head.lstrip()[:1] == b"{"):
-            raise InputError(f"{path}: not a glTF file (neither GLB nor glTF JSON)")
-        try:
-            # By content, not by name: a .vrm is a GLB.
-            if head[:4] == b"glTF":
-                g = pygltflib.GLTF2().load_binary(str(path))
-            else:
-                g = pygltflib.GLTF2().load_json(str(path))
-            if g is None:
-                raise ValueError("unreadable")
-            if head[:4] != b"glTF":
-                g.convert_buffers(pygltflib.BufferFormat.BINARYBLOB)
-            blob = g.binary_blob()
-        except InputError:
-            raise
-        except Exception as exc:  # noqa: BLE001 - whatever a damaged file raises in the reader
-            raise InputError(f"{path}: not a readable glTF file ({exc})") from None
-        self.g = g
-        self.blob = blob or b""
+        self.file = read_gltf(path)
+        self.g = self.file.gltf
 
     def accessor(self, index: int | None, what: str) -> np.ndarray:
         g, path = self.g, self.path
@@ -237,30 +210,26 @@ class _Reader:
             a = g.accessors[index]  # type: ignore[index]
             dt = np.dtype(_COMPONENT[a.componentType])
             width = _WIDTH[a.type]
-            bv = g.bufferViews[a.bufferView]
+            view = a.bufferView
         except (IndexError, KeyError, TypeError):
             raise InputError(f"{path}: {what}: accessor {index} is missing or damaged") from None
-        if a.count > 4 * MAX_VERTICES * 4:
-            raise InputError(f"{path}: {what}: {a.count} elements, far too many")
+        if not isinstance(a.count, int) or a.count < 0 or a.count > 4 * MAX_VERTICES * 4:
+            raise InputError(f"{path}: {what}: {a.count} elements, not a count an avatar has")
+        if view is None:
+            raise InputError(f"{path}: {what}: accessor {index} has no buffer view")
+        buf, lo, hi = self.file.view(view)
         item = dt.itemsize * width
-        stride = bv.byteStride or item
-        start = (bv.byteOffset or 0) + (a.byteOffset or 0)
+        stride = g.bufferViews[view].byteStride or item
+        if not isinstance(stride, int) or stride < item:
+            raise InputError(f"{path}: {what}: byte stride {stride!r} is shorter than an item")
+        start = lo + (a.byteOffset or 0)
         end = start + stride * max(a.count - 1, 0) + item
-        if a.count and (end > len(self.blob) or end > (bv.byteOffset or 0) + bv.byteLength):
+        if a.count and (start < lo or end > hi):
             raise InputError(f"{path}: {what}: data runs past the end of its buffer")
-        raw = (
-            np.frombuffer(self.blob, np.uint8, count=end - start, offset=start) if a.count else b""
-        )
-        if width == 16:
-            shape: tuple[int, ...] = (a.count, 16)
-        else:
-            shape = (a.count, width)
-        arr = np.ndarray(
-            shape,
-            dt,
-            buffer=raw if a.count else np.zeros(0, np.uint8),
-            strides=(stride, dt.itemsize),
-        ).copy()
+        if not a.count:
+            return np.zeros((0, width), dt)
+        raw = np.frombuffer(buf, np.uint8, count=end - start, offset=start)
+        arr = np.ndarray((a.count, width), dt, buffer=raw, strides=(stride, dt.itemsize)).copy()
         if a.normalized and dt.kind in "ui":
             arr = arr.astype(np.float32) / float(2 ** (8 * dt.itemsize - (dt.kind == "i")) - 1)
         return arr
@@ -432,9 +401,11 @@ def _material_shade(reader: _Reader, prim, uv: np.ndarray | None, n: int) -> np.
 
             img_def = g.images[g.textures[tex.index].source]
             if img_def.bufferView is not None:
-                bv = g.bufferViews[img_def.bufferView]
-                data = reader.blob[(bv.byteOffset or 0) : (bv.byteOffset or 0) + bv.byteLength]
-                img = np.asarray(Image.open(io.BytesIO(data)).convert("RGB"), np.float32) / 255
+                buf, lo, hi = reader.file.view(img_def.bufferView)
+                im = Image.open(io.BytesIO(buf[lo:hi]))
+                if im.width * im.height > MAX_TEXTURE_PIXELS:  # decoded lazily: not yet
+                    raise ValueError(f"a {im.width}x{im.height} texture is too big to read")
+                img = np.asarray(im.convert("RGB"), np.float32) / 255
                 h, w = img.shape[:2]
                 x = np.clip((uv[:, 0] % 1.0) * w, 0, w - 1).astype(int)
                 y = np.clip((uv[:, 1] % 1.0) * h, 0, h - 1).astype(int)

@@ -26,6 +26,7 @@ from livedance.motion.retarget import retarget_bvh
 from livedance.motion.rotations import matrix_to_quaternion, quaternion_to_matrix
 from livedance.motion.skeleton import SMPL_JOINT_NAMES
 from livedance.render import avatar as av
+from livedance.render.gltf_file import GltfFile
 from livedance.render.offscreen import OffscreenStage, egl_context
 from livedance.render.shaders import SHADER_DIR, expand_includes
 from livedance.render.stage import StageFrame, StageSettings
@@ -130,7 +131,8 @@ def _write_accessor(g, blob: bytearray, index: int, arr: np.ndarray) -> None:
 
 def _read(g, index: int) -> np.ndarray:
     r = av._Reader.__new__(av._Reader)
-    r.g, r.blob, r.path = g, g.binary_blob(), Path("built")
+    r.g, r.path = g, Path("built")
+    r.file = GltfFile(r.path, g, [g.binary_blob()])
     return r.accessor(index, "test")
 
 

@@ -4,23 +4,57 @@ on the X screen; `bench render` reports the mannequins beside the capsules."""
 
 from __future__ import annotations
 
+import json
 import os
 import re
+import socket
 import subprocess
 import time
+from pathlib import Path
 
 import numpy as np
+import pygltflib
 import pytest
 from helpers import livedance_cmd
+from pythonosc.udp_client import SimpleUDPClient
 from x_screen import dancer_on_screen
 
+from livedance.render.avatar import DATA_DIR
+
 DURATION = 12.0
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _crafted_avatars(folder: Path) -> list[Path]:
+    """Two files a stranger could hand a VJ: a buffer read from outside the folder, and
+    one declaring 100 000 accessors (which, before the bounded reader, never finished
+    loading live and dropped ticks every second)."""
+    g = pygltflib.GLTF2().load(str(DATA_DIR / "human-male.glb"))
+    doc = json.loads(g.gltf_to_json())
+    out = []
+    for name, change in (
+        ("outside.gltf", {"buffers": [{"byteLength": 64, "uri": "../../etc/passwd"}]}),
+        ("counts.gltf", {"accessors": [{"count": 1}] * 100_000}),
+    ):
+        p = folder / name
+        p.write_text(json.dumps(dict(doc, **change)))
+        out.append(p)
+    return out
 
 
 def test_a_show_with_the_avatar_keeps_60_ticks_a_second_with_the_window_open(
     tiny_model, x_display, tmp_path
 ):
+    """... and while avatars are changed live: two crafted files refused by name (the
+    mannequin kept) and a good one switched to, all off the tick."""
     env = dict(os.environ, DISPLAY=x_display, XDG_CONFIG_HOME=str(tmp_path))
+    port = _free_udp_port()
+    crafted = _crafted_avatars(tmp_path)
     t0 = time.monotonic()
     proc = subprocess.Popen(
         livedance_cmd(
@@ -31,7 +65,7 @@ def test_a_show_with_the_avatar_keeps_60_ticks_a_second_with_the_window_open(
             str(DURATION),
             "-q",
             "--set",
-            "osc.control_port=0",
+            f"osc.control_port={port}",
             "--set",
             'render.avatar="mannequin"',
             "--osc",
@@ -44,6 +78,10 @@ def test_a_show_with_the_avatar_keeps_60_ticks_a_second_with_the_window_open(
     )
     try:
         shot = dancer_on_screen(x_display, proc)
+        ctl = SimpleUDPClient("127.0.0.1", port)
+        for value in (*map(str, crafted), "mannequin-female"):
+            ctl.send_message("/livedance/ctl/avatar", value)
+            time.sleep(1.0)
         out, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
@@ -62,6 +100,9 @@ def test_a_show_with_the_avatar_keeps_60_ticks_a_second_with_the_window_open(
     # and then), not from the window: the avatar's draw releases the interpreter lock.
     assert dropped <= 0.05 * ticks, out
     assert frames > 30, out
+    for p, why in zip(crafted, ("leaves the avatar's folder", "100000 accessors"), strict=True):
+        assert f"avatar {p} refused, keeping mannequin" in err and why in err, err
+    assert "Traceback" not in err and "UserWarning" not in err, err
 
 
 @pytest.mark.requires("egl")
