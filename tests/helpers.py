@@ -58,3 +58,40 @@ def wait_until(pred: Callable[[], object], timeout: float = 5.0, step: float = 0
         if time.monotonic() - t0 > timeout:
             return False
         time.sleep(step)
+
+
+def tagged_processes(tag: str) -> list[int]:
+    """The live processes whose environment holds LIVEDANCE_TEST_TAG=`tag` (a command and
+    every child it started inherit it): what a test finds still running after a command."""
+    want = f"LIVEDANCE_TEST_TAG={tag}".encode()
+    out = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit() or int(d) == os.getpid():
+            continue
+        try:
+            with open(f"/proc/{d}/environ", "rb") as f:
+                env = f.read().split(b"\0")
+            with open(f"/proc/{d}/stat") as f:
+                state = f.read().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if want in env and state != "Z":
+            out.append(int(d))
+    return out
+
+
+def zombie_children(pid: int | None = None) -> list[int]:
+    """The children of `pid` (this process) that ended and were never reaped."""
+    pid = os.getpid() if pid is None else pid
+    out = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if fields[0] == "Z" and int(fields[1]) == pid:
+            out.append(int(d))
+    return out

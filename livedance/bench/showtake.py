@@ -14,7 +14,7 @@ from livedance.audio.demo import DemoTrack
 from livedance.audio.filesource import read_audio
 from livedance.config import Config
 from livedance.features.extractor import track_audio
-from livedance.show.harness import open_engine
+from livedance.show.harness import close_engine, open_engine
 
 SR = 48000
 
@@ -105,7 +105,7 @@ def play_show(
                 eng.stride_plan = np.asarray(step_strides, np.int64)
             eng.run_offline(None if seconds is None else int(seconds * eng.fps))
     finally:
-        osc.close()
+        close_engine(eng, osc)
     st = eng.stats
     return ShowTake(
         np.array(rows, np.float32).reshape(-1, 24, 3),

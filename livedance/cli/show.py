@@ -39,7 +39,7 @@ from livedance.progress import say
 from livedance.render.offscreen import parse_size, render_motion_frames, save_png, write_video
 from livedance.render.stage import StageSettings
 from livedance.render.themes import theme
-from livedance.show.harness import open_engine, run_replay, run_show
+from livedance.show.harness import close_engine, open_engine, run_replay, run_show
 from livedance.show.timing import SHOW_TIMING_S, show_timing
 
 
@@ -148,22 +148,24 @@ def cmd_render(args: argparse.Namespace) -> int:
             say(f"render: timing the show here ({SHOW_TIMING_S:.0f} s in real time)")
             timing = show_timing(model, conf)
         eng, osc = open_engine(conf, f"file:{args.music}", model, [], realtime=False, seed=seed)
-        osc.close()
-        if timing is not None and timing.land_frames:
-            eng.step_latency_draws = np.asarray(timing.land_frames, np.int64)
-            ms = timing.latency_ms(cfg.fps)
-        else:  # (a latency given, or no step landed in real time: the step timed alone)
-            if ms is None:
-                ms = float(np.median(time_steps(eng.runtime, eng.motion.history)))
-            eng.step_latency_frames = latency_frames(ms, cfg.fps)
-        if not conf.model.stride:  # self-tuning: the stride the show settled at here
-            lo = conf.model.stride_min
-            got = timing.stride if timing is not None else 0
-            eng.controls.stride = got or live_stride(eng.runtime, eng.motion.history, lo)
-        say(f"render: dancing to {args.music} as the live engine would")
-        take = play(eng, None if args.duration is None else int(args.duration * cfg.fps))
-        if not len(take.positions):
-            raise InputError(f"{args.music}: holds no audio to dance to")
+        try:
+            if timing is not None and timing.land_frames:
+                eng.step_latency_draws = np.asarray(timing.land_frames, np.int64)
+                ms = timing.latency_ms(cfg.fps)
+            else:  # (a latency given, or no step landed in real time: the step timed alone)
+                if ms is None:
+                    ms = float(np.median(time_steps(eng.runtime, eng.motion.history)))
+                eng.step_latency_frames = latency_frames(ms, cfg.fps)
+            if not conf.model.stride:  # self-tuning: the stride the show settled at here
+                lo = conf.model.stride_min
+                got = timing.stride if timing is not None else 0
+                eng.controls.stride = got or live_stride(eng.runtime, eng.motion.history, lo)
+            say(f"render: dancing to {args.music} as the live engine would")
+            take = play(eng, None if args.duration is None else int(args.duration * cfg.fps))
+            if not len(take.positions):
+                raise InputError(f"{args.music}: holds no audio to dance to")
+        finally:
+            close_engine(eng, osc)
         motion = take.motion()
         how = (
             f"as played live: stride {take.stride}, forecasts landing {ms:.0f} ms after "

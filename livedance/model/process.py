@@ -42,7 +42,17 @@ class ModelUnavailable(LivedanceError):
 
 
 def _serve(path: str, provider: str, threads: int, spin: bool, conn: Connection) -> None:
-    """The model process: load the model, then answer steps until told to stop."""
+    """The model process: load the model, then answer steps until told to stop, or until
+    the show is gone (its end of the pipe closed): quietly either way."""
+    try:
+        _answer(path, provider, threads, spin, conn)
+    except (EOFError, OSError):  # the show closed the pipe mid-step (ended, or killed)
+        pass
+    finally:
+        conn.close()
+
+
+def _answer(path: str, provider: str, threads: int, spin: bool, conn: Connection) -> None:
     rt = FactRuntime(path, provider, threads=threads, spin=spin, check=False)
     cfg = rt.config
     # (flat: recv_bytes_into sizes a buffer by its first dimension)
@@ -107,6 +117,7 @@ class ProcessRuntime:
         self._proc: subprocess.Popen | None = None
         self._conn: Connection | None = None
         self._starting: threading.Thread | None = None
+        self._spawning: subprocess.Popen | None = None  # a process not yet ready
         self._lock = threading.Lock()  # start/stop against the restarting thread
         self.restarts = 0
         self._closed = False
@@ -223,12 +234,21 @@ class ProcessRuntime:
         ours, theirs = socket.socketpair()
         path, provider, threads, spin = self._args
         t0 = time.monotonic()
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "livedance.model.process", str(theirs.fileno()), path,
-             provider, str(threads), str(int(spin))],
-            pass_fds=[theirs.fileno()],
-            stdin=subprocess.DEVNULL,
-        )  # fmt: skip
+        # Its own session: a terminal's Ctrl-C (SIGINT to the whole foreground group) is
+        # the show's to handle; the child ends when the show closes its pipe or is gone.
+        with self._lock:
+            if self._closed:
+                ours.close()
+                theirs.close()
+                return
+            proc = subprocess.Popen(
+                [sys.executable, "-m", "livedance.model.process", str(theirs.fileno()), path,
+                 provider, str(threads), str(int(spin))],
+                pass_fds=[theirs.fileno()],
+                stdin=subprocess.DEVNULL,
+                start_new_session=True,
+            )  # fmt: skip
+            self._spawning = proc
         theirs.close()
         parent = Connection(ours.detach())
         ok = False
@@ -237,25 +257,32 @@ class ProcessRuntime:
                 ok = parent.recv()[0] == "ready"
         except (EOFError, OSError):
             ok = False
-        if not ok:
-            proc.kill()
-            parent.close()
-            log.warning("the model process did not start (%s)", self.path)
-            return
         with self._lock:
-            if self._closed:
-                proc.kill()
-                parent.close()
-                return
-            self._proc, self._conn = proc, parent
+            self._spawning = None
+            closed = self._closed
+            if ok and not closed:
+                self._proc, self._conn = proc, parent
+        if not ok or closed:
+            proc.kill()
+            proc.wait(5.0)  # (reaped: no zombie)
+            parent.close()
+            if not closed:
+                log.warning("the model process did not start (%s)", self.path)
+            return
         if self.restarts:
             log.warning("the model process is back after %.1f s", time.monotonic() - t0)
 
     def close(self) -> None:
+        """End the model process (and one starting), reaped; safe to call twice."""
         with self._lock:
             self._closed = True
-            conn, proc = self._conn, self._proc
+            conn, proc, spawning = self._conn, self._proc, self._spawning
             self._conn = None
+        if spawning is not None and spawning.poll() is None:
+            spawning.kill()  # (its starter thread then sees the pipe close, and reaps it)
+        starting = self._starting
+        if starting is not None and starting is not threading.current_thread():
+            starting.join(5.0)
         if conn is not None:
             try:
                 conn.send(None)
@@ -285,5 +312,8 @@ def open_runtime(m, path: str | Path, live: bool = True):  # (ModelConfig, model
 
 
 if __name__ == "__main__":  # the model process: fd path provider threads spin
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # (the show's Ctrl-C: it closes the pipe)
     fd, path, provider, threads, spin = sys.argv[1:6]
     _serve(path, provider, int(threads), spin == "1", Connection(int(fd)))

@@ -60,43 +60,60 @@ def open_engine(
     parsed = [parse_target(t, cfg.osc.profile) for t in targets]
     check_crew(parsed, cfg.crew.dancers)  # (a VMC target for a dancer the show lacks)
     rt = open_runtime(cfg.model, model or cfg.model.path or default_model_path(), live)
-    rt.check_features(cfg.features.fps)
-    if cfg.model.style:
-        try:
-            rt.set_style(cfg.model.style)
-        except InputError as exc:
-            raise ConfigError(f"[model] style: {exc}") from None
-    seeds = {n: load_seed(n) for n in seed_names()}
-    if seed is None:
-        seed = seeds.get(cfg.model.seed_motion or DEFAULT_SEED)
-    if seed is None:
-        raise ConfigError(
-            f"[model] seed_motion {cfg.model.seed_motion!r}: no such seed; "
-            f"seeds: {', '.join(seeds)}"
+    # The runtime may be a child process, the source a device: a refusal from here on
+    # closes what was opened (nothing outlives a command that did not start).
+    opened: list = [rt]
+    try:
+        rt.check_features(cfg.features.fps)
+        if cfg.model.style:
+            try:
+                rt.set_style(cfg.model.style)
+            except InputError as exc:
+                raise ConfigError(f"[model] style: {exc}") from None
+        seeds = {n: load_seed(n) for n in seed_names()}
+        if seed is None:
+            seed = seeds.get(cfg.model.seed_motion or DEFAULT_SEED)
+        if seed is None:
+            raise ConfigError(
+                f"[model] seed_motion {cfg.model.seed_motion!r}: no such seed; "
+                f"seeds: {', '.join(seeds)}"
+            )
+        # A model whose motion window is longer than the seeds (they are 120 frames) is fed
+        # each seed after a hold of its first pose, not a window it cannot take.
+        frames = rt.config.motion_frames
+        seed, held = fit_seed(seed, frames, "the seed motion")
+        for name in seeds:
+            seeds[name], was_held = fit_seed(seeds[name], frames, f"seed {name!r}")
+            held |= was_held
+        if held:
+            log.warning(
+                "the model's motion window is %d frames, longer than the seed motion: "
+                "the seed starts with its first pose held",
+                frames,
+            )
+        source = open_source(
+            input_spec,
+            cfg.audio.sample_rate,
+            realtime=realtime and cfg.audio.realtime,
+            block_size=cfg.audio.block_size,
+            channels=cfg.audio.channels or None,
         )
-    # A model whose motion window is longer than the seeds (they are 120 frames) is fed
-    # each seed after a hold of its first pose, not a window it cannot take.
-    frames = rt.config.motion_frames
-    seed, held = fit_seed(seed, frames, "the seed motion")
-    for name in seeds:
-        seeds[name], was_held = fit_seed(seeds[name], frames, f"seed {name!r}")
-        held |= was_held
-    if held:
-        log.warning(
-            "the model's motion window is %d frames, longer than the seed motion: "
-            "the seed starts with its first pose held",
-            frames,
-        )
-    source = open_source(
-        input_spec,
-        cfg.audio.sample_rate,
-        realtime=realtime and cfg.audio.realtime,
-        block_size=cfg.audio.block_size,
-        channels=cfg.audio.channels or None,
-    )
-    osc = OscOut(parsed)
-    eng = build_engine(cfg, source, rt, seed, [OscOutput(osc)], seeds=seeds)
+        opened.append(source)
+        osc = OscOut(parsed)
+        opened.append(osc)
+        eng = build_engine(cfg, source, rt, seed, [OscOutput(osc)], seeds=seeds)
+    except BaseException:
+        for r in reversed(opened):
+            r.close()
+        raise
     return eng, osc
+
+
+def close_engine(eng, osc) -> None:
+    """Close what `open_engine` opened: the OSC output, the audio source and the model
+    runtime (a model process is ended and reaped)."""
+    for r in (osc, eng.source, eng.runtime):
+        r.close()
 
 
 def stage_settings(cfg: Config):

@@ -13,7 +13,7 @@ import soundfile as sf
 
 from livedance.audio.demo import DemoTrack
 from livedance.config import Config
-from livedance.show.harness import open_engine
+from livedance.show.harness import close_engine, open_engine
 
 SHOW_TIMING_S = 12.0  # seconds of real time the show is timed by
 
@@ -50,5 +50,5 @@ def show_timing(
         try:
             eng.run(seconds)
         finally:
-            osc.close()
+            close_engine(eng, osc)  # (its model process ended and reaped: no zombie)
     return ShowTiming(strides, list(eng.stats.land_frames))
