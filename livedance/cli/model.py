@@ -51,6 +51,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         train_only=tuple(args.train_only or ()),
         blend=args.blend,
         drift=args.drift,
+        pull=args.pull,
     )
     res = train(args.data, cfg, args.out, opts, quiet=args.quiet)
     print(
@@ -223,6 +224,15 @@ def register(sub) -> None:  # argparse's subparsers action
         metavar="SD",
         help="a relative model learns to come back: each window drifts off the real poses "
         "by an offset growing to U(0, SD) (normalised) at its last frame",
+    )
+    p.add_argument(
+        "--pull",
+        type=float,
+        default=T.pull,
+        metavar="P",
+        help="a relative model trains with its graph's pull toward the mean pose (0-1, "
+        "FactConfig.pull) in place, and learns to move against it; default: the preset's "
+        "or --init model's",
     )
     p.add_argument(
         "--snapshot-every",

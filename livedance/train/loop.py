@@ -457,7 +457,7 @@ def train(
     init_hypotheses = cfg.hypotheses if cfg is not None else 1
     # A fresh run or fine-tune takes the options' architecture changes (a resumed run keeps
     # its checkpoint's); an option left at its default changes nothing.
-    changes = {
+    changes: dict[str, float] = {
         k: v
         for k, v in (
             ("hypotheses", opts.hypotheses),
@@ -466,6 +466,8 @@ def train(
         )
         if v
     }
+    if opts.pull >= 0:  # FactConfig says where a pull does not fit
+        changes["pull"] = opts.pull
     if cfg is not None and changes and not ck:
         cfg = FactConfig.from_dict(dict(cfg.to_dict(), **changes))
     if cfg is None:

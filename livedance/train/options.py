@@ -38,6 +38,9 @@ class TrainOptions:
     hypotheses: int = 0  # futures per step (FactConfig.hypotheses); 0: the config's
     frames_per_token: int = 0  # frames stacked per token (FactConfig); 0: the config's
     relative: bool = False  # the dancer's own frame and changes out (FactConfig.relative)
+    # A relative model trained with its graph's pull toward the mean pose (FactConfig.pull)
+    # in place, so it learns to move against it; < 0: the config's or --init model's
+    pull: float = -1.0
     # An adapter fine-tune: only these parameters learn (names or prefixes, "style.NAME"
     # for one style's row); the rest, and the init model's vigour scale, stay as they were.
     train_only: tuple[str, ...] = ()
