@@ -219,3 +219,31 @@ def test_render_video_says_ffmpeg_is_missing_before_it_works(tmp_path):
     assert proc.returncode == 3 and "needs ffmpeg" in proc.stderr and "out.mp4" in proc.stderr
     assert time.monotonic() - t0 < 30
     assert not (tmp_path / "out.mp4").exists()
+
+
+@pytest.mark.parametrize("fps", ["0", "nan", "-60", "inf", "1e308", "sixty"])
+def test_convert_refuses_a_frame_rate_it_cannot_write(tmp_path, cmu_bvh_files, fps):
+    # 0 and nan were ZeroDivisionError / ValueError tracebacks (rc 1)
+    proc = run("convert", cmu_bvh_files[0], "--out", tmp_path / "x.npz", "--fps", fps, check=False)
+    assert proc.returncode == 2 and "argument --fps" in proc.stderr, proc.stderr[-500:]
+    assert "Traceback" not in proc.stderr and not (tmp_path / "x.npz").exists()
+
+
+@pytest.mark.parametrize(
+    "key, value, why",
+    [
+        ("seed", "nope", "[crew.dancer.2] seed: 'nope' is not one of cmu05_02"),
+        ("style", "tango", "[crew.dancer.2] style: style 'tango'"),
+        ("seed", "12", "[crew.dancer.2] seed: expected a string"),
+    ],
+)
+def test_a_crew_dancers_seed_or_style_is_checked_at_start(key, value, why):
+    # a bad seed was a ValueError traceback; an unknown style was accepted and every
+    # model step of the whole crew then failed, rc 0
+    proc = run(
+        "demo", "--no-window", "-q", "--duration", "1", "--set", "osc.control_port=0",
+        "--set", "crew.dancers=2", "--set", f"crew.dancer.2.{key}={value}",
+        check=False, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 4 and why in proc.stderr, proc.stderr[-500:]
+    assert "Traceback" not in proc.stderr

@@ -16,6 +16,7 @@ from livedance.cli.common import (
     add_config_args,
     default_data_dir,
     load_cli_config,
+    number,
     parse_step_latency,
     step_latency_flag,
 )
@@ -179,12 +180,15 @@ def register(sub) -> None:  # argparse's subparsers action
     )
     _common(t, quick=False)
     t.add_argument(
-        "--seconds", type=float, default=30.0, help="length of the real-time run (default 30)"
+        "--seconds",
+        type=number(above=0, hi=86400),
+        default=30.0,
+        help="length of the real-time run (default 30)",
     )
     t.add_argument("--model", metavar="MODEL.onnx", help="default: the shipped model")
     t.add_argument(
         "--stride",
-        type=int,
+        type=number(int, 1, 240),
         default=None,
         help="the live stride (default [model] stride: self-tuning)",
     )
@@ -220,7 +224,7 @@ def register(sub) -> None:  # argparse's subparsers action
     t.add_argument("--sheet", metavar="PNG", help="write a contact sheet of one take")
     t.add_argument(
         "--stride",
-        type=int,
+        type=number(int, 1, 240),
         default=None,
         help="the stride the takes are played at (default: the one the live "
         "engine's warm-up picks on this machine, as a show would start)",
@@ -240,7 +244,7 @@ def register(sub) -> None:  # argparse's subparsers action
     )
     t.add_argument(
         "--realtime-seconds",
-        type=float,
+        type=number(lo=0, hi=86400),
         default=0.0,
         metavar="S",
         help="how long each real-time take lasts (default: 60 with --quick, else 600)",
@@ -258,7 +262,9 @@ def register(sub) -> None:  # argparse's subparsers action
     _common(t, quick=False)
     t.add_argument("--model", metavar="MODEL.onnx", help="default: the shipped one")
     t.add_argument("--motion", metavar="DIR", help="CMU subject 05 BVH folder")
-    t.add_argument("--seconds", type=float, default=20.0, help="length of each take (s)")
+    t.add_argument(
+        "--seconds", type=number(above=0, hi=86400), default=20.0, help="length of each take (s)"
+    )
     step_latency_flag(t)
     add_config_args(t)
     t.set_defaults(func=bench_crew)

@@ -83,6 +83,42 @@ def step_latency_flag(p: argparse.ArgumentParser) -> None:
     )
 
 
+def number(
+    kind: type = float,
+    lo: float | None = None,
+    hi: float | None = None,
+    above: float | None = None,
+):
+    """An argparse type: a finite number of `kind` (int or float), at least `lo` (or more
+    than `above`) and at most `hi`. Anything else (nan, inf, 1e308 where it is out of
+    range, text) is argparse's usage error, exit 2, naming the value and what it takes."""
+
+    def parse(text: str):
+        try:
+            v = kind(text)
+        except (TypeError, ValueError):
+            want = "a whole number" if kind is int else "a number"
+            raise argparse.ArgumentTypeError(f"{text!r} is not {want}") from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{text}: expected a finite number")
+        if (
+            (lo is not None and v < lo)
+            or (above is not None and v <= above)
+            or (hi is not None and v > hi)
+        ):
+            low = f"more than {above:g}" if above is not None else f"at least {lo:g}"
+            span = (
+                low
+                if hi is None
+                else (f"{low} and at most {hi:g}" if above is not None else f"{lo:g} to {hi:g}")
+            )
+            raise argparse.ArgumentTypeError(f"{text}: expected {span}")
+        return v
+
+    parse.__name__ = kind.__name__  # (argparse names the type in its messages)
+    return parse
+
+
 def check_duration(seconds: float | None, flag: str = "--duration") -> None:
     """A --duration must be a positive, finite number of seconds (nan never ends a show, 0
     or a negative one would run a tick): refuse anything else as a usage error."""

@@ -11,6 +11,7 @@ from livedance.audio.device import list_input_devices
 from livedance.cli.common import (
     add_config_args,
     load_cli_config,
+    number,
     rate_override,
 )
 from livedance.control.mapping import (
@@ -136,7 +137,7 @@ def register(sub) -> None:  # argparse's subparsers action
         help="mapping file to update (default: the "
         "one in use; the built-in one is copied to ~/.config/livedance/midi.toml)",
     )
-    p.add_argument("--timeout", type=float, default=30.0, metavar="S")
+    p.add_argument("--timeout", type=number(above=0, hi=86400), default=30.0, metavar="S")
     add_config_args(p)
     p.set_defaults(func=cmd_midi)
 
@@ -149,7 +150,11 @@ def register(sub) -> None:  # argparse's subparsers action
     )
     p.add_argument("file", metavar="FILE", help="audio file (wav, flac, ogg, mp3)")
     p.add_argument("--out", required=True, metavar="F.npy")
-    p.add_argument("--sample-rate", type=int, help="engine sample rate (default from config)")
+    p.add_argument(
+        "--sample-rate",
+        type=number(int, 8000, 384000),
+        help="engine sample rate (default from config)",
+    )
     add_config_args(p)
     p.set_defaults(func=cmd_features)
 
@@ -164,6 +169,10 @@ def register(sub) -> None:  # argparse's subparsers action
         "--json", action="store_true", help='print {"tempo_bpm": .., "beats": [..], "onsets": [..]}'
     )
     p.add_argument("--out", metavar="FILE.json", help="also write the JSON to a file")
-    p.add_argument("--sample-rate", type=int, help="engine sample rate (default from config)")
+    p.add_argument(
+        "--sample-rate",
+        type=number(int, 8000, 384000),
+        help="engine sample rate (default from config)",
+    )
     add_config_args(p)
     p.set_defaults(func=cmd_beats)

@@ -7,6 +7,7 @@ import argparse
 import json
 from pathlib import Path
 
+from livedance.cli.common import number
 from livedance.errors import (
     EXIT_OK,
     InputError,
@@ -163,55 +164,58 @@ def register(sub) -> None:  # argparse's subparsers action
         "normalisation) or a run's .pt checkpoint, instead of --config",
     )
     p.add_argument("--out", required=True, metavar="RUN", help="run folder")
-    p.add_argument("--steps", type=int, default=T.steps)
-    p.add_argument("--batch-size", type=int, default=T.batch_size)
-    p.add_argument("--lr", type=float, default=T.lr)
-    p.add_argument("--seed", type=int, default=T.seed)
+    p.add_argument("--steps", type=number(int, 1), default=T.steps)
+    p.add_argument("--batch-size", type=number(int, 1, 65536), default=T.batch_size)
+    p.add_argument("--lr", type=number(above=0, hi=1), default=T.lr)
+    p.add_argument("--seed", type=number(int, 0), default=T.seed)
     p.add_argument("--device", default=T.device, choices=("auto", "cpu", "cuda"))
     p.add_argument(
-        "--val-every", type=int, default=T.val_every, help="validate and checkpoint every N steps"
+        "--val-every",
+        type=number(int, 1),
+        default=T.val_every,
+        help="validate and checkpoint every N steps",
     )
     p.add_argument(
         "--max-minutes",
-        type=float,
+        type=number(lo=0),
         default=T.max_minutes,
         help="stop with a checkpoint after this long (0 = no limit)",
     )
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument(
         "--noise",
-        type=float,
+        type=number(lo=0, hi=10),
         default=T.noise,
         help="input-window noise (normalised std, drawn per clip from U(0, N))",
     )
     p.add_argument(
         "--rollout",
-        type=int,
+        type=number(int, 0, 64),
         default=T.rollout,
         help="up to N self-fed model steps before each trained one (0: off)",
     )
     p.add_argument(
         "--rollout-stride",
-        type=int,
+        type=number(int, 0),
         default=T.rollout_stride,
         help="frames kept per self-fed step (0: all n_pred)",
     )
     p.add_argument(
         "--velocity-weight",
-        type=float,
+        type=number(lo=0),
         default=T.velocity_weight,
         help="weight of the frame-difference (speed) term of the loss",
     )
     p.add_argument(
         "--speed-weight",
-        type=float,
+        type=number(lo=0),
         default=T.speed_weight,
         help="weight of the phase-free speed term: how much each dimension "
         "moves over the predicted window, whenever it moves (0: off)",
     )
     p.add_argument(
         "--blend",
-        type=int,
+        type=number(int, 0),
         default=T.blend,
         metavar="FRAMES",
         help="a relative model's targets start from the window's own last frame and fade "
@@ -219,7 +223,7 @@ def register(sub) -> None:  # argparse's subparsers action
     )
     p.add_argument(
         "--drift",
-        type=float,
+        type=number(lo=0, hi=10),
         default=T.drift,
         metavar="SD",
         help="a relative model learns to come back: each window drifts off the real poses "
@@ -227,7 +231,7 @@ def register(sub) -> None:  # argparse's subparsers action
     )
     p.add_argument(
         "--pull",
-        type=float,
+        type=number(lo=0, hi=1),
         default=T.pull,
         metavar="P",
         help="a relative model trains with its graph's pull toward the mean pose (0-1, "
@@ -236,12 +240,15 @@ def register(sub) -> None:  # argparse's subparsers action
     )
     p.add_argument(
         "--snapshot-every",
-        type=int,
+        type=number(int, 0),
         default=T.snapshot_every,
         help="also keep the weights of every Nth step in RUN/snapshots/",
     )
     p.add_argument(
-        "--warmup", type=int, default=T.warmup, help="steps of linear learning-rate warmup"
+        "--warmup",
+        type=number(int, 0),
+        default=T.warmup,
+        help="steps of linear learning-rate warmup",
     )
     p.add_argument(
         "--vigour",
@@ -251,7 +258,7 @@ def register(sub) -> None:  # argparse's subparsers action
     )
     p.add_argument(
         "--hypotheses",
-        type=int,
+        type=number(int, 0, 64),
         default=0,
         metavar="H",
         help="predict H futures per step, trained winner-takes-all (the show plays the one "
@@ -259,7 +266,7 @@ def register(sub) -> None:  # argparse's subparsers action
     )
     p.add_argument(
         "--frames-per-token",
-        type=int,
+        type=number(int, 0, 64),
         default=0,
         metavar="K",
         help="stack K frames per token (K times fewer tokens, a faster step); with --init "
@@ -291,14 +298,14 @@ def register(sub) -> None:  # argparse's subparsers action
     p.add_argument("--val-music", nargs="*", metavar="FILE", help="validation music files")
     p.add_argument("--val-motion", nargs="*", metavar="NAME", help="validation clip names")
     p.add_argument("--exclude", nargs="*", metavar="NAME", help="clips to leave out")
-    p.add_argument("--demo", type=int, default=40, help="demo tracks for training")
-    p.add_argument("--demo-val", type=int, default=10, help="demo tracks for validation")
-    p.add_argument("--demo-seconds", type=float, default=40.0)
-    p.add_argument("--per-motion", type=int, default=8, help="music pairings per clip")
+    p.add_argument("--demo", type=number(int, 0), default=40, help="demo tracks for training")
+    p.add_argument("--demo-val", type=number(int, 0), default=10, help="demo tracks for validation")
+    p.add_argument("--demo-seconds", type=number(above=0, hi=3600), default=40.0)
+    p.add_argument("--per-motion", type=number(int, 1), default=8, help="music pairings per clip")
     p.add_argument("--no-mirror", action="store_true")
     p.add_argument(
         "--calm",
-        type=float,
+        type=number(lo=0, hi=1),
         default=0.35,
         metavar="A",
         help="follow the music's energy: upper-body movement left where the music "
@@ -319,7 +326,7 @@ def register(sub) -> None:  # argparse's subparsers action
     )
     p.add_argument(
         "--pull",
-        type=float,
+        type=number(lo=0, hi=1),
         default=None,
         metavar="P",
         help="a relative model's joints drawn toward the training mean pose by up to P "

@@ -7,6 +7,7 @@ import argparse
 import json
 from pathlib import Path
 
+from livedance.cli.common import number
 from livedance.errors import (
     EXIT_OK,
     LivedanceError,
@@ -108,7 +109,9 @@ def register(sub) -> None:  # argparse's subparsers action
         default="npz",
         help="output type when --out is a folder (default npz)",
     )
-    p.add_argument("--fps", type=float, default=60.0, help="output frame rate (default 60)")
+    p.add_argument(
+        "--fps", type=number(above=0, hi=1000), default=60.0, help="output frame rate (default 60)"
+    )
     p.add_argument(
         "--map",
         metavar="NAME|FILE",

@@ -16,6 +16,7 @@ from livedance.cli.common import (
     add_look_args,
     check_duration,
     load_cli_config,
+    number,
     parse_step_latency,
     step_latency_flag,
 )
@@ -286,7 +287,9 @@ def register(sub) -> None:  # argparse's subparsers action
             metavar="HOST:PORT[/PROFILE]",
             help="OSC target (repeatable; profiles core, td, packed, vmc)",
         )
-        p.add_argument("--stride", type=int, help="predicted frames kept per model step")
+        p.add_argument(
+            "--stride", type=number(int, 1, 240), help="predicted frames kept per model step"
+        )
         p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
         p.add_argument(
             "--no-window",
@@ -334,9 +337,13 @@ def register(sub) -> None:  # argparse's subparsers action
     )
     p.add_argument("--loop", action="store_true", help="start again at the end")
     p.add_argument(
-        "--from", dest="t_from", type=float, metavar="S", help="start S seconds into the take"
+        "--from",
+        dest="t_from",
+        type=number(lo=0),
+        metavar="S",
+        help="start S seconds into the take",
     )
-    p.add_argument("--to", dest="t_to", type=float, metavar="S", help="stop at S seconds")
+    p.add_argument("--to", dest="t_to", type=number(above=0), metavar="S", help="stop at S seconds")
     p.add_argument("--no-window", action="store_true", help="OSC only")
     p.add_argument("-q", "--quiet", action="store_true")
     add_config_args(p)
@@ -372,7 +379,9 @@ def register(sub) -> None:  # argparse's subparsers action
         metavar="FILE",
         help="motion file whose last frames seed the generation (overrides --seed)",
     )
-    p.add_argument("--duration", type=float, metavar="S", help="seconds (default: the music)")
+    p.add_argument(
+        "--duration", type=number(above=0), metavar="S", help="seconds (default: the music)"
+    )
     p.add_argument(
         "--paper-loop",
         action="store_true",
@@ -385,7 +394,7 @@ def register(sub) -> None:  # argparse's subparsers action
     )
     p.add_argument(
         "--stride",
-        type=int,
+        type=number(int, 1, 240),
         default=0,
         help="predicted frames kept per step (default: as live; 1 with --paper-loop)",
     )
@@ -398,7 +407,9 @@ def register(sub) -> None:  # argparse's subparsers action
         description="Offscreen through EGL: no display needed.",
     )
     p.add_argument("motion", metavar="MOTION", help="npz, BVH or AIST++ pkl")
-    p.add_argument("--frame", type=int, default=0, help="frame index (negative: from the end)")
+    p.add_argument(
+        "--frame", type=number(int), default=0, help="frame index (negative: from the end)"
+    )
     p.add_argument("--out", required=True, metavar="OUT.png")
     add_look_args(p)
     add_config_args(p)

@@ -34,6 +34,7 @@ from livedance.engine.forecast import Forecast, MotionState
 from livedance.engine.formation import Formation, separate
 from livedance.engine.guard import Reviver
 from livedance.engine.pose import Pose
+from livedance.errors import ConfigError
 from livedance.motion.rotations import matrix_to_euler, quaternion_to_matrix
 
 log = logging.getLogger(__name__)
@@ -148,7 +149,7 @@ class Crew:
             d = of(k)
             name = d.seed or (own[(k - 2) % len(own)] if own else "")
             if name and name not in seeds:
-                raise ValueError(
+                raise ConfigError(
                     f"[crew.dancer.{k}] seed: {name!r} is not one of {', '.join(names)}"
                 )
             seed = seeds[name] if name else eng.motion.seed

@@ -2,7 +2,8 @@
 
 1. energy: each joint's rotation scaled toward rest ([engine] energy, live); it acts on
    the rotations, so it is applied as the motion vector becomes a pose
-   (`pose.pose_from_vector`);
+   (`pose.pose_from_vector`). A change is eased in (ENERGY_EASE_S): a step from 0 to 2
+   applied at once threw a hand 0.3-1.1 m in one frame;
 2. the stage leash: the root eased back onto the stage (`leash.StageLeash`, [engine]
    stage_radius_m); what is shown only, never the model's history;
 3. One Euro smoothing, when on ([output] smoothing, `smoothing.PoseSmoother`);
@@ -22,6 +23,8 @@ from livedance.engine.smoothing import PoseSmoother
 from livedance.motion.kinematics import forward_kinematics
 from livedance.motion.rotations import matrix_to_euler, quaternion_to_matrix
 
+ENERGY_EASE_S = 0.1  # time constant an energy change is eased in with (95 % in 0.3 s)
+
 
 class PoseFilters:
     def __init__(self, fps: float) -> None:
@@ -29,6 +32,18 @@ class PoseFilters:
         self.leash = StageLeash(fps=fps)
         self.smoother: PoseSmoother | None = None
         self.last: Pose | None = None
+        self.energy: float | None = None  # the energy shown now, easing to the asked one
+        self._ease = 1.0 - float(np.exp(-1.0 / (fps * ENERGY_EASE_S)))
+
+    def eased_energy(self, target: float) -> float:
+        """This tick's energy on its way to `target` (the first tick: `target` itself)."""
+        e = self.energy
+        if e is None or abs(target - e) < 1e-3:
+            e = target
+        else:
+            e += (target - e) * self._ease
+        self.energy = e
+        return e
 
     def frozen(self, c: Controls) -> Pose | None:
         """The pose to show again while frozen (None: not frozen, or nothing shown yet)."""
@@ -46,7 +61,7 @@ class PoseFilters:
     ) -> Pose:
         """The pose shown for the motion vector `vec` (`blend`: a mix of two frames, its
         rotations need projecting) at audio frame `frame`; `energy` None: the controls'."""
-        e = c.energy if energy is None else energy
+        e = self.eased_energy(c.energy if energy is None else energy)
         pose = pose_from_vector(vec, frame, held, e, want_euler=want_euler, project=blend)
         return self.after_pose(pose, c)
 
@@ -94,5 +109,6 @@ def filter_many(
 ) -> list[Pose]:
     """The same filters, in the same order, for a crew's dancers (each its own leash and
     smoother), the vector-to-pose step done for all of them at once."""
+    energy = [f.eased_energy(e) for f, e in zip(filters, energy, strict=True)]
     poses = poses_from_vectors(vecs, frame, held, energy, want_euler=want_euler, project=blend)
     return [f.after_pose(p, c) for f, p in zip(filters, poses, strict=True)]

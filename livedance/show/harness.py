@@ -25,7 +25,7 @@ from livedance.control.params import ShowControl
 from livedance.control.tempo import ExternalTempo
 from livedance.engine.build import build_engine
 from livedance.engine.controls import Controls
-from livedance.errors import ConfigError, InputError
+from livedance.errors import ConfigError, InputError, UsageError
 from livedance.model.defaults import (
     DEFAULT_SEED,
     default_model_path,
@@ -34,6 +34,7 @@ from livedance.model.defaults import (
     seed_names,
 )
 from livedance.model.process import open_runtime
+from livedance.model.runtime import FactRuntime
 from livedance.osc.output import OscOutput
 from livedance.osc.sender import OscOut, check_crew, parse_target
 from livedance.record.recorder import Recorder
@@ -71,6 +72,7 @@ def open_engine(
             except InputError as exc:
                 raise ConfigError(f"[model] style: {exc}") from None
         seeds = {n: load_seed(n) for n in seed_names()}
+        check_dancers(cfg, rt, seeds)
         if seed is None:
             seed = seeds.get(cfg.model.seed_motion or DEFAULT_SEED)
         if seed is None:
@@ -107,6 +109,21 @@ def open_engine(
             r.close()
         raise
     return eng, osc
+
+
+def check_dancers(cfg: Config, rt, seeds: dict) -> None:
+    """Each [crew.dancer.K]'s style and seed against what the model and the package have
+    (a style the model lacks would fail every step of the whole crew): ConfigError."""
+    for k, d in sorted(cfg.crew.dancer.items(), key=lambda kv: int(kv[0])):
+        if d.style:
+            try:
+                FactRuntime.check_style(rt.config, Path(rt.path), d.style)
+            except InputError as exc:
+                raise ConfigError(f"[crew.dancer.{k}] style: {exc}") from None
+        if d.seed and d.seed not in seeds:
+            raise ConfigError(
+                f"[crew.dancer.{k}] seed: {d.seed!r} is not one of {', '.join(sorted(seeds))}"
+            )
 
 
 def close_engine(eng, osc) -> None:
@@ -388,6 +405,20 @@ def _status_line(eng, stop: threading.Event) -> None:
         print(("\r" + line) if tty else line, end="" if tty else "\n", file=sys.stderr, flush=True)
 
 
+def check_span(session, t_from: float | None, t_to: float | None) -> None:
+    """--from/--to against the take: UsageError when they leave nothing to replay."""
+    if t_from is not None and t_to is not None and t_from >= t_to:
+        raise UsageError(f"--from {t_from:g} is not before --to {t_to:g}")
+    poses = session.poses
+    if not poses:
+        return
+    length = poses[-1].wall - poses[0].wall
+    if t_from is not None and t_from > length:
+        raise UsageError(
+            f"--from {t_from:g}: the take is {length:.1f} s long; nothing to replay after it"
+        )
+
+
 def run_replay(
     cfg,
     path,
@@ -403,6 +434,7 @@ def run_replay(
     show's harness (`perform`) with a recorded take for the engine."""
 
     session = open_session(path)
+    check_span(session, t_from, t_to)
     note = session.describe_damage()
     if note and not quiet:
         print(f"livedance replay: {note}", file=sys.stderr)

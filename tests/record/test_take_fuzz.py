@@ -159,3 +159,19 @@ def test_mutated_takes_export_up_to_the_damage_or_fail_by_name(real_take, tmp_pa
             assert "nan" not in text and "inf" not in text, out
     assert written > 100 and counts.get(3, 0) + counts.get(0, 0) == len(cases)
     print(f"take fuzz: {len(cases)} cases, exit codes {counts}, {written} exports")
+
+
+@pytest.mark.parametrize(
+    "span, why",
+    [
+        (["--from", "nan"], "argument --from: nan: expected a finite number"),
+        (["--from", "30", "--to", "10"], "--from 30 is not before --to 10"),
+        (["--from", "1e308"], "the take is 2."),
+        (["--to", "-1"], "argument --to: -1: expected more than 0"),
+    ],
+)
+def test_replay_refuses_a_span_that_leaves_nothing(real_take, span, why):
+    # each of these replayed 0 frames with rc 0 and no word on why
+    proc = run_cli("replay", real_take, "--no-window", *span, check=False, timeout=60)
+    assert proc.returncode == 2 and why in proc.stderr, proc.stderr[-500:]
+    assert "Traceback" not in proc.stderr
