@@ -42,13 +42,21 @@ class UdpPeer:
     def decoded(self, since: float = 0.0) -> list[tuple[str, list]]:
         """(address, params) of every OSC message received at or after `since`
         (monotonic), in order."""
+        return [(a, p) for _, a, p in self.timed(since)]
+
+    def timed(self, since: float = 0.0) -> list[tuple[float, str, list]]:
+        """(arrival time, address, params) of every OSC message since `since`, in order."""
         out = []
         for t, d in zip(list(self.times), list(self.data), strict=False):
             if t < since:
                 continue
             msgs = list(OscBundle(d)) if OscBundle.dgram_is_bundle(d) else [OscMessage(d)]
-            out += [(m.address, list(m.params)) for m in msgs]
+            out += [(t, m.address, list(m.params)) for m in msgs]
         return out
+
+    def messages_with_time(self, since: float = 0.0, address: str | None = None) -> list:
+        """(arrival time, params) of every message to `address` since `since`."""
+        return [(t, p) for t, a, p in self.timed(since) if address is None or a == address]
 
     def messages(self, since: float = 0.0, address: str | None = None) -> list[list]:
         """Params of every OSC message received at or after `since` (monotonic)."""

@@ -21,3 +21,22 @@ def dancer_on_screen(
             return img
         time.sleep(every)
     return None
+
+
+def window_open(display: str, proc=None, title: str = "livedance", timeout: float = 90.0) -> bool:
+    """Whether a window named `title` is mapped on the X screen within `timeout` (or
+    `proc` ended first), read by x11-utils' xwininfo: the window is there whether or not
+    a loaded machine has drawn a lit figure in it yet."""
+    import os
+    import subprocess
+
+    env = dict(os.environ, DISPLAY=display)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and (proc is None or proc.poll() is None):
+        r = subprocess.run(
+            ["xwininfo", "-root", "-tree"], capture_output=True, text=True, env=env, timeout=10
+        )
+        if f'"{title}"' in r.stdout:
+            return True
+        time.sleep(0.25)
+    return False

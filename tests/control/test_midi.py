@@ -14,6 +14,7 @@ from helpers import livedance_cmd, wait_until
 from udp_peer import UdpPeer
 
 from livedance.control.mapping import load_mapping
+from livedance.control.tempo import CLOCK_TIMEOUT_S
 from livedance.errors import ConfigError
 
 
@@ -43,7 +44,7 @@ def turns_to(osc, since: float, rest: bool, timeout: float = 20.0) -> bool:
 
 
 @pytest.fixture(scope="module")
-def show(jack_server, tiny_model):
+def show(jack_server, tiny_model, tmp_path_factory):
     """A running show with MIDI in from a virtual JACK MIDI port the tests own: one show
     for the module's three tests (a start-up each was most of their time). Each leaves it
     as it found it: moving, its port open (test_lost_port_is_reopened_by_name reopens it)."""
@@ -72,8 +73,12 @@ def show(jack_server, tiny_model):
         "--set",
         "midi.clock=true",
     )
-    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # stderr to a file: a failing test shows what the show said so far
+    log = tmp_path_factory.mktemp("midi_show") / "stderr.txt"
+    err_file = open(log, "w")
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=err_file, text=True)
     state = {"out": out, "osc": osc, "proc": proc, "name": port_name, "backend": b}
+    state["said"] = lambda: log.read_text()[-3000:]
     try:
         assert wait_until(
             lambda: osc.messages(0, "/livedance/frame") or proc.poll() is not None, 60
@@ -84,11 +89,12 @@ def show(jack_server, tiny_model):
     finally:
         proc.terminate()
         try:
-            stdout, stderr = proc.communicate(timeout=20)
+            proc.communicate(timeout=20)
         except subprocess.TimeoutExpired:
             proc.kill()
-            stdout, stderr = proc.communicate()
-        state["stderr"] = stderr
+            proc.communicate()
+        err_file.close()
+        state["stderr"] = log.read_text()
         osc.close()
         state["out"].close()
 
@@ -119,27 +125,41 @@ def test_cc_sets_energy_and_note_freezes_seen_in_osc(show):
 
 
 def test_midi_clock_sets_the_bpm(show):
+    """A 100 BPM MIDI clock overrides the demo track's own tempo (124). Under load the
+    test's own sender can stall: where it fell more than CLOCK_TIMEOUT_S behind, the
+    show rightly lapsed to the audio tempo for a while, and only the beats are judged
+    that came while the clock was kept up (the sender's own lateness, measured)."""
     out, osc = show["out"], show["osc"]
     bpm = 100.0
     period = 60.0 / (bpm * 24)
     out.send(mido.Message("start"))
     t0 = time.monotonic()
     k = 0
-    while time.monotonic() - t0 < 6.0:
+    stalls: list[tuple[float, float]] = []  # (from, to): the sender was late past the timeout
+    while time.monotonic() - t0 < 8.0:
         k += 1
+        due = t0 + k * period
+        now = time.monotonic()
+        if now - due > CLOCK_TIMEOUT_S:
+            stalls.append((due, now))
         out.send(mido.Message("clock"))
-        delay = t0 + k * period - time.monotonic()
+        delay = t0 + (k + 1) * period - time.monotonic()
         if delay > 0:
             time.sleep(delay)
-    beats = osc.messages(t0 + 2.0, "/livedance/beat")
-    assert len(beats) >= 5
-    tempos = np.array([b[1] for b in beats])
+    out.send(mido.Message("stop"))
+    beats = [
+        b
+        for b in osc.messages_with_time(t0 + 2.0, "/livedance/beat")
+        if not any(a - 0.1 <= b[0] <= z + 2 * CLOCK_TIMEOUT_S for a, z in stalls)
+    ]
+    said = f"stalls {stalls}; the show said:\n{show['said']()}"
+    assert len(beats) >= 5, (len(beats), said)
+    tempos = np.array([b[1][1] for b in beats])
     # Tempo is read from the driver's timestamps (JACK's audio clock, which is what the
     # music is clocked by too). The dummy driver's clock runs up to a few per cent off wall
     # time on a stalling VM, while the test paces its clock by wall time: allow 4 %. The
     # demo track's own tempo (124) is far outside that.
-    assert np.median(tempos) == pytest.approx(bpm, rel=0.04)
-    out.send(mido.Message("stop"))
+    assert np.median(tempos) == pytest.approx(bpm, rel=0.04), (tempos.round(1), said)
 
 
 def test_lost_port_is_reopened_by_name(show):

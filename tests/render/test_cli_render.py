@@ -15,7 +15,7 @@ import soundfile as sf
 from helpers import livedance_cmd
 from helpers import run_cli as run
 from PIL import Image
-from x_screen import dancer_on_screen
+from x_screen import dancer_on_screen, window_open
 
 from livedance.audio.demo import DemoTrack
 
@@ -197,6 +197,9 @@ def test_window_falls_back_to_headless_and_bad_monitor(tiny_model, x_display):
 
 
 def test_sigterm_with_the_window_open_stops_cleanly(tiny_model, x_display, tmp_path):
+    """SIGTERM once the window is on the X screen (xwininfo sees it; a loaded machine may
+    not have drawn a lit figure yet): the show stops within seconds, rc 0, and its
+    summary counts the window's frames. Every failure shows the show's stderr."""
     import signal
 
     env = dict(os.environ, DISPLAY=x_display, XDG_CONFIG_HOME=str(tmp_path))
@@ -206,7 +209,7 @@ def test_sigterm_with_the_window_open_stops_cleanly(tiny_model, x_display, tmp_p
             "--model",
             str(tiny_model),
             "--duration",
-            "60",
+            "120",
             "-q",
             "--set",
             "osc.control_port=0",
@@ -219,16 +222,20 @@ def test_sigterm_with_the_window_open_stops_cleanly(tiny_model, x_display, tmp_p
         env=env,
     )
     try:
-        dancer_on_screen(x_display, proc)  # wait for the window to draw
+        opened = window_open(x_display, proc)
+        if opened:
+            time.sleep(1.0)  # (a few frames drawn)
         t0 = time.monotonic()
         proc.send_signal(signal.SIGTERM)
-        out, err = proc.communicate(timeout=30)
-        assert time.monotonic() - t0 < 10
+        out, err = proc.communicate(timeout=60)
+        took = time.monotonic() - t0
     finally:
         if proc.poll() is None:
             proc.kill()
+    assert opened, f"the window never opened; stderr:\n{err}"
     assert proc.returncode == 0, err
-    assert "window frames" in out
+    assert took < 10, (took, err)
+    assert "window frames" in out, (out, err)
 
 
 @pytest.mark.requires("xdotool")
