@@ -263,12 +263,18 @@ def dancer_report(
             warped_beats.append(rel[(rel >= 0) & (rel < w.motion.duration)])
     say(f"bench dancer: stride {stride}, {len(music)} pieces of {seconds:.0f} s; baselines")
     rows["real dance, unrelated music (random)"] = _row(rnd, real, rnd_beats)
-    rows["real dance warped to the music (ceiling)"] = _row(warped, real, warped_beats)
+    # A ceiling for FID and Dist only: warping real dance onto beats moves its kinematic
+    # beats, not every beat-like dip BeatAlign counts; the engine's groove (on for every
+    # live row, the untrained model's too) times steps to the beat directly, so a live
+    # row, even the untrained one, can score a higher BeatAlign than this one.
+    rows["real dance warped to the music (FID/Dist ceiling; not BeatAlign's)"] = _row(
+        warped, real, warped_beats
+    )
     frozen = SmplMotion.from_vector(np.repeat(seed[-1:], frames, 0), FPS).joints()
     rows["frozen pose"] = _row([frozen] * len(music), real, beats)
     with tempfile.TemporaryDirectory() as td:
         un = FactRuntime(_untrained(cfg, Path(td)))
-        rows["untrained model"] = _row(
+        rows["untrained model (its BeatAlign is the engine's groove)"] = _row(
             [_live(un, a, seed, seeds, frames, play).positions for _, a, _ in music], real, beats
         )
     styles = rt.styles or [""]

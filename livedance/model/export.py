@@ -95,6 +95,15 @@ def export_onnx(
         # ... and that indexing by a tensor breaks for negative indices (the choice of
         # hypothesis indexes by argmin: never negative).
         warnings.filterwarnings("ignore", "Exporting aten::index operator", UserWarning)
+        # The TorchScript exporter (dynamo=False), deprecated since torch 2.9 but still
+        # supported: the shipped graphs are reproduced by it bit for bit from their
+        # snapshot (tools/train_dancer.sh), which the runtime tests, int8 quantisation and
+        # the model card's figures rest on. The torch.export-based one writes another
+        # graph; moving to it means re-exporting and re-measuring the shipped dancer.
+        warnings.filterwarnings(
+            "ignore", "You are using the legacy TorchScript", DeprecationWarning
+        )
+        warnings.filterwarnings("ignore", "The feature will be removed", DeprecationWarning)
         torch.onnx.export(
             wrapped,
             args,

@@ -396,7 +396,7 @@ def _status_line(eng, stop: threading.Event) -> None:
         last_t, last_ticks = now, st.ticks
         src = eng.source.status()
         line = (
-            f"fps {fps:5.1f} | bpm {eng.bpm():5.1f} | latency "
+            f"fps {fps:5.1f} | bpm {eng.bpm():5.1f} | input latency comp "
             f"{eng.latency_frames() * 1000 / eng.fps:4.0f} ms | dropped {st.dropped_ticks}"
             f" | held {st.held_frames} | stride {eng.stride_now()} | steps "
             f"{eng.motion.steps} | re-seeds {st.revivals}"
