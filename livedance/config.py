@@ -155,7 +155,21 @@ class EngineConfig:
         range=(0.0, 3.0),
     )
     variation_bars: int = _f(
-        8, "bars in a phrase of the variation (drawn anew on its first bar line)", range=(1, 64)
+        8,
+        "bars in a phrase: the phrase tracker counts them from the last section change "
+        "(and the bars are counted alone while a MIDI clock, taps or Link give the tempo)",
+        range=(1, 64),
+    )
+    phrase_changes: str = _f(
+        "every",
+        "when the dance changes its material (a new variation): every phrase, every "
+        "other one, or at section changes only",
+        choices=("every", "every_other", "sections"),
+    )
+    section_reseed: bool = _f(
+        True,
+        "at a section change (a breakdown, a drop, a new track) the dancer also starts a "
+        "new seed move, crossfaded",
     )
     crossfade_frames: int = _f(
         8,

@@ -95,6 +95,7 @@ DANCER_PARAMS: dict[str, Param] = {
 }
 ACTIONS = (
     "reseed",
+    "next_phrase",
     "freeze_toggle",
     "next_seed",
     "prev_seed",
@@ -236,6 +237,8 @@ class ShowControl:
         c, s = self.controls, self.stage
         if name == "reseed":
             c.reseed = True
+        elif name == "next_phrase":
+            c.next_phrase = True
         elif name == "freeze_toggle":
             c.freeze = not c.freeze
         elif name in ("next_seed", "prev_seed"):

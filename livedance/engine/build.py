@@ -40,6 +40,7 @@ def build_engine(
     eng.motion.crossfade_frames = e.crossfade_frames
     eng.motion.forecast_smoothing = e.forecast_smoothing
     eng.variation_span, eng.variation_bars = e.variation, e.variation_bars
+    eng.phrase_changes, eng.section_reseed = e.phrase_changes, e.section_reseed
     eng.sync.enabled = e.beat_sync
     eng.tick_priority = e.realtime_priority
     eng.tick_spin_s = e.tick_spin_ms / 1000.0

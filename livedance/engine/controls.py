@@ -15,6 +15,7 @@ class Controls:
     latency_offset_ms: float = EngineConfig.latency_offset_ms
     stride: int = 0  # frames kept per model step; 0 = self-tuning (engine/stride.py)
     reseed: bool = False
+    next_phrase: bool = False  # start a phrase (its change) on the next downbeat
     seed_name: str = ""
     style: str = ""  # dance style of a styled model ("" = as loaded)
     smoothing: bool = False  # One Euro on the pose stream (engine/smoothing.py)

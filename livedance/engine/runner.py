@@ -48,6 +48,7 @@ VIGOUR_SPAN = 3.0
 # A model in its own process may have one core (its step's p95 fits the stride's time):
 # on 2 cores the other is the show's. bench engine there: stride 4-5, 0 held; 6 at 1.25.
 PROCESS_MARGIN = 1.0
+PHRASE_WAIT_BARS = 2  # a due re-seed waits at most this many bar lines for a phrase start
 AUDIO_PRIORITY = 5  # SCHED_FIFO level of the audio thread (the tick's is 10)
 
 
@@ -58,6 +59,9 @@ class Stats:
     held_frames: int = 0  # ticks with no forecast (pose held)
     model_overruns: int = 0  # steps that took longer than their stride's worth of time
     revivals: int = 0  # re-seeds by the low-energy guard
+    phrases: int = 0  # phrase starts (the phrase tracker's, a forced one, or counted bars)
+    sections: int = 0  # ... of them section changes
+    section_reseeds: int = 0  # re-seeds at a section change ([engine] section_reseed)
     step_errors: int = 0  # model steps that failed (re-seeded)
     model_unavailable: int = 0  # steps with the model's own process gone or restarting
     tick_intervals_ms: deque = field(default_factory=lambda: deque(maxlen=36000))
@@ -166,13 +170,19 @@ class Engine:
         self.reviver = Reviver(fps)  # re-seeds a dancer who winds down, on a bar line
         self.music_level = MusicLevel(fps)  # the music's level against the piece's (the guard)
         self._bar_line = False  # set by the audio thread on a downbeat, taken by the model
-        # A phrase line (every [engine] variation_bars bars, set like the bar line): the
-        # vigour's variation is drawn anew there and held through the phrase (seeded).
+        # A phrase line (a phrase start the feature side's phrase tracker found, one beat
+        # after its downbeat; every variation_bars bars while an external tempo rules):
+        # the vigour's variation is drawn anew there and held through the phrase
+        # (seeded); at a section change the dance is also re-seeded (`section_reseed`).
         self._phrase_line = False
+        self._section_line = False
         self._bars_seen = 0
+        self._due_bars = 0  # bar lines a due re-seed has waited for a phrase start
+        self.phrase_changes = EngineConfig.phrase_changes  # every, every_other, sections
+        self.section_reseed = EngineConfig.section_reseed
         self.variation = 0.0  # the phrase's, added to the vigour asked
         self.variation_span = EngineConfig.variation  # drawn within +-this (0: off)
-        self.variation_bars = EngineConfig.variation_bars
+        self.variation_bars = EngineConfig.variation_bars  # (the phrase tracker's too)
         self._variation_rng = np.random.default_rng(0)
         self.mtime = -1.0  # motion time of the current audio frame
         self.motion_frame = -1
@@ -239,11 +249,23 @@ class Engine:
             # A bar line: the downbeat once the bar is known, every 4th beat until then.
             bar = down if pos else count % 4 == 0
             if self.reviver.due and bar:
-                self._bar_line = True
+                # A due re-seed lands on the bar a phrase starts on, where one is near
+                # (the phrase count ends here), else after PHRASE_WAIT_BARS bar lines.
+                self._due_bars += 1
+                ph_ = ex.phrases
+                if self._due_bars > PHRASE_WAIT_BARS or ph_.bar_in_phrase >= ph_.phrase_bars:
+                    self._bar_line = True
             if bar:
                 self._bars_seen += 1
-                if self._bars_seen % max(1, self.variation_bars) == 0:
-                    self._phrase_line = True
+                if self.controls.next_phrase:  # forced (a pad): on this downbeat
+                    self.controls.next_phrase = False
+                    self._phrase_start(False, 1.0, forced=True)
+                elif ext is not None and ext.active:  # no audio phrases: count the bars
+                    if self._bars_seen % max(1, self.variation_bars) == 0:
+                        self._phrase_start(False, 0.5)
+        ph = ex.info.phrase
+        if ph is not None and not (ext is not None and ext.active):
+            self._phrase_start(ph.section, ph.confidence)
         if ex.info.onset:
             self._event(("/livedance/onset", "f", (ex.frame[0],)))
         self._event(("/livedance/audio/rms", "f", (ex.info.rms,)))
@@ -253,6 +275,29 @@ class Engine:
             self.crew.set_tempo(self.bpm())
         self.motion_frame = int(np.floor(self.mtime))
         self.audio_frame = a
+
+    @property
+    def variation_bars(self) -> int:
+        """Bars in a phrase: what the phrase tracker counts, and the bars counted alone
+        while an external tempo rules."""
+        return self.ex.phrases.phrase_bars
+
+    @variation_bars.setter
+    def variation_bars(self, n: int) -> None:
+        self.ex.phrases.phrase_bars = max(1, int(n))
+
+    def _phrase_start(self, section: bool, confidence: float, forced: bool = False) -> None:
+        """A phrase starts (audio thread): say so, and mark what changes with it."""
+        st = self.stats
+        st.phrases += 1
+        st.sections += int(section)
+        length = max(1, self.variation_bars)
+        self._event(("/livedance/phrase", "iiif", (st.bars, length, int(section), confidence)))
+        mode = self.phrase_changes
+        if forced or section or mode == "every" or (mode == "every_other" and st.phrases % 2 == 1):
+            self._phrase_line = True
+        if section and self.section_reseed:
+            self._section_line = True
 
     def _event(self, ev: tuple) -> None:
         if self._event_sinks:
@@ -311,10 +356,19 @@ class Engine:
             seed = self.seeds.get(c.seed_name) if c.seed_name else None
             self.motion.reseed(seed, crossfade=True)
         bar_line, self._bar_line = self._bar_line, False
+        if bar_line:
+            self._due_bars = 0
         phrase, self._phrase_line = self._phrase_line, False
+        section, self._section_line = self._section_line, False
         if phrase:
             span = self.variation_span
             self.variation = float(self._variation_rng.uniform(-span, span)) if span else 0.0
+        if section and not self.reviver.due:  # a new section: new material, crossfaded
+            names = sorted(self.seeds)
+            self.stats.section_reseeds += 1
+            if names:
+                k = (self.reviver.count + self.stats.section_reseeds) % len(names)
+                self.motion.reseed(self.seeds[names[k]], crossfade=True)
         if self.reviver.fire(bar_line):
             names = sorted(self.seeds)
             seed = self.seeds[names[self.reviver.count % len(names)]] if names else None

@@ -17,6 +17,7 @@ import numpy as np
 from livedance.audio.filesource import FileSource
 from livedance.features.bars import BarTracker
 from livedance.features.beats import BeatState, BeatTracker
+from livedance.features.phrases import Phrase, PhraseTracker
 from livedance.features.spectral import N_MFCC, SpectralFrontEnd
 from livedance.features.window import RollingWindow
 
@@ -41,6 +42,7 @@ class FrameInfo:
     rms: float = 0.0
     onset: bool = False
     onset_time: float = 0.0
+    phrase: Phrase | None = None  # a phrase started on the last downbeat (set 2 beats late)
 
 
 class FeatureExtractor:
@@ -51,6 +53,7 @@ class FeatureExtractor:
         window_frames: int = 240,
         tempo_min: float = 70.0,
         tempo_max: float = 180.0,
+        phrase_bars: int = 8,
     ) -> None:
         if sample_rate % fps:
             raise ValueError(f"sample rate {sample_rate} is not a multiple of fps {fps}")
@@ -63,6 +66,7 @@ class FeatureExtractor:
         self.delay_s = delay
         self.tracker = BeatTracker(fps, tempo_min, tempo_max, delay_s=delay)
         self.bars = BarTracker(fps)
+        self.phrases = PhraseTracker(phrase_bars)
         self._relocks = 0
         self.window = RollingWindow(window_frames, FEATURE_DIM)
         self.frame = np.zeros(FEATURE_DIM, dtype=np.float32)
@@ -116,12 +120,16 @@ class FeatureExtractor:
         if self.tracker.relocks != self._relocks:
             self._relocks = self.tracker.relocks
             bars.reset()
+            self.phrases.reset()
         bars.frame(fe.chroma_raw, fe.onset_low, fe.onset_mid, self.tracker.period)
+        self.phrases.frame(fe.rms, fe.onset_low, fe.onset_mid, fe.chroma_raw, fe.mfcc)
         st.downbeat = False
+        info.phrase = None
         if st.beat:
             st.beat_in_bar = bars.beat(st.beat_index)
             st.bar_beats = bars.meter
             st.downbeat = st.beat_in_bar == 1
+            info.phrase = self.phrases.beat(st.beat_in_bar)
         f[BEAT] = 1.0 if st.beat else 0.0
         self.window.push(f)
         return f
@@ -152,6 +160,9 @@ class BeatReport:
     downbeats: list[float] = field(default_factory=list)
     beats_in_bar: list[int] = field(default_factory=list)  # per beat: 1..meter, 0 unknown
     tempo_locks: int = 0  # the first tempo lock and every re-lock after it
+    # phrase starts: (the downbeat's time, a section change, confidence), each reported
+    # one beat after that downbeat
+    phrases: list[tuple[float, bool, float]] = field(default_factory=list)
 
 
 def track_audio(
@@ -197,15 +208,20 @@ def track_file(
 
 
 def _track(ex: FeatureExtractor, hops) -> BeatReport:
-    beats, onsets, downbeats, positions = [], [], [], []
+    beats, onsets, downbeats, positions, phrases = [], [], [], [], []
+    last_down = 0.0
     for hop in hops:
         ex.process(hop)
         st = ex.beat
+        ph = ex.info.phrase
+        if ph is not None:
+            phrases.append((last_down, ph.section, ph.confidence))
         if st.beat:
             beats.append(st.beat_time)
             positions.append(st.beat_in_bar)
             if st.downbeat:
                 downbeats.append(st.beat_time)
+                last_down = st.beat_time
         if ex.info.onset:
             onsets.append(ex.info.onset_time)
-    return BeatReport(ex.beat.bpm, beats, onsets, downbeats, positions, ex.tracker.relocks)
+    return BeatReport(ex.beat.bpm, beats, onsets, downbeats, positions, ex.tracker.relocks, phrases)

@@ -279,13 +279,14 @@ def test_a_dancer_who_stops_is_reseeded_on_a_bar_line(tmp_path):
     rt = FactRuntime(_frozen_model(tmp_path))
     seeds = {n: load_seed(n) for n in seed_names()}
     eng = Engine(
-        DemoSource("house", seed=3, realtime=False, seconds=24, bpm=120),
+        DemoSource("house", seed=3, realtime=False, seconds=36, bpm=120),
         rt,
         load_seed(),
         [],
         stride=4,
         seeds=seeds,
     )
+    eng.section_reseed = False  # (the guard's re-seeds alone)
     bars = []
     eng.audio_taps.append(
         type(
@@ -293,7 +294,7 @@ def test_a_dancer_who_stops_is_reseeded_on_a_bar_line(tmp_path):
             (),
             {
                 "audio": lambda self, hop, f, x: bars.append(
-                    (f, eng.beat_count(), eng.stats.revivals)
+                    (f, (eng.beat_count(), eng.beat_in_bar()[0]), eng.stats.revivals)
                 )
             },
         )()
@@ -303,9 +304,10 @@ def test_a_dancer_who_stops_is_reseeded_on_a_bar_line(tmp_path):
     # Each re-seed came at least two bars (4 s at 120 BPM) after the dance stopped...
     first = next(f for f, _, r in bars if r >= 1)
     assert first >= 2 * 4 * 0.5 * 60
-    # ...and on a bar line: the beat count at the frame it happened is a multiple of 4.
+    # ...and on a bar line: a downbeat (beat 1 of the bar), or every 4th beat while the
+    # bar is not known yet.
     at = [b for (f, b, r), (_, _, r0) in zip(bars[1:], bars[:-1], strict=True) if r > r0]
-    assert at and all(b % 4 == 0 for b in at)
+    assert at and all(pos == 1 or (pos == 0 and n % 4 == 0) for n, pos in at), at
 
 
 def test_reseed_stands_and_faces_where_the_dancer_is():
@@ -377,18 +379,19 @@ def test_the_vigour_control_reaches_a_model_with_a_vigour_input(tmp_path):
 
 
 def test_each_phrase_asks_for_another_vigour_held_through_the_phrase(tmp_path):
-    """[engine] variation: on every variation_bars-th bar line the vigour asked moves by
-    a new seeded draw within +-variation, and stays there until the next phrase."""
+    """[engine] variation: at every phrase start (the phrase tracker's, variation_bars
+    bars long) the vigour asked moves by a new seeded draw within +-variation, and stays
+    there until the next phrase."""
     cfg = load_model_config("tiny")
     cfg = type(cfg).from_dict(dict(cfg.to_dict(), hypotheses=3))
     torch.manual_seed(4)
     path = export_onnx(FACT(cfg).eval(), identity_norm(cfg), tmp_path / "h.onnx")[0]
 
     def phrased() -> tuple[Engine, list[float]]:
-        """12 s of house offline, a new variation within +-1.5 every 2 bars: the engine,
+        """18 s of house offline, a new variation within +-1.5 every 2 bars: the engine,
         and the variation at each output tick."""
         eng = Engine(
-            DemoSource("house", seed=2, realtime=False, seconds=12),
+            DemoSource("house", seed=2, realtime=False, seconds=18),
             FactRuntime(path),
             load_seed(),
             [],
@@ -402,8 +405,9 @@ def test_each_phrase_asks_for_another_vigour_held_through_the_phrase(tmp_path):
 
     eng, values = phrased()
     changes = [i for i in range(1, len(values)) if values[i] != values[i - 1]]
-    # 12 s of 120-BPM house: ~6 bars, a new phrase every 2: two or three draws, each
-    # within the span, each held for about two bars (240 frames at 2 s a bar)
+    # 18 s of 120-BPM house: ~9 bars, the bar known after ~2 of them and a phrase found
+    # every 2 from then: two to four draws, each within the span, each held for about two
+    # bars (240 frames at 2 s a bar)
     assert 2 <= len(changes) <= 4, changes
     assert all(abs(v) <= 1.5 for v in values) and len(set(values)) >= 3
     assert min(np.diff(changes)) > 150
