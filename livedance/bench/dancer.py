@@ -37,7 +37,7 @@ from livedance.eval.metrics import (
     pop_frames,
     smoothness_vs_real,
 )
-from livedance.eval.variety import reference, variety
+from livedance.eval.variety import phrase_contrast, reference, variety
 from livedance.features.extractor import FeatureExtractor, track_audio
 from livedance.model.defaults import load_seed, seed_names
 from livedance.model.generate import generate
@@ -413,6 +413,9 @@ def long_run(
         "bone_length_max_std_m": round(float(bones.std(axis=0).max()), 6),
         "smoothness": smoothness_vs_real([j], style_real or real, FPS),
         "variety": variety(j, reference(style_real or real)),
+        # how much more the dance changes across the phrase starts the show found than
+        # inside its phrases (5-s windows either side; the track has 8-bar phrases)
+        "phrases": dict(phrase_contrast(j, take.phrase_frames), sections=take.sections),
         "shaping": take.shaping,
     }
 
@@ -469,6 +472,7 @@ def _take_figures(take, style_real: list[np.ndarray], beats: np.ndarray) -> dict
     return {
         **smoothness_vs_real([j], style_real, FPS),
         "variety": variety(j, reference(style_real)),
+        "phrases": phrase_contrast(j, take.phrase_frames),
         "BeatAlign": round(own, 4),
         "BeatAlign_half_beat_shifted": round(shifted, 4),
         "tempo_locked_fraction": round(locked / max(segs, 1), 3),

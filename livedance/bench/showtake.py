@@ -5,7 +5,7 @@ set both are measured on."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +32,7 @@ class ShowTake:
     revivals: int
     land_frames: list[int]  # live: audio frames from asking for each forecast to its landing
     step_strides: list[int]  # live: the stride each landed step was committed at
+    phrase_frames: list[int] = field(default_factory=list)  # audio frames of phrase starts
 
 
 def held_out_set(
@@ -119,4 +120,5 @@ def play_show(
         st.revivals,
         list(st.land_frames),
         list(st.step_strides),
+        list(st.phrase_frames),
     )

@@ -4,7 +4,7 @@ crossfades, the low-energy guard, the stage leash), frame for frame."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -28,6 +28,8 @@ class Take:
     # medians over the landed forecasts of how far the engine moved them (MotionState
     # .shaping): placement (root moved cm, turned degrees), takeover + limit (cm per joint)
     shaping: dict | None = None
+    phrase_frames: list[int] = field(default_factory=list)  # the phrase starts' frames
+    sections: int = 0  # ... how many of them section changes
 
     def motion(self) -> SmplMotion:
         return SmplMotion(quaternion_to_matrix(self.quats), self.trans, self.fps)
@@ -61,6 +63,8 @@ def play(engine: Engine, frames: int | None = None) -> Take:
         engine.stats.revivals,
         engine.stride_now(),
         shaping_summary(engine),
+        list(engine.stats.phrase_frames),
+        engine.stats.sections,
     )
 
 

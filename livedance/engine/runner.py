@@ -62,6 +62,8 @@ class Stats:
     phrases: int = 0  # phrase starts (the phrase tracker's, a forced one, or counted bars)
     sections: int = 0  # ... of them section changes
     section_reseeds: int = 0  # re-seeds at a section change ([engine] section_reseed)
+    # the audio frame each phrase start was found at (two beats after its downbeat)
+    phrase_frames: deque = field(default_factory=lambda: deque(maxlen=4096))
     step_errors: int = 0  # model steps that failed (re-seeded)
     model_unavailable: int = 0  # steps with the model's own process gone or restarting
     tick_intervals_ms: deque = field(default_factory=lambda: deque(maxlen=36000))
@@ -291,6 +293,7 @@ class Engine:
         st = self.stats
         st.phrases += 1
         st.sections += int(section)
+        st.phrase_frames.append(self.ex.info.index)
         length = max(1, self.variation_bars)
         self._event(("/livedance/phrase", "iiif", (st.bars, length, int(section), confidence)))
         mode = self.phrase_changes

@@ -7,7 +7,11 @@ one way: where the dancer stands and which way it faces are taken out, the shape
   pairs), per take and per minute: a dancer that holds one posture scores low;
 - window spread: the same between the mean poses of 5-s windows: does the dance change?
 - facing sectors: of 8 compass sectors, those the dancer faces at least 2 % of the time;
-- unlikeness: the mean per-joint distance between two dancers' body poses frame by frame.
+- unlikeness: the mean per-joint distance between two dancers' body poses frame by frame;
+- phrase contrast: how much more the dance changes across a phrase start than inside a
+  phrase: the distance between the mean body poses of the 5-s windows either side of
+  each phrase start, over the same between the 5-s windows either side of each phrase's
+  middle (a dance that follows the music's phrases scores over 1).
 Each compares with real dance measured the same way (`reference`).
 """
 
@@ -134,4 +138,32 @@ def crew_unlikeness(takes: list[np.ndarray], ref: dict) -> dict:
         "real_clips_m": real,
         "most_alike_over_real": round(min(vals) / real, 3) if vals and real else None,
         "mean_over_real": round(float(np.mean(vals)) / real, 3) if vals and real else None,
+    }
+
+
+def _halves(j: np.ndarray, at: int, n: int) -> float | None:
+    """Per-joint distance between the mean body poses of the n frames before and after
+    frame `at` (None where either runs off the take)."""
+    if at - n < 0 or at + n > len(j):
+        return None
+    a, b = body_poses(j[at - n : at]).mean(0), body_poses(j[at : at + n]).mean(0)
+    return float(np.linalg.norm(a - b, axis=-1).mean())
+
+
+def phrase_contrast(j: np.ndarray, starts: list[int], fps: int = FPS) -> dict:
+    """Change across phrase starts (frames `starts`, in the take's frames) against change
+    inside phrases (at the middle between consecutive starts), 5-s windows either side."""
+    n = int(WINDOW_S * fps)
+    starts = sorted(int(s) for s in starts)
+    across = [d for s in starts if (d := _halves(j, s, n)) is not None]
+    mids = [(a + b) // 2 for a, b in zip(starts[:-1], starts[1:], strict=True)]
+    inside = [d for m in mids if (d := _halves(j, m, n)) is not None]
+    ratio = (
+        float(np.mean(across) / max(np.mean(inside), 1e-9)) if across and inside else float("nan")
+    )
+    return {
+        "phrase_starts": len(across),
+        "across_phrase_m": round(float(np.mean(across)), 4) if across else None,
+        "inside_phrase_m": round(float(np.mean(inside)), 4) if inside else None,
+        "phrase_contrast": round(ratio, 3),
     }

@@ -6,6 +6,7 @@ from livedance.eval.variety import (
     crew_unlikeness,
     facing,
     facing_sectors,
+    phrase_contrast,
     pose_spread,
     reference,
     unlikeness,
@@ -64,3 +65,18 @@ def test_crew_of_copies_is_alike(clips):
     assert same["most_alike_over_real"] == 0.0
     assert same["pairs_m"]["1-3"] > 0.05
     assert 0.0 < same["mean_over_real"] < 1.5
+
+
+def test_phrase_contrast_sees_a_dance_that_changes_with_its_phrases(clips):
+    """Phrases of 16 s: a take that holds one clip's pose per phrase and changes at each
+    start scores far over 1; the same poses changing mid-phrase instead score under 1;
+    too short a take has nothing to say (nan)."""
+    poses = [c[len(c) // 2] for c in clips]
+    n, phrase = 60 * 16, 6
+    starts = [k * n for k in range(1, phrase)]
+    on = np.concatenate([np.repeat(poses[k % len(poses)][None], n, 0) for k in range(phrase)])
+    off = np.roll(on, n // 2, axis=0)
+    a, b = phrase_contrast(on, starts), phrase_contrast(off, starts)
+    assert a["phrase_starts"] == phrase - 1 and a["phrase_contrast"] > 5
+    assert b["phrase_contrast"] < 0.5
+    assert np.isnan(phrase_contrast(on[:100], [50])["phrase_contrast"])
