@@ -43,9 +43,12 @@ MIN_GAP_M = 0.6  # no two pelvises closer than this, ever
 HANDOVER_S = 0.6  # a role change: the old motion decays into the new over this long
 MAX_LAG_S = 30.0  # canon: the longest lag the shown-motion ring holds
 RETRY_S = 30.0  # after a fall-back to unison: how often to see if free fits again
-# Free dancers' vigour about the show's, in units of [crew] spread: dancer K asks for
+# Free dancers' vigour below the show's, in units of [crew] spread: dancer K asks for
 # another vigour, so a model with several hypotheses picks another future for each.
-SPREAD = (0.0, 1.0, -1.0, 2.0, -2.0, 0.5, -0.5, 1.5)
+# Below: the show's vigour (2) already asks for about the liveliest future, so a dancer
+# asking for more picks the same one (the shipped dancer's most alike pair was dancer 1
+# and the one at +1.2: 0.23x two real clips' unlikeness; spaced downward 0.68x).
+SPREAD = (0.0, -1.5, -3.0, -4.5, -0.75, -2.25, -3.75, -5.25)
 
 
 class Dancer:
@@ -69,6 +72,7 @@ class Dancer:
         self.style = cfg.style
         self.seed_name = cfg.seed
         self.vigour = vigour
+        self.variation = 0.0  # a follower's own phrase variation (dancer 1 has the show's)
         self.energy = cfg.energy
         self.reseed = False  # asked for (a control): re-seed on the next step
         self.revivals = 0
@@ -232,7 +236,9 @@ class Crew:
             return [lead.predict(music, start)]
         wins = [d.motion.prepare(start) for d in self.dancers]
         styles = [d.style or style for d in self.dancers] if self.runtime.styles else None
-        vig = [vigour + d.vigour for d in self.dancers] if vigour is not None else None
+        vig = (
+            [vigour + d.vigour + d.variation for d in self.dancers] if vigour is not None else None
+        )
         preds = self.runtime.predict_many(np.stack(wins), music, styles, vig)
         return [d.motion.finish(p, w) for d, p, w in zip(self.dancers, preds, wins, strict=True)]
 
@@ -244,6 +250,18 @@ class Crew:
                 d.motion.land(fc, shown_at)
             m = d.motion
             d.reviver.update(m.speed, bpm, m.stride, m.pelvis_y, level)
+
+    def new_phrase(self, span: float, rng: np.random.Generator, section: bool, show: float) -> None:
+        """A phrase starts (model thread): each follower draws its own variation (offset
+        in place of the show's `show`, so the dancers pick other futures from one
+        another's) and, at a section change, starts its own next seed move."""
+        names = sorted(self.seeds)
+        for d in self.dancers[1:]:
+            d.variation = float(rng.uniform(-span, span)) - show if span else 0.0
+            if section and names and self._stepping_free:
+                k = names.index(d.seed_name) + 1 if d.seed_name in names else d.index
+                d.seed_name = names[k % len(names)]
+                d.reseed = True
 
     def apply(self, bar_line: bool, stride: int) -> None:
         """Before a step (model thread): a formation change to plan, strides, re-seeds

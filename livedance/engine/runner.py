@@ -366,6 +366,8 @@ class Engine:
         if phrase:
             span = self.variation_span
             self.variation = float(self._variation_rng.uniform(-span, span)) if span else 0.0
+            if self.crew is not None:
+                self.crew.new_phrase(span, self._variation_rng, section, self.variation)
         if section and not self.reviver.due:  # a new section: new material, crossfaded
             names = sorted(self.seeds)
             self.stats.section_reseeds += 1
