@@ -379,9 +379,7 @@ def register(sub) -> None:  # argparse's subparsers action
         metavar="FILE",
         help="motion file whose last frames seed the generation (overrides --seed)",
     )
-    p.add_argument(
-        "--duration", type=number(above=0), metavar="S", help="seconds (default: the music)"
-    )
+    p.add_argument("--duration", type=float, metavar="S", help="seconds (default: the music)")
     p.add_argument(
         "--paper-loop",
         action="store_true",

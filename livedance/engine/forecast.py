@@ -52,6 +52,9 @@ KEEP_PAST = 64  # frames the timeline keeps before the committed frame (beat syn
 SHAPING_KEPT = 4096  # landed forecasts whose shaping is kept (`MotionState.shaping`)
 
 
+LATE_SPAN = 2  # takeover frames added per frame a forecast landed late
+
+
 class MotionState:
     """The dance as the display reads it, and the model's input window.
 
@@ -218,6 +221,12 @@ class MotionState:
         new = place(new, 0, old_at[[0, 2]], heading(old_at))
         placed = new
         span = self.crossfade_frames + 1 if self.crossfade_frames > 0 else self.n
+        late = s - fc.start - 1
+        if late > 0 and self.crossfade_frames > 0:
+            # Landed late, the forecast is cut in where the dancer would be `late` frames
+            # on: its gap to the pose shown grows with the dance's speed, so the takeover
+            # takes longer (a fast dancer's late takeovers read as pops at 8 frames).
+            span = min(span + LATE_SPAN * late, self.n)
         if fc.slow:
             span = max(2 * span, self.n)  # a new dance comes in gently
         new = takeover(new, old_at, old_at - old_prev, span)

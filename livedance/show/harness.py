@@ -113,7 +113,10 @@ def open_engine(
 
 def check_dancers(cfg: Config, rt, seeds: dict) -> None:
     """Each [crew.dancer.K]'s style and seed against what the model and the package have
-    (a style the model lacks would fail every step of the whole crew): ConfigError."""
+    (a style the model lacks would fail every step of the whole crew): ConfigError. A solo
+    show has no crew and reads none of them."""
+    if cfg.crew.dancers < 2:
+        return
     for k, d in sorted(cfg.crew.dancer.items(), key=lambda kv: int(kv[0])):
         if d.style:
             try:
