@@ -88,6 +88,9 @@ class StageFrame:
     latency_ms: float = 0.0
     level: float = 0.0  # input RMS
     time: float = 0.0  # seconds (camera orbit)
+    bar_in_phrase: int = 0  # 1..phrase_bars, 0 while no phrase has started (HUD)
+    phrase_bars: int = 8
+    new_section: bool = False  # the phrase is a section change's (HUD)
     # A crew's tick: every dancer's (positions, quats or None), dancer 1's first (the
     # `positions` and `quats` above); empty for a solo show
     crew: tuple[tuple[np.ndarray, np.ndarray | None], ...] = ()
@@ -174,6 +177,20 @@ class _Gpu:
             if obj is not None:
                 obj.release()
         self.vao = self.prog = None
+
+
+def hud_text(frame: StageFrame) -> str:
+    """The HUD's line: rate, tempo, beat in the bar, bar in the phrase (and a new
+    section), latency compensation, input level, the crew's size. At most 256 cells."""
+    bar = f"{frame.beat_in_bar}/{frame.bar_beats}" if frame.beat_in_bar else "-/-"
+    phrase = f"{frame.bar_in_phrase}/{frame.phrase_bars}" if frame.bar_in_phrase else "-/-"
+    db = 20 * math.log10(max(frame.level, 1e-5))
+    return (
+        f"fps {frame.fps:5.1f}  bpm {frame.bpm:5.1f}  beat {bar}  phrase {phrase}"
+        + (" new section" if frame.new_section else "")
+        + f"  latency {frame.latency_ms:4.0f} ms  level {db:5.1f} dB"
+        + (f"  dancers {len(frame.crew)}" if len(frame.crew) > 1 else "")
+    )[:256]
 
 
 @dataclass
@@ -876,13 +893,7 @@ class StageRenderer:
             self._load_font()
         assert self._font is not None
         tex, table, aspect = self._font
-        bar = f"{frame.beat_in_bar}/{frame.bar_beats}" if frame.beat_in_bar else "-/-"
-        db = 20 * math.log10(max(frame.level, 1e-5))
-        text = (
-            f"fps {frame.fps:5.1f}  bpm {frame.bpm:5.1f}  beat {bar}  latency "
-            f"{frame.latency_ms:4.0f} ms  level {db:5.1f} dB"
-            + (f"  dancers {len(frame.crew)}" if len(frame.crew) > 1 else "")
-        )[:256]
+        text = hud_text(frame)
         cells = np.array([(i, 0, table.get(c, table[" "])) for i, c in enumerate(text)], "f4")
         self._hud_vbo.write(cells.tobytes())
         prog, vao = self._vao("hud")

@@ -67,6 +67,8 @@ class PoseSlot:
             self._fps += (1000.0 / max(iv[-1], 1e-3) - self._fps) * 0.05
         ex = engine.ex
         pos, beats = engine.beat_in_bar()
+        ph = ex.phrases
+        last = ph.last
         crew = getattr(pose, "crew", ())
         self.frame = StageFrame(
             pose.positions,
@@ -79,6 +81,9 @@ class PoseSlot:
             latency_ms=engine.latency_frames() * 1000.0 / engine.fps,
             level=float(ex.info.rms),
             time=pose.frame / engine.fps,
+            bar_in_phrase=ph.bar_in_phrase,
+            phrase_bars=ph.phrase_bars,
+            new_section=bool(last is not None and last.section and ph.bar_in_phrase == 1),
             crew=tuple((d.positions, d.quats) for d in crew) if len(crew) > 1 else (),
         )
 
