@@ -180,15 +180,17 @@ class _Gpu:
 
 
 def hud_text(frame: StageFrame) -> str:
-    """The HUD's line: rate, tempo, beat in the bar, bar in the phrase (and a new
-    section), latency compensation, input level, the crew's size. At most 256 cells."""
+    """The HUD's line: rate, tempo, beat in the bar, bar in the phrase ("!" on a new
+    section's first bar), latency compensation, input level, the crew's size. At most
+    256 cells."""
     bar = f"{frame.beat_in_bar}/{frame.bar_beats}" if frame.beat_in_bar else "-/-"
     phrase = f"{frame.bar_in_phrase}/{frame.phrase_bars}" if frame.bar_in_phrase else "-/-"
+    # (compact: the line fits a 480-px-wide window at the HUD's smallest size)
     db = 20 * math.log10(max(frame.level, 1e-5))
     return (
-        f"fps {frame.fps:5.1f}  bpm {frame.bpm:5.1f}  beat {bar}  phrase {phrase}"
-        + (" new section" if frame.new_section else "")
-        + f"  latency {frame.latency_ms:4.0f} ms  level {db:5.1f} dB"
+        f"fps {frame.fps:.0f}  bpm {frame.bpm:.1f}  beat {bar} bar {phrase}"
+        + ("!" if frame.new_section else "")
+        + f"  latency {frame.latency_ms:.0f} ms  level {db:.0f} dB"
         + (f"  dancers {len(frame.crew)}" if len(frame.crew) > 1 else "")
     )[:256]
 

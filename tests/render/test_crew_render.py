@@ -17,6 +17,7 @@ import pytest
 from livedance.config import CrewConfig, DancerConfig, RenderConfig
 from livedance.engine.pose import Pose
 from livedance.errors import InputError
+from livedance.features.phrases import PhraseTracker
 from livedance.model.defaults import load_seed
 from livedance.motion.motion import SmplMotion
 from livedance.motion.rotations import matrix_to_quaternion
@@ -325,7 +326,7 @@ def test_the_window_slot_hands_the_stage_the_whole_crew(dance):
     engine = SimpleNamespace(
         stats=SimpleNamespace(held_frames=0, model_overruns=0, tick_intervals_ms=[16.7]),
         strained=lambda: False,
-        ex=SimpleNamespace(info=SimpleNamespace(rms=0.1)),
+        ex=SimpleNamespace(info=SimpleNamespace(rms=0.1), phrases=PhraseTracker()),
         beat_in_bar=lambda: (1, 4),
         beat_phase=lambda: 0.0,
         bpm=lambda: 120.0,

@@ -206,8 +206,8 @@ def test_a_lower_render_scale_draws_the_same_picture_upscaled_and_the_hud_sharp(
 def test_the_hud_line_shows_the_bar_in_the_phrase_and_a_new_section(pose):
     from livedance.render.stage import hud_text
 
-    assert "phrase -/-" in hud_text(StageFrame(pose))  # no phrase yet
+    assert "beat -/- bar -/-" in hud_text(StageFrame(pose))  # no bar or phrase yet
     f = StageFrame(pose, bpm=124.0, beat_in_bar=2, bar_in_phrase=3, phrase_bars=8)
-    assert "beat 2/4  phrase 3/8  latency" in hud_text(f)
+    assert "beat 2/4 bar 3/8  latency" in hud_text(f)
     f = StageFrame(pose, bar_in_phrase=1, new_section=True)
-    assert "phrase 1/8 new section" in hud_text(f) and len(hud_text(f)) <= 256
+    assert "bar 1/8!  latency" in hud_text(f) and len(hud_text(f)) <= 256
