@@ -254,8 +254,9 @@ class Engine:
                 # A due re-seed lands on the bar a phrase starts on, where one is near
                 # (the phrase count ends here), else after PHRASE_WAIT_BARS bar lines.
                 self._due_bars += 1
-                ph_ = ex.phrases
-                if self._due_bars > PHRASE_WAIT_BARS or ph_.bar_in_phrase >= ph_.phrase_bars:
+                phrases = ex.phrases
+                ends = phrases.bar_in_phrase >= phrases.phrase_bars
+                if self._due_bars > PHRASE_WAIT_BARS or ends:
                     self._bar_line = True
             if bar:
                 self._bars_seen += 1

@@ -5,6 +5,7 @@ beats after it; a forced shorter phrase length is followed."""
 
 from __future__ import annotations
 
+import mir_eval
 import numpy as np
 import pytest
 
@@ -14,19 +15,8 @@ from livedance.features.phrases import PhraseTracker
 
 
 def f_measure(est: list[float], ref: list[float], tol: float) -> float:
-    """Greedy one-to-one matching within `tol` (each reference used once)."""
-    if not est or not ref:
-        return 0.0
-    used: set[int] = set()
-    hit = 0
-    for e in est:
-        d = [abs(e - r) if i not in used else np.inf for i, r in enumerate(ref)]
-        i = int(np.argmin(d))
-        if d[i] <= tol:
-            used.add(i)
-            hit += 1
-    p, r = hit / len(est), hit / len(ref)
-    return 2 * p * r / (p + r) if hit else 0.0
+    """mir_eval's F-measure (one-to-one matching) within `tol` seconds."""
+    return float(mir_eval.beat.f_measure(np.asarray(ref), np.asarray(est), tol))
 
 
 def truth(track: DemoTrack, seconds: float) -> tuple[list[float], list[float]]:
