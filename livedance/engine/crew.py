@@ -43,12 +43,9 @@ MIN_GAP_M = 0.6  # no two pelvises closer than this, ever
 HANDOVER_S = 0.6  # a role change: the old motion decays into the new over this long
 MAX_LAG_S = 30.0  # canon: the longest lag the shown-motion ring holds
 RETRY_S = 30.0  # after a fall-back to unison: how often to see if free fits again
-# Free dancers' vigour below the show's, in units of [crew] spread: dancer K asks for
+# Free dancers' vigour about the show's, in units of [crew] spread: dancer K asks for
 # another vigour, so a model with several hypotheses picks another future for each.
-# Below: the show's vigour (2) already asks for about the liveliest future, so a dancer
-# asking for more picks the same one (the shipped dancer's most alike pair was dancer 1
-# and the one at +1.2: 0.23x two real clips' unlikeness; spaced downward 0.68x).
-SPREAD = (0.0, -1.5, -3.0, -4.5, -0.75, -2.25, -3.75, -5.25)
+SPREAD = (0.0, 1.0, -1.0, 2.0, -2.0, 0.5, -0.5, 1.5)
 
 
 class Dancer:

@@ -66,7 +66,7 @@ def test_presets_and_paper_size():
     )
     dancer = load_model_config("dancer")
     assert {k: shipped[k] for k in keys} == {k: dancer.to_dict()[k] for k in keys}
-    assert shipped["pull"] == 0.12 and dancer.pull == 0.0  # (exported with --pull 0.12)
+    assert shipped["pull"] == 0.3 and dancer.pull == 0.0  # (exported with --pull 0.3)
     n = FACT(paper).num_params()
     assert 115e6 < n < 125e6  # "about 120 M parameters"
 
